@@ -1,0 +1,3 @@
+from hapticli.cli.main import main
+
+main()

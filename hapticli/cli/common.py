@@ -1,0 +1,51 @@
+"""What every command shares: logging set-up and turning library errors into one-line messages."""
+
+from __future__ import annotations
+
+import functools
+import logging
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import click
+
+from hapticli.errors import HapticliError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+log = logging.getLogger("hapticli")
+
+
+def setup_logging(verbosity: int, quiet: bool) -> None:
+    """Log to stderr: warnings by default, info with -v, debug with -vv, errors only with --quiet."""
+    level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(verbosity, 2)]
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(levelname)s: %(message)s"))
+    root = logging.getLogger("hapticli")
+    root.handlers[:] = [handler]
+    root.setLevel(level)
+    root.propagate = False
+
+
+def handle_errors(func: F) -> F:
+    """Run a command body; a HapticliError becomes 'error: ...' on stderr and its exit code."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except HapticliError as exc:
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(exc.exit_code)
+        except KeyboardInterrupt:
+            click.echo("error: interrupted", err=True)
+            sys.exit(130)
+
+    return wrapper  # type: ignore[return-value]
+
+
+def progress(message: str) -> None:
+    """A progress line on stderr (results go to stdout or the named file)."""
+    if log.isEnabledFor(logging.WARNING):
+        click.echo(message, err=True)

@@ -1,0 +1,26 @@
+"""`hapticli`: the command group. Each subcommand lives in its own module under hapticli/cli/."""
+
+from __future__ import annotations
+
+import click
+
+from hapticli import __version__
+from hapticli.cli.common import setup_logging
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="hapticli")
+@click.option("-v", "--verbose", count=True, help="More detail on stderr (-v info, -vv debug).")
+@click.option("-q", "--quiet", is_flag=True, help="Only errors on stderr.")
+def cli(verbose: int, quiet: bool) -> None:
+    """Tactile shape exploration with an IMU-on-a-spring fingertip sensor.
+
+    record -> session.mcap -> detect -> contacts.ply -> reconstruct -> mesh.stl -> evaluate
+    """
+    setup_logging(verbose, quiet)
+
+
+
+
+def main() -> None:
+    cli(prog_name="hapticli")

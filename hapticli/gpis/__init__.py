@@ -1,0 +1,1 @@
+"""Gaussian Process Implicit Surfaces: kernels with derivative blocks, the model (fit, predict)."""

@@ -1,0 +1,1 @@
+"""File formats: contacts (PLY/CSV), meshes, and safe (atomic) output."""

@@ -1,0 +1,1 @@
+"""From an implicit function to a watertight mesh: grids, marching cubes/squares, closing, clean-up."""
