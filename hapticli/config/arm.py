@@ -49,7 +49,7 @@ class JointConfig:
     axis: np.ndarray  # (3,) unit rotation axis in the joint frame
 
     def to_counts(self, angle: float) -> int:
-        return int(round(self.zero_offset + angle * self.counts_per_radian))
+        return round(self.zero_offset + angle * self.counts_per_radian)
 
     def to_angle(self, counts: int) -> float:
         return (counts - self.zero_offset) / self.counts_per_radian
