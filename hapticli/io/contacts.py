@@ -48,6 +48,7 @@ class Contacts:
 
     def subset(self, keep: np.ndarray) -> Contacts:
         """The contacts selected by a boolean mask or index array."""
+
         def pick(a: np.ndarray | None) -> np.ndarray | None:
             return None if a is None else a[keep]
 

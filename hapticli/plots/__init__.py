@@ -1,0 +1,1 @@
+"""Pictures (matplotlib, Agg): what people would rather look at than read."""
