@@ -43,7 +43,7 @@ from hapticli.reconstruction import reconstruct as run_reconstruct
     help="Interior point (f = -1) for --no-normals; repeatable. Default: the contacts' centroid.",
 )
 @click.option("--resolution", type=int, default=128, show_default=True, help="Grid cells along the longest side.")
-@click.option("--support-plane", type=Plane(), help="Close the surface on a table plane, e.g. 'z=0'.")
+@click.option("--support-plane", "support", type=Plane(), help="Close the surface on a table plane, e.g. 'z=0'.")
 @click.option(
     "--planar/--no-planar", default=None, help="Force or forbid the planar (2-D profile) path; default: detect."
 )

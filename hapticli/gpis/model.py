@@ -8,6 +8,7 @@ values come back in the input's units (with normals, f is about the signed dista
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 from concurrent.futures import ThreadPoolExecutor
@@ -32,10 +33,8 @@ CHUNK_ELEMENTS = 1 << 20  # test points x observations per evaluation block (8 M
 def diameter(points: np.ndarray) -> float:
     """Largest pairwise distance, from the convex hull's vertices (exact, and cheap for many points)."""
     if len(points) > 64:
-        try:
+        with contextlib.suppress(QhullError):  # flat or degenerate sets: the full pairwise search is exact
             points = points[ConvexHull(points).vertices]
-        except QhullError:  # flat or degenerate sets: the full pairwise search is still exact
-            pass
     return float(pdist(points).max()) if len(points) > 1 else 0.0
 
 

@@ -113,13 +113,14 @@ def _read_ply(data: bytes, where: str) -> Contacts:
         raise InputError(f"{where}: PLY vertex element has list properties; expected scalar x y z nx ny nz")
     body = data[body_start:]
     if fmt == "ascii":
-        text = body.decode("ascii", errors="replace").split("\n")[:count]
+        text = [line.split() for line in body.decode("ascii", errors="replace").splitlines() if line.strip()]
+        if len(text) < count or any(len(words) < len(props) for words in text[:count]):
+            raise InputError(f"{where}: PLY says {count} vertices but the body holds fewer")
         try:
-            rows = np.array([[float(v) for v in line.split()[: len(props)]] for line in text], dtype=float)
+            rows = np.array([[float(v) for v in words[: len(props)]] for words in text[:count]], dtype=float)
         except ValueError as exc:
             raise InputError(f"{where}: bad number in PLY body: {exc}") from None
-        if rows.shape != (count, len(props)):
-            raise InputError(f"{where}: PLY says {count} vertices but the body holds fewer")
+        rows = rows.reshape(count, len(props))
         columns = {name: rows[:, i] for i, (name, _) in enumerate(props)}
     else:
         endian = "<" if fmt == "binary_little_endian" else ">"

@@ -97,7 +97,8 @@ def contours_to_polygons(contours: list[np.ndarray]) -> list[shapely.geometry.Po
     """Nest contours into polygons with holes: a ring inside an odd number of others is a hole."""
     rings = [shapely.geometry.Polygon(c).buffer(0) for c in contours]
     rings = [r for r in rings if r.area > 0]
-    depth = [sum(o.contains(r.representative_point()) for o in rings if o is not r) for r in rings]
+    # nesting depth from a point on each ring's boundary (an interior point of a ring may lie in a hole)
+    depth = [sum(o.contains(shapely.geometry.Point(r.exterior.coords[0])) for o in rings if o is not r) for r in rings]
     polys = []
     for i, outer in enumerate(rings):
         if depth[i] % 2:
