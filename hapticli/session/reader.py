@@ -1,0 +1,243 @@
+"""load_session: THE way the rest of hapticli reads a session file, into numpy arrays per topic.
+
+Decoding uses mcap_ros2's CDR decoder with the definitions stored in the file. A file without its footer
+(a recorder that was killed) is refused with a pointer to `hapticli recover`, instead of silently
+reading a prefix of it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import McapReader, make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from hapticli.config.arm import ArmConfig, arm_from_text
+from hapticli.errors import InputError
+from hapticli.session import schema
+from hapticli.session.schema import Topic, stamp_ns
+
+MAGIC = b"\x89MCAP0\r\n"
+SEQUENCE_MODULUS = 1 << 16  # the BNO055 frames' sequence number is a u16
+
+
+@dataclass
+class JointStates:
+    t: np.ndarray  # (N,) s
+    names: tuple[str, ...]
+    position: np.ndarray  # (N, J) rad
+    velocity: np.ndarray  # (N, J) rad/s
+
+
+@dataclass
+class ImuSeries:
+    t: np.ndarray  # (N,) s
+    orientation: np.ndarray  # (N, 4) xyzw, in the sensor's own earth frame
+    angular_velocity: np.ndarray  # (N, 3) rad/s
+    linear_acceleration: np.ndarray  # (N, 3) m/s^2, gravity-compensated
+    gravity: np.ndarray  # (N, 3) m/s^2
+    calibration: np.ndarray  # (N, 4) int: sys, gyro, accel, mag (0..3)
+    seq: np.ndarray  # (N,) int: the frames' u16 sequence numbers
+
+
+@dataclass
+class GroundTruth:
+    t_make: np.ndarray  # (M,) s
+    t_break: np.ndarray  # (M,) s
+    point: np.ndarray  # (M, 3) m, base frame
+    normal: np.ndarray  # (M, 3) unit, base frame
+
+
+@dataclass
+class Session:
+    path: Path
+    joints: JointStates | None  # None only when not required and absent; likewise imu
+    imu: ImuSeries | None
+    ground_truth: GroundTruth | None
+    events: list[tuple[float, str, str]]  # (t, kind, text)
+    metadata: dict[str, dict[str, str]]
+    reference_mesh: bytes | None
+    lost_frames: int
+    topics: dict[str, int] = field(default_factory=dict)  # message count of every topic in the file
+
+    def arm(self) -> ArmConfig:
+        """The arm the session was recorded with (its file's text is in the metadata)."""
+        text = self.metadata.get("arm", {}).get("toml")
+        if text is None:
+            raise InputError(f"{self.path}: no arm file in the metadata (record 'arm', key 'toml')")
+        return arm_from_text(text, f"{self.path}: arm metadata")
+
+
+def lost_frames(seq: np.ndarray) -> int:
+    """Frames missing between consecutive u16 sequence numbers (wrap-around aware; repeats count zero)."""
+    if len(seq) < 2:
+        return 0
+    gaps = (np.diff(np.asarray(seq, np.int64)) - 1) % SEQUENCE_MODULUS
+    gaps[gaps == SEQUENCE_MODULUS - 1] = 0  # a repeated number: not a loss
+    return int(gaps.sum())
+
+
+def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
+    """Open a complete MCAP file for reading; InputError for anything else (caller closes the stream)."""
+    p = Path(path)
+    try:
+        f = open(p, "rb")  # noqa: SIM115 (returned to the caller)
+    except OSError as exc:
+        raise InputError(f"cannot read {p}: {exc.strerror}") from None
+    try:
+        head = f.read(len(MAGIC))
+        if head != MAGIC:
+            raise InputError(f"{p}: not an MCAP file")
+        f.seek(-len(MAGIC), os.SEEK_END)
+        if f.tell() < len(MAGIC) or f.read(len(MAGIC)) != MAGIC:
+            raise InputError(f"{p}: truncated MCAP file (no footer; was the recorder killed?): "
+                             f"repair it with `hapticli recover {p} -o FIXED.mcap`")
+        f.seek(0)
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        reader.get_summary()  # reads and checks the footer and summary now, not half-way through
+    except (McapError, ValueError, OSError, EOFError) as exc:
+        f.close()
+        raise InputError(f"{p}: corrupt MCAP file ({exc}); try `hapticli recover {p} -o FIXED.mcap`") \
+            from None
+    except BaseException:
+        f.close()
+        raise
+    return f, reader
+
+
+def _decoded(reader: McapReader, path: Path, topics: Iterable[Topic]) -> Iterator[tuple[str, Any, int]]:
+    """(topic, decoded message, MCAP sequence) in log-time order, checking each topic's type."""
+    wanted = {t.name: t for t in topics}
+    try:
+        for sch, channel, message, decoded in reader.iter_decoded_messages(topics=list(wanted)):
+            expected = wanted[channel.topic].msgtype
+            if sch is None or sch.name != expected:
+                found = sch.name if sch else "no schema"
+                raise InputError(f"{path}: topic {channel.topic} has type {found}, expected {expected}")
+            yield channel.topic, decoded, message.sequence
+    except (McapError, ValueError, EOFError) as exc:
+        raise InputError(f"{path}: cannot decode messages ({exc})") from None
+
+
+def _joints(msgs: list[Any], path: Path) -> JointStates:
+    names = tuple(msgs[0].name)
+    for m in msgs:
+        if tuple(m.name) != names or len(m.position) != len(names) or len(m.velocity) != len(names):
+            raise InputError(f"{path}: {schema.JOINT_STATES.name}: joint names or sizes change "
+                             f"within the file ({names} vs {tuple(m.name)})")
+    return JointStates(
+        t=np.array([stamp_ns(m.header.stamp) for m in msgs], np.int64) / 1e9,
+        names=names,
+        position=np.array([m.position for m in msgs], float).reshape(len(msgs), len(names)),
+        velocity=np.array([m.velocity for m in msgs], float).reshape(len(msgs), len(names)),
+    )
+
+
+def _imu(by_topic: dict[str, list[tuple[Any, int]]]) -> ImuSeries:
+    """Join the three IMU topics on their shared stamp; forward-fill the on-change calibration."""
+    def keyed(topic: Topic) -> dict[int, tuple[Any, int]]:
+        return {stamp_ns(m.header.stamp): (m, s) for m, s in by_topic[topic.name]}
+
+    imu, lin, grav = keyed(schema.IMU), keyed(schema.LINEAR_ACCELERATION), keyed(schema.GRAVITY)
+    ns = np.array(sorted(imu.keys() & lin.keys() & grav.keys()), np.int64)
+    cal_msgs = sorted((stamp_ns(m.header.stamp), m) for m, _ in by_topic.get(schema.CALIBRATION.name, []))
+    cal_ns = np.array([c[0] for c in cal_msgs], np.int64)
+    cal_val = np.array([[int(kv.value) for kv in m.status[0].values] for _, m in cal_msgs], int)
+    cal_val = cal_val.reshape(-1, len(schema.CALIBRATION_KEYS))
+    idx = np.searchsorted(cal_ns, ns, side="right") - 1
+    calibration = np.where(idx[:, None] >= 0, cal_val[np.maximum(idx, 0)] if len(cal_val) else 0, 0)
+
+    def vec(v: Any) -> list[float]:
+        return [v.x, v.y, v.z]
+
+    return ImuSeries(
+        t=ns / 1e9,
+        orientation=np.array([[q.x, q.y, q.z, q.w] for q in (imu[k][0].orientation for k in ns)], float)
+        .reshape(-1, 4),
+        angular_velocity=np.array([vec(imu[k][0].angular_velocity) for k in ns], float).reshape(-1, 3),
+        linear_acceleration=np.array([vec(lin[k][0].vector) for k in ns], float).reshape(-1, 3),
+        gravity=np.array([vec(grav[k][0].vector) for k in ns], float).reshape(-1, 3),
+        calibration=calibration.astype(int).reshape(-1, 4),
+        seq=np.array([imu[k][1] for k in ns], np.int64),
+    )
+
+
+def _ground_truth(msgs: list[Any]) -> GroundTruth:
+    p0 = np.array([[m.points[0].x, m.points[0].y, m.points[0].z] for m in msgs], float).reshape(-1, 3)
+    p1 = np.array([[m.points[1].x, m.points[1].y, m.points[1].z] for m in msgs], float).reshape(-1, 3)
+    d = p1 - p0
+    make = np.array([stamp_ns(m.header.stamp) for m in msgs], np.int64)
+    life = np.array([stamp_ns(m.lifetime) for m in msgs], np.int64)
+    return GroundTruth(t_make=make / 1e9, t_break=(make + life) / 1e9, point=p0,
+                       normal=d / np.linalg.norm(d, axis=1, keepdims=True))
+
+
+def load_session(path: str | os.PathLike[str], require: Iterable[str] = ("imu", "joints")) -> Session:
+    """Read a session into arrays; every part named in `require` (see schema.PARTS) must be present."""
+    p = Path(path)
+    require = tuple(require)
+    unknown = [r for r in require if r not in schema.PARTS]
+    if unknown:
+        raise ValueError(f"unknown session parts {unknown}; known: {sorted(schema.PARTS)}")
+    f, reader = open_session(p)
+    with f:
+        summary = reader.get_summary()
+        channels = summary.channels if summary else {}
+        counts_by_id = summary.statistics.channel_message_counts if summary and summary.statistics else {}
+        topics = {c.topic: counts_by_id.get(cid, 0) for cid, c in channels.items()}
+        for part in require:
+            for topic in schema.PARTS[part]:
+                if not topics.get(topic.name):
+                    present = ", ".join(sorted(t for t, n in topics.items() if n)) or "none"
+                    raise InputError(f"{p}: no messages on {topic.name} ({topic.msgtype}), needed for the "
+                                     f"session's {part}; topics present: {present}")
+        read = [*schema.PARTS["joints"], *schema.PARTS["imu"], schema.CALIBRATION, schema.GROUND_TRUTH,
+                schema.EVENTS]
+        by_topic: dict[str, list[tuple[Any, int]]] = {}
+        for topic, msg, seq in _decoded(reader, p, read):
+            by_topic.setdefault(topic, []).append((msg, seq))
+        try:
+            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+            reference = _reference(reader)
+        except (McapError, ValueError, EOFError) as exc:
+            raise InputError(f"{p}: cannot read metadata or attachments ({exc})") from None
+
+    has = {part: all(by_topic.get(t.name) for t in ts) for part, ts in schema.PARTS.items()}
+    imu = _imu(by_topic) if has["imu"] else None
+    events = [(stamp_ns(m.stamp) / 1e9, m.name, m.msg) for m, _ in by_topic.get(schema.EVENTS.name, [])]
+    return Session(
+        path=p,
+        joints=_joints([m for m, _ in by_topic[schema.JOINT_STATES.name]], p) if has["joints"] else None,
+        imu=imu,
+        ground_truth=_ground_truth([m for m, _ in by_topic[schema.GROUND_TRUTH.name]])
+        if has["ground_truth"] else None,
+        events=events,
+        metadata=metadata,
+        reference_mesh=reference,
+        lost_frames=lost_frames(imu.seq) if imu is not None else 0,
+        topics=topics,
+    )
+
+
+def _reference(reader: McapReader) -> bytes | None:
+    found = None
+    for a in reader.iter_attachments():
+        if a.name == schema.REFERENCE_ATTACHMENT:
+            found = bytes(a.data)  # the last one wins
+    return found
+
+
+def read_reference_mesh(path: str | os.PathLike[str]) -> bytes | None:
+    """The `reference.stl` attachment, if any, without decoding a single message."""
+    f, reader = open_session(path)
+    with f:
+        try:
+            return _reference(reader)
+        except (McapError, ValueError, EOFError) as exc:
+            raise InputError(f"{path}: cannot read attachments ({exc})") from None

@@ -1,0 +1,248 @@
+"""SessionWriter: the recorder's MCAP (ROS 2 profile) output, safe against a killed process.
+
+mcap's writer keeps the open chunk in memory, so a recorder killed with SIGKILL would lose everything
+since the last full chunk. A background thread therefore closes the chunk and flushes the file every
+`flush_period` wall-clock seconds (default 0.5 s) and fsyncs it, so that at most about that much is lost;
+`hapticli recover` rewrites what is on disk into a valid file. One lock serialises every write, because
+the recorder writes from its joint, sensor and plan threads.
+
+The file is written in place (not through atomic_output): a recording that fails half-way keeps every
+message already recorded, and a killed one leaves a file that `recover` can repair.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Protocol
+
+import numpy as np
+from mcap.writer import CompressionType
+from mcap_ros2.writer import Writer as Ros2Writer
+
+from hapticli import __version__
+from hapticli.errors import InputError
+from hapticli.session import schema
+from hapticli.session.schema import Topic, stamp, to_ns
+
+FLUSH_PERIOD = 0.5  # s of wall-clock time between flushes: the most a killed recorder loses (plus a flush)
+CHUNK_SIZE = 256 * 1024  # bytes; a chunk is also closed by every periodic flush
+
+
+class ImuSampleLike(Protocol):
+    """What write_imu reads of a hardware.sensor.ImuSample."""
+
+    t: float
+    seq: int
+    orientation: np.ndarray  # (4,) xyzw
+    linear_acceleration: np.ndarray  # (3,) m/s^2, gravity-compensated
+    gravity: np.ndarray  # (3,) m/s^2
+    angular_velocity: np.ndarray  # (3,) rad/s
+    calibration: np.ndarray  # (4,) sys, gyro, accel, mag
+
+
+Transform = tuple[str, str, Sequence[float], Sequence[float]]  # parent, child, xyz, quaternion xyzw
+
+
+def _xyz(v: Sequence[float]) -> dict[str, float]:
+    x, y, z = (float(c) for c in v)
+    return {"x": x, "y": y, "z": z}
+
+
+def _xyzw(q: Sequence[float]) -> dict[str, float]:
+    x, y, z, w = (float(c) for c in q)
+    return {"x": x, "y": y, "z": z, "w": w}
+
+
+def _header(ns: int, frame_id: str = "") -> dict[str, Any]:
+    return {"stamp": stamp(ns), "frame_id": frame_id}
+
+
+class SessionWriter:
+    """Writes one session file; use as a context manager (the footer is written on exit, error or not)."""
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        metadata: dict[str, dict[str, str]],
+        flush_period: float = FLUSH_PERIOD,
+        fsync: bool = True,
+    ) -> None:
+        self.path = Path(path)
+        records = {"hapticli": {"version": __version__}, **metadata}
+        for name, record in records.items():
+            bad = [k for k, v in record.items() if not isinstance(k, str) or not isinstance(v, str)]
+            if bad:
+                raise ValueError(f"metadata {name!r}: keys and values must be strings, not {bad}")
+        try:
+            self._file = open(self.path, "wb")  # noqa: SIM115 (closed in close())
+        except OSError as exc:
+            raise InputError(f"cannot create session file {self.path}: {exc.strerror}") from None
+        self._ros = Ros2Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        # mcap_ros2's Writer has no flush(); the mcap Writer it wraps has (closes the chunk, flushes the file)
+        self._mcap = self._ros._writer
+        self._lock = threading.Lock()
+        self._counts: Counter[str] = Counter()
+        self._dirty = False
+        self._closed = False
+        self._calibration: tuple[int, ...] | None = None
+        self._marker_id = 0
+        self._fsync = fsync
+        self._schemas = {t.msgtype: self._ros.register_msgdef(t.msgtype, schema.msgdef(t.msgtype))
+                         for t in schema.TOPICS}
+        for name, record in records.items():
+            self._ros.add_metadata(name, record)
+        self._flush()
+        self._stop = threading.Event()
+        self._flusher = threading.Thread(target=self._flush_loop, args=(flush_period,),
+                                         name="session-flush", daemon=True)
+        self._flusher.start()
+
+    # -- the recorder's calls ------------------------------------------------------------------------------
+
+    def write_joint_state(self, t: float, names: Sequence[str], position: Sequence[float],
+                          velocity: Sequence[float]) -> None:
+        if not len(names) == len(position) == len(velocity):
+            raise ValueError(f"{len(names)} names, {len(position)} positions, {len(velocity)} velocities")
+        ns = to_ns(t)
+        msg = {"header": _header(ns), "name": list(names), "position": np.asarray(position, float).tolist(),
+               "velocity": np.asarray(velocity, float).tolist(), "effort": []}
+        with self._lock:
+            self._write(schema.JOINT_STATES, msg, ns)
+
+    def write_imu(self, sample: ImuSampleLike) -> None:
+        ns = to_ns(sample.t)
+        lin = np.asarray(sample.linear_acceleration, float)
+        grav = np.asarray(sample.gravity, float)
+        header = _header(ns, schema.IMU_FRAME)
+        imu = {"header": header, "orientation": _xyzw(sample.orientation),
+               "orientation_covariance": [0.0] * 9,  # all zero: covariance unknown (sensor_msgs/Imu)
+               "angular_velocity": _xyz(sample.angular_velocity), "angular_velocity_covariance": [0.0] * 9,
+               "linear_acceleration": _xyz(lin + grav), "linear_acceleration_covariance": [0.0] * 9}
+        calibration = tuple(int(c) for c in sample.calibration)
+        seq = int(sample.seq)
+        with self._lock:
+            self._write(schema.IMU, imu, ns, seq)
+            self._write(schema.LINEAR_ACCELERATION, {"header": header, "vector": _xyz(lin)}, ns, seq)
+            self._write(schema.GRAVITY, {"header": header, "vector": _xyz(grav)}, ns, seq)
+            if calibration != self._calibration:
+                self._calibration = calibration
+                self._write(schema.CALIBRATION, _calibration_msg(ns, calibration), ns, seq)
+
+    def write_tf(self, t: float, transforms: Sequence[Transform], static: bool = False) -> None:
+        ns = to_ns(t)
+        msg = {"transforms": [
+            {"header": _header(ns, parent), "child_frame_id": child,
+             "transform": {"translation": _xyz(xyz), "rotation": _xyzw(quat)}}
+            for parent, child, xyz, quat in transforms]}
+        with self._lock:
+            self._write(schema.TF_STATIC if static else schema.TF, msg, ns)
+
+    def write_ground_truth(self, t_make: float, t_break: float, point: Sequence[float],
+                           normal: Sequence[float]) -> None:
+        """A true contact (simulation): an arrow from `point` along `normal`, shown while it lasts."""
+        ns, ns_break = to_ns(t_make), to_ns(t_break)
+        if ns_break < ns:
+            raise ValueError(f"contact breaks at {t_break} before it is made at {t_make}")
+        p = np.asarray(point, float)
+        n = np.asarray(normal, float)
+        n = n / np.linalg.norm(n)
+        with self._lock:
+            self._marker_id += 1
+            msg = {"header": _header(ns, schema.BASE_FRAME), "ns": "ground_truth", "id": self._marker_id,
+                   "type": 0, "action": 0,  # ARROW, ADD
+                   "pose": {"orientation": {"w": 1.0}},
+                   "scale": {"x": 0.001, "y": 0.002, "z": 0.004},  # shaft and head diameter, head length
+                   "color": {"r": 0.1, "g": 0.8, "b": 0.2, "a": 1.0},
+                   "lifetime": stamp(ns_break - ns),
+                   "points": [_xyz(p), _xyz(p + schema.ARROW_LENGTH * n)]}
+            self._write(schema.GROUND_TRUTH, msg, ns)
+
+    def write_event(self, t: float, kind: str, text: str) -> None:
+        ns = to_ns(t)
+        msg = {"stamp": stamp(ns), "level": 20, "name": kind, "msg": text}  # level INFO
+        with self._lock:
+            self._write(schema.EVENTS, msg, ns)
+
+    def attach_reference(self, stl_bytes: bytes) -> None:
+        """The object's true mesh (in the base frame), as the attachment `reference.stl`."""
+        now = time.time_ns()
+        with self._lock:
+            self._check_open()
+            self._ros.add_attachment(now, now, schema.REFERENCE_ATTACHMENT, "model/stl", bytes(stl_bytes))
+            self._dirty = True
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written so far, per topic."""
+        with self._lock:
+            return dict(self._counts)
+
+    # -- life cycle ----------------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Write the summary and footer; idempotent."""
+        if self._closed:
+            return
+        self._stop.set()
+        self._flusher.join()
+        with self._lock:
+            self._closed = True
+            try:
+                self._ros.finish()
+                self._file.flush()
+                if self._fsync:
+                    os.fsync(self._file.fileno())
+            finally:
+                self._file.close()
+
+    def __enter__(self) -> SessionWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    # -- internals -----------------------------------------------------------------------------------------
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError(f"session {self.path} is already closed")
+
+    def _write(self, topic: Topic, msg: dict[str, Any], ns: int, sequence: int = 0) -> None:
+        """Caller holds the lock."""
+        self._check_open()
+        self._ros.write_message(topic.name, self._schemas[topic.msgtype], msg, log_time=ns, publish_time=ns,
+                                sequence=sequence)
+        self._counts[topic.name] += 1
+        self._dirty = True
+
+    def _flush(self) -> None:
+        self._mcap.flush()
+        self._dirty = False
+
+    def _flush_loop(self, period: float) -> None:
+        while not self._stop.wait(period):
+            with self._lock:
+                if self._closed or not self._dirty:
+                    continue
+                self._flush()
+            if self._fsync:  # outside the lock: the disk's latency must not stall the recorder's threads
+                os.fsync(self._file.fileno())
+
+
+def _calibration_msg(ns: int, calibration: tuple[int, ...]) -> dict[str, Any]:
+    """BNO055 calibration as diagnostics: OK once the fusion (sys) is fully calibrated, WARN before."""
+    values = dict(zip(schema.CALIBRATION_KEYS, calibration, strict=True))
+    return {"header": _header(ns, schema.IMU_FRAME), "status": [{
+        "level": 0 if values["sys"] == 3 else 1,
+        "name": "bno055 calibration",
+        "message": " ".join(f"{k} {v}/3" for k, v in values.items()),
+        "hardware_id": "bno055",
+        "values": [{"key": k, "value": str(v)} for k, v in values.items()],
+    }]}
