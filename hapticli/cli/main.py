@@ -6,6 +6,7 @@ import click
 
 from hapticli import __version__
 from hapticli.cli.common import setup_logging
+from hapticli.cli.session import info, recover
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -19,6 +20,9 @@ def cli(verbose: int, quiet: bool) -> None:
     """
     setup_logging(verbose, quiet)
 
+
+cli.add_command(info)
+cli.add_command(recover)
 
 
 

@@ -1,0 +1,92 @@
+"""`hapticli info` and `hapticli recover`: look into a session file, repair one whose recorder was killed."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import click
+
+from hapticli.cli.common import handle_errors, progress
+from hapticli.errors import InputError
+from hapticli.session.reader import load_session
+from hapticli.session.recover import recover as recover_file
+from hapticli.session.schema import PARTS
+from hapticli.session.summary import SessionSummary, summarize
+
+LONG_VALUE = 60  # metadata values longer than this (arm TOML text) are shown by their size only
+
+
+def _utc(t: float) -> str:
+    return time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(t)) + f".{int(t % 1 * 1000):03d} UTC"
+
+
+def _print_summary(s: SessionSummary) -> None:
+    click.echo(f"file        {s.path}")
+    click.echo(f"profile     {s.profile}   (written by {s.library})")
+    click.echo(f"duration    {s.duration:.3f} s   ({_utc(s.start)} .. {_utc(s.end)})")
+    share = 100.0 * s.lost_frames / (s.imu_frames + s.lost_frames) if s.imu_frames else 0.0
+    click.echo(f"lost frames {s.lost_frames} of {s.imu_frames + s.lost_frames} IMU frames ({share:.2f} %)")
+    width = max([len(t.topic) for t in s.topics] + [5])
+    twidth = max([len(t.msgtype) for t in s.topics] + [4])
+    click.echo(f"\n{'topic':<{width}}  {'type':<{twidth}}  {'messages':>8}  {'rate/Hz':>8}")
+    for t in s.topics:
+        click.echo(f"{t.topic:<{width}}  {t.msgtype:<{twidth}}  {t.count:>8}  {t.rate:>8.2f}")
+    click.echo("\nmetadata")
+    for name, record in s.metadata.items():
+        for key, value in record.items():
+            shown = value if len(value) <= LONG_VALUE and "\n" not in value else f"<{len(value)} characters>"
+            click.echo(f"  {name}.{key} = {shown}")
+    if s.attachments:
+        click.echo("\nattachments")
+        for a in s.attachments:
+            click.echo(f"  {a['name']}  {a['media_type']}  {a['bytes']} bytes")
+
+
+@click.command("info")
+@click.argument("session", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (full metadata values).")
+@click.option("--require", default="", metavar="PARTS",
+              help=f"Also decode the session and fail unless it has these parts (comma-separated: "
+                   f"{', '.join(PARTS)}).")
+@handle_errors
+def info(session: Path, as_json: bool, require: str) -> None:
+    """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION.mcap."""
+    summary = summarize(session)
+    parts = [p.strip() for p in require.split(",") if p.strip()]
+    unknown = [p for p in parts if p not in PARTS]
+    if unknown:
+        raise InputError(f"--require: unknown parts {unknown}; choose from {', '.join(PARTS)}")
+    if parts:
+        load_session(session, require=parts)
+    if as_json:
+        click.echo(json.dumps(summary.to_dict(), indent=2))
+    else:
+        _print_summary(summary)
+
+
+@click.command("recover")
+@click.argument("broken", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", "fixed", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="The repaired MCAP file to write.")
+@click.option("-v", "--verbose", is_flag=True, help="Also list the saved messages per topic.")
+@handle_errors
+def recover(broken: Path, fixed: Path, verbose: bool) -> None:
+    """Rewrite every readable message of BROKEN.mcap (e.g. a killed recording) into a valid file."""
+    progress(f"recovering {broken} -> {fixed}")
+    r = recover_file(broken, fixed)
+    if r.complete:
+        state = "the file was complete"
+    elif r.bytes_kept == r.bytes_total:
+        state = "no footer; every record was readable"
+    else:
+        state = f"no footer; dropped the torn last {r.bytes_total - r.bytes_kept} of {r.bytes_total} bytes"
+    click.echo(f"saved {r.total} messages, {r.metadata} metadata records, {r.attachments} attachments "
+               f"to {fixed} ({state})")
+    if r.torn_chunks or r.orphans:
+        click.echo(f"dropped {r.torn_chunks} corrupt chunks and {r.orphans} messages without a channel")
+    if verbose:
+        width = max([len(t) for t in r.messages] + [5])
+        for topic, n in sorted(r.messages.items()):
+            click.echo(f"  {topic:<{width}}  {n:>8}")
