@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from hapticli.cli.common import handle_errors, progress
+from hapticli.cli.common import handle_errors
 from hapticli.errors import InputError
 from hapticli.session.reader import load_session
 from hapticli.session.recover import recover as recover_file
@@ -74,7 +74,6 @@ def info(session: Path, as_json: bool, require: str) -> None:
 @handle_errors
 def recover(broken: Path, fixed: Path, verbose: bool) -> None:
     """Rewrite every readable message of BROKEN.mcap (e.g. a killed recording) into a valid file."""
-    progress(f"recovering {broken} -> {fixed}")
     r = recover_file(broken, fixed)
     if r.complete:
         state = "the file was complete"

@@ -177,6 +177,12 @@ class SessionWriter:
             self._ros.add_attachment(now, now, schema.REFERENCE_ATTACHMENT, "model/stl", bytes(stl_bytes))
             self._dirty = True
 
+    def flush(self) -> None:
+        """Close the open chunk and hand everything to the OS now (the flush thread does this regularly)."""
+        with self._lock:
+            self._check_open()
+            self._flush()
+
     @property
     def counts(self) -> dict[str, int]:
         """Messages written so far, per topic."""
