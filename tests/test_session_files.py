@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import threading
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -262,3 +263,32 @@ def test_bad_inputs_give_one_line_errors(written: Written, tmp_path: Path) -> No
     message = _cli_error(["info", "--require", "imu,joints", str(joints_only)])
     assert "/fingertip/imu" in message
     assert "unknown parts" in _cli_error(["info", "--require", "imu,camera", str(joints_only)])
+
+
+def test_writes_from_several_threads_all_land(tmp_path: Path) -> None:
+    """The recorder writes joints, IMU frames and events from different threads into one writer."""
+    path = tmp_path / "threads.mcap"
+    frames = _frames(np.random.default_rng(3))
+    with SessionWriter(path, {}, flush_period=0.01) as w:
+        def imu() -> None:
+            for f in frames:
+                w.write_imu(f)
+
+        def joints() -> None:
+            for i in range(N):
+                w.write_joint_state(T0 + 0.01 * i, JOINTS, np.full(4, i), np.zeros(4))
+
+        def events() -> None:
+            for i in range(50):
+                w.write_event(T0 + i, "probe", f"probe {i}")
+
+        threads = [threading.Thread(target=f) for f in (imu, joints, events)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+    s = load_session(path, require=("imu", "joints", "events"))
+    np.testing.assert_array_equal(s.imu.seq, [f.seq for f in frames])
+    np.testing.assert_array_equal(s.imu.gravity, [f.gravity for f in frames])
+    np.testing.assert_array_equal(s.joints.position[:, 0], np.arange(N))
+    assert [text for _, _, text in s.events] == [f"probe {i}" for i in range(50)]
