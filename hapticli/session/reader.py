@@ -141,11 +141,12 @@ def _joints(msgs: list[Any], path: Path) -> JointStates:
 
 def _imu(by_topic: dict[str, list[tuple[Any, int]]]) -> ImuSeries:
     """Join the three IMU topics on their shared stamp; forward-fill the on-change calibration."""
-    def keyed(topic: Topic) -> dict[int, tuple[Any, int]]:
-        return {stamp_ns(m.header.stamp): (m, s) for m, s in by_topic[topic.name]}
+    def keyed(topic: Topic) -> dict[tuple[int, int], Any]:
+        return {(stamp_ns(m.header.stamp), s): m for m, s in by_topic[topic.name]}
 
     imu, lin, grav = keyed(schema.IMU), keyed(schema.LINEAR_ACCELERATION), keyed(schema.GRAVITY)
-    ns = np.array(sorted(imu.keys() & lin.keys() & grav.keys()), np.int64)
+    keys = sorted(imu.keys() & lin.keys() & grav.keys())  # (stamp, frame sequence number)
+    ns = np.array([k[0] for k in keys], np.int64)
     cal_msgs = sorted((stamp_ns(m.header.stamp), m) for m, _ in by_topic.get(schema.CALIBRATION.name, []))
     cal_ns = np.array([c[0] for c in cal_msgs], np.int64)
     cal_val = np.array([[int(kv.value) for kv in m.status[0].values] for _, m in cal_msgs], int)
@@ -158,13 +159,13 @@ def _imu(by_topic: dict[str, list[tuple[Any, int]]]) -> ImuSeries:
 
     return ImuSeries(
         t=ns / 1e9,
-        orientation=np.array([[q.x, q.y, q.z, q.w] for q in (imu[k][0].orientation for k in ns)], float)
+        orientation=np.array([[q.x, q.y, q.z, q.w] for q in (imu[k].orientation for k in keys)], float)
         .reshape(-1, 4),
-        angular_velocity=np.array([vec(imu[k][0].angular_velocity) for k in ns], float).reshape(-1, 3),
-        linear_acceleration=np.array([vec(lin[k][0].vector) for k in ns], float).reshape(-1, 3),
-        gravity=np.array([vec(grav[k][0].vector) for k in ns], float).reshape(-1, 3),
+        angular_velocity=np.array([vec(imu[k].angular_velocity) for k in keys], float).reshape(-1, 3),
+        linear_acceleration=np.array([vec(lin[k].vector) for k in keys], float).reshape(-1, 3),
+        gravity=np.array([vec(grav[k].vector) for k in keys], float).reshape(-1, 3),
         calibration=calibration.astype(int).reshape(-1, 4),
-        seq=np.array([imu[k][1] for k in ns], np.int64),
+        seq=np.array([k[1] for k in keys], np.int64),
     )
 
 

@@ -12,8 +12,10 @@ from __future__ import annotations
 import os
 import struct
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 import zstandard
 from mcap.exceptions import McapError
@@ -97,35 +99,43 @@ def recover(broken: str | os.PathLike[str], fixed: str | os.PathLike[str]) -> Re
         records = StreamReader(f, emit_chunks=True, record_size_limit=result.bytes_total).records
         try:
             first = next(records)
-        except UNREADABLE:
+        except (*UNREADABLE, StopIteration):
             first = None
         if not isinstance(first, Header):
             raise InputError(f"{src}: no readable MCAP header; nothing to recover")
-        with atomic_output(fixed) as tmp, open(tmp, "wb") as out:
-            writer = Writer(out, compression=CompressionType.ZSTD)
-            writer.start(profile=first.profile, library=first.library)
-            copier = _Copier(writer, result)
-            result.bytes_kept = f.tell()
-            while True:
-                try:
-                    record = next(records)
-                except StopIteration:
-                    break
-                except UNREADABLE as exc:
-                    result.stopped_by = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-                    break
-                if isinstance(record, Footer):
-                    result.complete = True
-                if isinstance(record, Chunk):
-                    try:
-                        inner = breakup_chunk(record, validate_crc=True)
-                    except UNREADABLE:
-                        result.torn_chunks += 1
-                        continue
-                    for r in inner:
-                        copier.copy(r)
-                else:
-                    copier.copy(record)
-                result.bytes_kept = f.tell()
-            writer.finish()
+        try:
+            with atomic_output(fixed) as tmp, open(tmp, "wb") as out:
+                writer = Writer(out, compression=CompressionType.ZSTD)
+                writer.start(profile=first.profile, library=first.library)
+                _copy(records, f, _Copier(writer, result))
+                writer.finish()
+        except OSError as exc:  # reading errors end _copy's loop; this one is the output's
+            raise InputError(f"cannot write {fixed}: {exc.strerror or exc}") from None
     return result
+
+
+def _copy(records: Iterator[McapRecord], f: BinaryIO, copier: _Copier) -> None:
+    """Copy records until the footer or the first one that cannot be read (a torn tail)."""
+    result = copier.result
+    result.bytes_kept = f.tell()
+    while True:
+        try:
+            record = next(records)
+        except StopIteration:
+            return
+        except (*UNREADABLE, OSError) as exc:
+            result.stopped_by = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            return
+        if isinstance(record, Footer):
+            result.complete = True
+        if isinstance(record, Chunk):
+            try:
+                inner = breakup_chunk(record, validate_crc=True)
+            except UNREADABLE:
+                result.torn_chunks += 1
+                continue
+            for r in inner:
+                copier.copy(r)
+        else:
+            copier.copy(record)
+        result.bytes_kept = f.tell()

@@ -26,7 +26,7 @@ from mcap.writer import CompressionType
 from mcap_ros2.writer import Writer as Ros2Writer
 
 from hapticli import __version__
-from hapticli.errors import InputError
+from hapticli.errors import HapticliError, InputError
 from hapticli.session import schema
 from hapticli.session.schema import Topic, stamp, to_ns
 
@@ -90,14 +90,19 @@ class SessionWriter:
         self._counts: Counter[str] = Counter()
         self._dirty = False
         self._closed = False
+        self._failure: OSError | None = None  # a write error met by the flush thread, raised on the next call
         self._calibration: tuple[int, ...] | None = None
         self._marker_id = 0
         self._fsync = fsync
-        self._schemas = {t.msgtype: self._ros.register_msgdef(t.msgtype, schema.msgdef(t.msgtype))
-                         for t in schema.TOPICS}
-        for name, record in records.items():
-            self._ros.add_metadata(name, record)
-        self._flush()
+        try:
+            self._schemas = {t.msgtype: self._ros.register_msgdef(t.msgtype, schema.msgdef(t.msgtype))
+                             for t in schema.TOPICS}
+            for name, record in records.items():
+                self._ros.add_metadata(name, record)
+            self._flush()
+        except OSError as exc:
+            self._file.close()
+            raise self._disk_error(exc) from None
         self._stop = threading.Event()
         self._flusher = threading.Thread(target=self._flush_loop, args=(flush_period,),
                                          name="session-flush", daemon=True)
@@ -151,7 +156,10 @@ class SessionWriter:
             raise ValueError(f"contact breaks at {t_break} before it is made at {t_make}")
         p = np.asarray(point, float)
         n = np.asarray(normal, float)
-        n = n / np.linalg.norm(n)
+        length = float(np.linalg.norm(n))
+        if not length > 0.0:
+            raise ValueError(f"ground-truth normal {normal} has no direction")
+        n = n / length
         with self._lock:
             self._marker_id += 1
             msg = {"header": _header(ns, schema.BASE_FRAME), "ns": "ground_truth", "id": self._marker_id,
@@ -181,7 +189,10 @@ class SessionWriter:
         """Close the open chunk and hand everything to the OS now (the flush thread does this regularly)."""
         with self._lock:
             self._check_open()
-            self._flush()
+            try:
+                self._flush()
+            except OSError as exc:
+                raise self._disk_error(exc) from None
 
     @property
     def counts(self) -> dict[str, int]:
@@ -204,6 +215,8 @@ class SessionWriter:
                 self._file.flush()
                 if self._fsync:
                     os.fsync(self._file.fileno())
+            except OSError as exc:
+                raise self._disk_error(exc) from None
             finally:
                 self._file.close()
 
@@ -216,15 +229,23 @@ class SessionWriter:
 
     # -- internals -----------------------------------------------------------------------------------------
 
+    def _disk_error(self, exc: OSError) -> HapticliError:
+        return HapticliError(f"cannot write session file {self.path}: {exc.strerror or exc}")
+
     def _check_open(self) -> None:
         if self._closed:
             raise RuntimeError(f"session {self.path} is already closed")
+        if self._failure is not None:
+            raise self._disk_error(self._failure)
 
     def _write(self, topic: Topic, msg: dict[str, Any], ns: int, sequence: int = 0) -> None:
         """Caller holds the lock."""
         self._check_open()
-        self._ros.write_message(topic.name, self._schemas[topic.msgtype], msg, log_time=ns, publish_time=ns,
-                                sequence=sequence)
+        try:
+            self._ros.write_message(topic.name, self._schemas[topic.msgtype], msg, log_time=ns,
+                                    publish_time=ns, sequence=sequence)
+        except OSError as exc:  # disk full, file system gone: the caller stops the arm and reports it
+            raise self._disk_error(exc) from None
         self._counts[topic.name] += 1
         self._dirty = True
 
@@ -233,13 +254,17 @@ class SessionWriter:
         self._dirty = False
 
     def _flush_loop(self, period: float) -> None:
-        while not self._stop.wait(period):
+        try:
+            while not self._stop.wait(period):
+                with self._lock:
+                    if self._closed or not self._dirty:
+                        continue
+                    self._flush()
+                if self._fsync:  # outside the lock: the disk's latency must not stall the recorder's threads
+                    os.fsync(self._file.fileno())
+        except OSError as exc:
             with self._lock:
-                if self._closed or not self._dirty:
-                    continue
-                self._flush()
-            if self._fsync:  # outside the lock: the disk's latency must not stall the recorder's threads
-                os.fsync(self._file.fileno())
+                self._failure = exc
 
 
 def _calibration_msg(ns: int, calibration: tuple[int, ...]) -> dict[str, Any]:
