@@ -112,10 +112,12 @@ def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
 
 
 def _decoded(reader: McapReader, path: Path, topics: Iterable[Topic]) -> Iterator[tuple[str, Any, int]]:
-    """(topic, decoded message, MCAP sequence) in log-time order, checking each topic's type."""
+    """(topic, decoded message, MCAP sequence) in file order (a log-time merge costs a fifth of the
+    read time; callers sort by stamp), checking each topic's type."""
     wanted = {t.name: t for t in topics}
     try:
-        for sch, channel, message, decoded in reader.iter_decoded_messages(topics=list(wanted)):
+        for sch, channel, message, decoded in reader.iter_decoded_messages(topics=list(wanted),
+                                                                           log_time_order=False):
             expected = wanted[channel.topic].msgtype
             if sch is None or sch.name != expected:
                 found = sch.name if sch else "no schema"
@@ -123,6 +125,11 @@ def _decoded(reader: McapReader, path: Path, topics: Iterable[Topic]) -> Iterato
             yield channel.topic, decoded, message.sequence
     except (McapError, ValueError, EOFError) as exc:
         raise InputError(f"{path}: cannot decode messages ({exc})") from None
+
+
+def _stamp_of(msg: Any) -> int:
+    """A message's stamp in ns: its header's, or rcl_interfaces/Log's own."""
+    return stamp_ns(msg.header.stamp if hasattr(msg, "header") else msg.stamp)
 
 
 def _joints(msgs: list[Any], path: Path) -> JointStates:
@@ -203,6 +210,8 @@ def load_session(path: str | os.PathLike[str], require: Iterable[str] = ("imu", 
         by_topic: dict[str, list[tuple[Any, int]]] = {}
         for topic, msg, seq in _decoded(reader, p, read):
             by_topic.setdefault(topic, []).append((msg, seq))
+        for msgs in by_topic.values():
+            msgs.sort(key=lambda ms: _stamp_of(ms[0]))
         try:
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             reference = _reference(reader)

@@ -69,15 +69,15 @@ def summarize(path: str | os.PathLike[str]) -> SessionSummary:
             header = reader.get_header()
             times: dict[str, list[int]] = {}
             types: dict[str, str] = {}
-            imu_seq: list[int] = []
-            for sch, channel, message in reader.iter_messages():
+            imu_seq: list[tuple[int, int]] = []  # (log time, frame sequence number)
+            for sch, channel, message in reader.iter_messages(log_time_order=False):
                 first_last = times.setdefault(channel.topic, [message.log_time, message.log_time, 0])
                 first_last[0] = min(first_last[0], message.log_time)
                 first_last[1] = max(first_last[1], message.log_time)
                 first_last[2] += 1
                 types[channel.topic] = sch.name if sch else ""
                 if channel.topic == schema.IMU.name:
-                    imu_seq.append(message.sequence)
+                    imu_seq.append((message.log_time, message.sequence))
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             attachments = [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
                            for a in reader.iter_attachments()]
@@ -86,5 +86,5 @@ def summarize(path: str | os.PathLike[str]) -> SessionSummary:
     topics = [TopicSummary(topic, types[topic], n, first / 1e9, last / 1e9)
               for topic, (first, last, n) in sorted(times.items())]
     return SessionSummary(path=str(p), profile=header.profile, library=header.library, topics=topics,
-                          imu_frames=len(imu_seq), lost_frames=lost_frames(np.array(imu_seq, np.int64)),
+                          imu_frames=len(imu_seq), lost_frames=lost_frames(np.array([q for _, q in sorted(imu_seq)], np.int64)),
                           metadata=metadata, attachments=attachments)
