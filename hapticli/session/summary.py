@@ -86,5 +86,6 @@ def summarize(path: str | os.PathLike[str]) -> SessionSummary:
     topics = [TopicSummary(topic, types[topic], n, first / 1e9, last / 1e9)
               for topic, (first, last, n) in sorted(times.items())]
     return SessionSummary(path=str(p), profile=header.profile, library=header.library, topics=topics,
-                          imu_frames=len(imu_seq), lost_frames=lost_frames(np.array([q for _, q in sorted(imu_seq)], np.int64)),
+                          imu_frames=len(imu_seq),
+                          lost_frames=lost_frames(np.array([q for _, q in sorted(imu_seq)], np.int64)),
                           metadata=metadata, attachments=attachments)
