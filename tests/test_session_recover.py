@@ -124,6 +124,8 @@ def test_a_corrupt_chunk_is_skipped_and_later_chunks_saved(tmp_path: Path) -> No
     start, length = chunks[1]
     data[start + length // 2] ^= 0xFF
     full.write_bytes(bytes(data))
+    with pytest.raises(InputError, match="hapticli recover"):
+        load_session(full, require=("imu",))
     r = recover(full, fixed)
     assert r.complete and r.torn_chunks == 1 and r.messages[schema.IMU.name] == 150
     s = load_session(fixed, require=("imu",))

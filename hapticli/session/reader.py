@@ -8,12 +8,14 @@ reading a prefix of it.
 from __future__ import annotations
 
 import os
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
+import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import McapReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -25,6 +27,8 @@ from hapticli.session.schema import Topic, stamp_ns
 
 MAGIC = b"\x89MCAP0\r\n"
 SEQUENCE_MODULUS = 1 << 16  # the BNO055 frames' sequence number is a u16
+# What a torn or corrupt record raises while being read, decompressed or decoded (lz4: RuntimeError).
+UNREADABLE = (McapError, struct.error, ValueError, RuntimeError, EOFError, zstandard.ZstdError)
 
 
 @dataclass
@@ -83,6 +87,11 @@ def lost_frames(seq: np.ndarray) -> int:
     return int(gaps.sum())
 
 
+def corrupt(path: str | os.PathLike[str], what: str, exc: BaseException) -> InputError:
+    """The one error for an unreadable part of a session, pointing at the tool that saves the rest."""
+    return InputError(f"{path}: {what} ({exc}); `hapticli recover {path} -o FIXED.mcap` saves the rest")
+
+
 def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
     """Open a complete MCAP file for reading; InputError for anything else (caller closes the stream)."""
     p = Path(path)
@@ -101,10 +110,9 @@ def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
         f.seek(0)
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         reader.get_summary()  # reads and checks the footer and summary now, not half-way through
-    except (McapError, ValueError, OSError, EOFError) as exc:
+    except (*UNREADABLE, OSError) as exc:
         f.close()
-        raise InputError(f"{p}: corrupt MCAP file ({exc}); try `hapticli recover {p} -o FIXED.mcap`") \
-            from None
+        raise corrupt(p, "corrupt MCAP file", exc) from None
     except BaseException:
         f.close()
         raise
@@ -123,8 +131,8 @@ def _decoded(reader: McapReader, path: Path, topics: Iterable[Topic]) -> Iterato
                 found = sch.name if sch else "no schema"
                 raise InputError(f"{path}: topic {channel.topic} has type {found}, expected {expected}")
             yield channel.topic, decoded, message.sequence
-    except (McapError, ValueError, EOFError) as exc:
-        raise InputError(f"{path}: cannot decode messages ({exc})") from None
+    except UNREADABLE as exc:
+        raise corrupt(path, "cannot decode messages", exc) from None
 
 
 def _stamp_of(msg: Any) -> int:
@@ -215,8 +223,8 @@ def load_session(path: str | os.PathLike[str], require: Iterable[str] = ("imu", 
         try:
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             reference = _reference(reader)
-        except (McapError, ValueError, EOFError) as exc:
-            raise InputError(f"{p}: cannot read metadata or attachments ({exc})") from None
+        except UNREADABLE as exc:
+            raise corrupt(p, "cannot read metadata or attachments", exc) from None
 
     has = {part: all(by_topic.get(t.name) for t in ts) for part, ts in schema.PARTS.items()}
     imu = _imu(by_topic) if has["imu"] else None
@@ -249,5 +257,5 @@ def read_reference_mesh(path: str | os.PathLike[str]) -> bytes | None:
     with f:
         try:
             return _reference(reader)
-        except (McapError, ValueError, EOFError) as exc:
-            raise InputError(f"{path}: cannot read attachments ({exc})") from None
+        except UNREADABLE as exc:
+            raise corrupt(path, "cannot read attachments", exc) from None

@@ -10,25 +10,19 @@ indexes and a footer. The torn tail is dropped.
 from __future__ import annotations
 
 import os
-import struct
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
 
-import zstandard
-from mcap.exceptions import McapError
 from mcap.records import Attachment, Channel, Chunk, Footer, Header, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from hapticli.errors import InputError
 from hapticli.io.atomic import atomic_output
-from hapticli.session.reader import MAGIC
-
-# What a torn or corrupt record raises while being read or decompressed (lz4 raises RuntimeError).
-UNREADABLE = (McapError, struct.error, ValueError, RuntimeError, EOFError, zstandard.ZstdError)
+from hapticli.session.reader import MAGIC, UNREADABLE
 
 
 @dataclass

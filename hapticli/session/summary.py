@@ -8,11 +8,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.exceptions import McapError
 
-from hapticli.errors import InputError
 from hapticli.session import schema
-from hapticli.session.reader import lost_frames, open_session
+from hapticli.session.reader import UNREADABLE, corrupt, lost_frames, open_session
 
 
 @dataclass
@@ -81,8 +79,8 @@ def summarize(path: str | os.PathLike[str]) -> SessionSummary:
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
             attachments = [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
                            for a in reader.iter_attachments()]
-        except (McapError, ValueError, EOFError) as exc:
-            raise InputError(f"{p}: cannot read ({exc}); try `hapticli recover {p} -o FIXED.mcap`") from None
+        except UNREADABLE as exc:
+            raise corrupt(p, "cannot read messages", exc) from None
     topics = [TopicSummary(topic, types[topic], n, first / 1e9, last / 1e9)
               for topic, (first, last, n) in sorted(times.items())]
     return SessionSummary(path=str(p), profile=header.profile, library=header.library, topics=topics,
