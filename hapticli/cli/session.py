@@ -76,7 +76,7 @@ def recover(broken: Path, fixed: Path, verbose: bool) -> None:
     """Rewrite every readable message of BROKEN.mcap (e.g. a killed recording) into a valid file."""
     r = recover_file(broken, fixed)
     if r.complete:
-        state = "the file was complete"
+        state = "the file had its footer"
     elif r.bytes_kept == r.bytes_total:
         state = "no footer; every record was readable"
     else:

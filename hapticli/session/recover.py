@@ -30,7 +30,7 @@ class Recovery:
     messages: Counter[str] = field(default_factory=Counter)  # saved messages per topic
     metadata: int = 0
     attachments: int = 0
-    complete: bool = False  # the input had its footer (nothing needed recovering)
+    complete: bool = False  # reading reached the input's footer (the file was not truncated)
     torn_chunks: int = 0  # chunks read whole but failing their CRC or decompression (dropped)
     orphans: int = 0  # messages on a channel whose record was lost (dropped)
     bytes_kept: int = 0  # the input's readable prefix
