@@ -7,6 +7,7 @@ import click
 from hapticli import __version__
 from hapticli.cli.common import setup_logging
 from hapticli.cli.reconstruct import reconstruct
+from hapticli.cli.session import info, recover
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -22,6 +23,8 @@ def cli(verbose: int, quiet: bool) -> None:
 
 
 cli.add_command(reconstruct)
+cli.add_command(info)
+cli.add_command(recover)
 
 
 def main() -> None:
