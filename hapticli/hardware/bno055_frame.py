@@ -82,7 +82,7 @@ def cobs_decode(data: bytes) -> bytes:
         code = data[i]
         if code == 0 or i + code > n:
             raise ValueError("malformed COBS block")
-        block = data[i + 1:i + code]
+        block = data[i + 1 : i + code]
         if 0 in block:
             raise ValueError("zero byte inside a COBS block")
         out += block
@@ -114,20 +114,28 @@ class Frame:
 
 def encode_frame(seq: int, device_time_us: int, regs: RawRegisters) -> bytes:
     """The wire bytes of one frame: COBS(payload + CRC) + 0x00."""
-    payload = PAYLOAD.pack(seq & 0xFFFF, device_time_us & 0xFFFFFFFF, *regs.quaternion, *regs.linear_acceleration,
-                           *regs.gravity, *regs.gyro, regs.calibration & 0xFF)
+    payload = PAYLOAD.pack(
+        seq & 0xFFFF,
+        device_time_us & 0xFFFFFFFF,
+        *regs.quaternion,
+        *regs.linear_acceleration,
+        *regs.gravity,
+        *regs.gyro,
+        regs.calibration & 0xFF,
+    )
     return cobs_encode(payload + CRC.pack(crc16_ccitt_false(payload))) + DELIMITER
 
 
 def _parse(decoded: bytes) -> Frame | None:
     """A frame from a COBS-decoded block, or None if its CRC fails."""
-    payload = decoded[:PAYLOAD.size]
+    payload = decoded[: PAYLOAD.size]
     (crc,) = CRC.unpack_from(decoded, PAYLOAD.size)
     if crc16_ccitt_false(payload) != crc:
         return None
     v = PAYLOAD.unpack(payload)
-    regs = RawRegisters(quaternion=v[2:6], linear_acceleration=v[6:9], gravity=v[9:12], gyro=v[12:15],
-                        calibration=v[15])
+    regs = RawRegisters(
+        quaternion=v[2:6], linear_acceleration=v[6:9], gravity=v[9:12], gyro=v[12:15], calibration=v[15]
+    )
     return Frame(seq=v[0], device_time_us=v[1], registers=regs)
 
 
@@ -154,7 +162,7 @@ class FrameDecoder:
             if end < 0:
                 break
             chunk = bytes(self._buffer[:end])
-            del self._buffer[:end + 1]
+            del self._buffer[: end + 1]
             frame = self._chunk(chunk)
             if frame is not None:
                 frames.append(frame)

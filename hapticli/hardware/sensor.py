@@ -16,6 +16,7 @@ import numpy as np
 import serial
 
 from hapticli.errors import HardwareError
+from hapticli.hardware import one_line
 from hapticli.hardware.bno055_frame import (
     Frame,
     FrameDecoder,
@@ -87,7 +88,11 @@ class DeviceClockFit:
 
     def device_seconds(self, device_time_us: int) -> float:
         """Unwrapped device time (s) from the u32 microsecond counter."""
-        if self._last_raw is not None and device_time_us < self._last_raw and self._last_raw - device_time_us > 1 << 31:
+        if (
+            self._last_raw is not None
+            and device_time_us < self._last_raw
+            and self._last_raw - device_time_us > 1 << 31
+        ):
             self._wraps += 1
         self._last_raw = device_time_us
         return (self._wraps * (1 << 32) + device_time_us) * 1e-6
@@ -129,7 +134,9 @@ def sample_from_frame(frame: Frame, t: float) -> ImuSample:
     )
 
 
-_POLL_S = 0.01  # longest blocking read; read(timeout) loops over these (pyserial reconfigures on timeout change)
+_POLL_S = (
+    0.01  # longest blocking read; read(timeout) loops over these (pyserial reconfigures on timeout change)
+)
 
 
 class SerialSensorLink(SensorLink):
@@ -141,10 +148,9 @@ class SerialSensorLink(SensorLink):
         self._decoder = FrameDecoder()
         self._fit = DeviceClockFit()
         try:
-            self._port = serial.serial_for_url(port_url, baudrate=baudrate, timeout=_POLL_S,
-                                                exclusive=True)
+            self._port = serial.serial_for_url(port_url, baudrate=baudrate, timeout=_POLL_S, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as exc:
-            raise HardwareError(f"sensor port {port_url}: cannot open ({_one_line(exc)})") from None
+            raise HardwareError(f"sensor port {port_url}: cannot open ({one_line(exc)})") from None
 
     def read(self, timeout: float) -> list[ImuSample]:
         deadline = time.monotonic() + timeout
@@ -156,7 +162,9 @@ class SerialSensorLink(SensorLink):
                 if waiting:
                     data += self._port.read(waiting)
             except (serial.SerialException, OSError) as exc:
-                raise HardwareError(f"sensor port {self.port_url}: connection lost ({_one_line(exc)})") from None
+                raise HardwareError(
+                    f"sensor port {self.port_url}: connection lost ({one_line(exc)})"
+                ) from None
             arrival = self.clock.now()
             for frame in self._decoder.feed(data):
                 device_s = self._fit.device_seconds(frame.device_time_us)
@@ -172,7 +180,3 @@ class SerialSensorLink(SensorLink):
 
     def close(self) -> None:
         self._port.close()
-
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split()) or type(exc).__name__
