@@ -7,6 +7,7 @@ cable (the pty master is closed, so the reader's next read fails as with a pulle
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import tty
@@ -60,7 +61,7 @@ class EmulatedArduino:
 
     def frame_bytes(self, t: float) -> bytes:
         """One frame for session time t, honouring injected faults (advances the sequence number)."""
-        device_us = int(round((t - self._t0) * 1e6))
+        device_us = round((t - self._t0) * 1e6)
         wire = encode_frame(self._seq, device_us, self.source(t))
         self._seq = (self._seq + 1) & 0xFFFF
         with self._lock:
@@ -95,10 +96,8 @@ class EmulatedArduino:
         if self._thread is not None:
             self._thread.join()
         for fd in (self._master, self._slave):
-            try:
+            with contextlib.suppress(OSError):
                 os.close(fd)
-            except OSError:
-                pass
         self._master = self._slave = -1
 
     def close(self) -> None:

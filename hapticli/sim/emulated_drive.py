@@ -9,6 +9,7 @@ or unplug it (it stops answering and sending). `position` is the true joint angl
 
 from __future__ import annotations
 
+import contextlib
 import math
 import struct
 import threading
@@ -243,10 +244,8 @@ class EmulatedDrive:
                     remaining -= dt
             last = now
             if not self._unplugged:
-                try:
+                with contextlib.suppress(can.CanError):  # bus gone while shutting down
                     self._send_tpdos(now)
-                except can.CanError:
-                    pass  # bus gone while shutting down
             self.clock.sleep(self.tick_s)
 
     # --- life cycle and test hooks ---------------------------------------------------------------------
@@ -261,7 +260,7 @@ class EmulatedDrive:
         return self
 
     def inject_fault(self, code: int = 0x2310) -> None:
-        """A drive fault (default 0x2310, continuous over-current): fault reaction, then FAULT, and an EMCY."""
+        """A drive fault (default 0x2310, continuous over-current): fault reaction, FAULT, an EMCY."""
         with self._lock:
             self._error_code = code
             self.state = State.FAULT_REACTION_ACTIVE
