@@ -263,11 +263,16 @@ class CanOpenJointBus(JointBus):
                 node.nmt.state = "OPERATIONAL"
                 self._walk_to_enabled(i, node)
                 self._targets[i] = node.sdo[cia402.POSITION_ACTUAL].raw
+        with self._lock:
+            seen = self._tpdo_n.copy()
         deadline = self.clock.now() + self.tpdo_timeout
-        while np.isnan(self._tpdo_t).any():
+        while True:  # the first arm sample that every drive sent after reaching Operation Enabled
+            with self._lock:
+                waiting = np.flatnonzero(self._tpdo_n <= seen + 1)
+            if not waiting.size:
+                break
             if self.clock.now() > deadline:
-                i = int(np.flatnonzero(np.isnan(self._tpdo_t))[0])
-                self._raise_fault(i, "sends no TPDO after NMT start")
+                self._raise_fault(int(waiting[0]), "sends no TPDO after NMT start")
                 self._check()
             self.clock.sleep(self.period)
         self.enabled = True
