@@ -40,6 +40,7 @@ log = logging.getLogger(__name__)
 
 _STATE_STEP_TIMEOUT_S = 1.0  # wall seconds a drive may take for one state machine transition
 _ACK_TIMEOUT_S = 0.5  # wall seconds for a set-point acknowledge
+_NOTIFIER_CYCLE_S = 0.05  # bus thread poll period: bounds how long close() waits for it
 _STOP_TIMEOUT_S = 3.0  # wall seconds a quick stop may take before the power stage is switched off anyway
 
 
@@ -84,6 +85,7 @@ class CanOpenJointBus(JointBus):
         self.tpdo_timeout = max(tpdo_timeout, 20 * self.period)  # session seconds without a TPDO = node lost
         self._own_bus = bus is None
         self.network = canopen.Network(open_can_bus(arm.bus) if bus is None else bus)
+        self.network.NOTIFIER_CYCLE = _NOTIFIER_CYCLE_S
         self.network.connect()
         self.nodes: list[canopen.RemoteNode] = []
         for i, joint in enumerate(arm.joints):

@@ -25,6 +25,7 @@ from hapticli.hardware.clock import Clock
 
 _SUBSTEP_S = 0.002  # physics integration step (session seconds)
 _COB_ID_INVALID = 1 << 31
+_NOTIFIER_CYCLE_S = 0.05  # how long close() may wait for the bus thread
 
 
 @dataclass
@@ -290,6 +291,7 @@ class EmulatedArm:
         self.network = canopen.Network(
             can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
         )
+        self.network.NOTIFIER_CYCLE = _NOTIFIER_CYCLE_S
         self.network.connect()
         self.drives = [EmulatedDrive(j.node_id, j, self.network, clock) for j in arm.joints]
         q0 = q0 if q0 is not None else [0.0] * arm.dof
