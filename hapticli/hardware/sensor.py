@@ -70,8 +70,8 @@ class DeviceClockFit:
 
     USB delivers a frame some latency after the device stamped it, and the latency only ever adds, so
     the smallest (arrival - device time) in each block of `block_s` device seconds is the best evidence of
-    the true offset. A least-squares line through the last `blocks` block minima gives offset and drift;
-    until two blocks are complete the running minimum (drift 0) is used. Batches of frames read at once
+    the true offset. A least-squares line through the last `blocks` complete block minima gives offset and
+    drift; until two blocks are complete the running minimum (drift 0) is used. Batches of frames read at once
     share one arrival time; only the newest of them lies near the envelope, which is all the minimum needs.
     """
 
@@ -101,19 +101,17 @@ class DeviceClockFit:
         delay = arrival - device_s
         if self._block_start is None:
             self._block_start, self._ref = device_s, device_s
-        if device_s - self._block_start >= self.block_s:
-            if self._block_min is not None:
-                self._minima.append(self._block_min)
+        if device_s - self._block_start >= self.block_s and self._block_min is not None:
+            self._minima.append(self._block_min)
             self._block_start, self._block_min = device_s, None
+            if len(self._minima) >= 2:  # refit on complete blocks only: a block just begun has a poor minimum
+                d = np.array([p[0] for p in self._minima]) - self._ref
+                o = np.array([p[1] for p in self._minima])
+                self._drift, self._offset = np.polyfit(d, o, 1)
         if self._block_min is None or delay < self._block_min[1]:
             self._block_min = (device_s, delay)
-        points = [*self._minima, self._block_min]
-        if len(self._minima) >= 2:
-            d = np.array([p[0] for p in points]) - self._ref
-            o = np.array([p[1] for p in points])
-            self._drift, self._offset = np.polyfit(d, o, 1)
-        else:
-            self._offset = min(p[1] for p in points)
+        if len(self._minima) < 2:
+            self._offset = min(p[1] for p in [*self._minima, self._block_min])
 
     def to_session(self, device_s: float) -> float:
         return float(device_s + self._offset + self._drift * (device_s - self._ref))
