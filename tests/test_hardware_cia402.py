@@ -20,10 +20,19 @@ from hapticli.sim.emulated_drive import EmulatedArm
 ARM = load_arm("planar4")
 
 
-@pytest.mark.parametrize("sw, state", [(0x0250, State.SWITCH_ON_DISABLED), (0x0231, State.READY_TO_SWITCH_ON),
-                                       (0x0233, State.SWITCHED_ON), (0x1637, State.OPERATION_ENABLED),
-                                       (0x0217, State.QUICK_STOP_ACTIVE), (0x0218, State.FAULT),
-                                       (0x021F, State.FAULT_REACTION_ACTIVE), (0x0000, State.NOT_READY_TO_SWITCH_ON)])
+@pytest.mark.parametrize(
+    "sw, state",
+    [
+        (0x0250, State.SWITCH_ON_DISABLED),
+        (0x0231, State.READY_TO_SWITCH_ON),
+        (0x0233, State.SWITCHED_ON),
+        (0x1637, State.OPERATION_ENABLED),
+        (0x0217, State.QUICK_STOP_ACTIVE),
+        (0x0218, State.FAULT),
+        (0x021F, State.FAULT_REACTION_ACTIVE),
+        (0x0000, State.NOT_READY_TO_SWITCH_ON),
+    ],
+)
 def test_decode_state(sw, state):
     assert cia402.decode_state(sw) is state
 

@@ -19,16 +19,23 @@ from hapticli.hardware.bno055_frame import (
 )
 from hapticli.hardware.sensor import sample_from_frame
 
-REGS = RawRegisters(quaternion=(11585, 0, -11585, 0), linear_acceleration=(150, -981, 0),
-                    gravity=(0, 0, 981), gyro=(1440, -16, 0), calibration=0b11100100)
+REGS = RawRegisters(
+    quaternion=(11585, 0, -11585, 0),
+    linear_acceleration=(150, -981, 0),
+    gravity=(0, 0, 981),
+    gyro=(1440, -16, 0),
+    calibration=0b11100100,
+)
 
 
 def test_crc_is_ccitt_false():
     assert crc16_ccitt_false(b"123456789") == 0x29B1  # the catalogue check value of CRC-16/CCITT-FALSE
 
 
-@pytest.mark.parametrize("data", [b"", b"\x00", b"\x00\x00", b"\x11\x00\x22", bytes(range(1, 255)),
-                                  bytes(300), bytes(range(256)) * 2])
+@pytest.mark.parametrize(
+    "data",
+    [b"", b"\x00", b"\x00\x00", b"\x11\x00\x22", bytes(range(1, 255)), bytes(300), bytes(range(256)) * 2],
+)
 def test_cobs_round_trip_has_no_zeros(data):
     encoded = cobs_encode(data)
     assert 0 not in encoded
@@ -47,7 +54,9 @@ def test_garbage_between_frames_is_skipped():
     rng = random.Random(1)
     stream = b""
     for seq in range(20):
-        stream += bytes(rng.randrange(256) for _ in range(rng.randrange(0, 60))) + encode_frame(seq, seq, REGS)
+        stream += bytes(rng.randrange(256) for _ in range(rng.randrange(0, 60))) + encode_frame(
+            seq, seq, REGS
+        )
     decoder = FrameDecoder()
     frames = decoder.feed(stream)
     assert [f.seq for f in frames] == list(range(20))
@@ -59,7 +68,7 @@ def test_frame_split_across_reads():
     decoder = FrameDecoder()
     frames = []
     for i in range(0, len(stream), 7):
-        frames += decoder.feed(stream[i:i + 7])
+        frames += decoder.feed(stream[i : i + 7])
     assert [f.seq for f in frames] == [0, 1, 2, 3, 4]
 
 

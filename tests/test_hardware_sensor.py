@@ -15,8 +15,13 @@ from hapticli.sim.emulated_arduino import EmulatedArduino
 def _source(t: float) -> RawRegisters:
     """Registers that encode the time, so a test can check each sample against its stamp."""
     ms = int(t * 1000) % 30000
-    return RawRegisters(quaternion=(16384, 0, 0, 0), linear_acceleration=(ms % 1000, 0, -ms % 1000),
-                        gravity=(0, 0, 981), gyro=(32, 0, -32), calibration=0xFF)
+    return RawRegisters(
+        quaternion=(16384, 0, 0, 0),
+        linear_acceleration=(ms % 1000, 0, -ms % 1000),
+        gravity=(0, 0, 981),
+        gyro=(32, 0, -32),
+        calibration=0xFF,
+    )
 
 
 @pytest.fixture

@@ -330,6 +330,12 @@ class CanOpenJointBus(JointBus):
             raise HardwareError(f"joints on {self.bus_name}: no state received yet (enable() first)")
         return sample
 
+    @property
+    def tpdo_counts(self) -> np.ndarray:
+        """State TPDOs received per drive so far (diagnostics: rates, lost drives)."""
+        with self._lock:
+            return self._tpdo_n.copy()
+
     def subscribe(self, callback: Callable[[JointSample], None]) -> None:
         self._subscribers.append(callback)
 

@@ -64,7 +64,7 @@ class EmulatedDrive:
         self._dec = joint.max_acceleration
         self._error_code = 0
         self._unplugged = False
-        self.tpdo_sent = 0
+        self.tpdo_sent: dict[int, int] = {}  # COB-ID -> TPDOs sent
         self._tpdos: list[_Tpdo] = []
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -194,8 +194,10 @@ class EmulatedDrive:
                 continue
             data = b"".join(self.node.get_data(i, s)[: bits // 8] for i, s, bits in tpdo.entries)
             self.network.send_message(tpdo.cob_id, data)
-            self.tpdo_sent += 1
-            tpdo.due = max(tpdo.due + tpdo.period, now - tpdo.period)
+            self.tpdo_sent[tpdo.cob_id] = self.tpdo_sent.get(tpdo.cob_id, 0) + 1
+            tpdo.due += tpdo.period
+            if tpdo.due <= now:  # fell behind (a starved thread): skip, never send a burst
+                tpdo.due = now + tpdo.period
 
     # --- motion --------------------------------------------------------------------------------------
     def _step(self, dt: float) -> None:
@@ -247,7 +249,8 @@ class EmulatedDrive:
             if not self._unplugged:
                 with contextlib.suppress(can.CanError):  # bus gone while shutting down
                     self._send_tpdos(now)
-            self.clock.sleep(self.tick_s)
+            due = min((t.due for t in self._tpdos), default=now + self.tick_s)
+            self.clock.sleep(min(self.tick_s, due - self.clock.now()))
 
     # --- life cycle and test hooks ---------------------------------------------------------------------
     def start(self, position: float = 0.0) -> EmulatedDrive:
