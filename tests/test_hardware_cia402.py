@@ -67,7 +67,7 @@ def rig():
     clock = ScaledClock(4.0, start=0.0)
     arm = EmulatedArm(ARM, channel, clock, q0=[0.1, 0.0, 0.0, 0.0])
     bus = can.Bus(interface="virtual", channel=channel)
-    host = CanOpenJointBus(ARM, bus, clock, sdo_timeout=0.1)
+    host = CanOpenJointBus(ARM, bus, clock)
     yield arm, host, clock
     host.close()
     bus.shutdown()

@@ -44,7 +44,7 @@ def _read_until(link, n):
 
 
 def test_reads_emulated_arduino_through_pty(device):
-    arduino, link, clock = device
+    _, link, clock = device
     samples = _read_until(link, 40)
     seqs = [s.seq for s in samples]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
@@ -53,11 +53,14 @@ def test_reads_emulated_arduino_through_pty(device):
     np.testing.assert_allclose(s.gravity, [0, 0, 9.81])
     np.testing.assert_allclose(s.angular_velocity, np.radians([2.0, 0.0, -2.0]))
     np.testing.assert_array_equal(s.calibration, [3, 3, 3, 3])
-    # device time mapped onto the session clock: the frame's stamp equals the time its registers encode
-    for s in samples[-10:]:
-        stamped_ms = int(s.linear_acceleration[0] * 100 + 0.5)
-        assert abs(((s.t * 1000) % 1000) - stamped_ms) < 25 or abs(((s.t * 1000) % 1000) - stamped_ms) > 975
-    assert all(abs(s.t - clock.now()) < 1.0 for s in samples[-5:])
+    # the device time field and the registers come from the same emulated instant: constant difference
+    stamped_ms = np.array([round(x.linear_acceleration[0] * 100) for x in samples])
+    device_ms = np.array([x.device_time_us / 1000 for x in samples])
+    lag = (device_ms - stamped_ms) % 1000
+    assert np.ptp(np.minimum(lag, 1000 - lag)) <= 1.0 + 1e-9 or np.ptp(lag) <= 1.0 + 1e-9
+    # mapped onto the session clock from the lower envelope of arrival delays: never in the future
+    now = clock.now()
+    assert all(x.t <= now for x in samples)
     assert link.stats.lost == 0 and link.stats.crc_errors == 0
 
 

@@ -19,7 +19,7 @@ SKETCH = "hapticli_bno055"
 @click.option("--force", is_flag=True, help="Overwrite a sketch that is already there.")
 @handle_errors
 def cmd(directory: Path, force: bool) -> None:
-    """Write the sketch folder DIRECTORY/hapticli_bno055/ (open it in the Arduino IDE, board: Due, native USB)."""
+    """Write the Arduino sketch folder DIRECTORY/hapticli_bno055/ (board: Arduino Due, native USB port)."""
     source = resources.files("hapticli.hardware").joinpath("firmware", SKETCH)
     target = directory / SKETCH
     files = sorted(f for f in source.iterdir() if f.is_file())

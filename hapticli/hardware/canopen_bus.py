@@ -104,6 +104,8 @@ class CanOpenJointBus(JointBus):
         self._ack_n = np.zeros(j, dtype=np.int64)  # TPDO1 count when the last set-point was acknowledged
         self._fresh: set[int] = set()
         self._sample: JointSample | None = None
+        self._sample_counts = self._counts.copy()  # encoder counts and TPDO counts behind self._sample
+        self._sample_tpdo_n = self._tpdo_n.copy()
         self._subscribers: list[Callable[[JointSample], None]] = []
         self._targets = np.array([jt.zero_offset for jt in arm.joints], dtype=np.int64)
         self._fault: HardwareError | None = None
@@ -121,9 +123,9 @@ class CanOpenJointBus(JointBus):
             if self._fault is not None:
                 return
             self._fault = self._error(i, text)
+            self._halting = threading.Thread(target=self._halt_all, name="halt-drives", daemon=True)
+            self._halting.start()
         log.error("%s", self._fault)
-        self._halting = threading.Thread(target=self._halt_all, name="halt-drives", daemon=True)
-        self._halting.start()
 
     def _check(self) -> None:
         if self._fault is None and self.enabled:
@@ -132,10 +134,12 @@ class CanOpenJointBus(JointBus):
             for i in np.flatnonzero(ages > self.tpdo_timeout):
                 self._raise_fault(int(i), f"no TPDO for {ages[i]:.2f} s (node lost)")
                 break
-        if self._fault is not None:
-            if self._halting is not None and self._halting is not threading.current_thread():
-                self._halting.join()
-            raise self._fault
+        with self._lock:
+            fault, halting = self._fault, self._halting
+        if fault is not None:
+            if halting is not None and halting is not threading.current_thread():
+                halting.join()
+            raise fault
 
     def _halt_all(self) -> None:
         """Quick stop every drive that answers, let it ramp down, then disable its power stage."""
@@ -182,6 +186,8 @@ class CanOpenJointBus(JointBus):
                 self._fresh.clear()
                 sample = self._make_sample()
                 self._sample = sample
+                self._sample_counts = self._counts.copy()
+                self._sample_tpdo_n = self._tpdo_n.copy()
         if sw & cia402.SW_FAULT:
             self._raise_fault(i, f"drive reports fault (statusword 0x{sw:04X})")
         if sample is not None:
@@ -265,16 +271,20 @@ class CanOpenJointBus(JointBus):
                 node.nmt.state = "OPERATIONAL"
                 self._walk_to_enabled(i, node)
                 self._targets[i] = node.sdo[cia402.POSITION_ACTUAL].raw
-        with self._lock:
-            seen = self._tpdo_n.copy()
         deadline = self.clock.now() + self.tpdo_timeout
-        while True:  # the first arm sample that every drive sent after reaching Operation Enabled
+        while True:  # until an arm sample shows every drive in Operation Enabled
             with self._lock:
-                waiting = np.flatnonzero(self._tpdo_n <= seen + 1)
-            if not waiting.size:
+                sample, counts = self._sample, self._tpdo_n.copy()
+            states = [] if sample is None else [cia402.decode_state(int(sw)) for sw in sample.statusword]
+            if states and all(st is State.OPERATION_ENABLED for st in states):
                 break
             if self.clock.now() > deadline:
-                self._raise_fault(int(waiting[0]), "sends no TPDO after NMT start")
+                i = (
+                    int(np.argmin(counts))
+                    if not states
+                    else next(k for k, st in enumerate(states) if st is not State.OPERATION_ENABLED)
+                )
+                self._raise_fault(i, "sends no TPDO reporting Operation Enabled")
                 self._check()
             self.clock.sleep(self.period)
         self.enabled = True
@@ -306,10 +316,15 @@ class CanOpenJointBus(JointBus):
         self._targets = targets
 
     def _reached(self) -> bool:
+        """Judged on the latest arm sample, so that latest() agrees once wait_reached returns True."""
         with self._lock:
-            fresh = self._tpdo_n > self._ack_n + 1  # skip a TPDO that may have been in flight at the ack
-            flag = (self._statusword & cia402.SW_TARGET_REACHED) != 0
-            close = np.abs(self._counts - self._targets) <= 2
+            if self._sample is None:
+                return False
+            fresh = (
+                self._sample_tpdo_n > self._ack_n + 1
+            )  # skip a TPDO that may have been in flight at the ack
+            flag = (self._sample.statusword & cia402.SW_TARGET_REACHED) != 0
+            close = np.abs(self._sample_counts - self._targets) <= 2
         return bool(np.all(fresh & flag & close))
 
     def wait_reached(self, timeout: float) -> bool:
