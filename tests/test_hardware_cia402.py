@@ -153,3 +153,21 @@ def test_joint_target_outside_limits_moves_nothing(rig):
 def test_unknown_can_interface_is_a_config_error():
     with pytest.raises(ConfigError, match="nosuchcan"):
         open_can_bus(replace(ARM.bus, interface="nosuchcan", channel="x"))
+
+
+def test_bus_opened_from_the_arm_file():
+    """With no bus given, the driver opens the arm file's python-can interface/channel itself."""
+    channel = f"test-{uuid.uuid4().hex}"
+    arm_cfg = replace(ARM, bus=replace(ARM.bus, interface="virtual", channel=channel, bitrate=None))
+    clock = ScaledClock(4.0, start=0.0)
+    drives = EmulatedArm(arm_cfg, channel, clock)
+    host = CanOpenJointBus(arm_cfg, None, clock)
+    try:
+        host.enable()
+        host.move_to(np.array([0.3, 0.0, 0.0, 0.0]))
+        assert host.wait_reached(timeout=10.0)
+        assert f"virtual:{channel}" in host.bus_name
+    finally:
+        host.close()
+        drives.close()
+    assert drives.drive(1).state is State.SWITCH_ON_DISABLED  # close() stopped and disabled the drives
