@@ -67,6 +67,7 @@ def main() -> None:
     t0, wall0 = clock.now(), time.monotonic()
     tpdo0 = joints.tpdo_counts
     sent0 = [d.tpdo_sent.get(0x180 + d.node.id, 0) for d in drives.drives]
+    skipped0 = [d.tpdo_skipped for d in drives.drives]
     mover.start()
     delays = []  # how long after its (mapped) stamp a sample reached the caller
     while clock.now() - t0 < args.seconds:
@@ -78,24 +79,29 @@ def main() -> None:
     wall = time.monotonic() - wall0
     tpdo = joints.tpdo_counts - tpdo0
     sent = [d.tpdo_sent.get(0x180 + d.node.id, 0) - s for d, s in zip(drives.drives, sent0, strict=True)]
+    skipped = [d.tpdo_skipped - s for d, s in zip(drives.drives, skipped0, strict=True)]  # TPDO1 + TPDO2
     stats, sent_frames = link.stats, arduino.sent - sent_frames0
     stop.set()
     mover.join()
 
     print(f"emulated hardware over {elapsed:.1f} s session time ({wall:.1f} s wall, clock x{args.rate:g})")
-    print(f"{'link':<30}{'rate (Hz)':>10}{'received':>10}{'sent':>8}{'lost':>6}{'CRC err':>9}")
-    print(
-        f"{'BNO055 frames (pty)':<30}{samples / elapsed:>10.2f}{samples:>10d}{sent_frames:>8d}"
-        f"{stats.lost:>6d}{stats.crc_errors:>9d}"
+    header = (
+        f"{'link':<26}{'rate (Hz)':>10}{'received':>10}{'sent':>7}{'lost':>6}{'CRC err':>9}{'late-skip':>11}"
     )
-    for joint, n, s in zip(arm.joints, tpdo, sent, strict=True):
+    print(header)
+    print(
+        f"{'BNO055 frames (pty)':<26}{samples / elapsed:>10.2f}{samples:>10d}{sent_frames:>7d}"
+        f"{stats.lost:>6d}{stats.crc_errors:>9d}{'-':>11}"
+    )
+    for joint, n, s, k in zip(arm.joints, tpdo, sent, skipped, strict=True):
         name = f"TPDO1 node {joint.node_id} ({joint.name})"
-        print(f"{name:<30}{n / elapsed:>10.2f}{int(n):>10d}{s:>8d}{'-':>6}{'-':>9}")
+        print(f"{name:<26}{n / elapsed:>10.2f}{int(n):>10d}{s:>7d}{s - int(n):>6d}{'-':>9}{k // 2:>11d}")
     print(
         f"configured TPDO period {arm.bus.tpdo_period_ms} ms ({1000 / arm.bus.tpdo_period_ms:.0f} Hz); "
         f"sensor 100 Hz; IMU sample delay median {1000 * np.median(delays):.2f} ms, "
         f"95th percentile {1000 * np.percentile(delays, 95):.2f} ms"
     )
+    print("late-skip: TPDO1 event-timer slots the emulated drive's thread woke too late for (host load)")
     joints.close()
     host_bus.shutdown()
     link.close()

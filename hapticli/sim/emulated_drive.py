@@ -65,6 +65,7 @@ class EmulatedDrive:
         self._error_code = 0
         self._unplugged = False
         self.tpdo_sent: dict[int, int] = {}  # COB-ID -> TPDOs sent
+        self.tpdo_skipped = 0  # event-timer slots missed because the thread woke too late
         self._tpdos: list[_Tpdo] = []
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -196,8 +197,9 @@ class EmulatedDrive:
             self.network.send_message(tpdo.cob_id, data)
             self.tpdo_sent[tpdo.cob_id] = self.tpdo_sent.get(tpdo.cob_id, 0) + 1
             tpdo.due += tpdo.period
-            if tpdo.due <= now:  # fell behind (a starved thread): skip, never send a burst
-                tpdo.due = now + tpdo.period
+            while tpdo.due <= now:  # fell behind (a starved thread): skip slots on the grid, never burst
+                tpdo.due += tpdo.period
+                self.tpdo_skipped += 1
 
     # --- motion --------------------------------------------------------------------------------------
     def _step(self, dt: float) -> None:
