@@ -12,7 +12,7 @@ our emulated drive would then encode the profile twice; hardware/cia402.py is th
 
 Safety: a fault bit in a TPDO, an EMCY, an SDO timeout or abort, or a drive whose TPDOs stop, halts every
 drive (quick stop, then disable voltage) from a separate thread and makes the next call raise a
-HardwareError that names the node id, joint and bus.
+HardwareError that names the node id, joint and bus. A faulted bus stays faulted: close it and open anew.
 """
 
 from __future__ import annotations
@@ -93,6 +93,8 @@ class CanOpenJointBus(JointBus):
             node.sdo.RESPONSE_TIMEOUT = sdo_timeout
             self.network.add_node(node)
             node.emcy.add_callback(lambda emcy, i=i: self._on_emcy(i, emcy))
+            node.tpdo[1].add_callback(lambda pdo, i=i: self._on_tpdo_state(i, pdo))
+            node.tpdo[2].add_callback(lambda pdo, i=i: self._on_tpdo_velocity(i, pdo))
             self.nodes.append(node)
         j = arm.dof
         self._lock = threading.Lock()
@@ -171,6 +173,9 @@ class CanOpenJointBus(JointBus):
         except can.CanError as exc:
             self._raise_fault(i, f"CAN error: {one_line(exc)}")
             self._check()
+        except ValueError as exc:  # a statusword that is no CiA 402 state
+            self._raise_fault(i, one_line(exc))
+            self._check()
 
     # --- TPDO and EMCY (bus thread) ------------------------------------------------------------------
     def _on_tpdo_state(self, i: int, pdo: PdoMap) -> None:
@@ -212,7 +217,7 @@ class CanOpenJointBus(JointBus):
         )
 
     # --- set-up --------------------------------------------------------------------------------------
-    def _configure_tpdos(self, i: int, node: canopen.RemoteNode) -> None:
+    def _configure_tpdos(self, node: canopen.RemoteNode) -> None:
         period_ms = self.arm.bus.tpdo_period_ms
         layout = {1: (cia402.STATUSWORD, cia402.POSITION_ACTUAL), 2: (cia402.VELOCITY_ACTUAL,)}
         for n in range(1, cia402.TPDO_COUNT + 1):
@@ -225,8 +230,6 @@ class CanOpenJointBus(JointBus):
             pdo.trans_type = 255
             pdo.event_timer = period_ms
             pdo.save()
-        node.tpdo[1].add_callback(lambda pdo, i=i: self._on_tpdo_state(i, pdo))
-        node.tpdo[2].add_callback(lambda pdo, i=i: self._on_tpdo_velocity(i, pdo))
 
     def _configure_profile(self, node: canopen.RemoteNode, joint: JointConfig) -> None:
         cpr = joint.counts_per_radian
@@ -266,7 +269,7 @@ class CanOpenJointBus(JointBus):
                     self._raise_fault(i, f"not a CiA 402 drive (device type 0x{device_type:08X})")
                     self._check()
                 node.nmt.state = "PRE-OPERATIONAL"
-                self._configure_tpdos(i, node)
+                self._configure_tpdos(node)
                 self._configure_profile(node, joint)
                 node.nmt.state = "OPERATIONAL"
                 self._walk_to_enabled(i, node)
