@@ -132,9 +132,9 @@ def sample_from_frame(frame: Frame, t: float) -> ImuSample:
     )
 
 
-_POLL_S = (
-    0.01  # longest blocking read; read(timeout) loops over these (pyserial reconfigures on timeout change)
-)
+# Longest single blocking read: read(timeout) loops over these rather than changing the port's timeout,
+# which pyserial applies by reconfiguring the port on every change.
+_POLL_S = 0.01
 
 
 class SerialSensorLink(SensorLink):
