@@ -126,6 +126,16 @@ def test_node_lost_mid_run_is_named(rig):
         host.wait_reached(timeout=10.0)
 
 
+def test_silent_drive_is_lost_by_the_tpdo_watchdog(rig):
+    arm, host, _ = rig
+    host.enable()
+    host.move_to(np.array([2.0, 0.0, 0.0, 0.0]))
+    arm.drive(4).unplug()
+    with pytest.raises(HardwareError, match=r"node 4 \(finger\).*no TPDO"):
+        host.wait_reached(timeout=30.0)
+    assert arm.drive(1).state is State.SWITCH_ON_DISABLED  # the others were halted
+
+
 def test_quick_stop_ramps_down_short_of_the_target(rig):
     arm, host, clock = rig
     host.enable()

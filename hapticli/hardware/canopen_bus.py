@@ -41,6 +41,7 @@ log = logging.getLogger(__name__)
 _STATE_STEP_TIMEOUT_S = 1.0  # wall seconds a drive may take for one state machine transition
 _ACK_TIMEOUT_S = 0.5  # wall seconds for a set-point acknowledge
 _NOTIFIER_CYCLE_S = 0.05  # bus thread poll period: bounds how long close() waits for it
+_LOST_WALL_S = 0.5  # a drive must also be silent this long in wall time to count as lost
 _STOP_TIMEOUT_S = 3.0  # wall seconds a quick stop may take before the power stage is switched off anyway
 
 
@@ -102,6 +103,7 @@ class CanOpenJointBus(JointBus):
         self._velocity = np.zeros(j)
         self._statusword = np.zeros(j, dtype=np.int64)
         self._tpdo_t = np.full(j, np.nan)  # session time of each drive's last TPDO1
+        self._tpdo_wall = np.full(j, np.nan)  # and its wall (monotonic) time
         self._tpdo_n = np.zeros(j, dtype=np.int64)
         self._ack_n = np.zeros(j, dtype=np.int64)  # TPDO1 count when the last set-point was acknowledged
         self._fresh: set[int] = set()
@@ -131,9 +133,12 @@ class CanOpenJointBus(JointBus):
 
     def _check(self) -> None:
         if self._fault is None and self.enabled:
-            now = self.clock.now()
-            ages = now - self._tpdo_t
-            for i in np.flatnonzero(ages > self.tpdo_timeout):
+            now, wall = self.clock.now(), time.monotonic()
+            with self._lock:
+                ages, wall_ages = now - self._tpdo_t, wall - self._tpdo_wall
+            # silent for tpdo_timeout of session time AND _LOST_WALL_S of real time: under a ScaledClock a
+            # starved emulation can fall seconds behind in session time without anything being lost
+            for i in np.flatnonzero((ages > self.tpdo_timeout) & (wall_ages > _LOST_WALL_S)):
                 self._raise_fault(int(i), f"no TPDO for {ages[i]:.2f} s (node lost)")
                 break
         with self._lock:
@@ -185,6 +190,7 @@ class CanOpenJointBus(JointBus):
             self._statusword[i] = sw
             self._counts[i] = int(pdo[cia402.POSITION_ACTUAL].raw)
             self._tpdo_t[i] = self.clock.now()
+            self._tpdo_wall[i] = time.monotonic()
             self._tpdo_n[i] += 1
             self._fresh.add(i)
             if len(self._fresh) == len(self.nodes):  # every drive reported: one coherent arm sample
