@@ -6,6 +6,7 @@ import click
 
 from hapticli import __version__
 from hapticli.cli.common import setup_logging
+from hapticli.cli.firmware import firmware
 from hapticli.cli.reconstruct import reconstruct
 from hapticli.cli.session import info, recover
 
@@ -25,6 +26,7 @@ def cli(verbose: int, quiet: bool) -> None:
 cli.add_command(reconstruct)
 cli.add_command(info)
 cli.add_command(recover)
+cli.add_command(firmware)
 
 
 def main() -> None:
