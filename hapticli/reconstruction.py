@@ -25,6 +25,7 @@ log = logging.getLogger(__name__)
 class ReconstructOptions:
     normals: bool = True
     kernel: str = "thin-plate"
+    prior: str = "sphere"
     margin: float = 1.5
     length_scale: float | None = None
     value_noise: float = 1e-3
@@ -59,6 +60,7 @@ def _fit(points: np.ndarray, normals: np.ndarray, opts: ReconstructOptions, inte
         value_noise=opts.value_noise,
         normal_noise=opts.normal_noise,
         interior=interior,
+        prior=opts.prior,
     )
 
 

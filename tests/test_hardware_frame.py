@@ -54,9 +54,7 @@ def test_garbage_between_frames_is_skipped():
     rng = random.Random(1)
     stream = b""
     for seq in range(20):
-        stream += bytes(rng.randrange(256) for _ in range(rng.randrange(0, 60))) + encode_frame(
-            seq, seq, REGS
-        )
+        stream += bytes(rng.randrange(256) for _ in range(rng.randrange(0, 60))) + encode_frame(seq, seq, REGS)
     decoder = FrameDecoder()
     frames = decoder.feed(stream)
     assert [f.seq for f in frames] == list(range(20))

@@ -63,11 +63,18 @@ def _frames(rng: np.random.Generator) -> list[Frame]:
     frames = []
     for i in range(N):
         calibration = np.array([min(3, i // 100 + 1), 3, 2, i // 150])
-        frames.append(Frame(
-            t=T0 + 0.01 * i, seq=int(seq[i]), device_time_us=10_000 * i,
-            orientation=Rotation.random(random_state=int(rng.integers(1 << 31))).as_quat(),
-            linear_acceleration=rng.normal(0, 0.5, 3), gravity=rng.normal(0, 1, 3) + np.array([0, 0, 9.81]),
-            angular_velocity=rng.normal(0, 0.2, 3), calibration=calibration))
+        frames.append(
+            Frame(
+                t=T0 + 0.01 * i,
+                seq=int(seq[i]),
+                device_time_us=10_000 * i,
+                orientation=Rotation.random(random_state=int(rng.integers(1 << 31))).as_quat(),
+                linear_acceleration=rng.normal(0, 0.5, 3),
+                gravity=rng.normal(0, 1, 3) + np.array([0, 0, 9.81]),
+                angular_velocity=rng.normal(0, 0.2, 3),
+                calibration=calibration,
+            )
+        )
     return frames
 
 
@@ -82,15 +89,24 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> Written:
     velocity = rng.normal(0, 0.3, (N, len(JOINTS)))
     contacts = [(T0 + 0.5 + i, T0 + 0.8 + i, rng.normal(0, 0.1, 3), rng.normal(0, 1, 3)) for i in range(3)]
     events = [(T0 + 0.1, "plan", "start: 3 probes"), (T0 + 2.0, "unreachable", "probe 2: out of reach")]
-    metadata = {"arm": {"name": "planar4", "toml": arm_toml}, "sensor": {"mount_rpy": "0 0 0"},
-                "plan": {"kind": "grid", "probes": "3"}, "sim": {"seed": "7"}}
+    metadata = {
+        "arm": {"name": "planar4", "toml": arm_toml},
+        "sensor": {"mount_rpy": "0 0 0"},
+        "plan": {"kind": "grid", "probes": "3"},
+        "sim": {"seed": "7"},
+    }
     with SessionWriter(path, metadata) as w:
         w.write_tf(T0, [("base", "link0", [0, 0, 0.3], [0, 0, 0, 1])], static=True)
         for i, f in enumerate(frames):
             w.write_imu(f)
             w.write_joint_state(float(joint_t[i]), JOINTS, position[i], velocity[i])
-            w.write_tf(float(joint_t[i]), [("link0", "link1", [0.16, 0, 0], [0, np.sin(0.1), 0, np.cos(0.1)]),
-                                           ("link1", "fingertip", [0.14, 0, 0], [0, 0, 0, 1])])
+            w.write_tf(
+                float(joint_t[i]),
+                [
+                    ("link0", "link1", [0.16, 0, 0], [0, np.sin(0.1), 0, np.cos(0.1)]),
+                    ("link1", "fingertip", [0.14, 0, 0], [0, 0, 0, 1]),
+                ],
+            )
         for c in contacts:
             w.write_ground_truth(*c)
         for e in events:
@@ -159,10 +175,13 @@ def test_rosbags_anyreader_reads_every_message(written: Written) -> None:
     assert counts == written.counts
     f = written.frames[123]
     m = imu[123]
-    np.testing.assert_array_equal([m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w],
-                                  f.orientation)
-    np.testing.assert_allclose([m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z],
-                               f.linear_acceleration + f.gravity, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal([m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w], f.orientation)
+    np.testing.assert_allclose(
+        [m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z],
+        f.linear_acceleration + f.gravity,
+        rtol=0,
+        atol=1e-12,
+    )
     np.testing.assert_array_equal(joints[45].position, written.position[45])
     assert list(joints[45].name) == list(JOINTS)
     assert markers[1].type == 0 and len(markers[1].points) == 2
@@ -270,6 +289,7 @@ def test_writes_from_several_threads_all_land(tmp_path: Path) -> None:
     path = tmp_path / "threads.mcap"
     frames = _frames(np.random.default_rng(3))
     with SessionWriter(path, {}, flush_period=0.01) as w:
+
         def imu() -> None:
             for f in frames:
                 w.write_imu(f)

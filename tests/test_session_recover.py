@@ -48,16 +48,22 @@ while True:
 
 
 def _imu_frame(i: int) -> SimpleNamespace:
-    return SimpleNamespace(t=10.0 + 0.01 * i, seq=i, device_time_us=0, orientation=np.array([0, 0, 0, 1.0]),
-                           linear_acceleration=np.full(3, 0.1 * i), gravity=np.array([0, 0, 9.81]),
-                           angular_velocity=np.zeros(3), calibration=np.array([3, 3, 3, 3]))
+    return SimpleNamespace(
+        t=10.0 + 0.01 * i,
+        seq=i,
+        device_time_us=0,
+        orientation=np.array([0, 0, 0, 1.0]),
+        linear_acceleration=np.full(3, 0.1 * i),
+        gravity=np.array([0, 0, 9.81]),
+        angular_velocity=np.zeros(3),
+        calibration=np.array([3, 3, 3, 3]),
+    )
 
 
 def test_sigkill_mid_write_loses_at_most_the_last_second(tmp_path: Path) -> None:
     broken, fixed = tmp_path / "killed.mcap", tmp_path / "fixed.mcap"
     env = {**os.environ, "PYTHONPATH": str(Path(hapticli.__file__).parents[1])}
-    child = subprocess.Popen([sys.executable, "-c", WRITER, str(broken)], stdout=subprocess.PIPE, text=True,
-                             env=env)
+    child = subprocess.Popen([sys.executable, "-c", WRITER, str(broken)], stdout=subprocess.PIPE, text=True, env=env)
     assert child.stdout is not None
     lines = []
     for line in child.stdout:  # let it record ~1.5 s, then kill it mid-write

@@ -11,6 +11,7 @@ from hapticli.cli.inputs import load_contacts
 from hapticli.cli.options import Plane, Vector3
 from hapticli.errors import InputError
 from hapticli.gpis.kernels import KERNELS
+from hapticli.gpis.model import PRIORS
 from hapticli.io.mesh_writer import check_mesh_path, save_mesh
 from hapticli.reconstruction import ReconstructOptions
 from hapticli.reconstruction import reconstruct as run_reconstruct
@@ -26,6 +27,13 @@ from hapticli.reconstruction import reconstruct as run_reconstruct
     help="Use the measured normals (GPIS with gradients), or positions only (the paper's baseline).",
 )
 @click.option("--kernel", type=click.Choice(KERNELS), default="thin-plate", show_default=True)
+@click.option(
+    "--prior",
+    type=click.Choice(PRIORS),
+    default="sphere",
+    show_default=True,
+    help="Prior mean: a sphere through the contacts, or zero (the paper's choice).",
+)
 @click.option(
     "--margin",
     type=float,

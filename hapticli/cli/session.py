@@ -47,9 +47,12 @@ def _print_summary(s: SessionSummary) -> None:
 @click.command("info")
 @click.argument("session", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (full metadata values).")
-@click.option("--require", default="", metavar="PARTS",
-              help=f"Also decode the session and fail unless it has these parts (comma-separated: "
-                   f"{', '.join(PARTS)}).")
+@click.option(
+    "--require",
+    default="",
+    metavar="PARTS",
+    help=f"Also decode the session and fail unless it has these parts (comma-separated: {', '.join(PARTS)}).",
+)
 @handle_errors
 def info(session: Path, as_json: bool, require: str) -> None:
     """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION.mcap."""
@@ -68,8 +71,14 @@ def info(session: Path, as_json: bool, require: str) -> None:
 
 @click.command("recover")
 @click.argument("broken", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("-o", "--output", "fixed", required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="The repaired MCAP file to write.")
+@click.option(
+    "-o",
+    "--output",
+    "fixed",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="The repaired MCAP file to write.",
+)
 @click.option("-v", "--verbose", is_flag=True, help="Also list the saved messages per topic.")
 @handle_errors
 def recover(broken: Path, fixed: Path, verbose: bool) -> None:
@@ -81,8 +90,9 @@ def recover(broken: Path, fixed: Path, verbose: bool) -> None:
         state = "no footer; every record was readable"
     else:
         state = f"no footer; dropped the torn last {r.bytes_total - r.bytes_kept} of {r.bytes_total} bytes"
-    click.echo(f"saved {r.total} messages, {r.metadata} metadata records, {r.attachments} attachments "
-               f"to {fixed} ({state})")
+    click.echo(
+        f"saved {r.total} messages, {r.metadata} metadata records, {r.attachments} attachments to {fixed} ({state})"
+    )
     if r.torn_chunks or r.orphans:
         click.echo(f"dropped {r.torn_chunks} corrupt chunks and {r.orphans} messages without a channel")
     if verbose:

@@ -27,7 +27,8 @@ from hapticli.gpis.kernels import Kernel, Matern52, SquaredExponential, ThinPlat
 log = logging.getLogger(__name__)
 
 MIN_SAFE_MARGIN = 1.25  # below this the thin-plate covariance was indefinite in GPIS.md's measurements
-CHUNK_ELEMENTS = 1 << 20  # test points x observations per evaluation block (8 MiB of float64)
+CHUNK_ELEMENTS = 1 << 20
+PRIORS = ("sphere", "none")  # test points x observations per evaluation block (8 MiB of float64)
 
 
 def diameter(points: np.ndarray) -> float:
@@ -53,8 +54,11 @@ def make_kernel(name: str, R: float, length_scale: float) -> Kernel:
 class SpherePrior:
     """Prior mean (|x - c|^2 - rho^2) / (2 rho): negative inside a sphere, unit gradient on it.
 
-    Decaying kernels (Matern, SE) revert to the prior mean away from the data; with a zero mean the
-    zero level set would then appear everywhere far from the contacts.
+    Sparse touch leaves large gaps between contacts; there the posterior reverts to its prior mean. A
+    sphere through the contacts (Dragiev et al. 2011; yannickstorm/SurfaceConstruction's shape priors)
+    is a far better guess for a compact object than zero, and decaying kernels (Matern, SE) need it,
+    or the zero level would appear everywhere far from the data. Measured on 15 contacts: about half
+    the Chamfer error of a zero mean with the thin-plate kernel (README, accuracy table).
     """
 
     centre: np.ndarray
@@ -157,16 +161,16 @@ class GPISModel:
             return np.concatenate(list(pool.map(lambda s: chunk(xn[s : s + rows]), starts)))
 
 
-def _exterior_points(centre: np.ndarray, radius: float, dim: int, count: int) -> np.ndarray:
-    """Evenly spread points on a sphere (Fibonacci) or circle around the data, for f = +1."""
-    if dim == 2:
-        a = 2 * np.pi * np.arange(count) / count
-        return centre + radius * np.column_stack([np.cos(a), np.sin(a)])
-    i = np.arange(count) + 0.5
-    z = 1 - 2 * i / count
-    phi = np.pi * (1 + 5**0.5) * i
-    s = np.sqrt(1 - z * z)
-    return centre + radius * np.column_stack([s * np.cos(phi), s * np.sin(phi), z])
+def _exterior_points(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Points for f = +1 around the data: corners, edge and face midpoints of its grown bounding box.
+
+    A box is shape-neutral (a sphere of exterior points would hand the baseline a spherical prior);
+    epfl-lasa/GPIS similarly scatters about 20 points outside the data.
+    """
+    centre, half = (lo + hi) / 2, (hi - lo) / 2
+    grid = np.array(np.meshgrid(*[(-1.0, 0.0, 1.0)] * len(lo), indexing="ij")).reshape(len(lo), -1).T
+    grid = grid[np.abs(grid).sum(axis=1) > 0]  # drop the centre
+    return centre + grid * half
 
 
 def fit(
@@ -179,14 +183,15 @@ def fit(
     value_noise: float = 1e-3,
     normal_noise: float = 0.05,
     interior: np.ndarray | None = None,
-    exterior_count: int | None = None,
+    prior: str = "sphere",
 ) -> GPISModel:
     """Fit a GPIS to contacts: with normals (gradient observations), or positions only (the baseline).
 
     points (N, D) and unit outward normals (N, D), D = 2 or 3. value_noise is in the input's units
     (about a position error), normal_noise is the std of each normal component. Without normals the
     baseline adds f = -1 at `interior` points (default: the centroid) and f = +1 on a sphere around the
-    data, as Williams & Fitzgibbon do.
+    data, as Williams & Fitzgibbon do. `prior` is the prior mean: 'sphere' (see SpherePrior) or 'none'
+    (zero, as in the paper; decaying kernels always use the sphere).
     """
     points = np.asarray(points, dtype=float)
     n, dim = points.shape
@@ -206,8 +211,9 @@ def fit(
         interior = np.atleast_2d(centre if interior is None else np.asarray(interior, dtype=float))
         if interior.shape[1] != dim:
             raise InputError(f"interior points need {dim} coordinates")
-        radius = 1.5 * np.linalg.norm(points - centre, axis=1).max()
-        exterior = _exterior_points(centre, radius, dim, exterior_count or (12 if dim == 2 else 20))
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        grow = 0.5 * (hi - lo).max()
+        exterior = _exterior_points(lo - grow, hi + grow)
         Xv = np.vstack([points, interior, exterior])
         y = np.concatenate([np.zeros(n), -np.ones(len(interior)), np.ones(len(exterior))])
         scale, value_scale = diameter(Xv), 1.0
@@ -223,10 +229,12 @@ def fit(
     R = margin * diameter(Xv)  # in normalised units: margin x the largest distance between observations
     ls = (length_scale / scale) if length_scale else 0.5 * diameter(Xv)
     k = make_kernel(kernel, R, ls)
-    prior = None
-    if kernel != "thin-plate":
-        prior = SpherePrior(np.zeros(dim), float(np.linalg.norm(Xv[:n], axis=1).mean()))
-        y = y - np.concatenate([prior.value(Xv), prior.grad(Xg).ravel()])
+    if prior not in PRIORS:
+        raise InputError(f"unknown prior '{prior}' (choose {', '.join(PRIORS)})")
+    mean = None
+    if prior == "sphere" or kernel != "thin-plate":
+        mean = SpherePrior(np.zeros(dim), float(np.linalg.norm(Xv[:n], axis=1).mean()))
+        y = y - np.concatenate([mean.value(Xv), mean.grad(Xg).ravel()])
     K = covariance.joint(k, Xv, Xg)
     K[np.diag_indices_from(K)] += noise
     try:
@@ -241,4 +249,4 @@ def fit(
     residual = np.linalg.norm(K @ alpha - y) / max(np.linalg.norm(y), 1e-300)
     if not np.isfinite(residual) or residual > 1e-6:
         raise NumericalError(f"the GPIS solve is inaccurate (relative residual {residual:.2g}): raise the noise")
-    return GPISModel(k, centre, scale, value_scale, Xv, Xg, alpha, cho, prior, normals is not None)
+    return GPISModel(k, centre, scale, value_scale, Xv, Xg, alpha, cho, mean, normals is not None)

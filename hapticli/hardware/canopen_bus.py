@@ -329,9 +329,7 @@ class CanOpenJointBus(JointBus):
         with self._lock:
             if self._sample is None:
                 return False
-            fresh = (
-                self._sample_tpdo_n > self._ack_n + 1
-            )  # skip a TPDO that may have been in flight at the ack
+            fresh = self._sample_tpdo_n > self._ack_n + 1  # skip a TPDO that may have been in flight at the ack
             flag = (self._sample.statusword & cia402.SW_TARGET_REACHED) != 0
             close = np.abs(self._sample_counts - self._targets) <= 2
         return bool(np.all(fresh & flag & close))

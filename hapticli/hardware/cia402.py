@@ -195,17 +195,10 @@ def status_bits(state: State) -> int:
 
 def set_point_controlword(relative: bool = False) -> int:
     """Controlword that raises a new set-point in profile position mode, applied immediately."""
-    return (
-        Command.ENABLE_OPERATION.value
-        | CW_NEW_SET_POINT
-        | CW_CHANGE_IMMEDIATELY
-        | (CW_RELATIVE if relative else 0)
-    )
+    return Command.ENABLE_OPERATION.value | CW_NEW_SET_POINT | CW_CHANGE_IMMEDIATELY | (CW_RELATIVE if relative else 0)
 
 
-def _var(
-    index: int, subindex: int, name: str, data_type: int, default: int, access: str = "rw"
-) -> ODVariable:
+def _var(index: int, subindex: int, name: str, data_type: int, default: int, access: str = "rw") -> ODVariable:
     var = ODVariable(name, index, subindex)
     var.data_type = data_type
     var.default = default
@@ -245,9 +238,7 @@ def object_dictionary(node_id: int) -> ObjectDictionary:
         com = ODRecord(f"Transmit PDO {n + 1} communication parameter", TPDO_COMMUNICATION + n)
         index = TPDO_COMMUNICATION + n
         com.add_member(_var(index, 0, "Highest sub-index supported", UNSIGNED8, 5, "ro"))
-        com.add_member(
-            _var(index, 1, "COB-ID used by TPDO", UNSIGNED32, 0x80000000 | (0x180 + 0x100 * n + node_id))
-        )
+        com.add_member(_var(index, 1, "COB-ID used by TPDO", UNSIGNED32, 0x80000000 | (0x180 + 0x100 * n + node_id)))
         com.add_member(_var(index, 2, "Transmission type", UNSIGNED8, 255))
         com.add_member(_var(index, 3, "Inhibit time", UNSIGNED16, 0))
         com.add_member(_var(index, 5, "Event timer", UNSIGNED16, 0))

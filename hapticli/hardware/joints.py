@@ -58,28 +58,19 @@ class JointBus(ABC):
         """Quick stop and disable if enabled, then release the bus."""
 
 
-def check_targets(
-    arm: ArmConfig, q: np.ndarray, velocity: np.ndarray | None
-) -> tuple[np.ndarray, np.ndarray]:
+def check_targets(arm: ArmConfig, q: np.ndarray, velocity: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """Validated (q, velocity) for `arm`: InputError naming the first joint whose value is not allowed."""
     q = np.asarray(q, dtype=float)
     if q.shape != (arm.dof,):
         raise InputError(f"joint target: expected {arm.dof} angles for arm {arm.name}, got shape {q.shape}")
-    v = (
-        np.array([j.max_velocity for j in arm.joints])
-        if velocity is None
-        else np.asarray(velocity, dtype=float)
-    )
+    v = np.array([j.max_velocity for j in arm.joints]) if velocity is None else np.asarray(velocity, dtype=float)
     if v.shape != (arm.dof,):
         raise InputError(f"joint velocity: expected {arm.dof} values for arm {arm.name}, got shape {v.shape}")
     for joint, angle, speed in zip(arm.joints, q, v, strict=True):
         if not np.isfinite(angle) or not joint.lower <= angle <= joint.upper:
             raise InputError(
-                f"joint {joint.name}: target {angle:.4f} rad is outside its limits "
-                f"[{joint.lower}, {joint.upper}]"
+                f"joint {joint.name}: target {angle:.4f} rad is outside its limits [{joint.lower}, {joint.upper}]"
             )
         if not np.isfinite(speed) or not 0 < speed <= joint.max_velocity:
-            raise InputError(
-                f"joint {joint.name}: velocity {speed:.4f} rad/s must be in (0, {joint.max_velocity}]"
-            )
+            raise InputError(f"joint {joint.name}: velocity {speed:.4f} rad/s must be in (0, {joint.max_velocity}]")
     return q, v

@@ -88,11 +88,7 @@ class DeviceClockFit:
 
     def device_seconds(self, device_time_us: int) -> float:
         """Unwrapped device time (s) from the u32 microsecond counter."""
-        if (
-            self._last_raw is not None
-            and device_time_us < self._last_raw
-            and self._last_raw - device_time_us > 1 << 31
-        ):
+        if self._last_raw is not None and device_time_us < self._last_raw and self._last_raw - device_time_us > 1 << 31:
             self._wraps += 1
         self._last_raw = device_time_us
         return (self._wraps * (1 << 32) + device_time_us) * 1e-6
@@ -160,9 +156,7 @@ class SerialSensorLink(SensorLink):
                 if waiting:
                     data += self._port.read(waiting)
             except (serial.SerialException, OSError) as exc:
-                raise HardwareError(
-                    f"sensor port {self.port_url}: connection lost ({one_line(exc)})"
-                ) from None
+                raise HardwareError(f"sensor port {self.port_url}: connection lost ({one_line(exc)})") from None
             arrival = self.clock.now()
             for frame in self._decoder.feed(data):
                 device_s = self._fit.device_seconds(frame.device_time_us)

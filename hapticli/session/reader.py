@@ -105,8 +105,10 @@ def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
             raise InputError(f"{p}: not an MCAP file")
         f.seek(-len(MAGIC), os.SEEK_END)
         if f.tell() < len(MAGIC) or f.read(len(MAGIC)) != MAGIC:
-            raise InputError(f"{p}: truncated MCAP file (no footer; was the recorder killed?): "
-                             f"repair it with `hapticli recover {p} -o FIXED.mcap`")
+            raise InputError(
+                f"{p}: truncated MCAP file (no footer; was the recorder killed?): "
+                f"repair it with `hapticli recover {p} -o FIXED.mcap`"
+            )
         f.seek(0)
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         reader.get_summary()  # reads and checks the footer and summary now, not half-way through
@@ -124,8 +126,7 @@ def _decoded(reader: McapReader, path: Path, topics: Iterable[Topic]) -> Iterato
     read time; callers sort by stamp), checking each topic's type."""
     wanted = {t.name: t for t in topics}
     try:
-        for sch, channel, message, decoded in reader.iter_decoded_messages(topics=list(wanted),
-                                                                           log_time_order=False):
+        for sch, channel, message, decoded in reader.iter_decoded_messages(topics=list(wanted), log_time_order=False):
             expected = wanted[channel.topic].msgtype
             if sch is None or sch.name != expected:
                 found = sch.name if sch else "no schema"
@@ -144,8 +145,10 @@ def _joints(msgs: list[Any], path: Path) -> JointStates:
     names = tuple(msgs[0].name)
     for m in msgs:
         if tuple(m.name) != names or len(m.position) != len(names) or len(m.velocity) != len(names):
-            raise InputError(f"{path}: {schema.JOINT_STATES.name}: joint names or sizes change "
-                             f"within the file ({names} vs {tuple(m.name)})")
+            raise InputError(
+                f"{path}: {schema.JOINT_STATES.name}: joint names or sizes change "
+                f"within the file ({names} vs {tuple(m.name)})"
+            )
     return JointStates(
         t=np.array([stamp_ns(m.header.stamp) for m in msgs], np.int64) / 1e9,
         names=names,
@@ -156,6 +159,7 @@ def _joints(msgs: list[Any], path: Path) -> JointStates:
 
 def _imu(by_topic: dict[str, list[tuple[Any, int]]]) -> ImuSeries:
     """Join the three IMU topics on their shared stamp; forward-fill the on-change calibration."""
+
     def keyed(topic: Topic) -> dict[tuple[int, int], Any]:
         return {(stamp_ns(m.header.stamp), s): m for m, s in by_topic[topic.name]}
 
@@ -174,8 +178,7 @@ def _imu(by_topic: dict[str, list[tuple[Any, int]]]) -> ImuSeries:
 
     return ImuSeries(
         t=ns / 1e9,
-        orientation=np.array([[q.x, q.y, q.z, q.w] for q in (imu[k].orientation for k in keys)], float)
-        .reshape(-1, 4),
+        orientation=np.array([[q.x, q.y, q.z, q.w] for q in (imu[k].orientation for k in keys)], float).reshape(-1, 4),
         angular_velocity=np.array([vec(imu[k].angular_velocity) for k in keys], float).reshape(-1, 3),
         linear_acceleration=np.array([vec(lin[k].vector) for k in keys], float).reshape(-1, 3),
         gravity=np.array([vec(grav[k].vector) for k in keys], float).reshape(-1, 3),
@@ -190,8 +193,9 @@ def _ground_truth(msgs: list[Any]) -> GroundTruth:
     d = p1 - p0
     make = np.array([stamp_ns(m.header.stamp) for m in msgs], np.int64)
     life = np.array([stamp_ns(m.lifetime) for m in msgs], np.int64)
-    return GroundTruth(t_make=make / 1e9, t_break=(make + life) / 1e9, point=p0,
-                       normal=d / np.linalg.norm(d, axis=1, keepdims=True))
+    return GroundTruth(
+        t_make=make / 1e9, t_break=(make + life) / 1e9, point=p0, normal=d / np.linalg.norm(d, axis=1, keepdims=True)
+    )
 
 
 def load_session(path: str | os.PathLike[str], require: Iterable[str] = ("imu", "joints")) -> Session:
@@ -211,10 +215,11 @@ def load_session(path: str | os.PathLike[str], require: Iterable[str] = ("imu", 
             for topic in schema.PARTS[part]:
                 if not topics.get(topic.name):
                     present = ", ".join(sorted(t for t, n in topics.items() if n)) or "none"
-                    raise InputError(f"{p}: no messages on {topic.name} ({topic.msgtype}), needed for the "
-                                     f"session's {part}; topics present: {present}")
-        read = [*schema.PARTS["joints"], *schema.PARTS["imu"], schema.CALIBRATION, schema.GROUND_TRUTH,
-                schema.EVENTS]
+                    raise InputError(
+                        f"{p}: no messages on {topic.name} ({topic.msgtype}), needed for the "
+                        f"session's {part}; topics present: {present}"
+                    )
+        read = [*schema.PARTS["joints"], *schema.PARTS["imu"], schema.CALIBRATION, schema.GROUND_TRUTH, schema.EVENTS]
         by_topic: dict[str, list[tuple[Any, int]]] = {}
         for topic, msg, seq in _decoded(reader, p, read):
             by_topic.setdefault(topic, []).append((msg, seq))
@@ -233,8 +238,7 @@ def load_session(path: str | os.PathLike[str], require: Iterable[str] = ("imu", 
         path=p,
         joints=_joints([m for m, _ in by_topic[schema.JOINT_STATES.name]], p) if has["joints"] else None,
         imu=imu,
-        ground_truth=_ground_truth([m for m, _ in by_topic[schema.GROUND_TRUTH.name]])
-        if has["ground_truth"] else None,
+        ground_truth=_ground_truth([m for m, _ in by_topic[schema.GROUND_TRUTH.name]]) if has["ground_truth"] else None,
         events=events,
         metadata=metadata,
         reference_mesh=reference,

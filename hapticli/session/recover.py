@@ -55,12 +55,12 @@ class _Copier:
         r = self.result
         if isinstance(record, Schema):
             if record.id not in self.schemas:  # the summary repeats schemas and channels
-                self.schemas[record.id] = self.writer.register_schema(record.name, record.encoding,
-                                                                      record.data)
+                self.schemas[record.id] = self.writer.register_schema(record.name, record.encoding, record.data)
         elif isinstance(record, Channel):
             if record.id not in self.channels and record.schema_id in self.schemas:
-                new = self.writer.register_channel(record.topic, record.message_encoding,
-                                                   self.schemas[record.schema_id], dict(record.metadata))
+                new = self.writer.register_channel(
+                    record.topic, record.message_encoding, self.schemas[record.schema_id], dict(record.metadata)
+                )
                 self.channels[record.id] = (new, record.topic)
         elif isinstance(record, Message):
             if record.channel_id not in self.channels:
@@ -73,8 +73,7 @@ class _Copier:
             self.writer.add_metadata(record.name, dict(record.metadata))
             r.metadata += 1
         elif isinstance(record, Attachment):
-            self.writer.add_attachment(record.create_time, record.log_time, record.name, record.media_type,
-                                       record.data)
+            self.writer.add_attachment(record.create_time, record.log_time, record.name, record.media_type, record.data)
             r.attachments += 1
 
 

@@ -55,7 +55,15 @@ GROUND_TRUTH = Topic("/ground_truth/contacts", "visualization_msgs/msg/Marker")
 EVENTS = Topic("/events", "rcl_interfaces/msg/Log")
 
 TOPICS: tuple[Topic, ...] = (
-    JOINT_STATES, IMU, LINEAR_ACCELERATION, GRAVITY, CALIBRATION, TF, TF_STATIC, GROUND_TRUTH, EVENTS,
+    JOINT_STATES,
+    IMU,
+    LINEAR_ACCELERATION,
+    GRAVITY,
+    CALIBRATION,
+    TF,
+    TF_STATIC,
+    GROUND_TRUTH,
+    EVENTS,
 )
 
 # What `load_session(require=...)` can ask for, and the topics each part of a Session is read from.

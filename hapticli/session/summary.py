@@ -77,13 +77,22 @@ def summarize(path: str | os.PathLike[str]) -> SessionSummary:
                 if channel.topic == schema.IMU.name:
                     imu_seq.append((message.log_time, message.sequence))
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-            attachments = [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)}
-                           for a in reader.iter_attachments()]
+            attachments = [
+                {"name": a.name, "media_type": a.media_type, "bytes": len(a.data)} for a in reader.iter_attachments()
+            ]
         except UNREADABLE as exc:
             raise corrupt(p, "cannot read messages", exc) from None
-    topics = [TopicSummary(topic, types[topic], n, first / 1e9, last / 1e9)
-              for topic, (first, last, n) in sorted(times.items())]
-    return SessionSummary(path=str(p), profile=header.profile, library=header.library, topics=topics,
-                          imu_frames=len(imu_seq),
-                          lost_frames=lost_frames(np.array([q for _, q in sorted(imu_seq)], np.int64)),
-                          metadata=metadata, attachments=attachments)
+    topics = [
+        TopicSummary(topic, types[topic], n, first / 1e9, last / 1e9)
+        for topic, (first, last, n) in sorted(times.items())
+    ]
+    return SessionSummary(
+        path=str(p),
+        profile=header.profile,
+        library=header.library,
+        topics=topics,
+        imu_frames=len(imu_seq),
+        lost_frames=lost_frames(np.array([q for _, q in sorted(imu_seq)], np.int64)),
+        metadata=metadata,
+        attachments=attachments,
+    )

@@ -95,8 +95,9 @@ class SessionWriter:
         self._marker_id = 0
         self._fsync = fsync
         try:
-            self._schemas = {t.msgtype: self._ros.register_msgdef(t.msgtype, schema.msgdef(t.msgtype))
-                             for t in schema.TOPICS}
+            self._schemas = {
+                t.msgtype: self._ros.register_msgdef(t.msgtype, schema.msgdef(t.msgtype)) for t in schema.TOPICS
+            }
             for name, record in records.items():
                 self._ros.add_metadata(name, record)
             self._flush()
@@ -104,19 +105,26 @@ class SessionWriter:
             self._file.close()
             raise self._disk_error(exc) from None
         self._stop = threading.Event()
-        self._flusher = threading.Thread(target=self._flush_loop, args=(flush_period,),
-                                         name="session-flush", daemon=True)
+        self._flusher = threading.Thread(
+            target=self._flush_loop, args=(flush_period,), name="session-flush", daemon=True
+        )
         self._flusher.start()
 
     # -- the recorder's calls ------------------------------------------------------------------------------
 
-    def write_joint_state(self, t: float, names: Sequence[str], position: Sequence[float],
-                          velocity: Sequence[float]) -> None:
+    def write_joint_state(
+        self, t: float, names: Sequence[str], position: Sequence[float], velocity: Sequence[float]
+    ) -> None:
         if not len(names) == len(position) == len(velocity):
             raise ValueError(f"{len(names)} names, {len(position)} positions, {len(velocity)} velocities")
         ns = to_ns(t)
-        msg = {"header": _header(ns), "name": list(names), "position": np.asarray(position, float).tolist(),
-               "velocity": np.asarray(velocity, float).tolist(), "effort": []}
+        msg = {
+            "header": _header(ns),
+            "name": list(names),
+            "position": np.asarray(position, float).tolist(),
+            "velocity": np.asarray(velocity, float).tolist(),
+            "effort": [],
+        }
         with self._lock:
             self._write(schema.JOINT_STATES, msg, ns)
 
@@ -125,10 +133,15 @@ class SessionWriter:
         lin = np.asarray(sample.linear_acceleration, float)
         grav = np.asarray(sample.gravity, float)
         header = _header(ns, schema.IMU_FRAME)
-        imu = {"header": header, "orientation": _xyzw(sample.orientation),
-               "orientation_covariance": [0.0] * 9,  # all zero: covariance unknown (sensor_msgs/Imu)
-               "angular_velocity": _xyz(sample.angular_velocity), "angular_velocity_covariance": [0.0] * 9,
-               "linear_acceleration": _xyz(lin + grav), "linear_acceleration_covariance": [0.0] * 9}
+        imu = {
+            "header": header,
+            "orientation": _xyzw(sample.orientation),
+            "orientation_covariance": [0.0] * 9,  # all zero: covariance unknown (sensor_msgs/Imu)
+            "angular_velocity": _xyz(sample.angular_velocity),
+            "angular_velocity_covariance": [0.0] * 9,
+            "linear_acceleration": _xyz(lin + grav),
+            "linear_acceleration_covariance": [0.0] * 9,
+        }
         calibration = tuple(int(c) for c in sample.calibration)
         seq = int(sample.seq)
         with self._lock:
@@ -141,15 +154,22 @@ class SessionWriter:
 
     def write_tf(self, t: float, transforms: Sequence[Transform], static: bool = False) -> None:
         ns = to_ns(t)
-        msg = {"transforms": [
-            {"header": _header(ns, parent), "child_frame_id": child,
-             "transform": {"translation": _xyz(xyz), "rotation": _xyzw(quat)}}
-            for parent, child, xyz, quat in transforms]}
+        msg = {
+            "transforms": [
+                {
+                    "header": _header(ns, parent),
+                    "child_frame_id": child,
+                    "transform": {"translation": _xyz(xyz), "rotation": _xyzw(quat)},
+                }
+                for parent, child, xyz, quat in transforms
+            ]
+        }
         with self._lock:
             self._write(schema.TF_STATIC if static else schema.TF, msg, ns)
 
-    def write_ground_truth(self, t_make: float, t_break: float, point: Sequence[float],
-                           normal: Sequence[float]) -> None:
+    def write_ground_truth(
+        self, t_make: float, t_break: float, point: Sequence[float], normal: Sequence[float]
+    ) -> None:
         """A true contact (simulation): an arrow from `point` along `normal`, shown while it lasts."""
         ns, ns_break = to_ns(t_make), to_ns(t_break)
         if ns_break < ns:
@@ -162,13 +182,18 @@ class SessionWriter:
         n = n / length
         with self._lock:
             self._marker_id += 1
-            msg = {"header": _header(ns, schema.BASE_FRAME), "ns": "ground_truth", "id": self._marker_id,
-                   "type": 0, "action": 0,  # ARROW, ADD
-                   "pose": {"orientation": {"w": 1.0}},
-                   "scale": {"x": 0.001, "y": 0.002, "z": 0.004},  # shaft and head diameter, head length
-                   "color": {"r": 0.1, "g": 0.8, "b": 0.2, "a": 1.0},
-                   "lifetime": stamp(ns_break - ns),
-                   "points": [_xyz(p), _xyz(p + schema.ARROW_LENGTH * n)]}
+            msg = {
+                "header": _header(ns, schema.BASE_FRAME),
+                "ns": "ground_truth",
+                "id": self._marker_id,
+                "type": 0,
+                "action": 0,  # ARROW, ADD
+                "pose": {"orientation": {"w": 1.0}},
+                "scale": {"x": 0.001, "y": 0.002, "z": 0.004},  # shaft and head diameter, head length
+                "color": {"r": 0.1, "g": 0.8, "b": 0.2, "a": 1.0},
+                "lifetime": stamp(ns_break - ns),
+                "points": [_xyz(p), _xyz(p + schema.ARROW_LENGTH * n)],
+            }
             self._write(schema.GROUND_TRUTH, msg, ns)
 
     def write_event(self, t: float, kind: str, text: str) -> None:
@@ -223,8 +248,9 @@ class SessionWriter:
     def __enter__(self) -> SessionWriter:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close()
 
     # -- internals -----------------------------------------------------------------------------------------
@@ -242,8 +268,9 @@ class SessionWriter:
         """Caller holds the lock."""
         self._check_open()
         try:
-            self._ros.write_message(topic.name, self._schemas[topic.msgtype], msg, log_time=ns,
-                                    publish_time=ns, sequence=sequence)
+            self._ros.write_message(
+                topic.name, self._schemas[topic.msgtype], msg, log_time=ns, publish_time=ns, sequence=sequence
+            )
         except OSError as exc:  # disk full, file system gone: the caller stops the arm and reports it
             raise self._disk_error(exc) from None
         self._counts[topic.name] += 1
@@ -270,10 +297,15 @@ class SessionWriter:
 def _calibration_msg(ns: int, calibration: tuple[int, ...]) -> dict[str, Any]:
     """BNO055 calibration as diagnostics: OK once the fusion (sys) is fully calibrated, WARN before."""
     values = dict(zip(schema.CALIBRATION_KEYS, calibration, strict=True))
-    return {"header": _header(ns, schema.IMU_FRAME), "status": [{
-        "level": 0 if values["sys"] == 3 else 1,
-        "name": "bno055 calibration",
-        "message": " ".join(f"{k} {v}/3" for k, v in values.items()),
-        "hardware_id": "bno055",
-        "values": [{"key": k, "value": str(v)} for k, v in values.items()],
-    }]}
+    return {
+        "header": _header(ns, schema.IMU_FRAME),
+        "status": [
+            {
+                "level": 0 if values["sys"] == 3 else 1,
+                "name": "bno055 calibration",
+                "message": " ".join(f"{k} {v}/3" for k, v in values.items()),
+                "hardware_id": "bno055",
+                "values": [{"key": k, "value": str(v)} for k, v in values.items()],
+            }
+        ],
+    }

@@ -110,9 +110,7 @@ class EmulatedDrive:
         raw = self.node.data_store.get(index, {}).get(subindex)
         return obj.default if raw is None else obj.decode_raw(raw)
 
-    def _on_write(
-        self, index: int, subindex: int, od: canopen.objectdictionary.ODVariable, data: bytes
-    ) -> None:
+    def _on_write(self, index: int, subindex: int, od: canopen.objectdictionary.ODVariable, data: bytes) -> None:
         if index == cia402.CONTROLWORD:
             self._controlword_written(od.decode_raw(data))
         elif cia402.TPDO_COMMUNICATION <= index < cia402.TPDO_MAPPING + cia402.TPDO_COUNT:
@@ -209,9 +207,7 @@ class EmulatedDrive:
             self._brake(dt, dec)
             if self.velocity == 0.0:
                 self._target = self.position
-                self.state = (
-                    State.FAULT if self.state is State.FAULT_REACTION_ACTIVE else State.SWITCH_ON_DISABLED
-                )
+                self.state = State.FAULT if self.state is State.FAULT_REACTION_ACTIVE else State.SWITCH_ON_DISABLED
             return
         if self.state is not State.OPERATION_ENABLED or not self._moving:
             return
@@ -293,9 +289,7 @@ class EmulatedArm:
     def __init__(self, arm: ArmConfig, channel: str, clock: Clock, q0: list[float] | None = None) -> None:
         self.arm = arm
         self.channel = channel
-        self.network = canopen.Network(
-            can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-        )
+        self.network = canopen.Network(can.Bus(interface="virtual", channel=channel, receive_own_messages=False))
         self.network.NOTIFIER_CYCLE = _NOTIFIER_CYCLE_S
         self.network.connect()
         self.drives = [EmulatedDrive(j.node_id, j, self.network, clock) for j in arm.joints]
