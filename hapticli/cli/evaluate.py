@@ -1,0 +1,194 @@
+"""`hapticli evaluate MESH REFERENCE`: score a reconstruction against the true shape."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import click
+import numpy as np
+import trimesh
+
+from hapticli.cli.common import handle_errors, log, progress
+from hapticli.errors import InputError
+from hapticli.evaluation.error_mesh import COLORMAP, coloured_error_mesh, vertex_distances
+from hapticli.evaluation.evaluate import check_transform, evaluate_meshes, place_reference
+from hapticli.evaluation.report import format_table
+from hapticli.evaluation.result import EvaluationSettings
+from hapticli.evaluation.support import AXES, AxisPlane, SupportPlane
+from hapticli.io.atomic import atomic_output
+from hapticli.io.meshes import load_mesh, mesh_from_bytes
+
+_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6, "µm": 1e-6}
+_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+_LENGTH = re.compile(rf"^\s*({_NUMBER})\s*(m|cm|mm|um|µm)?\s*$")
+
+
+def parse_length(text: str, what: str) -> float:
+    """'2mm', '0.2 cm', '0.002' (metres) -> metres."""
+    match = _LENGTH.match(text)
+    if not match:
+        raise InputError(f"{what}: {text!r} is not a length (e.g. '2mm', '0.5cm', '0.002')")
+    return float(match.group(1)) * _UNITS[match.group(2) or "m"]
+
+
+def parse_fraction(text: str, what: str) -> float:
+    """'1%' or '0.01' -> 0.01, in (0, 1]."""
+    body = text.strip()
+    scale = 0.01 if body.endswith("%") else 1.0
+    try:
+        value = float(body.rstrip("%")) * scale
+    except ValueError:
+        raise InputError(f"{what}: {text!r} is not a fraction (e.g. '1%' or '0.01')") from None
+    if not 0.0 < value <= 1.0:
+        raise InputError(f"{what}: {text!r} must lie in (0, 100%]")
+    return value
+
+
+def parse_axis_plane(text: str, what: str) -> AxisPlane:
+    """'z=0', 'y = 0.05', 'x=-2cm' -> AxisPlane."""
+    axis, sep, value = text.partition("=")
+    axis = axis.strip().lower()
+    if not sep or axis not in AXES or len(axis) != 1:
+        raise InputError(f"{what}: {text!r} is not an axis plane (e.g. 'z=0' or 'y=0.05')")
+    return AxisPlane(AXES.index(axis), parse_length(value, what))
+
+
+def parse_transform(text: str) -> np.ndarray:
+    """A 4x4 from a .npy or whitespace text file, or from 16 comma-separated numbers (row-major)."""
+    path = Path(text)
+    if path.is_file():
+        try:
+            matrix = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, delimiter=None)
+        except (OSError, ValueError) as exc:
+            raise InputError(f"--reference-transform: cannot read {path} ({exc})") from exc
+    else:
+        try:
+            numbers = [float(v) for v in text.split(",")]
+        except ValueError:
+            raise InputError(
+                f"--reference-transform: {text!r} is neither a file nor 16 comma-separated numbers"
+            ) from None
+        if len(numbers) != 16:
+            raise InputError(f"--reference-transform: expected 16 numbers, got {len(numbers)}")
+        matrix = np.array(numbers).reshape(4, 4)
+    return check_transform(matrix)
+
+
+def load_reference(path: Path) -> trimesh.Trimesh:
+    """A reference mesh file, or the `reference.stl` attachment of a session .mcap."""
+    if path.suffix.lower() != ".mcap":
+        return load_mesh(path)
+    from hapticli.session.reader import read_reference_mesh  # the session layer is only needed here
+
+    data = read_reference_mesh(path)
+    if data is None:
+        raise InputError(f"{path}: the session has no reference.stl attachment; pass the reference mesh file")
+    return mesh_from_bytes(data, "stl", f"{path} (reference.stl)")
+
+
+@click.command("evaluate")
+@click.argument("mesh", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("reference", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--samples",
+    type=click.IntRange(min=1),
+    default=100_000,
+    show_default=True,
+    help="Surface samples on each mesh.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the surface sampling.")
+@click.option("--tau", "tau_text", help="Absolute F-score threshold: '2mm', '0.5cm', '0.002' (metres).")
+@click.option(
+    "--tau-relative",
+    "tau_rel_text",
+    default="1%",
+    show_default=True,
+    help="F-score threshold as a fraction of the reference's longest side.",
+)
+@click.option(
+    "--support-plane",
+    "support_text",
+    help="Plane the object rests on, e.g. 'z=0': reference samples on/below it are not scored.",
+)
+@click.option(
+    "--support-band",
+    "band_text",
+    default="1mm",
+    show_default=True,
+    help="Thickness above the support plane that also counts as untouchable.",
+)
+@click.option(
+    "--reference-transform",
+    "transform_text",
+    help="4x4 reference -> mesh frame: a .npy/.txt file or 16 comma-separated numbers.",
+)
+@click.option("--plane", "plane_text", help="Section plane for the 2-D profile metrics, e.g. 'y=0'.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), help="Overlay figure (PNG).")
+@click.option(
+    "--error-mesh",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="PLY of MESH coloured by distance to the reference (and a 'distance' vertex property).",
+)
+@handle_errors
+def cmd(
+    mesh: Path,
+    reference: Path,
+    samples: int,
+    seed: int,
+    tau_text: str | None,
+    tau_rel_text: str,
+    support_text: str | None,
+    band_text: str,
+    transform_text: str | None,
+    plane_text: str | None,
+    as_json: bool,
+    plot: Path | None,
+    error_mesh: Path | None,
+) -> None:
+    """Score MESH against REFERENCE (a mesh file, or a session .mcap with a reference.stl attachment).
+
+    Chamfer-L1/L2, normal consistency and IoU as Occupancy Networks define them, F-score, sample-based
+    Hausdorff, and 2-D profile metrics in --plane. Distances are in mesh units (metres by convention).
+    """
+    tau = parse_length(tau_text, "--tau") if tau_text is not None else None
+    if tau is not None and tau <= 0:
+        raise InputError(f"--tau: {tau_text!r} must be positive")
+    support = None
+    if support_text is not None:
+        band = parse_length(band_text, "--support-band")
+        if band < 0:
+            raise InputError(f"--support-band: {band_text!r} must not be negative")
+        support = SupportPlane(parse_axis_plane(support_text, "--support-plane"), band)
+    settings = EvaluationSettings(
+        samples=samples,
+        seed=seed,
+        tau=tau,
+        tau_relative=parse_fraction(tau_rel_text, "--tau-relative"),
+        support=support,
+        reference_transform=parse_transform(transform_text) if transform_text is not None else None,
+        plane=parse_axis_plane(plane_text, "--plane") if plane_text is not None else None,
+    )
+    reconstruction = load_mesh(mesh)
+    reference_mesh = load_reference(reference)
+    progress(f"evaluating {mesh} against {reference} ({samples} samples each)")
+    result = evaluate_meshes(reconstruction, reference_mesh, settings, names=(str(mesh), str(reference)))
+    for warning in result.warnings:
+        log.warning(warning)
+
+    placed = place_reference(reference_mesh, settings.reference_transform)
+    if plot is not None:
+        from hapticli.evaluation.plots import plot_overlay  # matplotlib only when a figure is asked for
+
+        with atomic_output(plot) as tmp:
+            plot_overlay(reconstruction, placed, result, tmp)
+        progress(f"overlay figure: {plot}")
+    if error_mesh is not None:
+        coloured, top = coloured_error_mesh(reconstruction, vertex_distances(reconstruction, placed))
+        with atomic_output(error_mesh) as tmp:
+            coloured.export(tmp, file_type="ply")
+        progress(f"error mesh: {error_mesh} ({COLORMAP} colours 0 .. {top:.4g}, vertex property 'distance')")
+
+    click.echo(json.dumps(result.to_dict(), indent=2) if as_json else format_table(result))

@@ -1,0 +1,108 @@
+"""Overlay figures of reconstruction and reference (like the paper's Figs. 4d and 5d), written as PNG.
+
+Three orthographic views, each the two surfaces' sections through the reference's centre over the
+reference's projected silhouette, and for planar data the profile in the arm's plane.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+import trimesh
+from matplotlib.axes import Axes
+
+from hapticli.evaluation.profile import section_polylines
+from hapticli.evaluation.result import EvaluationResult
+from hapticli.evaluation.sampling import sample_surface
+from hapticli.evaluation.support import AXES, AxisPlane, SupportPlane
+
+REFERENCE_STYLE = {"color": "black", "linewidth": 2.0}
+RECONSTRUCTION_STYLE = {"color": "tab:orange", "linewidth": 1.6}
+SILHOUETTE_SAMPLES = 20_000
+
+
+def _draw_lines(ax: Axes, polylines: Sequence[np.ndarray], label: str, style: dict) -> None:
+    for i, line in enumerate(polylines):
+        ax.plot(line[:, 0], line[:, 1], label=label if i == 0 else None, **style)
+
+
+def _draw_support(ax: Axes, support: SupportPlane | None, plane: AxisPlane) -> None:
+    """The table as a hatched band, in views that show the support axis."""
+    if support is None or support.plane.axis not in plane.in_plane_axes:
+        return
+    vertical = plane.in_plane_axes.index(support.plane.axis) == 0
+    level = support.plane.offset
+    span = (level - 4 * support.band, level + support.band)
+    kwargs = {
+        "facecolor": "none",
+        "hatch": "///",
+        "edgecolor": "tab:gray",
+        "linewidth": 0,
+        "label": "support",
+    }
+    (ax.axvspan if vertical else ax.axhspan)(*span, **kwargs)
+
+
+def _view(
+    ax: Axes,
+    reconstruction: trimesh.Trimesh,
+    reference: trimesh.Trimesh,
+    plane: AxisPlane,
+    silhouette: np.ndarray,
+    support: SupportPlane | None,
+    title: str,
+) -> None:
+    h, v = plane.in_plane_axes
+    ax.scatter(silhouette[:, h], silhouette[:, v], s=0.3, color="0.85", rasterized=True, zorder=0)
+    _draw_lines(ax, section_polylines(reference, plane), "reference", REFERENCE_STYLE)
+    _draw_lines(ax, section_polylines(reconstruction, plane), "reconstruction", RECONSTRUCTION_STYLE)
+    _draw_support(ax, support, plane)
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel(f"{AXES[h]}")
+    ax.set_ylabel(f"{AXES[v]}")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, linewidth=0.3)
+
+
+def plot_overlay(
+    reconstruction: trimesh.Trimesh,
+    reference: trimesh.Trimesh,
+    result: EvaluationResult,
+    path: str | os.PathLike[str],
+) -> None:
+    """Write the overlay figure to `path` (PNG); `reference` must be in the evaluation frame."""
+    settings = result.settings
+    centre = reference.bounds.mean(axis=0)
+    views = [AxisPlane(2, centre[2]), AxisPlane(1, centre[1]), AxisPlane(0, centre[0])]
+    names = ["top", "front", "side"]
+    panels = len(views) + (settings.plane is not None)
+    fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 4.6), constrained_layout=True)
+    silhouette = sample_surface(reference, SILHOUETTE_SAMPLES, settings.seed).points
+    for ax, plane, name in zip(axes, views, names, strict=False):
+        _view(ax, reconstruction, reference, plane, silhouette, settings.support, f"{name}: section {plane}")
+    if settings.plane is not None:
+        text = f"profile in {settings.plane}"
+        if result.profile is not None:
+            text += (
+                f"\n2-D Chamfer-L1 {result.profile.chamfer_l1:.3g}, Hausdorff {result.profile.hausdorff:.3g}"
+            )
+        _view(axes[-1], reconstruction, reference, settings.plane, silhouette, settings.support, text)
+    s = result.surface
+    fig.suptitle(
+        f"{Path(result.reconstruction.name).name} vs {Path(result.reference.name).name}: "
+        f"Chamfer-L1 {s.chamfer_l1:.3g}, "
+        f"F-score@{result.fscore_relative.tau:.3g} {result.fscore_relative.fscore:.3f}, "
+        f"normal consistency {s.normal_consistency:.3f}",
+        fontsize=11,
+    )
+    axes[0].legend(loc="best", fontsize=8)
+    fig.savefig(path, format="png", dpi=120)
+    plt.close(fig)

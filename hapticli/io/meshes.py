@@ -1,0 +1,49 @@
+"""Reading triangle meshes (STL, PLY, OBJ, ...) into one trimesh.Trimesh, with one-line errors."""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from hapticli.errors import InputError
+
+MESH_SUFFIXES = (".stl", ".ply", ".obj", ".off", ".glb", ".gltf")
+
+
+def load_mesh(path: str | os.PathLike[str]) -> trimesh.Trimesh:
+    """Load the triangles of a mesh file; scenes are flattened into one mesh in their world frame."""
+    source = Path(path)
+    suffix = source.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise InputError(f"{source}: not a mesh file (expected one of {', '.join(MESH_SUFFIXES)})")
+    try:
+        data = source.read_bytes()
+    except OSError as exc:
+        raise InputError(f"{source}: cannot read ({exc.strerror or exc})") from exc
+    return mesh_from_bytes(data, suffix[1:], str(source))
+
+
+def mesh_from_bytes(data: bytes, file_type: str, name: str) -> trimesh.Trimesh:
+    """Parse mesh bytes (e.g. a session's reference.stl attachment); `name` is what errors call the source."""
+    try:
+        loaded = trimesh.load(io.BytesIO(data), file_type=file_type, process=True)
+    except Exception as exc:  # trimesh's parsers raise anything from ValueError to struct.error
+        raise InputError(
+            f"{name}: unreadable {file_type.upper()} mesh ({type(exc).__name__}: {exc})"
+        ) from exc
+    if isinstance(loaded, trimesh.Scene):
+        geometries = [g for g in loaded.dump(concatenate=False) if isinstance(g, trimesh.Trimesh)]
+        loaded = trimesh.util.concatenate(geometries) if geometries else trimesh.Trimesh()
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise InputError(f"{name}: holds a {type(loaded).__name__}, not a triangle mesh")
+    if len(loaded.faces) == 0:
+        raise InputError(f"{name}: the mesh is empty (no triangles)")
+    if not np.all(np.isfinite(loaded.vertices)):
+        raise InputError(f"{name}: the mesh has non-finite vertex coordinates")
+    if loaded.area <= 0.0:
+        raise InputError(f"{name}: the mesh has zero surface area (all triangles degenerate)")
+    return loaded
