@@ -7,6 +7,8 @@ import click
 from hapticli import __version__
 from hapticli.cli.common import setup_logging
 from hapticli.cli.evaluate import cmd as evaluate_cmd
+from hapticli.cli.reconstruct import reconstruct
+from hapticli.cli.session import info, recover
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -21,6 +23,9 @@ def cli(verbose: int, quiet: bool) -> None:
     setup_logging(verbose, quiet)
 
 
+cli.add_command(reconstruct)
+cli.add_command(info)
+cli.add_command(recover)
 cli.add_command(evaluate_cmd)
 
 
