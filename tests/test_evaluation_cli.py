@@ -11,7 +11,7 @@ import pytest
 import trimesh
 from click.testing import CliRunner
 
-from hapticli.cli.evaluate import parse_axis_plane, parse_fraction, parse_length
+from hapticli.cli.evaluate import parse_fraction, parse_length
 from hapticli.cli.main import cli
 from hapticli.errors import InputError
 from hapticli.evaluation.evaluate import evaluate_meshes
@@ -91,7 +91,8 @@ def test_json_has_every_metric_and_its_parameters(meshes: tuple[Path, Path]) -> 
     data = json.loads(out)
     assert data["settings"]["tau"] == pytest.approx(0.01)
     assert data["settings"]["tau_relative"] == pytest.approx(0.02)
-    assert data["settings"]["support"] == {"plane": "z=0", "band": pytest.approx(0.001)}
+    assert data["settings"]["support"]["plane"] == "z=0 (band 0.001)"
+    assert data["settings"]["support"]["normal"] == [0.0, 0.0, 1.0]
     assert data["fscore_relative"]["tau"] == pytest.approx(0.02 * 2 * R_REF, rel=1e-3)
     # 3 mm apart (2.8 mm at the facets): every sample within 1 cm (lateral excess beyond 7 mm has
     # probability exp(-pi rho (7 mm)^2) ~ e^-20 at this density), none within 2.1 mm.
@@ -160,9 +161,7 @@ def test_reference_transform_from_numbers_and_npy(meshes: tuple[Path, Path], tmp
     for spec in (numbers, tmp_path / "t.npy"):
         code, out, _ = run(rec, tmp_path / "moved.stl", *FAST, "--json", "--reference-transform", spec)
         assert code == 0
-        assert json.loads(out)["surface"]["chamfer_l1"] == pytest.approx(
-            direct["surface"]["chamfer_l1"], rel=1e-6
-        )
+        assert json.loads(out)["surface"]["chamfer_l1"] == pytest.approx(direct["surface"]["chamfer_l1"], rel=1e-6)
 
 
 def test_option_parsers() -> None:
@@ -171,13 +170,9 @@ def test_option_parsers() -> None:
     assert parse_length("1cm", "t") == pytest.approx(0.01)
     assert parse_length(" 5 um ", "t") == pytest.approx(5e-6)
     assert parse_fraction("1%", "f") == pytest.approx(0.01) and parse_fraction("0.05", "f") == 0.05
-    plane = parse_axis_plane("Y = -2cm", "p")
-    assert plane.axis == 1 and plane.offset == pytest.approx(-0.02)
     for bad in ("2 inches", "mm", ""):
         with pytest.raises(InputError, match="not a length"):
             parse_length(bad, "--tau")
-    with pytest.raises(InputError, match="not an axis plane"):
-        parse_axis_plane("w=0", "--plane")
     with pytest.raises(InputError, match=r"\(0, 100%\]"):
         parse_fraction("150%", "--tau-relative")
 
@@ -218,7 +213,8 @@ def test_bad_inputs_give_one_line_errors(meshes: tuple[Path, Path], tmp_path: Pa
         ((tmp_path / "mesh.xyz", ref), "not a mesh file"),
         ((rec, ref, "--tau", "two"), "not a length"),
         ((rec, ref, "--tau", "0"), "must be positive"),
-        ((rec, ref, "--support-plane", "q=1"), "not an axis plane"),
+        ((rec, ref, "--plane", "1,1,0,0"), "must be axis-aligned"),
+        ((rec, ref, "--error-mesh", tmp_path / "err.stl"), "must be a .ply"),
         ((rec, ref, "--reference-transform", "1,2,3"), "expected 16 numbers"),
         ((rec, ref, "--reference-transform", ",".join(["0"] * 15 + ["1"])), "singular"),
         ((rec, ref, "--plane", "y=1"), "does not cut the reference"),
@@ -229,6 +225,9 @@ def test_bad_inputs_give_one_line_errors(meshes: tuple[Path, Path], tmp_path: Pa
         assert code == 2, (args, err)
         assert re.search(message, error_line(err)), (args, err)
         assert out == ""
+    # click's own usage errors (a malformed option value) are one line too, exit 2.
+    code, out, err = run(rec, ref, "--support-plane", "q=1", "--plot", tmp_path / "fig.png")
+    assert code == 2 and "Invalid value for '--support-plane'" in err and "Traceback" not in err
     assert not (tmp_path / "fig.png").exists()
 
 

@@ -19,7 +19,8 @@ from scipy.spatial import cKDTree
 from hapticli.errors import InputError
 from hapticli.evaluation.evaluate import evaluate_meshes
 from hapticli.evaluation.result import EvaluationSettings
-from hapticli.evaluation.support import AxisPlane, SupportPlane
+from hapticli.evaluation.support import SupportPlane
+from hapticli.meshing.surface import HalfSpace
 
 N = 20_000
 
@@ -94,9 +95,7 @@ def test_box_against_shifted_box_matches_exact_surface_distance() -> None:
     assert result.volume.iou == pytest.approx((1 - d) / (1 + d), rel=1e-9)
 
 
-def _own_samples(
-    mesh: trimesh.Trimesh, count: int, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
+def _own_samples(mesh: trimesh.Trimesh, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Area-uniform samples drawn here, without trimesh.sample: barycentric with the square-root trick."""
     face = rng.choice(len(mesh.faces), size=count, p=mesh.area_faces / mesh.area)
     u, v = rng.random(count), rng.random(count)
@@ -151,7 +150,7 @@ def test_support_plane_leaves_out_the_untouchable_bottom() -> None:
     bottom = reference.face_normals[:, 2] < -0.5
     open_box = trimesh.Trimesh(reference.vertices, reference.faces[~bottom])  # what an arm from above sees
     band = 1e-3
-    support = SupportPlane(AxisPlane(2, 0.0), band)
+    support = SupportPlane(HalfSpace(np.array([0.0, 0.0, 1.0]), 0.0), band)
     tau = 0.05
     without = evaluate_meshes(open_box, reference, settings(tau=tau))
     with_support = evaluate_meshes(open_box, reference, settings(tau=tau, support=support))
@@ -174,7 +173,7 @@ def test_support_plane_leaves_out_the_untouchable_bottom() -> None:
 def test_support_plane_above_everything_is_an_input_error() -> None:
     box = trimesh.creation.box(extents=(1, 1, 1))
     with pytest.raises(InputError, match="support band"):
-        evaluate_meshes(box, box, settings(support=SupportPlane(AxisPlane(2, 5.0), 0.0)))
+        evaluate_meshes(box, box, settings(support=SupportPlane(HalfSpace(np.array([0.0, 0.0, 1.0]), 5.0), 0.0)))
 
 
 def test_reference_transform_moves_the_reference_into_the_mesh_frame() -> None:

@@ -22,6 +22,7 @@ from hapticli.evaluation.profile import (
 )
 from hapticli.evaluation.result import EvaluationSettings
 from hapticli.evaluation.support import AxisPlane, SupportPlane
+from hapticli.meshing.surface import HalfSpace
 
 ARM_PLANE = AxisPlane(1, 0.0)  # the planar arm works in y = 0; its sections are in (x, z)
 SAMPLES = 4096
@@ -78,7 +79,7 @@ def test_support_plane_drops_the_table_edge_from_the_reference() -> None:
     ref = section_polylines(unit_block(), ARM_PLANE)
     # What an arm coming from above traces: left wall, top, right wall, without the bottom edge.
     u_shape = [np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]])]
-    table = SupportPlane(AxisPlane(2, 0.0), 0.0)
+    table = SupportPlane(HalfSpace(np.array([0.0, 0.0, 1.0]), 0.0), 0.0)
     without = profile_metrics(ref, u_shape, ARM_PLANE, samples=SAMPLES)
     with_table = profile_metrics(ref, u_shape, ARM_PLANE, samples=SAMPLES, support=table)
     h = 4.0 / SAMPLES

@@ -33,9 +33,7 @@ def winding_number(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
 
 def test_concentric_similar_spheres_give_the_cubed_radius_ratio() -> None:
     r1, r2 = 0.04, 0.05
-    result = volumetric_iou(
-        trimesh.creation.icosphere(3, radius=r1), trimesh.creation.icosphere(3, radius=r2)
-    )
+    result = volumetric_iou(trimesh.creation.icosphere(3, radius=r1), trimesh.creation.icosphere(3, radius=r2))
     assert result.reason is None
     assert result.iou == pytest.approx((r1 / r2) ** 3, rel=1e-9)
 

@@ -11,14 +11,17 @@ import numpy as np
 import trimesh
 
 from hapticli.cli.common import handle_errors, log, progress
+from hapticli.cli.options import Plane
 from hapticli.errors import InputError
 from hapticli.evaluation.error_mesh import COLORMAP, coloured_error_mesh, vertex_distances
 from hapticli.evaluation.evaluate import check_transform, evaluate_meshes, place_reference
 from hapticli.evaluation.report import format_table
 from hapticli.evaluation.result import EvaluationSettings
-from hapticli.evaluation.support import AXES, AxisPlane, SupportPlane
+from hapticli.evaluation.support import AxisPlane, SupportPlane
 from hapticli.io.atomic import atomic_output
+from hapticli.io.mesh_writer import save_mesh
 from hapticli.io.meshes import load_mesh, mesh_from_bytes
+from hapticli.meshing.surface import HalfSpace
 
 _UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6, "µm": 1e-6}
 _NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
@@ -44,15 +47,6 @@ def parse_fraction(text: str, what: str) -> float:
     if not 0.0 < value <= 1.0:
         raise InputError(f"{what}: {text!r} must lie in (0, 100%]")
     return value
-
-
-def parse_axis_plane(text: str, what: str) -> AxisPlane:
-    """'z=0', 'y = 0.05', 'x=-2cm' -> AxisPlane."""
-    axis, sep, value = text.partition("=")
-    axis = axis.strip().lower()
-    if not sep or axis not in AXES or len(axis) != 1:
-        raise InputError(f"{what}: {text!r} is not an axis plane (e.g. 'z=0' or 'y=0.05')")
-    return AxisPlane(AXES.index(axis), parse_length(value, what))
 
 
 def parse_transform(text: str) -> np.ndarray:
@@ -109,8 +103,8 @@ def load_reference(path: Path) -> trimesh.Trimesh:
 )
 @click.option(
     "--support-plane",
-    "support_text",
-    help="Plane the object rests on, e.g. 'z=0': reference samples on/below it are not scored.",
+    type=Plane(),
+    help="Table the object rests on, 'z=0' or 'nx,ny,nz,d': reference on or below it is not scored.",
 )
 @click.option(
     "--support-band",
@@ -124,7 +118,7 @@ def load_reference(path: Path) -> trimesh.Trimesh:
     "transform_text",
     help="4x4 reference -> mesh frame: a .npy/.txt file or 16 comma-separated numbers.",
 )
-@click.option("--plane", "plane_text", help="Section plane for the 2-D profile metrics, e.g. 'y=0'.")
+@click.option("--plane", "section_plane", type=Plane(), help="Section plane for 2-D profile metrics, e.g. 'y=0'.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), help="Overlay figure (PNG).")
 @click.option(
@@ -140,10 +134,10 @@ def cmd(
     seed: int,
     tau_text: str | None,
     tau_rel_text: str,
-    support_text: str | None,
+    support_plane: HalfSpace | None,
     band_text: str,
     transform_text: str | None,
-    plane_text: str | None,
+    section_plane: HalfSpace | None,
     as_json: bool,
     plot: Path | None,
     error_mesh: Path | None,
@@ -157,11 +151,11 @@ def cmd(
     if tau is not None and tau <= 0:
         raise InputError(f"--tau: {tau_text!r} must be positive")
     support = None
-    if support_text is not None:
+    if support_plane is not None:
         band = parse_length(band_text, "--support-band")
         if band < 0:
             raise InputError(f"--support-band: {band_text!r} must not be negative")
-        support = SupportPlane(parse_axis_plane(support_text, "--support-plane"), band)
+        support = SupportPlane(support_plane, band)
     settings = EvaluationSettings(
         samples=samples,
         seed=seed,
@@ -169,8 +163,10 @@ def cmd(
         tau_relative=parse_fraction(tau_rel_text, "--tau-relative"),
         support=support,
         reference_transform=parse_transform(transform_text) if transform_text is not None else None,
-        plane=parse_axis_plane(plane_text, "--plane") if plane_text is not None else None,
+        plane=AxisPlane.from_half_space(section_plane) if section_plane is not None else None,
     )
+    if error_mesh is not None and error_mesh.suffix.lower() != ".ply":
+        raise InputError(f"--error-mesh: {error_mesh} must be a .ply file (STL cannot hold colours)")
     reconstruction = load_mesh(mesh)
     reference_mesh = load_reference(reference)
     progress(f"evaluating {mesh} against {reference} ({samples} samples each)")
@@ -186,9 +182,9 @@ def cmd(
             plot_overlay(reconstruction, placed, result, tmp)
         progress(f"overlay figure: {plot}")
     if error_mesh is not None:
-        coloured, top = coloured_error_mesh(reconstruction, vertex_distances(reconstruction, placed))
-        with atomic_output(error_mesh) as tmp:
-            coloured.export(tmp, file_type="ply")
+        distances = vertex_distances(reconstruction, placed)
+        coloured, top = coloured_error_mesh(reconstruction, distances)
+        save_mesh(error_mesh, coloured, {"distance": distances})
         progress(f"error mesh: {error_mesh} ({COLORMAP} colours 0 .. {top:.4g}, vertex property 'distance')")
 
     click.echo(json.dumps(result.to_dict(), indent=2) if as_json else format_table(result))

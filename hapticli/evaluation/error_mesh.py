@@ -18,11 +18,10 @@ def vertex_distances(mesh: trimesh.Trimesh, reference: trimesh.Trimesh) -> np.nd
 
 
 def coloured_error_mesh(mesh: trimesh.Trimesh, distances: np.ndarray) -> tuple[trimesh.Trimesh, float]:
-    """A copy of `mesh` with `distance` as a vertex property and as viridis colours; returns the scale top."""
+    """A copy of `mesh` with the distances as viridis vertex colours; returns it and the colour scale top."""
     top = float(np.percentile(distances, SCALE_PERCENTILE))
     scaled = np.clip(distances / top, 0.0, 1.0) if top > 0 else np.zeros_like(distances)
     rgba = (colormaps[COLORMAP](scaled) * 255).round().astype(np.uint8)
     out = trimesh.Trimesh(vertices=mesh.vertices.copy(), faces=mesh.faces.copy(), process=False)
     out.visual.vertex_colors = rgba
-    out.vertex_attributes["distance"] = distances.astype(np.float64)
     return out, top

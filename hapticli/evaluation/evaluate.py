@@ -50,9 +50,7 @@ def _frame_warnings(reconstruction: MeshInfo, reference: MeshInfo, settings: Eva
     lo = np.maximum(reconstruction.bounds[0], reference.bounds[0])
     hi = np.minimum(reconstruction.bounds[1], reference.bounds[1])
     if np.any(lo > hi):
-        warnings.append(
-            "the bounding boxes do not overlap: not in the same frame? (see --reference-transform)"
-        )
+        warnings.append("the bounding boxes do not overlap: not in the same frame? (see --reference-transform)")
     if settings.tau is not None and reference.longest_side > 10.0:
         warnings.append(
             f"the reference is {reference.longest_side:.4g} units long: absolute tau {settings.tau:g} is in "

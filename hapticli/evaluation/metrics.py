@@ -83,6 +83,4 @@ def fscore(accuracy: Directed, completeness: Directed, tau: float) -> FScore:
     precision = float(np.mean(accuracy.distance < tau))
     recall = float(np.mean(completeness.distance < tau))
     total = precision + recall
-    return FScore(
-        tau=tau, precision=precision, recall=recall, fscore=2 * precision * recall / total if total else 0.0
-    )
+    return FScore(tau=tau, precision=precision, recall=recall, fscore=2 * precision * recall / total if total else 0.0)

@@ -27,28 +27,33 @@ from hapticli.evaluation.support import AXES, AxisPlane, SupportPlane
 REFERENCE_STYLE = {"color": "black", "linewidth": 2.0}
 RECONSTRUCTION_STYLE = {"color": "tab:orange", "linewidth": 1.6}
 SILHOUETTE_SAMPLES = 20_000
+MM = 1e3  # meshes are in metres (SI), plots in millimetres like the paper's figures
 
 
 def _draw_lines(ax: Axes, polylines: Sequence[np.ndarray], label: str, style: dict) -> None:
     for i, line in enumerate(polylines):
-        ax.plot(line[:, 0], line[:, 1], label=label if i == 0 else None, **style)
+        ax.plot(line[:, 0] * MM, line[:, 1] * MM, label=label if i == 0 else None, **style)
 
 
 def _draw_support(ax: Axes, support: SupportPlane | None, plane: AxisPlane) -> None:
-    """The table as a hatched band, in views that show the support axis."""
-    if support is None or support.plane.axis not in plane.in_plane_axes:
+    """An axis-aligned table as a hatched band on its far side, in views that show its axis."""
+    if support is None:
         return
-    vertical = plane.in_plane_axes.index(support.plane.axis) == 0
-    level = support.plane.offset
-    span = (level - 4 * support.band, level + support.band)
-    kwargs = {
-        "facecolor": "none",
-        "hatch": "///",
-        "edgecolor": "tab:gray",
-        "linewidth": 0,
-        "label": "support",
-    }
-    (ax.axvspan if vertical else ax.axhspan)(*span, **kwargs)
+    normal = support.half_space.normal
+    axis = int(np.argmax(np.abs(normal)))
+    if not np.isclose(abs(normal[axis]), 1.0) or axis not in plane.in_plane_axes:
+        return
+    side = np.sign(normal[axis])
+    level = support.half_space.offset * side * MM
+    band = support.band * MM
+    span = sorted((level + side * band, level - side * max(4 * band, 0.02 * _span(ax))))
+    style = {"facecolor": "none", "hatch": "///", "edgecolor": "tab:gray", "linewidth": 0, "label": "support"}
+    (ax.axvspan if plane.in_plane_axes.index(axis) == 0 else ax.axhspan)(*span, **style)
+
+
+def _span(ax: Axes) -> float:
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    return max(x1 - x0, y1 - y0)
 
 
 def _view(
@@ -61,13 +66,13 @@ def _view(
     title: str,
 ) -> None:
     h, v = plane.in_plane_axes
-    ax.scatter(silhouette[:, h], silhouette[:, v], s=0.3, color="0.85", rasterized=True, zorder=0)
+    ax.scatter(silhouette[:, h] * MM, silhouette[:, v] * MM, s=0.3, color="0.85", rasterized=True, zorder=0)
     _draw_lines(ax, section_polylines(reference, plane), "reference", REFERENCE_STYLE)
     _draw_lines(ax, section_polylines(reconstruction, plane), "reconstruction", RECONSTRUCTION_STYLE)
     _draw_support(ax, support, plane)
     ax.set_title(title, fontsize=10)
-    ax.set_xlabel(f"{AXES[h]}")
-    ax.set_ylabel(f"{AXES[v]}")
+    ax.set_xlabel(f"{AXES[h]} [mm]")
+    ax.set_ylabel(f"{AXES[v]} [mm]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, linewidth=0.3)
 
@@ -91,9 +96,7 @@ def plot_overlay(
     if settings.plane is not None:
         text = f"profile in {settings.plane}"
         if result.profile is not None:
-            text += (
-                f"\n2-D Chamfer-L1 {result.profile.chamfer_l1:.3g}, Hausdorff {result.profile.hausdorff:.3g}"
-            )
+            text += f"\n2-D Chamfer-L1 {result.profile.chamfer_l1:.3g}, Hausdorff {result.profile.hausdorff:.3g}"
         _view(axes[-1], reconstruction, reference, settings.plane, silhouette, settings.support, text)
     s = result.surface
     fig.suptitle(

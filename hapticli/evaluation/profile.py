@@ -63,9 +63,7 @@ def sample_polylines(polylines: Sequence[np.ndarray], count: int) -> np.ndarray:
     cumulative = np.concatenate([[0.0], np.cumsum(lengths)])
     s = (np.arange(count) + 0.5) * cumulative[-1] / count
     seg = np.clip(np.searchsorted(cumulative, s, side="right") - 1, 0, len(lengths) - 1)
-    fraction = np.where(
-        lengths[seg] > 0, (s - cumulative[seg]) / np.where(lengths[seg] > 0, lengths[seg], 1), 0
-    )
+    fraction = np.where(lengths[seg] > 0, (s - cumulative[seg]) / np.where(lengths[seg] > 0, lengths[seg], 1), 0)
     return starts[seg] + fraction[:, None] * (ends[seg] - starts[seg])
 
 

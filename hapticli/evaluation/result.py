@@ -100,6 +100,9 @@ class EvaluationResult:
 def _plain(value: Any) -> Any:
     if isinstance(value, AxisPlane):
         return str(value)
+    if isinstance(value, SupportPlane):
+        h = value.half_space
+        return {"plane": str(value), "normal": h.normal.tolist(), "offset": h.offset, "band": value.band}
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, np.ndarray):
