@@ -51,6 +51,10 @@ def _draw_support(ax: Axes, support: SupportPlane | None, plane: AxisPlane) -> N
     (ax.axvspan if plane.in_plane_axes.index(axis) == 0 else ax.axhspan)(*span, **style)
 
 
+def _mm(plane: AxisPlane) -> str:
+    return f"{AXES[plane.axis]} = {plane.offset * MM:.4g} mm"
+
+
 def _span(ax: Axes) -> float:
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
     return max(x1 - x0, y1 - y0)
@@ -89,23 +93,25 @@ def plot_overlay(
     views = [AxisPlane(2, centre[2]), AxisPlane(1, centre[1]), AxisPlane(0, centre[0])]
     names = ["top", "front", "side"]
     panels = len(views) + (settings.plane is not None)
-    fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 4.6), constrained_layout=True)
+    fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 4.9), constrained_layout=True)
     silhouette = sample_surface(reference, SILHOUETTE_SAMPLES, settings.seed).points
     for ax, plane, name in zip(axes, views, names, strict=False):
-        _view(ax, reconstruction, reference, plane, silhouette, settings.support, f"{name}: section {plane}")
+        _view(ax, reconstruction, reference, plane, silhouette, settings.support, f"{name}: section {_mm(plane)}")
     if settings.plane is not None:
-        text = f"profile in {settings.plane}"
+        text = f"profile in {_mm(settings.plane)}"
         if result.profile is not None:
-            text += f"\n2-D Chamfer-L1 {result.profile.chamfer_l1:.3g}, Hausdorff {result.profile.hausdorff:.3g}"
+            p = result.profile
+            text += f"\n2-D Chamfer-L1 {p.chamfer_l1 * MM:.3g} mm, Hausdorff {p.hausdorff * MM:.3g} mm"
         _view(axes[-1], reconstruction, reference, settings.plane, silhouette, settings.support, text)
     s = result.surface
     fig.suptitle(
         f"{Path(result.reconstruction.name).name} vs {Path(result.reference.name).name}: "
-        f"Chamfer-L1 {s.chamfer_l1:.3g}, "
-        f"F-score@{result.fscore_relative.tau:.3g} {result.fscore_relative.fscore:.3f}, "
+        f"Chamfer-L1 {s.chamfer_l1 * MM:.3g} mm, "
+        f"F-score@{result.fscore_relative.tau * MM:.3g} mm {result.fscore_relative.fscore:.3f}, "
         f"normal consistency {s.normal_consistency:.3f}",
         fontsize=11,
     )
-    axes[0].legend(loc="best", fontsize=8)
+    labelled = {label: handle for ax in axes for handle, label in zip(*ax.get_legend_handles_labels(), strict=True)}
+    fig.legend(labelled.values(), labelled.keys(), loc="outside lower center", ncol=len(labelled), fontsize=9)
     fig.savefig(path, format="png", dpi=120)
     plt.close(fig)
