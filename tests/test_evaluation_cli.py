@@ -156,9 +156,10 @@ def test_reference_transform_from_numbers_and_npy(meshes: tuple[Path, Path], tmp
     transform = np.eye(4)
     transform[0, 3] = -1.0
     np.save(tmp_path / "t.npy", transform)
+    np.savetxt(tmp_path / "t.txt", transform)
     numbers = ",".join(f"{v:g}" for v in transform.ravel())
     direct = json.loads(run(rec, ref, *FAST, "--json")[1])
-    for spec in (numbers, tmp_path / "t.npy"):
+    for spec in (numbers, tmp_path / "t.npy", tmp_path / "t.txt"):
         code, out, _ = run(rec, tmp_path / "moved.stl", *FAST, "--json", "--reference-transform", spec)
         assert code == 0
         assert json.loads(out)["surface"]["chamfer_l1"] == pytest.approx(direct["surface"]["chamfer_l1"], rel=1e-6)
@@ -215,6 +216,7 @@ def test_bad_inputs_give_one_line_errors(meshes: tuple[Path, Path], tmp_path: Pa
         ((rec, ref, "--tau", "0"), "must be positive"),
         ((rec, ref, "--plane", "1,1,0,0"), "must be axis-aligned"),
         ((rec, ref, "--error-mesh", tmp_path / "err.stl"), "must be a .ply"),
+        ((rec, ref, "--plot", tmp_path / "fig.jpeg"), "must end in .png"),
         ((rec, ref, "--reference-transform", "1,2,3"), "expected 16 numbers"),
         ((rec, ref, "--reference-transform", ",".join(["0"] * 15 + ["1"])), "singular"),
         ((rec, ref, "--plane", "y=1"), "does not cut the reference"),

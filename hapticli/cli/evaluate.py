@@ -23,6 +23,7 @@ from hapticli.io.mesh_writer import save_mesh
 from hapticli.io.meshes import load_mesh, mesh_from_bytes
 from hapticli.meshing.surface import HalfSpace
 
+FIGURE_FORMATS = (".png", ".svg", ".pdf")
 _UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6, "µm": 1e-6}
 _NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
 _LENGTH = re.compile(rf"^\s*({_NUMBER})\s*(m|cm|mm|um|µm)?\s*$")
@@ -92,7 +93,7 @@ def load_reference(path: Path) -> trimesh.Trimesh:
     show_default=True,
     help="Surface samples on each mesh.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the surface sampling.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the surface sampling.")
 @click.option("--tau", "tau_text", help="Absolute F-score threshold: '2mm', '0.5cm', '0.002' (metres).")
 @click.option(
     "--tau-relative",
@@ -120,7 +121,7 @@ def load_reference(path: Path) -> trimesh.Trimesh:
 )
 @click.option("--plane", "section_plane", type=Plane(), help="Section plane for 2-D profile metrics, e.g. 'y=0'.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
-@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), help="Overlay figure (PNG).")
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), help="Overlay figure (.png, .svg or .pdf).")
 @click.option(
     "--error-mesh",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -165,6 +166,8 @@ def cmd(
         reference_transform=parse_transform(transform_text) if transform_text is not None else None,
         plane=AxisPlane.from_half_space(section_plane) if section_plane is not None else None,
     )
+    if plot is not None and plot.suffix.lower() not in FIGURE_FORMATS:
+        raise InputError(f"--plot: {plot} must end in {', '.join(FIGURE_FORMATS)}")
     if error_mesh is not None and error_mesh.suffix.lower() != ".ply":
         raise InputError(f"--error-mesh: {error_mesh} must be a .ply file (STL cannot hold colours)")
     reconstruction = load_mesh(mesh)
@@ -179,7 +182,7 @@ def cmd(
         from hapticli.evaluation.plots import plot_overlay  # matplotlib only when a figure is asked for
 
         with atomic_output(plot) as tmp:
-            plot_overlay(reconstruction, placed, result, tmp)
+            plot_overlay(reconstruction, placed, result, tmp, plot.suffix.lower()[1:])
         progress(f"overlay figure: {plot}")
     if error_mesh is not None:
         distances = vertex_distances(reconstruction, placed)

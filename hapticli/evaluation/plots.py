@@ -1,4 +1,4 @@
-"""Overlay figures of reconstruction and reference (like the paper's Figs. 4d and 5d), written as PNG.
+"""Overlay figures of reconstruction and reference (like the paper's Figs. 4d and 5d), written as PNG/SVG/PDF.
 
 Three orthographic views, each the two surfaces' sections through the reference's centre over the
 reference's projected silhouette, and for planar data the profile in the arm's plane.
@@ -86,8 +86,9 @@ def plot_overlay(
     reference: trimesh.Trimesh,
     result: EvaluationResult,
     path: str | os.PathLike[str],
+    file_format: str = "png",
 ) -> None:
-    """Write the overlay figure to `path` (PNG); `reference` must be in the evaluation frame."""
+    """Write the overlay figure to `path` (png, svg or pdf); `reference` must be in the evaluation frame."""
     settings = result.settings
     centre = reference.bounds.mean(axis=0)
     views = [AxisPlane(2, centre[2]), AxisPlane(1, centre[1]), AxisPlane(0, centre[0])]
@@ -113,5 +114,5 @@ def plot_overlay(
     )
     labelled = {label: handle for ax in axes for handle, label in zip(*ax.get_legend_handles_labels(), strict=True)}
     fig.legend(labelled.values(), labelled.keys(), loc="outside lower center", ncol=len(labelled), fontsize=9)
-    fig.savefig(path, format="png", dpi=120)
+    fig.savefig(path, format=file_format, dpi=120)
     plt.close(fig)
