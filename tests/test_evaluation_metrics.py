@@ -18,7 +18,9 @@ from scipy.spatial import cKDTree
 
 from hapticli.errors import InputError
 from hapticli.evaluation.evaluate import evaluate_meshes
+from hapticli.evaluation.metrics import Directed
 from hapticli.evaluation.result import EvaluationSettings
+from hapticli.evaluation.sampling import SurfaceSamples, sample_surface
 from hapticli.evaluation.support import SupportPlane
 from hapticli.meshing.surface import HalfSpace
 
@@ -199,3 +201,24 @@ def test_unit_mixup_warns() -> None:
     assert any("scales differ" in w and "units" in w for w in result.warnings)
     same = evaluate_meshes(metres, metres, EvaluationSettings(samples=2000))
     assert not same.warnings
+
+
+def test_normal_consistency_both_ways_on_a_lid_against_its_box() -> None:
+    box = trimesh.creation.box(extents=(1, 1, 1))
+    top = box.face_normals[:, 2] > 0.5
+    lid = trimesh.Trimesh(box.vertices, box.faces[top])  # only the top face of the box
+    result = evaluate_meshes(lid, box, settings())
+    s = result.surface
+    # Reference -> lid: top and bottom samples meet the lid's normal (|dot| = 1), side samples are
+    # perpendicular to it (0); so the mean is the binomial fraction of samples on top and bottom, 1/3.
+    p = 1 / 3
+    assert abs(s.normal_completeness - p) <= 4 * math.sqrt(p * (1 - p) / N)
+    # Lid -> reference: |dot| = 1 unless a lid sample is nearer a side sample than any top sample, which
+    # needs its edge distance below R (top-face spacing): area fraction <= 4 E[R] = 2 / sqrt(rho).
+    miss = 2 / math.sqrt(N / 6)
+    assert 1 - miss - 4 * math.sqrt(miss / N) <= s.normal_accuracy <= 1.0
+    assert s.normal_consistency == pytest.approx(0.5 * (s.normal_accuracy + s.normal_completeness))
+    # Orientation does not matter (|dot|): inside-out normals give the same numbers.
+    a, b = sample_surface(lid, 1000, 1), sample_surface(box, 1000, 2)
+    flipped = SurfaceSamples(a.points, -a.normals)
+    assert np.array_equal(Directed.between(flipped, b).normal_dot, Directed.between(a, b).normal_dot)
