@@ -218,6 +218,12 @@ def test_normal_consistency_both_ways_on_a_lid_against_its_box() -> None:
     miss = 2 / math.sqrt(N / 6)
     assert 1 - miss - 4 * math.sqrt(miss / N) <= s.normal_accuracy <= 1.0
     assert s.normal_consistency == pytest.approx(0.5 * (s.normal_accuracy + s.normal_completeness))
+    # Hausdorff: bottom samples are 1 below the lid (plus a lateral offset to the nearest lid sample:
+    # the largest of N is below (ln N + 10) / (pi rho) in square); lid samples are on the box's top.
+    r2_max = (math.log(N) + 10) / (math.pi * N)
+    assert 1.0 <= s.hausdorff_completeness <= math.sqrt(1.0 + r2_max)
+    assert s.hausdorff_accuracy <= math.sqrt(r2_max * 6)
+    assert s.hausdorff == s.hausdorff_completeness
     # Orientation does not matter (|dot|): inside-out normals give the same numbers.
     a, b = sample_surface(lid, 1000, 1), sample_surface(box, 1000, 2)
     flipped = SurfaceSamples(a.points, -a.normals)

@@ -85,6 +85,9 @@ def test_support_plane_drops_the_table_edge_from_the_reference() -> None:
     h = 4.0 / SAMPLES
     # The bottom edge is min(x, 1 - x) from the walls: mean 1/4 over a quarter of the perimeter.
     assert without.completeness == pytest.approx(1 / 16, abs=h / 4)
+    assert without.accuracy == pytest.approx(0.0, abs=1e-12)
+    assert without.chamfer_l1 == pytest.approx(1 / 32, abs=h / 8)
+    assert without.hausdorff == pytest.approx(0.5, abs=h / 2)  # the middle of the bottom edge
     assert with_table.completeness == pytest.approx(0.0, abs=1e-12)
     assert with_table.reference_samples_kept == pytest.approx(SAMPLES * 3 / 4, abs=2)
     assert with_table.accuracy == pytest.approx(0.0, abs=1e-12)
