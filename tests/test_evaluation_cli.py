@@ -235,18 +235,18 @@ def test_bad_inputs_give_one_line_errors(meshes: tuple[Path, Path], tmp_path: Pa
 
 def test_session_reference(meshes: tuple[Path, Path], tmp_path: Path) -> None:
     pytest.importorskip("hapticli.session.reader")
-    from mcap.writer import Writer
+    from hapticli.session.writer import SessionWriter
 
     rec, ref = meshes
     stl = trimesh.load(ref).export(file_type="stl")
     for name, attach in (("with.mcap", True), ("without.mcap", False)):
-        with (tmp_path / name).open("wb") as stream:
-            writer = Writer(stream)
-            writer.start(profile="ros2")
+        with SessionWriter(tmp_path / name, {"hapticli": {"version": "test"}}) as writer:
             if attach:
-                writer.add_attachment(0, 0, "reference.stl", "model/stl", stl)
-            writer.finish()
+                writer.attach_reference(stl)
     code, out, _ = run(rec, tmp_path / "with.mcap", *FAST, "--json")
     assert code == 0 and json.loads(out)["volume"]["iou"] == pytest.approx((R_REC / R_REF) ** 3, rel=1e-6)
     code, _, err = run(rec, tmp_path / "without.mcap", *FAST)
     assert code == 2 and "no reference.stl attachment" in error_line(err)
+    (tmp_path / "truncated.mcap").write_bytes((tmp_path / "with.mcap").read_bytes()[:100])
+    code, _, err = run(rec, tmp_path / "truncated.mcap", *FAST)
+    assert code == 2 and error_line(err)
