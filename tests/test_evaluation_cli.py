@@ -235,16 +235,25 @@ def test_bad_inputs_give_one_line_errors(meshes: tuple[Path, Path], tmp_path: Pa
 
 def test_session_reference(meshes: tuple[Path, Path], tmp_path: Path) -> None:
     pytest.importorskip("hapticli.session.reader")
+    import hapticli.arms
     from hapticli.session.writer import SessionWriter
 
     rec, ref = meshes
     stl = trimesh.load(ref).export(file_type="stl")
+    arm = {"name": "planar4", "toml": (Path(hapticli.arms.__file__).parent / "planar4.toml").read_text()}
     for name, attach in (("with.mcap", True), ("without.mcap", False)):
-        with SessionWriter(tmp_path / name, {"hapticli": {"version": "test"}}) as writer:
+        with SessionWriter(tmp_path / name, {"arm": arm}) as writer:
             if attach:
                 writer.attach_reference(stl)
-    code, out, _ = run(rec, tmp_path / "with.mcap", *FAST, "--json")
-    assert code == 0 and json.loads(out)["volume"]["iou"] == pytest.approx((R_REC / R_REF) ** 3, rel=1e-6)
+    code, out, err = run(rec, tmp_path / "with.mcap", *FAST, "--json")
+    data = json.loads(out)
+    assert code == 0 and data["volume"]["iou"] == pytest.approx((R_REC / R_REF) ** 3, rel=1e-6)
+    # The session's table (z = 0) and the planar arm's plane (y = 0, from the arm file) are the defaults.
+    assert data["settings"]["support"]["plane"].startswith("z=0") and "session's table" in err
+    assert data["settings"]["plane"] == "y=0" and data["profile"]["plane"] == "y=0"
+    code, out, _ = run(rec, tmp_path / "with.mcap", *FAST, "--json", "--plane", "x=0", "--support-plane", "z=-1")
+    data = json.loads(out)
+    assert data["settings"]["plane"] == "x=0" and data["settings"]["support"]["plane"].startswith("z=-1")
     code, _, err = run(rec, tmp_path / "without.mcap", *FAST)
     assert code == 2 and "no reference.stl attachment" in error_line(err)
     (tmp_path / "truncated.mcap").write_bytes((tmp_path / "with.mcap").read_bytes()[:100])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import click
@@ -12,6 +13,7 @@ import trimesh
 
 from hapticli.cli.common import handle_errors, log, progress
 from hapticli.cli.options import Plane
+from hapticli.config.arm import arm_from_text
 from hapticli.errors import InputError
 from hapticli.evaluation.error_mesh import COLORMAP, coloured_error_mesh, vertex_distances
 from hapticli.evaluation.evaluate import check_transform, evaluate_meshes, place_reference
@@ -71,16 +73,40 @@ def parse_transform(text: str) -> np.ndarray:
     return check_transform(matrix)
 
 
-def load_reference(path: Path) -> trimesh.Trimesh:
-    """A reference mesh file, or the `reference.stl` attachment of a session .mcap."""
+# The arm files' base frame: z up, origin on the table top, so a session's table is z = 0.
+SESSION_TABLE = HalfSpace(np.array([0.0, 0.0, 1.0]), 0.0)
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The reference mesh, and for a session the arm's plane (planar arms) to score the profile in."""
+
+    mesh: trimesh.Trimesh
+    from_session: bool
+    arm_plane: AxisPlane | None = None
+
+
+def load_reference(path: Path) -> Reference:
+    """A reference mesh file, or the `reference.stl` attachment (and the arm) of a session .mcap."""
     if path.suffix.lower() != ".mcap":
-        return load_mesh(path)
-    from hapticli.session.reader import read_reference_mesh  # the session layer is only needed here
+        return Reference(load_mesh(path), from_session=False)
+    from hapticli.session.reader import UNREADABLE, corrupt, open_session, read_reference_mesh
 
     data = read_reference_mesh(path)
     if data is None:
         raise InputError(f"{path}: the session has no reference.stl attachment; pass the reference mesh file")
-    return mesh_from_bytes(data, "stl", f"{path} (reference.stl)")
+    stream, reader = open_session(path)
+    with stream:
+        try:
+            arm_text = next((m.metadata.get("toml") for m in reader.iter_metadata() if m.name == "arm"), None)
+        except UNREADABLE as exc:
+            raise corrupt(path, "cannot read metadata", exc) from None
+    plane = None
+    if arm_text is not None:
+        normal = arm_from_text(arm_text, f"{path}: arm metadata").plane_normal
+        if normal is not None and np.isclose(np.max(np.abs(normal)), 1.0):
+            plane = AxisPlane.from_half_space(HalfSpace(normal, 0.0))  # planar arms work through the base
+    return Reference(mesh_from_bytes(data, "stl", f"{path} (reference.stl)"), from_session=True, arm_plane=plane)
 
 
 @click.command("evaluate")
@@ -105,7 +131,8 @@ def load_reference(path: Path) -> trimesh.Trimesh:
 @click.option(
     "--support-plane",
     type=Plane(),
-    help="Table the object rests on, 'z=0' or 'nx,ny,nz,d': reference on or below it is not scored.",
+    help="Table the object rests on, 'z=0' or 'nx,ny,nz,d': reference on or below it is not scored "
+    "(default for a session: its table, z=0).",
 )
 @click.option(
     "--support-band",
@@ -119,7 +146,12 @@ def load_reference(path: Path) -> trimesh.Trimesh:
     "transform_text",
     help="4x4 reference -> mesh frame: a .npy/.txt file or 16 comma-separated numbers.",
 )
-@click.option("--plane", "section_plane", type=Plane(), help="Section plane for 2-D profile metrics, e.g. 'y=0'.")
+@click.option(
+    "--plane",
+    "section_plane",
+    type=Plane(),
+    help="Section plane for 2-D profile metrics, e.g. 'y=0' (default for a planar session: the arm's).",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), help="Overlay figure (.png, .svg or .pdf).")
 @click.option(
@@ -151,27 +183,35 @@ def cmd(
     tau = parse_length(tau_text, "--tau") if tau_text is not None else None
     if tau is not None and tau <= 0:
         raise InputError(f"--tau: {tau_text!r} must be positive")
-    support = None
-    if support_plane is not None:
-        band = parse_length(band_text, "--support-band")
-        if band < 0:
-            raise InputError(f"--support-band: {band_text!r} must not be negative")
-        support = SupportPlane(support_plane, band)
-    settings = EvaluationSettings(
-        samples=samples,
-        seed=seed,
-        tau=tau,
-        tau_relative=parse_fraction(tau_rel_text, "--tau-relative"),
-        support=support,
-        reference_transform=parse_transform(transform_text) if transform_text is not None else None,
-        plane=AxisPlane.from_half_space(section_plane) if section_plane is not None else None,
-    )
+    band = parse_length(band_text, "--support-band")
+    if band < 0:
+        raise InputError(f"--support-band: {band_text!r} must not be negative")
+    tau_relative = parse_fraction(tau_rel_text, "--tau-relative")
+    transform = parse_transform(transform_text) if transform_text is not None else None
+    plane = AxisPlane.from_half_space(section_plane) if section_plane is not None else None
     if plot is not None and plot.suffix.lower() not in FIGURE_FORMATS:
         raise InputError(f"--plot: {plot} must end in {', '.join(FIGURE_FORMATS)}")
     if error_mesh is not None and error_mesh.suffix.lower() != ".ply":
         raise InputError(f"--error-mesh: {error_mesh} must be a .ply file (STL cannot hold colours)")
+
     reconstruction = load_mesh(mesh)
-    reference_mesh = load_reference(reference)
+    ref = load_reference(reference)
+    reference_mesh = ref.mesh
+    if ref.from_session and support_plane is None:
+        support_plane = SESSION_TABLE
+        progress("support plane z=0: the session's table (give --support-plane to override)")
+    if plane is None and ref.arm_plane is not None:
+        plane = ref.arm_plane
+        progress(f"profile plane {plane}: the session's planar arm (give --plane to override)")
+    settings = EvaluationSettings(
+        samples=samples,
+        seed=seed,
+        tau=tau,
+        tau_relative=tau_relative,
+        support=SupportPlane(support_plane, band) if support_plane is not None else None,
+        reference_transform=transform,
+        plane=plane,
+    )
     progress(f"evaluating {mesh} against {reference} ({samples} samples each)")
     result = evaluate_meshes(reconstruction, reference_mesh, settings, names=(str(mesh), str(reference)))
     for warning in result.warnings:
