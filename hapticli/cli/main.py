@@ -6,6 +6,7 @@ import click
 
 from hapticli import __version__
 from hapticli.cli.common import setup_logging
+from hapticli.cli.evaluate import cmd as evaluate_cmd
 from hapticli.cli.firmware import firmware
 from hapticli.cli.reconstruct import reconstruct
 from hapticli.cli.session import info, recover
@@ -27,6 +28,7 @@ cli.add_command(reconstruct)
 cli.add_command(info)
 cli.add_command(recover)
 cli.add_command(firmware)
+cli.add_command(evaluate_cmd)
 
 
 def main() -> None:
