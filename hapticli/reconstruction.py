@@ -10,15 +10,20 @@ import logging
 from dataclasses import dataclass, field
 
 import numpy as np
+import psutil
 import trimesh
 
 from hapticli.errors import InputError
-from hapticli.gpis.model import GPISModel, fit
+from hapticli.gpis.local import LocalGPIS, fit_local
+from hapticli.gpis.model import GPISModel, Hyper, dense_bytes, fit
 from hapticli.meshing.grid import Progress
 from hapticli.meshing.planar import Plane, contour_field, extrude, fit_plane, is_planar
 from hapticli.meshing.surface import HalfSpace, mesh_field
 
 log = logging.getLogger(__name__)
+
+METHODS = ("auto", "dense", "local")
+DENSE_LIMIT = 2500  # contacts: a dense fit of 10^4 unknowns takes seconds; beyond, local experts are faster
 
 
 @dataclass
@@ -36,12 +41,13 @@ class ReconstructOptions:
     planar: bool | None = None  # None: detect
     depth: float | None = None  # extrusion depth of planar data; None: half the contour's extent
     variance: bool = False
+    method: str = "auto"
 
 
 @dataclass
 class Reconstruction:
     mesh: trimesh.Trimesh
-    model: GPISModel
+    model: GPISModel | LocalGPIS
     plane: Plane | None = None  # planar path only
     contours: list[np.ndarray] | None = None  # planar path: closed contours in plane coordinates
     points2d: np.ndarray | None = None
@@ -50,18 +56,27 @@ class Reconstruction:
     variance: np.ndarray | None = None  # per mesh vertex
 
 
-def _fit(points: np.ndarray, normals: np.ndarray, opts: ReconstructOptions, interior: np.ndarray | None) -> GPISModel:
-    return fit(
-        points,
-        normals if opts.normals else None,
-        kernel=opts.kernel,
-        margin=opts.margin,
-        length_scale=opts.length_scale,
-        value_noise=opts.value_noise,
-        normal_noise=opts.normal_noise,
-        interior=interior,
-        prior=opts.prior,
-    )
+def choose_method(n_contacts: int, dim: int, with_normals: bool, method: str) -> str:
+    """'dense' up to DENSE_LIMIT contacts (and while it fits in memory), else 'local' experts."""
+    if method not in METHODS:
+        raise InputError(f"unknown method '{method}' (choose {', '.join(METHODS)})")
+    if method != "auto":
+        return method
+    if not with_normals:
+        return "dense"  # the positions-only baseline is a global fit
+    fits = dense_bytes(n_contacts, dim, True) < 0.5 * psutil.virtual_memory().available
+    return "dense" if n_contacts <= DENSE_LIMIT and fits else "local"
+
+
+def _fit(
+    points: np.ndarray, normals: np.ndarray, opts: ReconstructOptions, interior: np.ndarray | None
+) -> GPISModel | LocalGPIS:
+    hyper = Hyper(opts.kernel, opts.margin, opts.length_scale, opts.value_noise, opts.normal_noise, opts.prior)
+    method = choose_method(len(points), points.shape[1], opts.normals, opts.method)
+    log.info("GPIS method: %s (%d contacts)", method, len(points))
+    if method == "local":
+        return fit_local(points, normals if opts.normals else None, hyper)
+    return fit(points, normals if opts.normals else None, interior=interior, **vars(hyper))
 
 
 def reconstruct(

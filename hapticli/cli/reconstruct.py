@@ -13,7 +13,7 @@ from hapticli.errors import InputError
 from hapticli.gpis.kernels import KERNELS
 from hapticli.gpis.model import PRIORS
 from hapticli.io.mesh_writer import check_mesh_path, save_mesh
-from hapticli.reconstruction import ReconstructOptions
+from hapticli.reconstruction import DENSE_LIMIT, METHODS, ReconstructOptions
 from hapticli.reconstruction import reconstruct as run_reconstruct
 
 
@@ -27,6 +27,13 @@ from hapticli.reconstruction import reconstruct as run_reconstruct
     help="Use the measured normals (GPIS with gradients), or positions only (the paper's baseline).",
 )
 @click.option("--kernel", type=click.Choice(KERNELS), default="thin-plate", show_default=True)
+@click.option(
+    "--method",
+    type=click.Choice(METHODS),
+    default="auto",
+    show_default=True,
+    help=f"dense: one exact GP; local: blended local experts (for many contacts); auto: dense up to {DENSE_LIMIT}.",
+)
 @click.option(
     "--prior",
     type=click.Choice(PRIORS),

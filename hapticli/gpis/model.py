@@ -2,8 +2,8 @@
 
 Shaped like scikit-learn's GaussianProcessRegressor: `fit(points, normals)` returns a model, and
 `model(x, grad=True, var=True)` predicts. No I/O here. Coordinates are centred and scaled by the data's
-diameter inside the model, so conditioning and the noise defaults do not depend on the object's size;
-values come back in the input's units (with normals, f is about the signed distance near the surface).
+diameter inside the model (a `Frame`), so conditioning and the noise defaults do not depend on the
+object's size; values come back in the input's units (with normals, f is about the signed distance).
 """
 
 from __future__ import annotations
@@ -11,10 +11,12 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+import psutil
 import scipy.linalg
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.distance import pdist
@@ -27,8 +29,9 @@ from hapticli.gpis.kernels import Kernel, Matern52, SquaredExponential, ThinPlat
 log = logging.getLogger(__name__)
 
 MIN_SAFE_MARGIN = 1.25  # below this the thin-plate covariance was indefinite in GPIS.md's measurements
-CHUNK_ELEMENTS = 1 << 20
-PRIORS = ("sphere", "none")  # test points x observations per evaluation block (8 MiB of float64)
+CHUNK_ELEMENTS = 1 << 20  # test points x observations per evaluation block (8 MiB of float64)
+MIN_RCOND = 1e-14  # a reciprocal condition number below this makes the solve meaningless
+PRIORS = ("sphere", "none")
 
 
 def diameter(points: np.ndarray) -> float:
@@ -50,7 +53,19 @@ def make_kernel(name: str, R: float, length_scale: float) -> Kernel:
     raise InputError(f"unknown kernel '{name}' (choose thin-plate, matern52, squared-exponential)")
 
 
-@dataclass
+@dataclass(frozen=True)
+class Frame:
+    """Normalised coordinates x_n = (x - centre) / scale; f = value_scale * f_n."""
+
+    centre: np.ndarray
+    scale: float
+    value_scale: float
+
+    def to_model(self, x: np.ndarray) -> np.ndarray:
+        return (x - self.centre) / self.scale
+
+
+@dataclass(frozen=True)
 class SpherePrior:
     """Prior mean (|x - c|^2 - rho^2) / (2 rho): negative inside a sphere, unit gradient on it.
 
@@ -72,20 +87,39 @@ class SpherePrior:
         return (x - self.centre) / self.radius
 
 
+@dataclass(frozen=True)
+class Hyper:
+    """What fixes the model besides the data: kernel, R margin, noise, prior mean."""
+
+    kernel: str = "thin-plate"
+    margin: float = 1.5
+    length_scale: float | None = None  # in the input's units
+    value_noise: float = 1e-3  # std of contact positions, in the input's units
+    normal_noise: float = 0.05  # std of each normal component
+    prior: str = "sphere"
+
+    def check(self) -> None:
+        if self.kernel == "thin-plate" and self.margin <= 1.0:
+            raise InputError(f"--margin must exceed 1 for the thin-plate kernel, got {self.margin}")
+        if self.kernel == "thin-plate" and self.margin < MIN_SAFE_MARGIN:
+            log.warning("margin %.3g < %.2f: the thin-plate covariance may be indefinite", self.margin, MIN_SAFE_MARGIN)
+        if self.value_noise <= 0 or self.normal_noise <= 0:
+            raise InputError("value and normal noise must be positive")
+        if self.prior not in PRIORS:
+            raise InputError(f"unknown prior '{self.prior}' (choose {', '.join(PRIORS)})")
+
+
 @dataclass
 class GPISModel:
     """A fitted GPIS. Call it on (m, D) points: f, and optionally grad f (m, D) and var f (m,)."""
 
     kernel: Kernel
-    centre: np.ndarray  # normalisation: x_n = (x - centre) / scale
-    scale: float
-    value_scale: float  # f = value_scale * f_n
+    frame: Frame
     Xv: np.ndarray  # value observations (normalised)
     Xg: np.ndarray  # gradient observations (normalised)
     alpha: np.ndarray  # (K + Sigma)^-1 (y - prior)
-    cho: tuple[np.ndarray, bool]  # Cholesky factor of K + Sigma, for the variance
+    factor: np.ndarray  # lower Cholesky factor of K + Sigma, for the variance
     prior: SpherePrior | None
-    with_normals: bool
 
     @property
     def dim(self) -> int:
@@ -95,44 +129,36 @@ class GPISModel:
         x = np.atleast_2d(np.asarray(x, dtype=float))
         if x.shape[1] != self.dim:
             raise InputError(f"query points have {x.shape[1]} coordinates, the model {self.dim}")
-        xn = (x - self.centre) / self.scale
-        out: list[np.ndarray] = [self.value_scale * self._mean(xn)]
+        xn = self.frame.to_model(x)
+        vs = self.frame.value_scale
+        out: list[np.ndarray] = [vs * parallel_rows(xn, self.mean_normalised, max(len(self.Xv), len(self.Xg)))]
         if grad:
-            out.append((self.value_scale / self.scale) * self._blocks(xn, self._grad_chunk, self.dim))
+            out.append((vs / self.frame.scale) * self._blocks(xn, self._grad_chunk, self.dim))
         if var:
-            out.append(self.value_scale**2 * self._blocks(xn, self._var_chunk, 1)[:, 0])
+            out.append(vs**2 * self._blocks(xn, self._var_chunk, 1)[:, 0])
         return out[0] if len(out) == 1 else tuple(out)
 
-    # --- evaluation (the hot path: every grid node goes through _mean) -----------------------------------
+    # --- evaluation (the hot path: every grid node goes through mean_normalised) -------------------------
 
-    def _mean(self, xn: np.ndarray) -> np.ndarray:
-        """Posterior mean in chunks spread over threads; each chunk is a few BLAS products over r."""
-        nv, ng, D = len(self.Xv), len(self.Xg), self.dim
-        a_v = self.alpha[:nv]
-        a_g = self.alpha[nv:].reshape(ng, D)
-        c_g = np.einsum("ij,ij->i", self.Xg, a_g)  # x_j . a_j, so that (x - x_j) . a_j = x . a_j - c_j
-        sq_v = np.einsum("ij,ij->i", self.Xv, self.Xv)
-        sq_g = np.einsum("ij,ij->i", self.Xg, self.Xg)
+    def mean_normalised(self, x: np.ndarray) -> np.ndarray:
+        """Posterior mean at normalised points: distances by one BLAS product, then two reductions.
 
-        def distances(x: np.ndarray, X: np.ndarray, sq: np.ndarray) -> np.ndarray:
-            r2 = np.einsum("ij,ij->i", x, x)[:, None] + sq[None, :] - 2.0 * (x @ X.T)
-            return np.sqrt(np.maximum(r2, 0.0, out=r2), out=r2)
-
-        def chunk(x: np.ndarray) -> np.ndarray:
-            r = distances(x, self.Xv, sq_v)
-            f = self.kernel.phi(r) @ a_v
-            if ng:
-                if self.Xg is not self.Xv:
-                    r = distances(x, self.Xg, sq_g)
-                g = x @ a_g.T
-                g -= c_g
-                g *= self.kernel.psi1(r)
-                f -= g.sum(axis=1)
-            if self.prior is not None:
-                f += self.prior.value(x)
-            return f
-
-        return self._parallel(xn, chunk, max(nv, ng))
+        f(x) = sum_j phi(r_j) a_j - sum_j psi1(r_j) (x - x_j) . b_j, with (x - x_j) . b_j = x . b_j - c_j.
+        """
+        nv, D = len(self.Xv), self.dim
+        a_v, a_g = self.alpha[:nv], self.alpha[nv:].reshape(-1, D)
+        r = _distances(x, self.Xv)
+        f = self.kernel.phi(r) @ a_v
+        if len(self.Xg):
+            if self.Xg is not self.Xv:
+                r = _distances(x, self.Xg)
+            g = x @ a_g.T
+            g -= np.einsum("ij,ij->i", self.Xg, a_g)
+            g *= self.kernel.psi1(r)
+            f -= g.sum(axis=1)
+        if self.prior is not None:
+            f += self.prior.value(x)
+        return f
 
     def _grad_chunk(self, x: np.ndarray) -> np.ndarray:
         kx = covariance.prediction_cross(self.kernel, x, self.Xv, self.Xg, "grad")
@@ -141,24 +167,29 @@ class GPISModel:
 
     def _var_chunk(self, x: np.ndarray) -> np.ndarray:
         kx = covariance.prediction_cross(self.kernel, x, self.Xv, self.Xg, "value")
-        v = scipy.linalg.cho_solve(self.cho, kx.T)
-        return np.maximum(self.kernel.variance - np.einsum("ij,ji->i", kx, v), 0.0)[:, None]
+        w = scipy.linalg.solve_triangular(self.factor, kx.T, lower=True, check_finite=False)
+        return np.maximum(self.kernel.variance - np.einsum("ij,ij->j", w, w), 0.0)[:, None]
 
-    def _blocks(self, xn: np.ndarray, fn, width: int) -> np.ndarray:
-        per_point = (len(self.Xv) + len(self.Xg) * self.dim) * max(width, self.dim)
-        rows = max(16, CHUNK_ELEMENTS // max(per_point, 1))
-        return np.vstack([fn(xn[i : i + rows]) for i in range(0, len(xn), rows)]) if len(xn) else np.empty((0, width))
+    def _blocks(self, xn: np.ndarray, fn: Callable[[np.ndarray], np.ndarray], width: int) -> np.ndarray:
+        rows = max(16, CHUNK_ELEMENTS // max(len(self.alpha) * max(width, self.dim), 1))
+        if not len(xn):
+            return np.empty((0, width))
+        return np.vstack([fn(xn[i : i + rows]) for i in range(0, len(xn), rows)])
 
-    @staticmethod
-    def _parallel(xn: np.ndarray, chunk, n_obs: int) -> np.ndarray:
-        rows = max(64, CHUNK_ELEMENTS // max(n_obs, 1))
-        starts = range(0, len(xn), rows)
-        if len(xn) <= rows:
-            return chunk(xn)
-        workers = min(os.cpu_count() or 1, len(starts))
-        # numpy's elementwise work releases the GIL: one thread per core, one BLAS thread each.
-        with threadpool_limits(1), ThreadPoolExecutor(workers) as pool:
-            return np.concatenate(list(pool.map(lambda s: chunk(xn[s : s + rows]), starts)))
+
+def _distances(x: np.ndarray, X: np.ndarray) -> np.ndarray:
+    r2 = np.einsum("ij,ij->i", x, x)[:, None] + np.einsum("ij,ij->i", X, X)[None, :] - 2.0 * (x @ X.T)
+    return np.sqrt(np.maximum(r2, 0.0, out=r2), out=r2)
+
+
+def parallel_rows(x: np.ndarray, fn: Callable[[np.ndarray], np.ndarray], width: int) -> np.ndarray:
+    """fn over row chunks of x on every core; numpy's elementwise work releases the GIL."""
+    rows = max(64, CHUNK_ELEMENTS // max(width, 1))
+    if len(x) <= rows:
+        return fn(x)
+    starts = range(0, len(x), rows)
+    with threadpool_limits(1), ThreadPoolExecutor(min(os.cpu_count() or 1, len(starts))) as pool:
+        return np.concatenate(list(pool.map(lambda s: fn(x[s : s + rows]), starts)))
 
 
 def _exterior_points(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -169,84 +200,107 @@ def _exterior_points(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """
     centre, half = (lo + hi) / 2, (hi - lo) / 2
     grid = np.array(np.meshgrid(*[(-1.0, 0.0, 1.0)] * len(lo), indexing="ij")).reshape(len(lo), -1).T
-    grid = grid[np.abs(grid).sum(axis=1) > 0]  # drop the centre
-    return centre + grid * half
+    return centre + grid[np.abs(grid).sum(axis=1) > 0] * half
+
+
+def dense_bytes(n_contacts: int, dim: int, with_normals: bool) -> int:
+    """Memory the dense fit needs for n contacts (the covariance, a block temporary, the solve)."""
+    return covariance.joint_bytes(n_contacts, n_contacts if with_normals else 0, dim)
+
+
+def check_memory(n_contacts: int, dim: int, with_normals: bool) -> None:
+    """Refuse a dense fit that would not fit in the available memory, before allocating anything."""
+    need, have = dense_bytes(n_contacts, dim, with_normals), psutil.virtual_memory().available
+    if need > 0.8 * have:
+        raise NumericalError(
+            f"a dense GPIS of {n_contacts} contacts needs about {need / 2**30:.1f} GiB, "
+            f"{have / 2**30:.1f} GiB are available: use --method local"
+        )
+
+
+def fit_in_frame(
+    points: np.ndarray,
+    normals: np.ndarray | None,
+    frame: Frame,
+    hyper: Hyper,
+    prior: SpherePrior | None,
+    interior: np.ndarray | None = None,
+) -> GPISModel:
+    """The dense fit in a given frame (points in the input's units); local experts share one frame."""
+    n, dim = points.shape
+    xn = frame.to_model(points)
+    if normals is None:
+        lo, hi = xn.min(axis=0), xn.max(axis=0)
+        grow = 0.5 * (hi - lo).max()
+        inner = frame.to_model(np.atleast_2d(points.mean(axis=0) if interior is None else interior))
+        Xv = np.vstack([xn, inner, _exterior_points(lo - grow, hi + grow)])
+        y = np.concatenate([np.zeros(n), -np.ones(len(inner)), np.ones(len(Xv) - n - len(inner))])
+        Xg = np.empty((0, dim))
+        noise = np.full(len(Xv), (hyper.value_noise / frame.scale) ** 2)
+    else:
+        Xv = Xg = xn
+        y = np.concatenate([np.zeros(n), normals.ravel()])
+        noise = np.concatenate([np.full(n, (hyper.value_noise / frame.value_scale) ** 2),
+                                np.full(n * dim, hyper.normal_noise**2)])  # fmt: skip
+    extent = diameter(Xv)
+    ls = hyper.length_scale / frame.scale if hyper.length_scale else 0.5 * extent
+    kernel = make_kernel(hyper.kernel, hyper.margin * extent, ls)
+    if prior is not None:
+        y = y - np.concatenate([prior.value(Xv), prior.grad(Xg).ravel()])
+    K = covariance.joint(kernel, Xv, Xg)
+    K[np.diag_indices_from(K)] += noise
+    anorm = float(np.abs(K).sum(axis=0).max())
+    factor, info = scipy.linalg.lapack.dpotrf(K, lower=1, overwrite_a=1, clean=1)
+    if info != 0:
+        hint = (
+            f" (R = {hyper.margin:g} x the largest distance): raise --margin or" if hyper.kernel == "thin-plate" else ""
+        )
+        raise NumericalError(
+            f"the {kernel.name} covariance of {n} contacts is not positive definite{hint} raise the noise"
+        )
+    rcond, _ = scipy.linalg.lapack.dpocon(factor, anorm, uplo="L")
+    if not rcond > MIN_RCOND:
+        raise NumericalError(f"the GPIS covariance is too ill-conditioned (rcond {rcond:.1e}): raise the noise")
+    alpha = scipy.linalg.cho_solve((factor, True), y, check_finite=False)
+    return GPISModel(kernel, frame, Xv, Xg, alpha, factor, prior)
+
+
+def model_frame(points: np.ndarray, with_normals: bool, hyper: Hyper) -> tuple[Frame, SpherePrior | None]:
+    """The normalisation and prior mean for these contacts (shared by the dense and local fits)."""
+    size = diameter(points)
+    if size <= 0:
+        raise InputError("all contacts are at the same position")
+    centre = points.mean(axis=0)
+    # with normals f is a distance (value_scale = size); the baseline's f = -1/0/+1 levels are unitless
+    frame = Frame(centre, size, size if with_normals else 1.0)
+    prior = None
+    if hyper.prior == "sphere" or hyper.kernel != "thin-plate":
+        prior = SpherePrior(np.zeros(points.shape[1]), float(np.linalg.norm(frame.to_model(points), axis=1).mean()))
+    return frame, prior
 
 
 def fit(
     points: np.ndarray,
     normals: np.ndarray | None = None,
     *,
-    kernel: str = "thin-plate",
-    margin: float = 1.5,
-    length_scale: float | None = None,
-    value_noise: float = 1e-3,
-    normal_noise: float = 0.05,
     interior: np.ndarray | None = None,
-    prior: str = "sphere",
+    **hyper: object,
 ) -> GPISModel:
     """Fit a GPIS to contacts: with normals (gradient observations), or positions only (the baseline).
 
-    points (N, D) and unit outward normals (N, D), D = 2 or 3. value_noise is in the input's units
-    (about a position error), normal_noise is the std of each normal component. Without normals the
-    baseline adds f = -1 at `interior` points (default: the centroid) and f = +1 on a sphere around the
-    data, as Williams & Fitzgibbon do. `prior` is the prior mean: 'sphere' (see SpherePrior) or 'none'
-    (zero, as in the paper; decaying kernels always use the sphere).
+    points (N, D) and unit outward normals (N, D), D = 2 or 3; keyword hyper-parameters as in `Hyper`
+    (kernel, margin, length_scale, value_noise, normal_noise, prior). Without normals the baseline adds
+    f = -1 at `interior` points (default: the centroid) and f = +1 around the data, as Williams &
+    Fitzgibbon do.
     """
     points = np.asarray(points, dtype=float)
     n, dim = points.shape
     if dim not in (2, 3):
         raise InputError(f"contacts must be 2-D or 3-D, got {dim} coordinates")
-    if margin <= 1.0 and kernel == "thin-plate":
-        raise InputError(f"--margin must exceed 1 for the thin-plate kernel, got {margin}")
-    if kernel == "thin-plate" and margin < MIN_SAFE_MARGIN:
-        log.warning("margin %.3g < %.2f: the thin-plate covariance may be indefinite", margin, MIN_SAFE_MARGIN)
-    if value_noise <= 0 or normal_noise <= 0:
-        raise InputError("value and normal noise must be positive")
-    centre = points.mean(axis=0)
-    size = diameter(points)
-    if size <= 0:
-        raise InputError("all contacts are at the same position")
-    if normals is None:
-        interior = np.atleast_2d(centre if interior is None else np.asarray(interior, dtype=float))
-        if interior.shape[1] != dim:
-            raise InputError(f"interior points need {dim} coordinates")
-        lo, hi = points.min(axis=0), points.max(axis=0)
-        grow = 0.5 * (hi - lo).max()
-        exterior = _exterior_points(lo - grow, hi + grow)
-        Xv = np.vstack([points, interior, exterior])
-        y = np.concatenate([np.zeros(n), -np.ones(len(interior)), np.ones(len(exterior))])
-        scale, value_scale = diameter(Xv), 1.0
-        Xv = (Xv - centre) / scale
-        Xg = np.empty((0, dim))
-        noise = np.full(len(Xv), (value_noise / size) ** 2)
-    else:
-        normals = np.asarray(normals, dtype=float)
-        scale = value_scale = size
-        Xv = Xg = (points - centre) / scale
-        y = np.concatenate([np.zeros(n), normals.ravel()])
-        noise = np.concatenate([np.full(n, (value_noise / scale) ** 2), np.full(n * dim, normal_noise**2)])
-    R = margin * diameter(Xv)  # in normalised units: margin x the largest distance between observations
-    ls = (length_scale / scale) if length_scale else 0.5 * diameter(Xv)
-    k = make_kernel(kernel, R, ls)
-    if prior not in PRIORS:
-        raise InputError(f"unknown prior '{prior}' (choose {', '.join(PRIORS)})")
-    mean = None
-    if prior == "sphere" or kernel != "thin-plate":
-        mean = SpherePrior(np.zeros(dim), float(np.linalg.norm(Xv[:n], axis=1).mean()))
-        y = y - np.concatenate([mean.value(Xv), mean.grad(Xg).ravel()])
-    K = covariance.joint(k, Xv, Xg)
-    K[np.diag_indices_from(K)] += noise
-    try:
-        cho = scipy.linalg.cho_factor(K, lower=True, check_finite=False)
-    except np.linalg.LinAlgError:
-        raise NumericalError(
-            f"the {k.name} covariance of {n} contacts is not positive definite"
-            + (f" (R = {margin:g} x the largest distance): raise --margin" if kernel == "thin-plate" else "")
-            + " or the noise"
-        ) from None
-    alpha = scipy.linalg.cho_solve(cho, y, check_finite=False)
-    residual = np.linalg.norm(K @ alpha - y) / max(np.linalg.norm(y), 1e-300)
-    if not np.isfinite(residual) or residual > 1e-6:
-        raise NumericalError(f"the GPIS solve is inaccurate (relative residual {residual:.2g}): raise the noise")
-    return GPISModel(k, centre, scale, value_scale, Xv, Xg, alpha, cho, mean, normals is not None)
+    h = Hyper(**hyper)  # type: ignore[arg-type]
+    h.check()
+    if interior is not None and np.atleast_2d(interior).shape[1] != dim:
+        raise InputError(f"interior points need {dim} coordinates")
+    check_memory(n, dim, normals is not None)
+    frame, prior = model_frame(points, normals is not None, h)
+    return fit_in_frame(points, None if normals is None else np.asarray(normals, float), frame, h, prior, interior)

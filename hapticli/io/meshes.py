@@ -32,9 +32,7 @@ def mesh_from_bytes(data: bytes, file_type: str, name: str) -> trimesh.Trimesh:
     try:
         loaded = trimesh.load(io.BytesIO(data), file_type=file_type, process=True)
     except Exception as exc:  # trimesh's parsers raise anything from ValueError to struct.error
-        raise InputError(
-            f"{name}: unreadable {file_type.upper()} mesh ({type(exc).__name__}: {exc})"
-        ) from exc
+        raise InputError(f"{name}: unreadable {file_type.upper()} mesh ({type(exc).__name__}: {exc})") from exc
     if isinstance(loaded, trimesh.Scene):
         geometries = [g for g in loaded.dump(concatenate=False) if isinstance(g, trimesh.Trimesh)]
         loaded = trimesh.util.concatenate(geometries) if geometries else trimesh.Trimesh()

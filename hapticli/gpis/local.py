@@ -1,0 +1,160 @@
+"""Local GP experts blended by a partition of unity: GPIS for thousands of contacts.
+
+A dense GPIS with normals solves a 4N x 4N system (N = 20000: 51 GB, hours). Surfaces are local: a
+k-d tree splits the contacts into leaves of at most `leaf_size`; each leaf's box, grown by `overlap`,
+is the support of one expert, a dense GPIS fitted to the contacts inside it. The experts share one
+frame and prior mean, and are blended with smooth (C2) bump weights that vanish on their box borders:
+f = sum w_i f_i / sum w_i; where no expert's box reaches, a coarse global expert fitted to a
+subsample decides (inside large objects, far outside the data). Cost: N / leaf_size
+solves of a few thousand unknowns, and each query point sees only the few experts around it.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from hapticli.errors import InputError
+from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, model_frame
+
+LEAF_SIZE = 150
+OVERLAP = 0.3  # each side of a leaf box grows by this fraction of the box's longest side
+BACKGROUND_SIZE = 300
+BACKGROUND_WEIGHT = 1.0  # only used where no expert covers, so its size does not matter
+CHUNK_ROWS = 2048
+
+
+def split_leaves(points: np.ndarray, leaf_size: int) -> list[np.ndarray]:
+    """Index sets of a k-d tree's leaves: median splits along the longest extent."""
+    stack, leaves = [np.arange(len(points))], []
+    while stack:
+        idx = stack.pop()
+        if len(idx) <= leaf_size:
+            leaves.append(idx)
+            continue
+        p = points[idx]
+        axis = int(np.argmax(np.ptp(p, axis=0)))
+        order = np.argsort(p[:, axis], kind="stable")
+        half = len(idx) // 2
+        stack += [idx[order[:half]], idx[order[half:]]]
+    return leaves
+
+
+def _smootherstep(t: np.ndarray) -> np.ndarray:
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
+
+
+def _smootherstep_slope(t: np.ndarray) -> np.ndarray:
+    t = np.clip(t, 0.0, 1.0)
+    return 30.0 * t * t * (t - 1.0) ** 2
+
+
+@dataclass
+class LocalGPIS:
+    """Partition-of-unity blend of local experts; called like GPISModel (values, gradients, variance)."""
+
+    experts: list[GPISModel]
+    centres: np.ndarray  # (k, D) blending box centres, normalised coordinates
+    halves: np.ndarray  # (k, D) blending box half sizes
+    background: GPISModel
+    frame: Frame
+
+    @property
+    def dim(self) -> int:
+        return self.centres.shape[1]
+
+    def _weights(self, i: int, x: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        u = np.abs(x - self.centres[i]) / self.halves[i]
+        s = _smootherstep(1.0 - u)
+        w = s.prod(axis=1)
+        if not grad:
+            return w, None
+        ds = -_smootherstep_slope(1.0 - u) * np.sign(x - self.centres[i]) / self.halves[i]
+        dw = np.column_stack([ds[:, a] * np.prod(np.delete(s, a, axis=1), axis=1) for a in range(self.dim)])
+        return w, dw
+
+    def __call__(self, x: np.ndarray, grad: bool = False, var: bool = False) -> np.ndarray | tuple[np.ndarray, ...]:
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        if x.shape[1] != self.dim:
+            raise InputError(f"query points have {x.shape[1]} coordinates, the model {self.dim}")
+        xn = self.frame.to_model(x)
+        m, D = x.shape
+        W, F = np.zeros(m), np.zeros(m)  # sums of w and of w f (f normalised)
+        dW, dF, V = np.zeros((m, D)), np.zeros((m, D)), np.zeros(m)
+
+        def add(model: GPISModel, rows: np.ndarray, w: np.ndarray, dw: np.ndarray | None) -> None:
+            """Accumulate one model's weighted prediction at `rows` (called by one thread per expert)."""
+            for s in range(0, len(rows), CHUNK_ROWS):
+                r, ws = rows[s : s + CHUNK_ROWS], w[s : s + CHUNK_ROWS]
+                if grad or var:
+                    out = model(x[r], grad=grad, var=var)
+                    f = out[0] / self.frame.value_scale
+                else:
+                    f = model.mean_normalised(xn[r])
+                with lock:
+                    W[r] += ws
+                    F[r] += ws * f
+                    if grad:
+                        g = out[1] * (self.frame.scale / self.frame.value_scale)
+                        dws = dw[s : s + CHUNK_ROWS]
+                        dF[r] += ws[:, None] * g + f[:, None] * dws
+                        dW[r] += dws
+                    if var:
+                        V[r] += ws * out[-1]
+
+        def expert(i: int) -> None:
+            rows = np.flatnonzero(np.all(np.abs(xn - self.centres[i]) < self.halves[i], axis=1))
+            if len(rows):
+                add(self.experts[i], rows, *self._weights(i, xn[rows], grad))
+
+        lock = threading.Lock()
+        with threadpool_limits(1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+            list(pool.map(expert, range(len(self.experts))))
+        uncovered = np.flatnonzero(W == 0)  # far from every expert: the coarse global expert decides
+        add(self.background, uncovered, np.full(len(uncovered), BACKGROUND_WEIGHT),
+            np.zeros((len(uncovered), D)) if grad else None)  # fmt: skip
+        value = F / W
+        out = [self.frame.value_scale * value]
+        if grad:
+            out.append((self.frame.value_scale / self.frame.scale) * (dF - value[:, None] * dW) / W[:, None])
+        if var:
+            out.append(V / W)
+        return out[0] if len(out) == 1 else tuple(out)
+
+
+def fit_local(
+    points: np.ndarray,
+    normals: np.ndarray,
+    hyper: Hyper,
+    leaf_size: int = LEAF_SIZE,
+    overlap: float = OVERLAP,
+    seed: int = 0,
+) -> LocalGPIS:
+    """Fit local experts to oriented contacts (the method for large N; normals are required)."""
+    if normals is None:
+        raise InputError("the local method needs normals (the positions-only baseline is a global fit)")
+    hyper.check()
+    frame, prior = model_frame(points, True, hyper)
+    xn = frame.to_model(points)
+    leaves = split_leaves(xn, leaf_size)
+    lo = np.array([xn[i].min(axis=0) for i in leaves])
+    hi = np.array([xn[i].max(axis=0) for i in leaves])
+    grow = overlap * (hi - lo).max(axis=1, keepdims=True) + 1e-9
+    centres, halves = (lo + hi) / 2, (hi - lo) / 2 + grow
+
+    def fit_expert(k: int) -> GPISModel:
+        inside = np.flatnonzero(np.all(np.abs(xn - centres[k]) <= halves[k], axis=1))
+        return fit_in_frame(points[inside], normals[inside], frame, hyper, prior)
+
+    with ThreadPoolExecutor(max(1, (os.cpu_count() or 1))) as pool, threadpool_limits(1):
+        experts = list(pool.map(fit_expert, range(len(leaves))))
+    rng = np.random.default_rng(seed)
+    sub = rng.choice(len(points), size=min(BACKGROUND_SIZE, len(points)), replace=False)
+    background = fit_in_frame(points[sub], normals[sub], frame, hyper, prior)
+    return LocalGPIS(experts, centres, halves, background, frame)
