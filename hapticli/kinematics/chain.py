@@ -1,0 +1,236 @@
+"""Forward and inverse kinematics of a serial arm described by an ArmConfig (URDF-like revolute joints).
+
+Each joint i has a fixed origin (xyz, rpy) in its parent frame and turns about its own `axis`; the tip
+(fingertip frame, +z = the finger's pointing direction) is fixed in the last link. Forward kinematics is
+vectorised over many joint vectors because detection evaluates it at every IMU sample.
+Inverse kinematics constrains the tip position and the finger direction (5 constraints; roll about the
+finger is free), solved by bounded least squares from several seeded starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from hapticli.config.arm import ArmConfig
+from hapticli.errors import HapticliError
+
+# Length that turns the finger-direction error (unitless) into metres in the IK residual: 1 rad of
+# direction error weighs like 0.1 m of position error, about the size of the arms' last links.
+DIRECTION_WEIGHT = 0.1
+
+
+class Unreachable(HapticliError):
+    """No joint vector within the limits puts the fingertip at the target with the wanted direction."""
+
+
+@dataclass(frozen=True)
+class _Chain:
+    """Fixed transforms of an arm, precomputed once: origins as (J,3,3)/(J,3), the tip as (3,3)/(3,)."""
+
+    origin_R: np.ndarray
+    origin_p: np.ndarray
+    axes: np.ndarray
+    tip_R: np.ndarray
+    tip_p: np.ndarray
+
+
+def _rpy_matrix(rpy: np.ndarray) -> np.ndarray:
+    """URDF rpy: fixed-axis roll about x, then pitch about y, then yaw about z."""
+    return Rotation.from_euler("xyz", rpy).as_matrix()
+
+
+_CACHE: dict[int, tuple[ArmConfig, _Chain]] = {}
+
+
+def _chain(arm: ArmConfig) -> _Chain:
+    """The arm's fixed transforms, built once per ArmConfig object (the cache keeps the arm alive, so an id
+    is never reused for another arm)."""
+    hit = _CACHE.get(id(arm))
+    if hit is not None and hit[0] is arm:
+        return hit[1]
+    chain = _Chain(
+        origin_R=np.stack([_rpy_matrix(j.origin_rpy) for j in arm.joints]),
+        origin_p=np.stack([j.origin_xyz for j in arm.joints]),
+        axes=np.stack([j.axis for j in arm.joints]),
+        tip_R=_rpy_matrix(arm.tip_rpy),
+        tip_p=np.asarray(arm.tip_xyz, dtype=float),
+    )
+    _CACHE[id(arm)] = (arm, chain)
+    return chain
+
+
+def _axis_rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula for many angles about one unit axis: (N,) -> (N,3,3)."""
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    s = np.sin(angles)[:, None, None]
+    c = np.cos(angles)[:, None, None]
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def _as_batch(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, bool]:
+    q = np.asarray(q, dtype=float)
+    single = q.ndim == 1
+    qb = q[None, :] if single else q
+    if qb.ndim != 2 or qb.shape[1] != arm.dof:
+        raise ValueError(f"joint vector(s) of shape {q.shape} for an arm with {arm.dof} joints")
+    return qb, single
+
+
+Frames = tuple[list[np.ndarray], list[np.ndarray], np.ndarray, np.ndarray]
+
+
+def _walk(arm: ArmConfig, qb: np.ndarray) -> Frames:
+    """Joint frames (after each joint's rotation) and the tip, all in the base frame, for (N,J) angles."""
+    ch = _chain(arm)
+    n = qb.shape[0]
+    R = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    p = np.zeros((n, 3))
+    Rs, ps = [], []
+    for i in range(arm.dof):
+        p = p + R @ ch.origin_p[i]
+        R = R @ ch.origin_R[i] @ _axis_rotations(ch.axes[i], qb[:, i])
+        Rs.append(R)
+        ps.append(p)
+    p_tip = p + R @ ch.tip_p
+    R_tip = R @ ch.tip_R
+    return Rs, ps, R_tip, p_tip
+
+
+def forward(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fingertip frame in the base: (R (3,3), p (3,)) for q (J,), or (R (N,3,3), p (N,3)) for q (N,J)."""
+    qb, single = _as_batch(arm, q)
+    _, _, R_tip, p_tip = _walk(arm, qb)
+    return (R_tip[0], p_tip[0]) if single else (R_tip, p_tip)
+
+
+def link_poses(arm: ArmConfig, q: np.ndarray) -> list[np.ndarray]:
+    """4x4 poses in the base frame of each joint's child link (J of them), then the fingertip: for /tf."""
+    qb, single = _as_batch(arm, np.asarray(q, dtype=float))
+    if not single:
+        raise ValueError("link_poses takes one joint vector")
+    Rs, ps, R_tip, p_tip = _walk(arm, qb)
+    out = []
+    for R, p in [*zip(Rs, ps, strict=True), (R_tip, p_tip)]:
+        T = np.eye(4)
+        T[:3, :3] = R[0]
+        T[:3, 3] = p[0]
+        out.append(T)
+    return out
+
+
+def jacobian(arm: ArmConfig, q: np.ndarray) -> np.ndarray:
+    """Geometric Jacobian (6,J) of the fingertip at q: rows 0-2 linear velocity, rows 3-5 angular velocity."""
+    q = np.asarray(q, dtype=float)
+    if q.shape != (arm.dof,):
+        raise ValueError(f"jacobian takes one joint vector of {arm.dof} angles, got shape {q.shape}")
+    return _pose_and_jacobian(arm, q)[2]
+
+
+def _pose_and_jacobian(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tip rotation, position and geometric Jacobian from one walk down the chain."""
+    Rs, ps, R_tip, p_tip = _walk(arm, q[None, :])
+    ch = _chain(arm)
+    a = np.einsum("jab,jb->ja", np.stack([R[0] for R in Rs]), ch.axes)  # joint axes in the base frame
+    o = np.stack([p[0] for p in ps])
+    J = np.vstack([np.cross(a, p_tip[0] - o).T, a.T])
+    return R_tip[0], p_tip[0], J
+
+
+class _Residual:
+    """Position error and weighted finger-direction error, with the Jacobian from the same FK walk."""
+
+    def __init__(self, arm: ArmConfig, p_t: np.ndarray, z_t: np.ndarray) -> None:
+        self.arm, self.p_t, self.z_t = arm, p_t, z_t
+        self._q: np.ndarray | None = None
+
+    def _eval(self, q: np.ndarray) -> None:
+        if self._q is not None and np.array_equal(q, self._q):
+            return
+        R, p, J = _pose_and_jacobian(self.arm, q)
+        z = R[:, 2]
+        self.r = np.concatenate([p - self.p_t, DIRECTION_WEIGHT * (z - self.z_t)])
+        self.J = np.vstack([J[:3], DIRECTION_WEIGHT * np.cross(J[3:].T, z).T])  # dz/dq_i = w_i x z
+        self.e_pos = float(np.linalg.norm(p - self.p_t))
+        self.e_ang = float(np.arccos(np.clip(z @ self.z_t, -1.0, 1.0)))
+        self._q = q.copy()
+
+    def residual(self, q: np.ndarray) -> np.ndarray:
+        self._eval(q)
+        return self.r
+
+    def jac(self, q: np.ndarray) -> np.ndarray:
+        self._eval(q)
+        return self.J
+
+    def errors(self, q: np.ndarray) -> tuple[float, float]:
+        self._eval(q)
+        return self.e_pos, self.e_ang
+
+
+def inverse(
+    arm: ArmConfig,
+    p_target: np.ndarray,
+    z_target: np.ndarray,
+    q0: np.ndarray | None = None,
+    *,
+    tol_position: float = 1e-4,
+    tol_angle: float = 1e-3,
+    restarts: int = 8,
+    seed: int = 0,
+) -> np.ndarray:
+    """Joint angles within the limits that put the fingertip frame's origin at `p_target` with its +z along
+    `z_target` (the finger direction). Tries q0 first (so that successive targets give nearby solutions),
+    then the middle of the joint ranges, then `restarts` uniformly random starts from `seed`.
+    Raises Unreachable when none reaches the tolerances (m, rad)."""
+    p_t = np.asarray(p_target, dtype=float)
+    z_t = np.asarray(z_target, dtype=float)
+    nz = float(np.linalg.norm(z_t))
+    bad = p_t.shape != (3,) or z_t.shape != (3,) or not np.isfinite(p_t).all()
+    if bad or not np.isfinite(nz) or nz < 1e-12:
+        raise Unreachable(f"bad target: position {p_target!r}, direction {z_target!r}")
+    z_t = z_t / nz
+    if arm.plane_normal is not None:
+        off_p = abs(float(arm.plane_normal @ p_t))
+        off_z = abs(float(arm.plane_normal @ z_t))
+        if off_p > tol_position or off_z > tol_angle:
+            raise Unreachable(
+                f"target {np.round(p_t, 4).tolist()} / direction {np.round(z_t, 3).tolist()} is not in the "
+                f"plane of the planar arm '{arm.name}' (normal {arm.plane_normal.tolist()})"
+            )
+    lo, hi = arm.lower, arm.upper
+    rng = np.random.default_rng(seed)
+    starts = [] if q0 is None else [np.clip(np.asarray(q0, dtype=float), lo, hi)]
+    starts.append(0.5 * (lo + hi))
+    starts.extend(rng.uniform(lo, hi) for _ in range(restarts))
+    best = (np.inf, None)
+    res = _Residual(arm, p_t, z_t)
+    for start in starts:
+        # strictly inside the bounds, as least_squares' trust-region reflective method requires
+        x0 = np.clip(start, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+        sol = least_squares(
+            res.residual,
+            x0,
+            jac=res.jac,
+            bounds=(lo, hi),
+            method="trf",
+            xtol=1e-12,
+            ftol=1e-12,
+            gtol=1e-12,
+            max_nfev=100,
+        )
+        e_pos, e_ang = res.errors(sol.x)
+        if e_pos <= tol_position and e_ang <= tol_angle:
+            return sol.x
+        score = e_pos + DIRECTION_WEIGHT * e_ang
+        if score < best[0]:
+            best = (score, (e_pos, e_ang))
+    e_pos, e_ang = best[1]  # type: ignore[misc]
+    raise Unreachable(
+        f"fingertip target {np.round(p_t, 4).tolist()} with direction {np.round(z_t, 3).tolist()} is out of "
+        f"reach of arm '{arm.name}' within its joint limits (best: {e_pos * 1000:.1f} mm, "
+        f"{np.degrees(e_ang):.1f} deg off)"
+    )

@@ -1,0 +1,101 @@
+"""Geometry of the spring-mounted sensor pad, shared by the simulator and by contact detection.
+
+The coil spring leaves the fingertip frame's origin along its +z (the finger direction) and carries the
+pad (the BNO055 board) at its end, `spring_length` away when unbent. The spring bends like a rod of
+constant curvature: a bend by angle theta about an axis u perpendicular to the finger (the "bend
+rotation" b = theta * u, expressed in the fingertip frame) tilts the pad by exactly that rotation and moves
+its centre along a circular arc of the spring's length, so the pad shifts sideways by
+L (1 - cos theta) / theta and comes closer to the tip along the finger (L sin theta / theta) as it tilts.
+Coil springs do not twist, so any component of b along the finger is dropped.
+
+In the neutral pose the sensor body frame is the fingertip frame rotated by `mount_rpy`; the pad's outward
+face (the side that touches things) is `face_axis` in the sensor body frame. When the pad lies flat on a
+surface its outward face points into the surface, so the surface normal is minus the face direction.
+
+Every function broadcasts over leading dimensions: rotations (...,3,3), vectors (...,3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from hapticli.config.arm import SensorConfig
+
+_EPS = 1e-9
+
+
+def mount_rotation(sensor: SensorConfig) -> np.ndarray:
+    """The sensor body frame in the fingertip frame in the neutral (unbent) pose, (3,3)."""
+    return Rotation.from_euler("xyz", sensor.mount_rpy).as_matrix()
+
+
+def _rotvec_matrix(b: np.ndarray) -> np.ndarray:
+    flat = np.asarray(b, dtype=float).reshape(-1, 3)
+    return Rotation.from_rotvec(flat).as_matrix().reshape(*np.shape(b)[:-1], 3, 3)
+
+
+def arc_offset(bend: np.ndarray, length: float | np.ndarray) -> np.ndarray:
+    """Pad centre in the fingertip frame for bend rotation(s) `bend` (...,3) and spring (arc) length(s)."""
+    b = np.asarray(bend, dtype=float)
+    b = b - b[..., 2:3] * np.array([0.0, 0.0, 1.0])  # no twist about the finger
+    theta = np.linalg.norm(b, axis=-1)
+    small = theta < 1e-4
+    safe = np.where(small, 1.0, theta)
+    # bending about u tips +z towards u x z: b x z has length theta and points along the arc's side
+    lateral = np.cross(b, np.array([0.0, 0.0, 1.0]))
+    side = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(theta)) / safe**2)
+    along = np.where(small, 1.0 - theta**2 / 6.0, np.sin(theta) / safe)
+    L = np.asarray(length, dtype=float)[..., None]
+    return L * (side[..., None] * lateral + along[..., None] * np.array([0.0, 0.0, 1.0]))
+
+
+def pad_pose(
+    sensor: SensorConfig, R_tip: np.ndarray, p_tip: np.ndarray, bend: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sensor body orientation (...,3,3) and pad centre (...,3) in the base frame, for the fingertip pose
+    (R_tip, p_tip) in the base and a bend rotation in the fingertip frame (None or zeros: unbent)."""
+    R_tip = np.asarray(R_tip, dtype=float)
+    p_tip = np.asarray(p_tip, dtype=float)
+    if bend is None:
+        bend = np.zeros(p_tip.shape)
+    b = np.asarray(bend, dtype=float)
+    b = b - b[..., 2:3] * np.array([0.0, 0.0, 1.0])
+    R_sensor = R_tip @ _rotvec_matrix(b) @ mount_rotation(sensor)
+    p_pad = p_tip + np.einsum("...ij,...j->...i", R_tip, arc_offset(b, sensor.spring_length))
+    return R_sensor, p_pad
+
+
+def face_direction(sensor: SensorConfig, R_sensor: np.ndarray) -> np.ndarray:
+    """The pad's outward face direction in the base frame for sensor orientation(s) R_sensor."""
+    return np.einsum("...ij,j->...i", np.asarray(R_sensor, dtype=float), sensor.face_axis)
+
+
+def bend_from_orientation(sensor: SensorConfig, R_tip: np.ndarray, R_sensor: np.ndarray) -> np.ndarray:
+    """The bend rotation (fingertip frame, twist about the finger removed) that explains a measured sensor
+    orientation R_sensor (base frame) at the fingertip pose R_tip: the inverse of pad_pose's rotation."""
+    R_bend = np.swapaxes(R_tip, -1, -2) @ np.asarray(R_sensor, dtype=float) @ mount_rotation(sensor).T
+    b = Rotation.from_matrix(R_bend.reshape(-1, 3, 3)).as_rotvec().reshape(*R_bend.shape[:-2], 3)
+    return b - b[..., 2:3] * np.array([0.0, 0.0, 1.0])
+
+
+def bend_angle(bend: np.ndarray) -> np.ndarray:
+    """Tilt angle (rad) of the pad from its neutral pose for bend rotation(s)."""
+    b = np.asarray(bend, dtype=float)
+    return np.linalg.norm(b[..., :2], axis=-1)
+
+
+def contact_estimate(
+    sensor: SensorConfig, R_tip: np.ndarray, p_tip: np.ndarray, R_sensor: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What detection can know about a contact: (point (...,3), normal (...,3), bend angle (...)).
+
+    The point is the pad centre on the spring's arc for the bend that the measured orientation implies
+    (so the lateral shift of a bent spring is modelled, its compression is not); the normal is minus the
+    pad's measured face direction. R_tip/p_tip come from forward kinematics of the measured joints, R_sensor
+    is the measured sensor orientation already turned into the base frame."""
+    b = bend_from_orientation(sensor, R_tip, R_sensor)
+    _, point = pad_pose(sensor, R_tip, p_tip, b)
+    normal = -face_direction(sensor, R_sensor)
+    normal = normal / np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), _EPS)
+    return point, normal, bend_angle(b)
