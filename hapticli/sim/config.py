@@ -1,0 +1,177 @@
+"""The sim file: every parameter of the simulated bench, with documented defaults in default_sim.toml.
+
+A user's sim file overrides only the keys it names; unknown keys are errors (a typo must not silently fall
+back to a default). The merged text goes into the session metadata so that a session can be re-simulated.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hapticli.config.toml import get, get_vector, read_toml
+from hapticli.errors import ConfigError
+
+DEFAULT_SIM = "default_sim.toml"
+
+
+@dataclass(frozen=True)
+class ObjectConfig:
+    name: str  # 'stairs', 'halfpipe' or an STL path
+    longest_side: float  # m, STL scaling
+    position: np.ndarray  # (2,) m, footprint centre on the table in the base frame
+    yaw: float  # rad
+
+
+@dataclass(frozen=True)
+class SpringConfig:
+    pad_radius: float  # m
+    max_compression: float  # m
+    impact_gain: float  # 1/s: peak acceleration per approach speed
+    ringing_hz: float
+    ringing_decay_s: float
+    release_time_s: float
+
+
+@dataclass(frozen=True)
+class SensorNoiseConfig:
+    rate_hz: float
+    yaw_offset: float  # rad, earth frame about the base's z
+    orientation_noise: float  # rad RMS angle
+    orientation_noise_tau_s: float
+    accel_noise: float  # m/s^2 per axis
+    gyro_noise: float  # rad/s per axis
+    warmup_s: float
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    seed: int
+    time_scale: float
+    object: ObjectConfig
+    link_length_error_std: float  # m
+    spring: SpringConfig
+    sensor: SensorNoiseConfig
+    approach_speed: float  # m/s
+    retract_speed: float  # m/s
+    source: str  # the merged TOML text (defaults + the user's file), for session metadata
+
+    def rng(self) -> np.random.Generator:
+        """The root generator; callers spawn one child per noise source in a fixed order."""
+        return np.random.default_rng(self.seed)
+
+
+def _default_text() -> str:
+    return resources.files("hapticli.sim").joinpath(DEFAULT_SIM).read_text(encoding="utf-8")
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any], where: str) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        if key not in base:
+            raise ConfigError(f"{where}: unknown key '{key}' (known: {', '.join(sorted(base))})")
+        if isinstance(base[key], dict):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{where}: '{key}' must be a table")
+            out[key] = _merge(base[key], value, f"{where}.{key}")
+        else:
+            out[key] = value
+    return out
+
+
+def _positive(value: float, where: str, allow_zero: bool = False) -> float:
+    if not np.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        raise ConfigError(f"{where}: must be {'non-negative' if allow_zero else 'positive'}, got {value}")
+    return value
+
+
+def _dump(table: dict[str, Any], prefix: str = "") -> str:
+    """TOML text of a two-level table of scalars and lists (the sim file's shape)."""
+    lines = [f"{k} = {_value(v)}" for k, v in table.items() if not isinstance(v, dict)]
+    for k, v in table.items():
+        if isinstance(v, dict):
+            lines.append(f"\n[{prefix}{k}]")
+            lines.append(_dump(v, f"{prefix}{k}."))
+    return "\n".join(lines)
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def load_sim_config(
+    path: str | Path | None = None, seed: int = 0, overrides: dict[str, Any] | None = None
+) -> SimConfig:
+    """The default sim parameters, overridden by the file at `path` if given, then by `overrides` (same
+    shape as the file, e.g. {"object": {"name": "halfpipe"}} for `record --sim halfpipe`); `seed` seeds
+    every noise source."""
+    table = tomllib.loads(_default_text())
+    where = DEFAULT_SIM
+    if path is not None:
+        user, _ = read_toml(path)
+        where = str(path)
+        table = _merge(table, user, where)
+    if overrides:
+        table = _merge(table, overrides, "sim overrides")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"seed: must be a non-negative integer, got {seed!r}")
+    obj_t = get(table, "object", where, dict)
+    arm_t = get(table, "arm", where, dict)
+    spr_t = get(table, "spring", where, dict)
+    sen_t = get(table, "sensor", where, dict)
+    mot_t = get(table, "motion", where, dict)
+
+    def pos(t: dict[str, Any], key: str, section: str, allow_zero: bool = False) -> float:
+        return _positive(get(t, key, section, float), f"{section}.{key}", allow_zero)
+
+    obj = ObjectConfig(
+        name=get(obj_t, "name", "object", str),
+        longest_side=pos(obj_t, "longest_side", "object"),
+        position=get_vector(obj_t, "position", "object", 2),
+        yaw=np.radians(get(obj_t, "yaw_deg", "object", float)),
+    )
+    if not np.isfinite(obj.position).all():
+        raise ConfigError("object.position: must be finite")
+    spring = SpringConfig(
+        pad_radius=pos(spr_t, "pad_radius", "spring"),
+        max_compression=pos(spr_t, "max_compression", "spring"),
+        impact_gain=pos(spr_t, "impact_gain", "spring", allow_zero=True),
+        ringing_hz=pos(spr_t, "ringing_hz", "spring"),
+        ringing_decay_s=pos(spr_t, "ringing_decay_s", "spring"),
+        release_time_s=pos(spr_t, "release_time_s", "spring"),
+    )
+    sensor = SensorNoiseConfig(
+        rate_hz=pos(sen_t, "rate_hz", "sensor"),
+        yaw_offset=np.radians(get(sen_t, "yaw_offset_deg", "sensor", float)),
+        orientation_noise=np.radians(pos(sen_t, "orientation_noise_deg", "sensor", allow_zero=True)),
+        orientation_noise_tau_s=pos(sen_t, "orientation_noise_tau_s", "sensor"),
+        accel_noise=pos(sen_t, "accel_noise", "sensor", allow_zero=True),
+        gyro_noise=np.radians(pos(sen_t, "gyro_noise_dps", "sensor", allow_zero=True)),
+        warmup_s=pos(sen_t, "warmup_s", "sensor", allow_zero=True),
+    )
+    if not 1.0 <= sensor.rate_hz <= 1000.0:
+        raise ConfigError(f"sensor.rate_hz: must be 1..1000, got {sensor.rate_hz}")
+    if not np.isfinite(sensor.yaw_offset):
+        raise ConfigError("sensor.yaw_offset_deg: must be finite")
+    return SimConfig(
+        seed=seed,
+        time_scale=pos(table, "time_scale", where),
+        object=obj,
+        link_length_error_std=pos(arm_t, "link_length_error_std", "arm", allow_zero=True),
+        spring=spring,
+        sensor=sensor,
+        approach_speed=pos(mot_t, "approach_speed", "motion"),
+        retract_speed=pos(mot_t, "retract_speed", "motion"),
+        source=_default_text() if path is None and not overrides else _dump(table),
+    )
