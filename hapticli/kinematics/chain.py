@@ -21,6 +21,8 @@ from hapticli.errors import HapticliError
 # Length that turns the finger-direction error (unitless) into metres in the IK residual: 1 rad of
 # direction error weighs like 0.1 m of position error, about the size of the arms' last links.
 DIRECTION_WEIGHT = 0.1
+# random joint vectors screened by their tip error to pick the IK restarts from
+SCREENED_STARTS = 512
 
 
 class Unreachable(HapticliError):
@@ -184,7 +186,8 @@ def inverse(
 ) -> np.ndarray:
     """Joint angles within the limits that put the fingertip frame's origin at `p_target` with its +z along
     `z_target` (the finger direction). Tries q0 first (so that successive targets give nearby solutions),
-    then the middle of the joint ranges, then `restarts` uniformly random starts from `seed`.
+    then the middle of the joint ranges, then the `restarts` best of SCREENED_STARTS uniformly random
+    joint vectors drawn from `seed`.
     Raises Unreachable when none reaches the tolerances (m, rad)."""
     p_t = np.asarray(p_target, dtype=float)
     z_t = np.asarray(z_target, dtype=float)
@@ -205,7 +208,12 @@ def inverse(
     rng = np.random.default_rng(seed)
     starts = [] if q0 is None else [np.clip(np.asarray(q0, dtype=float), lo, hi)]
     starts.append(0.5 * (lo + hi))
-    starts.extend(rng.uniform(lo, hi) for _ in range(restarts))
+    # seeded random starts, the `restarts` closest to the target first (one vectorised FK screens many)
+    pool = rng.uniform(lo, hi, size=(max(SCREENED_STARTS, restarts), arm.dof))
+    R_pool, p_pool = forward(arm, pool)
+    cost = np.linalg.norm(p_pool - p_t, axis=1)
+    cost += DIRECTION_WEIGHT * np.linalg.norm(R_pool[:, :, 2] - z_t, axis=1)
+    starts.extend(pool[np.argsort(cost)[:restarts]])
     best = (np.inf, None)
     res = _Residual(arm, p_t, z_t)
     for start in starts:
@@ -220,7 +228,7 @@ def inverse(
             xtol=1e-12,
             ftol=1e-12,
             gtol=1e-12,
-            max_nfev=100,
+            max_nfev=60,
         )
         e_pos, e_ang = res.errors(sol.x)
         if e_pos <= tol_position and e_ang <= tol_angle:

@@ -127,7 +127,10 @@ class World:
     """Object + table + true arm + spring pad. Not thread-safe for stepping (one caller, the emulated
     Arduino's thread); completed_contacts() may be called from another thread."""
 
-    def __init__(self, arm: ArmConfig, sim: SimConfig, rng: np.random.Generator) -> None:
+    def __init__(
+        self, arm: ArmConfig, sim: SimConfig, rng: np.random.Generator, mesh: trimesh.Trimesh | None = None
+    ) -> None:
+        """`rng` draws the true arm's link errors; `mesh` (base frame) replaces sim.object if given."""
         neutral_face = mount_rotation(arm.sensor) @ arm.sensor.face_axis
         if neutral_face @ _Z < 1.0 - 1e-6:
             raise ConfigError(
@@ -138,9 +141,11 @@ class World:
         self.true_arm = perturbed_arm(arm, sim.link_length_error_std, rng)
         self.sensor = arm.sensor
         self.spring = sim.spring
-        self.mesh = place_on_table(
-            object_mesh(sim.object.name, sim.object.longest_side), sim.object.position, sim.object.yaw
-        )
+        if mesh is None:
+            mesh = place_on_table(
+                object_mesh(sim.object.name, sim.object.longest_side), sim.object.position, sim.object.yaw
+            )
+        self.mesh = mesh  # the object in the base frame: the session's reference.stl
         self._surface = _Surface(self.mesh)
         self._lock = threading.Lock()
         self._contacts: list[GroundTruthContact] = []
