@@ -59,16 +59,20 @@ def halfpipe_profile(radius: float = 0.05, length: float = 0.15, height: float =
 
 
 def extrude_profile(profile_xz: np.ndarray, depth: float = DEPTH) -> trimesh.Trimesh:
-    """A closed x-z outline extruded along y over [-depth/2, depth/2], as a watertight mesh."""
-    section = manifold3d.CrossSection([np.asarray(profile_xz, dtype=float)])
-    solid = section.extrude(depth)  # along +z over [0, depth], profile in x-y
-    m = solid.to_mesh()
-    v = np.asarray(m.vert_properties)[:, :3]
-    # (x, y_profile, z_extrusion) -> (x, depth/2 - z_extrusion, y_profile): a proper rotation about x
-    verts = np.column_stack([v[:, 0], depth / 2.0 - v[:, 2], v[:, 1]])
-    mesh = trimesh.Trimesh(verts, np.asarray(m.tri_verts), process=True)
-    mesh.fix_normals()
-    return mesh
+    """A closed counter-clockwise x-z outline extruded along y over [-depth/2, depth/2], as a watertight
+    mesh in double precision (manifold3d only triangulates the caps)."""
+    poly = np.asarray(profile_xz, dtype=float)
+    n = len(poly)
+    caps = np.asarray(manifold3d.triangulate([poly]), dtype=np.int64)  # CCW in (x, z)
+    front = np.column_stack([poly[:, 0], np.full(n, -depth / 2.0), poly[:, 1]])  # y = -depth/2
+    back = front + np.array([0.0, depth, 0.0])
+    verts = np.vstack([front, back])
+    # CCW in (x, z) seen from -y is clockwise: the front cap (outward -y) keeps the order, the back flips
+    i = np.arange(n)
+    j = (i + 1) % n
+    sides = np.vstack([np.column_stack([i, j + n, j]), np.column_stack([i, i + n, j + n])])
+    faces = np.vstack([caps, caps[:, ::-1] + n, sides])
+    return trimesh.Trimesh(verts, faces, process=True)
 
 
 def make_object(name: str) -> trimesh.Trimesh:

@@ -9,8 +9,10 @@ and the table, and decides the pad's state:
 - contact: the pad tilts by the rotation that lays its face flat on the surface (the surface normal at
   the hit) and its centre moves along the spring's constant-curvature arc (kinematics/spring.py), i.e. it
   shifts sideways as it tilts; the spring's arc length shortens until the bent pad lies in the surface's
-  tangent plane (the compression). A tilt beyond the spring's max bend is clamped: the pad then rests on
-  its rim, `pad_radius` from its centre, and its orientation reports a wrong normal, as a real one would;
+  tangent plane (the compression). Contact starts (and ends) when that arc equals the spring's length,
+  so a tilted face is touched a little before the finger's axis would reach it with a straight spring.
+  A tilt beyond the spring's max bend is clamped: the pad then rests on its rim, `pad_radius` from its
+  centre, and its orientation reports a wrong normal, as a real one would;
 - make: an impact spike in linear acceleration, impact_gain x the approach speed along the normal,
   ringing at ringing_hz and decaying with ringing_decay_s. In free air the acceleration is the pad's own
   motion (second difference of its position), which is small for the slow approach moves.
@@ -72,6 +74,8 @@ class PadState:
     """The true state of the sensor pad at one instant, in the robot's base frame."""
 
     t: float
+    tip_R: np.ndarray  # (3,3) true fingertip frame
+    tip_position: np.ndarray  # (3,) true fingertip origin
     R_sensor: np.ndarray  # (3,3) sensor body frame
     position: np.ndarray  # (3,) pad centre
     linear_acceleration: np.ndarray  # (3,) m/s^2, gravity excluded
@@ -150,7 +154,7 @@ class World:
         self._lock = threading.Lock()
         self._contacts: list[GroundTruthContact] = []
         self._t: float | None = None
-        self._gap: float | None = None  # free distance of the neutral pad to the surface along the finger
+        self._gap: float | None = None  # arc the settled pad needs minus the spring length (> 0: free)
         self._pos_hist: list[tuple[float, np.ndarray]] = []  # last pad centres, for velocity/acceleration
         self._in_contact = False
         self._impact: tuple[float, float, np.ndarray] | None = None  # (t, peak, direction)
@@ -160,7 +164,8 @@ class World:
     # ---------------------------------------------------------------- geometry
     def _hit(self, p_tip: np.ndarray, z: np.ndarray):
         """First surface (object or table) along the finger's axis from just behind the tip."""
-        length = _BACKOFF + self.sensor.spring_length + self.spring.max_compression
+        # far enough for a tilted pad (up to 1.2 L along the axis at 40 degrees) or its rim to reach
+        length = _BACKOFF + 2.0 * self.sensor.spring_length + 2.0 * self.spring.pad_radius
         origin = p_tip - _BACKOFF * z
         best = self._surface.first_hit(origin, z, length)
         if z[2] < 0.0:  # the table top, z = 0, normal +z
@@ -198,11 +203,11 @@ class World:
         R_tip, p_tip = forward(self.true_arm, np.asarray(q, dtype=float))
         L = self.sensor.spring_length
         hit = self._hit(p_tip, R_tip[:, 2])
-        gap = np.inf if hit is None else hit[0] - L
-        contact = None
+        gap, contact = np.inf, None
         if hit is not None:
             bend, clamped, arc, G, rim = self._settle(R_tip, p_tip, hit[1], hit[2])
-            if arc <= L and (self._in_contact or gap <= 0.0):
+            gap = arc - L  # > 0: even the settled (tilted) pad on its unshortened spring does not reach
+            if gap <= 0.0:
                 contact = (bend, clamped, max(arc, L - self.spring.max_compression), G, rim, hit[2])
         if contact is not None:
             bend, clamped, arc, G, rim, n = contact
@@ -225,6 +230,8 @@ class World:
         self._t, self._gap = t, gap
         return PadState(
             t=t,
+            tip_R=R_tip,
+            tip_position=p_tip,
             R_sensor=R_sensor,
             position=position,
             linear_acceleration=accel,
@@ -237,7 +244,7 @@ class World:
         )
 
     def _make(self, t: float, gap: float, n: np.ndarray, point: np.ndarray, clamped: bool) -> None:
-        # make instant between the previous and this step, from the free gap closing linearly
+        # make instant between the previous and this step, from the gap closing linearly
         t_make = t
         if self._t is not None and self._gap is not None and np.isfinite(self._gap) and self._gap > 0 >= gap:
             t_make = self._t + (t - self._t) * self._gap / (self._gap - gap)

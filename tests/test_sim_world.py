@@ -1,0 +1,149 @@
+"""The simulated pad touching surfaces: tilt to the normal, clamped tilt, arc shift, impact spike."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hapticli.config.arm import load_arm
+from hapticli.kinematics.chain import forward, inverse
+from hapticli.kinematics.spring import face_direction
+from hapticli.sim.config import load_sim_config
+from hapticli.sim.objects import extrude_profile, place_on_table
+from hapticli.sim.world import World
+
+DT = 0.01
+X = 0.22  # where the planar arm comes down onto the test objects
+L = 0.015
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return load_arm("planar4")
+
+
+@pytest.fixture(scope="module")
+def exact_sim():
+    return load_sim_config(None, 0, {"arm": {"link_length_error_std": 0.0}})
+
+
+def wedge(slope_deg: float):
+    """A block whose top rises towards +x at `slope_deg`, 0.05 m high under x = X."""
+    k = np.tan(np.radians(slope_deg))
+    profile = np.array([[-0.05, 0.0], [0.05, 0.0], [0.05, 0.05 + 0.05 * k], [-0.05, 0.05 - 0.05 * k]])
+    return place_on_table(extrude_profile(profile), [X, 0.0]), np.array([-np.sin(np.radians(slope_deg)), 0.0,
+                                                                         np.cos(np.radians(slope_deg))])
+
+
+def descend(arm, world, start_gap, speed, steps, lift_after=None):
+    """Fingertip straight down onto the surface under x = X, starting `start_gap` above first touch."""
+    z0 = 0.05 + L + start_gap
+    q = None
+    states = []
+    for k in range(steps):
+        t = k * DT
+        down = t if lift_after is None or k <= lift_after else 2 * lift_after * DT - t
+        z = z0 - speed * down
+        q = inverse(arm, np.array([X, 0.0, z]), np.array([0.0, 0.0, -1.0]), q)
+        states.append(world.step(t, q))
+    return states
+
+
+@pytest.mark.parametrize("slope", [10.0, 25.0, 35.0])
+def test_pad_lies_flat_on_a_face_within_max_bend(arm, exact_sim, slope):
+    mesh, n = wedge(slope)
+    world = World(arm, exact_sim, exact_sim.rng(), mesh=mesh)
+    states = descend(arm, world, 0.003, 0.02, 30)
+    touching = [s for s in states if s.in_contact]
+    assert touching and not states[0].in_contact
+    s = touching[-1]
+    assert not s.clamped
+    np.testing.assert_allclose(face_direction(arm.sensor, s.R_sensor), -n, atol=1e-9)
+    np.testing.assert_allclose(s.contact_normal, n, atol=1e-12)
+    assert np.linalg.norm(s.bend) == pytest.approx(np.radians(slope), abs=1e-9)
+    # the pad centre is the contact point and lies on the face (plane through (X, 0.05) with normal n)
+    np.testing.assert_allclose(s.contact_point, s.position, atol=1e-15)
+    assert n @ (s.contact_point - [X, 0.0, 0.05]) == pytest.approx(0.0, abs=1e-9)
+    assert 0.0 < s.compression < exact_sim.spring.max_compression
+
+
+def test_face_beyond_max_bend_gives_the_clamped_wrong_normal(arm, exact_sim):
+    mesh, n = wedge(55.0)
+    world = World(arm, exact_sim, exact_sim.rng(), mesh=mesh)
+    states = descend(arm, world, 0.012, 0.02, 40)  # the rim reaches a steep face early
+    assert not states[0].in_contact
+    s = [s for s in states if s.in_contact][-1]
+    assert s.clamped and s.compression < exact_sim.spring.max_compression
+    assert np.linalg.norm(s.bend) == pytest.approx(arm.sensor.max_bend, abs=1e-12)
+    reported = -face_direction(arm.sensor, s.R_sensor)
+    assert np.degrees(np.arccos(reported @ n)) == pytest.approx(55.0 - 40.0, abs=1e-6)
+    np.testing.assert_allclose(s.contact_normal, n, atol=1e-12)  # the truth is still the face's normal
+    # resting on the rim: the contact point is pad_radius from the pad centre, on the face
+    rim = np.linalg.norm(s.contact_point - s.position)
+    assert rim == pytest.approx(exact_sim.spring.pad_radius, rel=1e-9)
+    assert n @ (s.contact_point - [X, 0.0, 0.05]) == pytest.approx(0.0, abs=1e-9)
+    assert world.completed_contacts()[0].clamped
+
+
+def test_lateral_shift_grows_with_bend(arm, exact_sim):
+    shifts = []
+    for slope in (10.0, 20.0, 30.0):
+        mesh, _ = wedge(slope)
+        world = World(arm, exact_sim, exact_sim.rng(), mesh=mesh)
+        s = [s for s in descend(arm, world, 0.002, 0.02, 20) if s.in_contact][-1]
+        R_tip, p_tip = s.tip_R, s.tip_position
+        d = s.position - p_tip
+        lateral = np.linalg.norm(d - (d @ R_tip[:, 2]) * R_tip[:, 2])
+        arc = L - s.compression
+        theta = np.radians(slope)
+        assert lateral == pytest.approx(arc * (1 - np.cos(theta)) / theta, rel=1e-6)
+        shifts.append(lateral)
+    assert shifts[0] < shifts[1] < shifts[2]
+    assert shifts[2] > 1e-3  # millimetres at 30 degrees: the error the paper saw on the stair tops
+
+
+def test_impact_spike_grows_with_approach_speed(arm, exact_sim):
+    peaks = []
+    for speed in (0.01, 0.02, 0.04):
+        mesh, _ = wedge(0.0)
+        world = World(arm, exact_sim, exact_sim.rng(), mesh=mesh)
+        states = descend(arm, world, speed * 0.095, speed, 14)  # touches 5 ms before the sample at 0.10 s
+        free = [s for s in states if not s.in_contact]
+        first = next(s for s in states if s.in_contact)
+        assert first.t == pytest.approx(0.10)
+        assert world.completed_contacts()[0].t_make == pytest.approx(0.095, abs=1e-6)
+        assert max(np.linalg.norm(s.linear_acceleration) for s in free) < 0.01  # steady approach: no swing
+        sp = exact_sim.spring
+        ring = np.exp(-0.005 / sp.ringing_decay_s) * np.cos(2 * np.pi * sp.ringing_hz * 0.005)
+        expected = sp.impact_gain * speed * ring
+        np.testing.assert_allclose(first.linear_acceleration, [0.0, 0.0, expected], rtol=1e-3, atol=1e-6)
+        peaks.append(float(np.linalg.norm(first.linear_acceleration)))
+    assert peaks[0] < peaks[1] < peaks[2]
+
+
+def test_break_is_recorded_and_the_spring_straightens(arm, exact_sim):
+    mesh, _ = wedge(30.0)
+    world = World(arm, exact_sim, exact_sim.rng(), mesh=mesh)
+    states = descend(arm, world, 0.002, 0.02, 60, lift_after=25)
+    gt = world.completed_contacts()
+    assert len(gt) == 1 and gt[0].t_make < gt[0].t_break < 0.6
+    after = [s for s in states if s.t > gt[0].t_break]
+    angles = [np.linalg.norm(s.bend) for s in after]
+    assert not any(s.in_contact for s in after)
+    tau = exact_sim.spring.release_time_s
+    expected = [np.radians(30.0) * np.exp(-(s.t - gt[0].t_break) / tau) for s in after]
+    np.testing.assert_allclose(angles, expected, rtol=1e-6)
+    assert len(after) > 10 and angles[-1] < 0.05 * angles[0]
+
+
+def test_true_arm_has_seeded_link_errors(arm):
+    sim = load_sim_config(None, 7)
+    w1, w2 = World(arm, sim, sim.rng()), World(arm, sim, sim.rng())
+    other = World(arm, load_sim_config(None, 8), load_sim_config(None, 8).rng())
+    q = np.array([1.2, -1.0, -0.4, 1.8])
+    p_nom = forward(arm, q)[1]
+    p1, p2, p3 = (forward(w.true_arm, q)[1] for w in (w1, w2, other))
+    np.testing.assert_array_equal(p1, p2)
+    assert 1e-5 < np.linalg.norm(p1 - p_nom) < 0.01
+    assert np.linalg.norm(p3 - p1) > 1e-6
+    assert w1.mesh.is_watertight and w1.mesh.bounds[0][0] == pytest.approx(0.22 - 0.075)
