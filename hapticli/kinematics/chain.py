@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import HapticliError
+from hapticli.kinematics.rotations import rpy_matrix
 
 # Length that turns the finger-direction error (unitless) into metres in the IK residual: 1 rad of
 # direction error weighs like 0.1 m of position error, about the size of the arms' last links.
@@ -40,11 +40,6 @@ class _Chain:
     tip_p: np.ndarray
 
 
-def _rpy_matrix(rpy: np.ndarray) -> np.ndarray:
-    """URDF rpy: fixed-axis roll about x, then pitch about y, then yaw about z."""
-    return Rotation.from_euler("xyz", rpy).as_matrix()
-
-
 _CACHE: dict[int, tuple[ArmConfig, _Chain]] = {}
 
 
@@ -55,10 +50,10 @@ def _chain(arm: ArmConfig) -> _Chain:
     if hit is not None and hit[0] is arm:
         return hit[1]
     chain = _Chain(
-        origin_R=np.stack([_rpy_matrix(j.origin_rpy) for j in arm.joints]),
+        origin_R=np.stack([rpy_matrix(j.origin_rpy) for j in arm.joints]),
         origin_p=np.stack([j.origin_xyz for j in arm.joints]),
         axes=np.stack([j.axis for j in arm.joints]),
-        tip_R=_rpy_matrix(arm.tip_rpy),
+        tip_R=rpy_matrix(arm.tip_rpy),
         tip_p=np.asarray(arm.tip_xyz, dtype=float),
     )
     _CACHE[id(arm)] = (arm, chain)

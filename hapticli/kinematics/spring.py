@@ -18,21 +18,16 @@ Every function broadcasts over leading dimensions: rotations (...,3,3), vectors 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from hapticli.config.arm import SensorConfig
+from hapticli.kinematics.rotations import matrix_rotvec, rotvec_matrix, rpy_matrix
 
 _EPS = 1e-9
 
 
 def mount_rotation(sensor: SensorConfig) -> np.ndarray:
     """The sensor body frame in the fingertip frame in the neutral (unbent) pose, (3,3)."""
-    return Rotation.from_euler("xyz", sensor.mount_rpy).as_matrix()
-
-
-def _rotvec_matrix(b: np.ndarray) -> np.ndarray:
-    flat = np.asarray(b, dtype=float).reshape(-1, 3)
-    return Rotation.from_rotvec(flat).as_matrix().reshape(*np.shape(b)[:-1], 3, 3)
+    return rpy_matrix(sensor.mount_rpy)
 
 
 def arc_offset(bend: np.ndarray, length: float | np.ndarray) -> np.ndarray:
@@ -43,7 +38,7 @@ def arc_offset(bend: np.ndarray, length: float | np.ndarray) -> np.ndarray:
     small = theta < 1e-4
     safe = np.where(small, 1.0, theta)
     # bending about u tips +z towards u x z: b x z has length theta and points along the arc's side
-    lateral = np.cross(b, np.array([0.0, 0.0, 1.0]))
+    lateral = np.stack([b[..., 1], -b[..., 0], np.zeros(b.shape[:-1])], axis=-1)
     side = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(theta)) / safe**2)
     along = np.where(small, 1.0 - theta**2 / 6.0, np.sin(theta) / safe)
     L = np.asarray(length, dtype=float)[..., None]
@@ -61,7 +56,7 @@ def pad_pose(
         bend = np.zeros(p_tip.shape)
     b = np.asarray(bend, dtype=float)
     b = b - b[..., 2:3] * np.array([0.0, 0.0, 1.0])
-    R_sensor = R_tip @ _rotvec_matrix(b) @ mount_rotation(sensor)
+    R_sensor = R_tip @ rotvec_matrix(b) @ mount_rotation(sensor)
     p_pad = p_tip + np.einsum("...ij,...j->...i", R_tip, arc_offset(b, sensor.spring_length))
     return R_sensor, p_pad
 
@@ -75,7 +70,7 @@ def bend_from_orientation(sensor: SensorConfig, R_tip: np.ndarray, R_sensor: np.
     """The bend rotation (fingertip frame, twist about the finger removed) that explains a measured sensor
     orientation R_sensor (base frame) at the fingertip pose R_tip: the inverse of pad_pose's rotation."""
     R_bend = np.swapaxes(R_tip, -1, -2) @ np.asarray(R_sensor, dtype=float) @ mount_rotation(sensor).T
-    b = Rotation.from_matrix(R_bend.reshape(-1, 3, 3)).as_rotvec().reshape(*R_bend.shape[:-2], 3)
+    b = matrix_rotvec(R_bend)
     return b - b[..., 2:3] * np.array([0.0, 0.0, 1.0])
 
 

@@ -19,16 +19,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from hapticli.hardware.bno055_frame import RawRegisters
+from hapticli.hardware.bno055_frame import ACCEL_LSB_PER_MS2, GYRO_LSB_PER_DPS, QUAT_LSB, RawRegisters
+from hapticli.kinematics.rotations import matrix_quat_xyzw, matrix_rotvec, rotvec_matrix
 from hapticli.sim.config import SensorNoiseConfig
 from hapticli.sim.world import PadState, World
 
 GRAVITY = 9.80665  # m/s^2
-QUAT_LSB = 1 << 14
-ACCEL_LSB_PER_MS2 = 100.0
-GYRO_LSB_PER_DPS = 16.0
 # fraction of the warm-up after which gyro, accel and mag report level 3 (sys follows the last of them)
 _CALIBRATION_FRACTIONS = (0.2, 0.5, 1.0)
 
@@ -44,13 +41,13 @@ class Bno055Output:
     calibration: tuple[int, int, int, int]  # sys, gyro, accel, mag
 
 
-def earth_from_base(yaw_offset: float) -> Rotation:
-    """The fixed rotation taking base-frame vectors into the sensor's earth frame."""
-    return Rotation.from_rotvec([0.0, 0.0, yaw_offset])
+def earth_from_base(yaw_offset: float) -> np.ndarray:
+    """The fixed rotation (3,3) taking base-frame vectors into the sensor's earth frame."""
+    return rotvec_matrix(np.array([0.0, 0.0, yaw_offset]))
 
 
 def _int16(values: np.ndarray) -> tuple[int, ...]:
-    return tuple(int(v) for v in np.clip(np.round(values), -32768, 32767))
+    return tuple(min(32767, max(-32768, round(float(v)))) for v in values)
 
 
 def quantise(out: Bno055Output) -> RawRegisters:
@@ -77,7 +74,7 @@ class Bno055Model:
         self._sigma_axis = cfg.orientation_noise / np.sqrt(3.0)
         self._drift = self._rng_orientation.normal(0.0, 1.0, 3) * self._sigma_axis  # stationary start
         self._t0: float | None = None
-        self._last: tuple[float, Rotation] | None = None
+        self._last: tuple[float, np.ndarray] | None = None
 
     def _wander(self, dt: float) -> np.ndarray:
         """Advance the orientation error (rotation vector, earth frame) by dt seconds."""
@@ -97,21 +94,19 @@ class Bno055Model:
         t = state.t
         if self._t0 is None:
             self._t0 = t
-        R_true = Rotation.from_matrix(state.R_sensor)  # body -> base
+        R_true = state.R_sensor  # body -> base
         dt = 0.0 if self._last is None else t - self._last[0]
         if self._last is not None and dt > 0:
-            omega = (self._last[1].inv() * R_true).as_rotvec() / dt
+            omega = matrix_rotvec(self._last[1].T @ R_true) / dt  # body-frame rate
         else:
             omega = np.zeros(3)
         self._last = (t, R_true)
-        error = Rotation.from_rotvec(self._wander(dt))
-        fused = error * self.earth_from_base * R_true  # body -> earth, with the fusion error
-        up = np.array([0.0, 0.0, GRAVITY])
-        accel = R_true.inv().apply(state.linear_acceleration)
+        fused = rotvec_matrix(self._wander(dt)) @ self.earth_from_base @ R_true  # body -> earth, with error
+        accel = R_true.T @ state.linear_acceleration
         return Bno055Output(
-            orientation=fused.as_quat(),
+            orientation=matrix_quat_xyzw(fused),
             linear_acceleration=accel + self._rng_accel.normal(0.0, self.cfg.accel_noise, 3),
-            gravity=fused.inv().apply(up),
+            gravity=fused[2] * GRAVITY,  # fused^T (0, 0, g): "up" in the body frame
             angular_velocity=omega + self._rng_gyro.normal(0.0, self.cfg.gyro_noise, 3),
             calibration=self._calibration(t - self._t0),
         )

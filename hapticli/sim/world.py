@@ -211,6 +211,7 @@ class World:
                 contact = (bend, clamped, max(arc, L - self.spring.max_compression), G, rim, hit[2])
         if contact is not None:
             bend, clamped, arc, G, rim, n = contact
+            R_sensor, _ = pad_pose(self.sensor, R_tip, p_tip, bend)
             position = p_tip + arc * G
             point = position + rim
             if not self._in_contact:
@@ -223,9 +224,8 @@ class World:
                 self._break(t)
             bend = self._relaxing_bend(t)
             clamped, arc, point, n = False, L, None, None
-            _, position = pad_pose(self.sensor, R_tip, p_tip, bend)
+            R_sensor, position = pad_pose(self.sensor, R_tip, p_tip, bend)
             accel = self._acceleration(t, position)
-        R_sensor, _ = pad_pose(self.sensor, R_tip, p_tip, bend)
         accel = accel + self._ringing(t)
         self._t, self._gap = t, gap
         return PadState(
