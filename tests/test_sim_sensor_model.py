@@ -15,7 +15,7 @@ from hapticli.hardware.bno055_frame import (
     quaternion_xyzw,
 )
 from hapticli.sim.config import load_sim_config
-from hapticli.sim.sensor_model import GRAVITY, Bno055Model, sensor_source
+from hapticli.sim.sensor_model import GRAVITY, Bno055Model
 from hapticli.sim.world import PadState, World
 
 QUIET = {"orientation_noise_deg": 0.0, "accel_noise": 0.0, "gyro_noise_dps": 0.0, "warmup_s": 0.0}
@@ -106,13 +106,12 @@ def test_same_seed_same_registers_other_seed_other_registers():
     assert run(5) != run(6)
 
 
-def test_sensor_source_steps_the_world_with_the_true_joint_angles():
+def test_a_world_state_in_free_air_reads_as_the_fingertip_orientation():
     arm = load_arm("planar4")
     sim = load_sim_config(None, 0, {"sensor": QUIET | {"yaw_offset_deg": 0.0}})
     world = World(arm, sim, sim.rng())
-    q = np.array([0.4, 0.3, 0.2, 0.1])
-    source = sensor_source(world, Bno055Model(sim.sensor, sim.rng()), lambda: q)
-    regs = source(0.0)
-    R_tip = world.step(0.01, q).tip_R  # free air: the sensor hangs in its neutral pose, body = fingertip
+    state = world.step(0.0, np.array([0.4, 0.3, 0.2, 0.1]))
+    regs = Bno055Model(sim.sensor, sim.rng()).registers(state)
+    R_tip = state.tip_R  # free air: the sensor hangs in its neutral pose, body = fingertip
     measured = Rotation.from_quat(quaternion_xyzw(regs))
     assert (measured * Rotation.from_matrix(R_tip).inv()).magnitude() < 3e-4

@@ -15,7 +15,6 @@ What the real chip gets wrong, modelled here (all seeded, one child generator pe
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +22,7 @@ import numpy as np
 from hapticli.hardware.bno055_frame import ACCEL_LSB_PER_MS2, GYRO_LSB_PER_DPS, QUAT_LSB, RawRegisters
 from hapticli.kinematics.rotations import matrix_quat_xyzw, matrix_rotvec, rotvec_matrix
 from hapticli.sim.config import SensorNoiseConfig
-from hapticli.sim.world import PadState, World
+from hapticli.sim.world import PadState
 
 GRAVITY = 9.80665  # m/s^2
 # fraction of the warm-up after which gyro, accel and mag report level 3 (sys follows the last of them)
@@ -114,13 +113,3 @@ class Bno055Model:
     def registers(self, state: PadState) -> RawRegisters:
         return quantise(self.output(state))
 
-
-def sensor_source(
-    world: World, model: Bno055Model, true_positions: Callable[[], np.ndarray]
-) -> Callable[[float], RawRegisters]:
-    """The emulated Arduino's `source`: registers at time t for the drives' true joint angles now."""
-
-    def source(t: float) -> RawRegisters:
-        return model.registers(world.step(t, true_positions()))
-
-    return source

@@ -44,6 +44,13 @@ _Z = np.array([0.0, 0.0, 1.0])
 _BACKOFF = 0.02
 
 
+def object_in_base(sim: SimConfig) -> trimesh.Trimesh:
+    """The sim file's object placed on the table in the robot's base frame (what World touches; also what
+    a planner may look at before the bench runs)."""
+    o = sim.object
+    return place_on_table(object_mesh(o.name, o.longest_side), o.position, o.yaw)
+
+
 def perturbed_arm(arm: ArmConfig, std: float, rng: np.random.Generator) -> ArmConfig:
     """The arm with every non-zero joint origin and the tip offset lengthened by N(0, std) metres along
     their own direction: the true arm behind a nominal arm file."""
@@ -145,11 +152,7 @@ class World:
         self.true_arm = perturbed_arm(arm, sim.link_length_error_std, rng)
         self.sensor = arm.sensor
         self.spring = sim.spring
-        if mesh is None:
-            mesh = place_on_table(
-                object_mesh(sim.object.name, sim.object.longest_side), sim.object.position, sim.object.yaw
-            )
-        self.mesh = mesh  # the object in the base frame: the session's reference.stl
+        self.mesh = object_in_base(sim) if mesh is None else mesh  # base frame: the reference.stl
         self._surface = _Surface(self.mesh)
         self._lock = threading.Lock()
         self._contacts: list[GroundTruthContact] = []
