@@ -146,4 +146,21 @@ def test_true_arm_has_seeded_link_errors(arm):
     np.testing.assert_array_equal(p1, p2)
     assert 1e-5 < np.linalg.norm(p1 - p_nom) < 0.01
     assert np.linalg.norm(p3 - p1) > 1e-6
-    assert w1.mesh.is_watertight and w1.mesh.bounds[0][0] == pytest.approx(0.22 - 0.075)
+    assert w1.mesh.is_watertight and w1.mesh.bounds[0][0] == pytest.approx(0.30 - 0.075)
+
+
+def test_a_pad_settling_beyond_a_faces_edge_does_not_touch(arm, exact_sim):
+    """Finger tilted 30 degrees from vertical against the vertical side of a block 0.05 m high: the pad
+    rests on its rim up the face, which is only there if the axis hits the face low enough."""
+    block = place_on_table(extrude_profile(np.array([[-0.05, 0], [0.05, 0], [0.05, 0.05], [-0.05, 0.05]])),
+                           [X, 0.0])
+    d = np.array([-np.sin(np.radians(30)), 0.0, -np.cos(np.radians(30))])
+    touched = {}
+    for z_hit in (0.045, 0.02):
+        world = World(arm, exact_sim, exact_sim.rng(), mesh=block)
+        s = world.step(0.0, inverse(arm, np.array([X + 0.05, 0.0, z_hit]) - 0.016 * d, d))
+        touched[z_hit] = s.in_contact
+        if s.in_contact:
+            assert s.clamped and s.contact_point[0] == pytest.approx(X + 0.05, abs=1e-9)
+            assert s.contact_point[2] < 0.05
+    assert touched == {0.045: False, 0.02: True}

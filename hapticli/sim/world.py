@@ -18,9 +18,10 @@ and the table, and decides the pad's state:
   motion (second difference of its position), which is small for the slow approach moves.
 
 Only the finger's axis is tested against the mesh (a contact where only the pad's rim overlaps an edge is
-missed), and the contact point lies on the local tangent plane at the axis hit: both are cheap and exact
-for the flat faces of the generated objects. Ground truth (true contact point, surface normal, make and
-break times) is kept per contact for the session.
+missed), and the contact point lies on the local tangent plane at the axis hit (within EDGE_TOLERANCE of
+the mesh, else there is no contact): both are cheap and exact for flat faces; the ground truth's point is
+the nearest point of the mesh. Ground truth (true contact point, surface normal, make and break times)
+is kept per contact for the session.
 """
 
 from __future__ import annotations
@@ -42,6 +43,10 @@ _Z = np.array([0.0, 0.0, 1.0])
 # How far behind the fingertip the finger's axis is cast: the tip may end up inside the surface after
 # an overshoot, and the hit must still be found.
 _BACKOFF = 0.02
+# A pad settled on the plane of the face its axis hit must land within this of the mesh (m): more, and it
+# would rest on the plane's extension beyond the face's edge (no contact). The slack admits the facets of
+# curved faces, whose tangent planes pass a little off the neighbouring facets.
+EDGE_TOLERANCE = 0.002
 
 
 def object_in_base(sim: SimConfig) -> trimesh.Trimesh:
@@ -133,6 +138,29 @@ class _Surface:
         k = np.flatnonzero(hit)[np.argmin(s[hit])]
         return float(s[k]), origin + s[k] * direction, self.normals[cand[k]]
 
+    def on_surface(self, point: np.ndarray, tol: float) -> bool:
+        """Whether the point lies on a triangle, give or take `tol` in and across its plane: a pad settled
+        on a face's plane beyond the face's edge is not touching it."""
+        near = ((self.lo - tol <= point) & (self.hi + tol >= point)).all(axis=1)
+        cand = np.flatnonzero(near)
+        if cand.size == 0:
+            return False
+        d = point - self.v0[cand]
+        dist = np.einsum("ij,ij->i", d, self.normals[cand])
+        e1, e2 = self.e1[cand], self.e2[cand]
+        p = d - dist[:, None] * self.normals[cand]  # projection into each triangle's plane
+        d11 = np.einsum("ij,ij->i", e1, e1)
+        d12 = np.einsum("ij,ij->i", e1, e2)
+        d22 = np.einsum("ij,ij->i", e2, e2)
+        p1 = np.einsum("ij,ij->i", p, e1)
+        p2 = np.einsum("ij,ij->i", p, e2)
+        den = d11 * d22 - d12 * d12
+        u = (d22 * p1 - d12 * p2) / den
+        v = (d11 * p2 - d12 * p1) / den
+        eps = tol / np.sqrt(np.maximum(d11, d22))
+        inside = (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps) & (np.abs(dist) <= tol)
+        return bool(inside.any())
+
 
 class World:
     """Object + table + true arm + spring pad. Not thread-safe for stepping (one caller, the emulated
@@ -166,19 +194,21 @@ class World:
 
     # ---------------------------------------------------------------- geometry
     def _hit(self, p_tip: np.ndarray, z: np.ndarray):
-        """First surface (object or table) along the finger's axis from just behind the tip."""
+        """First surface along the finger's axis from just behind the tip: (distance from the tip, point,
+        normal, whether it is the object rather than the table)."""
         # far enough for a tilted pad (up to 1.2 L along the axis at 40 degrees) or its rim to reach
         length = _BACKOFF + 2.0 * self.sensor.spring_length + 2.0 * self.spring.pad_radius
         origin = p_tip - _BACKOFF * z
         best = self._surface.first_hit(origin, z, length)
+        on_object = best is not None
         if z[2] < 0.0:  # the table top, z = 0, normal +z
             s = -origin[2] / z[2]
             if 0.0 <= s <= length and (best is None or s < best[0]):
-                best = (s, origin + s * z, _Z.copy())
+                best, on_object = (s, origin + s * z, _Z.copy()), False
         if best is None:
             return None
         s, point, normal = best
-        return s - _BACKOFF, point, normal
+        return s - _BACKOFF, point, normal, on_object
 
     def _settle(self, R_tip: np.ndarray, p_tip: np.ndarray, point: np.ndarray, n: np.ndarray):
         """Bend, clamping, arc length and contact point of the pad pressed onto the plane (point, n)."""
@@ -210,15 +240,18 @@ class World:
         if hit is not None:
             bend, clamped, arc, G, rim = self._settle(R_tip, p_tip, hit[1], hit[2])
             gap = arc - L  # > 0: even the settled (tilted) pad on its unshortened spring does not reach
-            if gap <= 0.0:
-                contact = (bend, clamped, max(arc, L - self.spring.max_compression), G, rim, hit[2])
+            arc = max(arc, L - self.spring.max_compression)
+            on = not hit[3] or self._surface.on_surface(p_tip + arc * G + rim, EDGE_TOLERANCE)
+            if gap <= 0.0 and on:
+                contact = (bend, clamped, arc, G, rim, hit[2])
         if contact is not None:
             bend, clamped, arc, G, rim, n = contact
+            on_object = bool(hit[3])  # type: ignore[index]
             R_sensor, _ = pad_pose(self.sensor, R_tip, p_tip, bend)
             position = p_tip + arc * G
             point = position + rim
             if not self._in_contact:
-                self._make(t, gap, n, point, clamped)
+                self._make(t, gap, n, point, clamped, on_object)
             self._last_bend = bend
             self._pos_hist = []  # pressed against the surface: the pad does not move with the arm
             accel = np.zeros(3)
@@ -246,7 +279,9 @@ class World:
             contact_normal=n,
         )
 
-    def _make(self, t: float, gap: float, n: np.ndarray, point: np.ndarray, clamped: bool) -> None:
+    def _make(
+        self, t: float, gap: float, n: np.ndarray, point: np.ndarray, clamped: bool, on_object: bool
+    ) -> None:
         # make instant between the previous and this step, from the gap closing linearly
         t_make = t
         if self._t is not None and self._gap is not None and np.isfinite(self._gap) and self._gap > 0 >= gap:
@@ -256,6 +291,8 @@ class World:
         self._impact = (t_make, self.spring.impact_gain * speed, n.copy())
         self._release = None
         self._in_contact = True
+        if on_object:  # on a curved (faceted) face the tangent-plane point is a little off: the nearest
+            point = np.asarray(trimesh.proximity.closest_point(self.mesh, point[None, :])[0][0])  # true one
         with self._lock:
             self._contacts.append(GroundTruthContact(t_make, float("nan"), point.copy(), n.copy(), clamped))
 
