@@ -16,13 +16,14 @@ from scipy.optimize import least_squares
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import HapticliError
-from hapticli.kinematics.rotations import rpy_matrix
+from hapticli.kinematics.rotations import rpy_matrix, skew
 
 # Length that turns the finger-direction error (unitless) into metres in the IK residual: 1 rad of
 # direction error weighs like 0.1 m of position error, about the size of the arms' last links.
 DIRECTION_WEIGHT = 0.1
 # random joint vectors screened by their tip error to pick the IK restarts from
 SCREENED_STARTS = 512
+NEWTON_STEPS = 12  # Gauss-Newton steps tried from q0 before the bounded solver
 
 
 class Unreachable(HapticliError):
@@ -36,6 +37,8 @@ class _Chain:
     origin_R: np.ndarray
     origin_p: np.ndarray
     axes: np.ndarray
+    K: np.ndarray  # (J,3,3) cross-product matrices of the axes, and their squares, for Rodrigues
+    K2: np.ndarray
     tip_R: np.ndarray
     tip_p: np.ndarray
 
@@ -49,10 +52,14 @@ def _chain(arm: ArmConfig) -> _Chain:
     hit = _CACHE.get(id(arm))
     if hit is not None and hit[0] is arm:
         return hit[1]
+    axes = np.stack([j.axis for j in arm.joints])
+    K = skew(axes)
     chain = _Chain(
         origin_R=np.stack([rpy_matrix(j.origin_rpy) for j in arm.joints]),
         origin_p=np.stack([j.origin_xyz for j in arm.joints]),
-        axes=np.stack([j.axis for j in arm.joints]),
+        axes=axes,
+        K=K,
+        K2=K @ K,
         tip_R=rpy_matrix(arm.tip_rpy),
         tip_p=np.asarray(arm.tip_xyz, dtype=float),
     )
@@ -100,8 +107,11 @@ def _walk(arm: ArmConfig, qb: np.ndarray) -> Frames:
 def forward(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Fingertip frame in the base: (R (3,3), p (3,)) for q (J,), or (R (N,3,3), p (N,3)) for q (N,J)."""
     qb, single = _as_batch(arm, q)
+    if single:
+        R, p, _ = _pose_and_jacobian(arm, qb[0])
+        return R, p
     _, _, R_tip, p_tip = _walk(arm, qb)
-    return (R_tip[0], p_tip[0]) if single else (R_tip, p_tip)
+    return R_tip, p_tip
 
 
 def link_poses(arm: ArmConfig, q: np.ndarray) -> list[np.ndarray]:
@@ -128,13 +138,23 @@ def jacobian(arm: ArmConfig, q: np.ndarray) -> np.ndarray:
 
 
 def _pose_and_jacobian(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Tip rotation, position and geometric Jacobian from one walk down the chain."""
-    Rs, ps, R_tip, p_tip = _walk(arm, q[None, :])
+    """Tip rotation, position and geometric Jacobian for one joint vector (plain 3x3 arithmetic: this is
+    the inner loop of inverse kinematics)."""
     ch = _chain(arm)
-    a = np.einsum("jab,jb->ja", np.stack([R[0] for R in Rs]), ch.axes)  # joint axes in the base frame
-    o = np.stack([p[0] for p in ps])
-    J = np.vstack([np.cross(a, p_tip[0] - o).T, a.T])
-    return R_tip[0], p_tip[0], J
+    R = np.eye(3)
+    p = np.zeros(3)
+    a = np.empty((arm.dof, 3))
+    o = np.empty((arm.dof, 3))
+    s, c = np.sin(q), np.cos(q)
+    for i in range(arm.dof):
+        p = p + R @ ch.origin_p[i]
+        R = R @ ch.origin_R[i]
+        a[i] = R @ ch.axes[i]  # the axis is the same before and after the joint's own rotation
+        o[i] = p
+        R = R @ (np.eye(3) + s[i] * ch.K[i] + (1.0 - c[i]) * ch.K2[i])
+    p_tip = p + R @ ch.tip_p
+    J = np.vstack([np.cross(a, p_tip - o).T, a.T])
+    return R @ ch.tip_R, p_tip, J
 
 
 class _Residual:
@@ -168,6 +188,23 @@ class _Residual:
         return self.e_pos, self.e_ang
 
 
+def _newton(
+    res: _Residual, q0: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol_position: float, tol_angle: float
+) -> np.ndarray | None:
+    """Minimum-norm Gauss-Newton steps from q0 until the step is negligible; None if a step leaves the
+    joint limits or it does not converge within the tolerances (the bounded solver takes over)."""
+    q = np.clip(q0, lo, hi)
+    for _ in range(NEWTON_STEPS):
+        dq = np.linalg.lstsq(res.jac(q), -res.residual(q), rcond=1e-9)[0]
+        q = q + dq
+        if np.any(q < lo) or np.any(q > hi):
+            return None
+        if np.max(np.abs(dq)) < 1e-11:
+            break
+    e_pos, e_ang = res.errors(q)
+    return q if e_pos <= tol_position and e_ang <= tol_angle else None
+
+
 def inverse(
     arm: ArmConfig,
     p_target: np.ndarray,
@@ -180,7 +217,8 @@ def inverse(
     seed: int = 0,
 ) -> np.ndarray:
     """Joint angles within the limits that put the fingertip frame's origin at `p_target` with its +z along
-    `z_target` (the finger direction). Tries q0 first (so that successive targets give nearby solutions),
+    `z_target` (the finger direction). Tries q0 first, by Gauss-Newton steps and then bounded least
+    squares (so that successive targets give nearby solutions),
     then the middle of the joint ranges, then the `restarts` best of SCREENED_STARTS uniformly random
     joint vectors drawn from `seed`.
     Raises Unreachable when none reaches the tolerances (m, rad)."""
@@ -200,6 +238,11 @@ def inverse(
                 f"plane of the planar arm '{arm.name}' (normal {arm.plane_normal.tolist()})"
             )
     lo, hi = arm.lower, arm.upper
+    res = _Residual(arm, p_t, z_t)
+    if q0 is not None:  # the usual case along a path: a few Gauss-Newton steps from the last solution
+        q = _newton(res, np.asarray(q0, dtype=float), lo, hi, tol_position, tol_angle)
+        if q is not None:
+            return q
     rng = np.random.default_rng(seed)
     starts = [] if q0 is None else [np.clip(np.asarray(q0, dtype=float), lo, hi)]
     starts.append(0.5 * (lo + hi))
@@ -210,7 +253,6 @@ def inverse(
     cost += DIRECTION_WEIGHT * np.linalg.norm(R_pool[:, :, 2] - z_t, axis=1)
     starts.extend(pool[np.argsort(cost)[:restarts]])
     best = (np.inf, None)
-    res = _Residual(arm, p_t, z_t)
     for start in starts:
         # strictly inside the bounds, as least_squares' trust-region reflective method requires
         x0 = np.clip(start, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
