@@ -164,3 +164,25 @@ def test_a_pad_settling_beyond_a_faces_edge_does_not_touch(arm, exact_sim):
             assert s.clamped and s.contact_point[0] == pytest.approx(X + 0.05, abs=1e-9)
             assert s.contact_point[2] < 0.05
     assert touched == {0.045: False, 0.02: True}
+
+
+@pytest.mark.parametrize("angle_deg", [-30.0, 0.0, 30.0])
+def test_the_halfpipe_dent_gives_the_circle_normal_and_a_point_on_it(arm, angle_deg):
+    sim = load_sim_config(None, 0, {"arm": {"link_length_error_std": 0.0}, "object": {"name": "halfpipe"}})
+    world = World(arm, sim, sim.rng())
+    a = np.radians(angle_deg)
+    centre = np.array([0.30, 0.0, 0.08])  # the dent's axis: radius 0.05 below the top at the object's x
+    n = np.array([-np.sin(a), 0.0, np.cos(a)])  # pointing at the axis, out of the material
+    surface = centre - 0.05 * n
+    q = None
+    for k in range(150):  # along -n from 10 mm off at 0.02 m/s
+        q = inverse(arm, surface + n * (L + 0.01 - 0.0002 * k), -n, q)
+        s = world.step(k * DT, q)
+        if s.in_contact:
+            break
+    assert s.in_contact and not s.clamped
+    reported = -face_direction(arm.sensor, s.R_sensor)
+    assert np.degrees(np.arccos(np.clip(reported @ n, -1, 1))) < 0.4  # a facet of the 256-gon
+    truth = world.completed_contacts()[0]
+    assert np.linalg.norm(truth.point[[0, 2]] - centre[[0, 2]]) == pytest.approx(0.05, abs=5e-5)
+    assert np.linalg.norm(truth.point - surface) < 1e-3

@@ -29,7 +29,7 @@ from hapticli.errors import InputError
 
 GENERATED = ("stairs", "halfpipe")
 DEPTH = 0.08  # m, extrusion along y of the generated objects
-HALFPIPE_SEGMENTS = 128  # polygon segments of the dent (1.4 degrees of normal per facet)
+HALFPIPE_SEGMENTS = 256  # polygon segments of the dent: facet normals within 0.35 degrees of the circle
 
 
 def stairs_profile() -> np.ndarray:
