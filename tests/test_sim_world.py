@@ -127,6 +127,7 @@ def test_break_is_recorded_and_the_spring_straightens(arm, exact_sim):
     states = descend(arm, world, 0.002, 0.02, 60, lift_after=25)
     gt = world.completed_contacts()
     assert len(gt) == 1 and gt[0].t_make < gt[0].t_break < 0.6
+    assert gt[0].t_break == pytest.approx(2 * 25 * DT - gt[0].t_make, abs=1e-9)  # the motion is symmetric
     after = [s for s in states if s.t > gt[0].t_break]
     angles = [np.linalg.norm(s.bend) for s in after]
     assert not any(s.in_contact for s in after)

@@ -257,7 +257,7 @@ class World:
             accel = np.zeros(3)
         else:
             if self._in_contact:
-                self._break(t)
+                self._break(t, gap)
             bend = self._relaxing_bend(t)
             clamped, arc, point, n = False, L, None, None
             R_sensor, position = pad_pose(self.sensor, R_tip, p_tip, bend)
@@ -296,12 +296,16 @@ class World:
         with self._lock:
             self._contacts.append(GroundTruthContact(t_make, float("nan"), point.copy(), n.copy(), clamped))
 
-    def _break(self, t: float) -> None:
+    def _break(self, t: float, gap: float) -> None:
+        # break instant from the gap opening linearly (the step's time if the pad slid off the face)
+        t_break = t
+        if self._t is not None and self._gap is not None and np.isfinite(gap) and self._gap <= 0 < gap:
+            t_break = self._t + (t - self._t) * -self._gap / (gap - self._gap)
         self._in_contact = False
         with self._lock:
             last = self._contacts[-1]
-            self._contacts[-1] = replace(last, t_break=t)
-        self._release = (t, self._last_bend)
+            self._contacts[-1] = replace(last, t_break=t_break)
+        self._release = (t_break, self._last_bend)
 
     def _relaxing_bend(self, t: float) -> np.ndarray:
         if self._release is None:
