@@ -23,7 +23,8 @@ from hapticli.kinematics.rotations import rpy_matrix, skew
 DIRECTION_WEIGHT = 0.1
 # random joint vectors screened by their tip error to pick the IK restarts from
 SCREENED_STARTS = 512
-NEWTON_STEPS = 12  # Gauss-Newton steps tried from q0 before the bounded solver
+NEWTON_STEPS = 12  # Gauss-Newton steps tried from q0 before the other starts
+LM_STEPS = 40  # clipped Levenberg-Marquardt steps per start
 
 
 class Unreachable(HapticliError):
@@ -153,8 +154,16 @@ def _pose_and_jacobian(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.nd
         o[i] = p
         R = R @ (np.eye(3) + s[i] * ch.K[i] + (1.0 - c[i]) * ch.K2[i])
     p_tip = p + R @ ch.tip_p
-    J = np.vstack([np.cross(a, p_tip - o).T, a.T])
+    J = np.vstack([_cross(a, p_tip - o).T, a.T])
     return R @ ch.tip_R, p_tip, J
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (N,3) arrays (np.cross's axis handling costs more than the arithmetic)."""
+    return np.column_stack(
+        [a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+         a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]]
+    )
 
 
 class _Residual:
@@ -170,7 +179,8 @@ class _Residual:
         R, p, J = _pose_and_jacobian(self.arm, q)
         z = R[:, 2]
         self.r = np.concatenate([p - self.p_t, DIRECTION_WEIGHT * (z - self.z_t)])
-        self.J = np.vstack([J[:3], DIRECTION_WEIGHT * np.cross(J[3:].T, z).T])  # dz/dq_i = w_i x z
+        dz = _cross(J[3:].T, np.broadcast_to(z, (J.shape[1], 3))).T  # dz/dq_i = w_i x z
+        self.J = np.vstack([J[:3], DIRECTION_WEIGHT * dz])
         self.e_pos = float(np.linalg.norm(p - self.p_t))
         self.e_ang = float(np.arccos(np.clip(z @ self.z_t, -1.0, 1.0)))
         self._q = q.copy()
@@ -205,6 +215,34 @@ def _newton(
     return q if e_pos <= tol_position and e_ang <= tol_angle else None
 
 
+def _projected_lm(res: _Residual, q0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Levenberg-Marquardt steps clipped to the joint limits: cheap, and exact for solutions inside the
+    limits; the bounded trust-region solver only polishes the best of these when none converged."""
+    q = np.clip(q0, lo, hi)
+    r = res.residual(q)
+    cost = float(r @ r)
+    lam = 1e-4
+    eye = np.eye(len(q))
+    for _ in range(LM_STEPS):
+        J = res.jac(q)
+        step = -np.linalg.solve(J.T @ J + lam * eye, J.T @ r)
+        q_new = np.clip(q + step, lo, hi)
+        r_new = res.residual(q_new)
+        cost_new = float(r_new @ r_new)
+        if cost_new < cost:
+            moved = float(np.max(np.abs(q_new - q)))
+            stalled = cost - cost_new < 1e-9 * cost  # a local minimum short of the target (or converged)
+            q, r, cost = q_new, r_new, cost_new
+            lam = max(lam / 3.0, 1e-12)
+            if moved < 1e-12 or stalled:
+                break
+        else:
+            lam *= 4.0
+            if lam > 1e6:
+                break
+    return q
+
+
 def inverse(
     arm: ArmConfig,
     p_target: np.ndarray,
@@ -217,10 +255,10 @@ def inverse(
     seed: int = 0,
 ) -> np.ndarray:
     """Joint angles within the limits that put the fingertip frame's origin at `p_target` with its +z along
-    `z_target` (the finger direction). Tries q0 first, by Gauss-Newton steps and then bounded least
-    squares (so that successive targets give nearby solutions),
-    then the middle of the joint ranges, then the `restarts` best of SCREENED_STARTS uniformly random
-    joint vectors drawn from `seed`.
+    `z_target` (the finger direction). Tries q0 first by Gauss-Newton steps (so that successive targets
+    give nearby solutions), then limit-clipped Levenberg-Marquardt from q0, the middle of the joint ranges
+    and the `restarts` best of SCREENED_STARTS uniformly random joint vectors drawn from `seed`, then a
+    bounded least-squares solve from the best of those.
     Raises Unreachable when none reaches the tolerances (m, rad)."""
     p_t = np.asarray(p_target, dtype=float)
     z_t = np.asarray(z_target, dtype=float)
@@ -252,28 +290,22 @@ def inverse(
     cost = np.linalg.norm(p_pool - p_t, axis=1)
     cost += DIRECTION_WEIGHT * np.linalg.norm(R_pool[:, :, 2] - z_t, axis=1)
     starts.extend(pool[np.argsort(cost)[:restarts]])
-    best = (np.inf, None)
+    best: tuple[float, np.ndarray] | None = None
     for start in starts:
-        # strictly inside the bounds, as least_squares' trust-region reflective method requires
-        x0 = np.clip(start, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
-        sol = least_squares(
-            res.residual,
-            x0,
-            jac=res.jac,
-            bounds=(lo, hi),
-            method="trf",
-            xtol=1e-12,
-            ftol=1e-12,
-            gtol=1e-12,
-            max_nfev=60,
-        )
-        e_pos, e_ang = res.errors(sol.x)
+        q = _projected_lm(res, start, lo, hi)
+        e_pos, e_ang = res.errors(q)
         if e_pos <= tol_position and e_ang <= tol_angle:
-            return sol.x
+            return q
         score = e_pos + DIRECTION_WEIGHT * e_ang
-        if score < best[0]:
-            best = (score, (e_pos, e_ang))
-    e_pos, e_ang = best[1]  # type: ignore[misc]
+        if best is None or score < best[0]:
+            best = (score, q)
+    # the best clipped attempt may sit against a limit short of a solution along it: a bounded solve
+    x0 = np.clip(best[1], lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))  # type: ignore[index]
+    sol = least_squares(res.residual, x0, jac=res.jac, bounds=(lo, hi), method="trf", xtol=1e-12,
+                        ftol=1e-12, gtol=1e-12, max_nfev=50)
+    e_pos, e_ang = res.errors(sol.x)
+    if e_pos <= tol_position and e_ang <= tol_angle:
+        return sol.x
     raise Unreachable(
         f"fingertip target {np.round(p_t, 4).tolist()} with direction {np.round(z_t, 3).tolist()} is out of "
         f"reach of arm '{arm.name}' within its joint limits (best: {e_pos * 1000:.1f} mm, "
