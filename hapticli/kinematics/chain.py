@@ -4,7 +4,8 @@ Each joint i has a fixed origin (xyz, rpy) in its parent frame and turns about i
 (fingertip frame, +z = the finger's pointing direction) is fixed in the last link. Forward kinematics is
 vectorised over many joint vectors because detection evaluates it at every IMU sample.
 Inverse kinematics constrains the tip position and the finger direction (5 constraints; roll about the
-finger is free), solved by bounded least squares from several seeded starts.
+finger is free): Gauss-Newton from the caller's q0 (successive targets along a path), then Levenberg-
+Marquardt clipped to the joint limits from seeded starts, then a bounded least-squares polish.
 """
 
 from __future__ import annotations
