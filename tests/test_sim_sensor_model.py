@@ -115,3 +115,19 @@ def test_a_world_state_in_free_air_reads_as_the_fingertip_orientation():
     R_tip = state.tip_R  # free air: the sensor hangs in its neutral pose, body = fingertip
     measured = Rotation.from_quat(quaternion_xyzw(regs))
     assert (measured * Rotation.from_matrix(R_tip).inv()).magnitude() < 3e-4
+
+
+def test_a_seeded_bench_repeats_itself_exactly():
+    """World (true arm's link errors) and BNO055 model from one seed: the same registers, sample by
+    sample, for the same joint motion; another seed gives other registers."""
+    arm = load_arm("planar4")
+
+    def run(seed: int) -> list[RawRegisters]:
+        sim = load_sim_config(None, seed)
+        rng_world, rng_sensor = sim.rng().spawn(2)
+        world, m = World(arm, sim, rng_world), Bno055Model(sim.sensor, rng_sensor)
+        qs = np.linspace([1.0, -0.9, -0.5, 1.9], [1.2, -1.0, -0.4, 1.8], 60)
+        return [m.registers(world.step(k * 0.01, q)) for k, q in enumerate(qs)]
+
+    assert run(3) == run(3)
+    assert run(3) != run(4)
