@@ -166,7 +166,9 @@ def _imu(by_topic: dict[str, list[tuple[Any, int]]]) -> ImuSeries:
     imu, lin, grav = keyed(schema.IMU), keyed(schema.LINEAR_ACCELERATION), keyed(schema.GRAVITY)
     keys = sorted(imu.keys() & lin.keys() & grav.keys())  # (stamp, frame sequence number)
     ns = np.array([k[0] for k in keys], np.int64)
-    cal_msgs = sorted((stamp_ns(m.header.stamp), m) for m, _ in by_topic.get(schema.CALIBRATION.name, []))
+    cal_msgs = sorted(
+        ((stamp_ns(m.header.stamp), m) for m, _ in by_topic.get(schema.CALIBRATION.name, [])), key=lambda sm: sm[0]
+    )
     cal_ns = np.array([c[0] for c in cal_msgs], np.int64)
     cal_val = np.array([[int(kv.value) for kv in m.status[0].values] for _, m in cal_msgs], int)
     cal_val = cal_val.reshape(-1, len(schema.CALIBRATION_KEYS))
