@@ -85,9 +85,7 @@ def main() -> None:
     mover.join()
 
     print(f"emulated hardware over {elapsed:.1f} s session time ({wall:.1f} s wall, clock x{args.rate:g})")
-    header = (
-        f"{'link':<26}{'rate (Hz)':>10}{'received':>10}{'sent':>7}{'lost':>6}{'CRC err':>9}{'late-skip':>11}"
-    )
+    header = f"{'link':<26}{'rate (Hz)':>10}{'received':>10}{'sent':>7}{'lost':>6}{'CRC err':>9}{'late-skip':>11}"
     print(header)
     print(
         f"{'BNO055 frames (pty)':<26}{samples / elapsed:>10.2f}{samples:>10d}{sent_frames:>7d}"

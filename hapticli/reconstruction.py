@@ -68,7 +68,7 @@ def choose_method(n_contacts: int, dim: int, with_normals: bool, method: str) ->
     return "dense" if n_contacts <= DENSE_LIMIT and fits else "local"
 
 
-def _fit(
+def fit_model(
     points: np.ndarray, normals: np.ndarray, opts: ReconstructOptions, interior: np.ndarray | None
 ) -> GPISModel | LocalGPIS:
     hyper = Hyper(opts.kernel, opts.margin, opts.length_scale, opts.value_noise, opts.normal_noise, opts.prior)
@@ -88,13 +88,13 @@ def reconstruct(
     planar = is_planar(points) if opts.planar is None else opts.planar
     interior = np.array(opts.interior) if opts.interior else None
     if not planar:
-        model = _fit(points, normals, opts, interior)
+        model = fit_model(points, normals, opts, interior)
         mesh, _, evaluated = mesh_field(model, points, opts.resolution, opts.support, progress)
         return _with_variance(Reconstruction(mesh, model, evaluated=evaluated), opts)
     plane = fit_plane(points)
     log.info("planar contacts: reconstructing a 2-D profile in the plane with normal %s", np.round(plane.normal, 3))
     p2, n2 = plane.to_plane(points), plane.vectors_to_plane(normals)
-    model = _fit(p2, n2, opts, None if interior is None else plane.to_plane(interior))
+    model = fit_model(p2, n2, opts, None if interior is None else plane.to_plane(interior))
     field2d = model
     if opts.support is not None:
         n_in = np.array([opts.support.normal @ plane.e1, opts.support.normal @ plane.e2])

@@ -148,16 +148,37 @@ class GPISModel:
         nv, D = len(self.Xv), self.dim
         a_v, a_g = self.alpha[:nv], self.alpha[nv:].reshape(-1, D)
         r = _distances(x, self.Xv)
-        f = self.kernel.phi(r) @ a_v
-        if len(self.Xg):
-            if self.Xg is not self.Xv:
-                r = _distances(x, self.Xg)
-            g = x @ a_g.T
-            g -= np.einsum("ij,ij->i", self.Xg, a_g)
-            g *= self.kernel.psi1(r)
-            f -= g.sum(axis=1)
+        if isinstance(self.kernel, ThinPlate) and self.Xg is self.Xv:
+            f = self._thin_plate_mean(x, r, a_v, a_g)
+        else:
+            f = self.kernel.phi(r) @ a_v
+            if len(self.Xg):
+                if self.Xg is not self.Xv:
+                    r = _distances(x, self.Xg)
+                g = x @ a_g.T
+                g -= np.einsum("ij,ij->i", self.Xg, a_g)
+                g *= self.kernel.psi1(r)
+                f -= g.sum(axis=1)
         if self.prior is not None:
             f += self.prior.value(x)
+        return f
+
+    def _thin_plate_mean(self, x: np.ndarray, r: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The same sum with phi = 2r^3 - 3Rr^2 + R^3 and psi1 = 6(r - R) expanded, so that only r and r^3
+        are formed per (node, contact) pair; every other term is a BLAS product or O(1) per node:
+
+            f = 2 (r^3 a) - 3R sum_j a_j r_j^2 + R^3 sum a - 6 [x . (r B) - r c] + 6R (x . sum B - sum c)
+            sum_j a_j r_j^2 = |x|^2 sum a - 2 x . (X^T a) + sum_j a_j |x_j|^2
+        """
+        R, X = self.kernel.R, self.Xv
+        c = np.einsum("ij,ij->i", X, b)
+        rb = r @ np.column_stack([b, c])  # (m, D + 1)
+        xx = np.einsum("ij,ij->i", x, x)
+        quad = xx * a.sum() - 2.0 * (x @ (X.T @ a)) + a @ np.einsum("ij,ij->i", X, X)
+        r *= r * r
+        f = 2.0 * (r @ a) - 3.0 * R * quad + R**3 * a.sum()
+        f -= 6.0 * (np.einsum("ij,ij->i", x, rb[:, :-1]) - rb[:, -1])
+        f += 6.0 * R * (x @ b.sum(axis=0) - c.sum())
         return f
 
     def _grad_chunk(self, x: np.ndarray) -> np.ndarray:

@@ -162,8 +162,11 @@ def _pose_and_jacobian(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.nd
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross products of (N,3) arrays (np.cross's axis handling costs more than the arithmetic)."""
     return np.column_stack(
-        [a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-         a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]]
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ]
     )
 
 
@@ -302,8 +305,9 @@ def inverse(
             best = (score, q)
     # the best clipped attempt may sit against a limit short of a solution along it: a bounded solve
     x0 = np.clip(best[1], lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))  # type: ignore[index]
-    sol = least_squares(res.residual, x0, jac=res.jac, bounds=(lo, hi), method="trf", xtol=1e-12,
-                        ftol=1e-12, gtol=1e-12, max_nfev=50)
+    sol = least_squares(
+        res.residual, x0, jac=res.jac, bounds=(lo, hi), method="trf", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=50
+    )
     e_pos, e_ang = res.errors(sol.x)
     if e_pos <= tol_position and e_ang <= tol_angle:
         return sol.x

@@ -84,16 +84,7 @@ def _active_cells(values: np.ndarray) -> np.ndarray:
     lo = np.minimum.reduce(corners)
     hi = np.maximum.reduce(corners)
     near = np.minimum(np.abs(lo), np.abs(hi)) <= NEAR_FACTOR * (hi - lo)
-    active = (lo <= 0) & (hi >= 0) | near
-    # one cell of dilation: a thin feature can hide between coarse nodes next to an active cell
-    grown = active.copy()
-    for axis in range(active.ndim):
-        a = [slice(None)] * active.ndim
-        b = [slice(None)] * active.ndim
-        a[axis], b[axis] = slice(1, None), slice(None, -1)
-        grown[tuple(a)] |= active[tuple(b)]
-        grown[tuple(b)] |= active[tuple(a)]
-    return grown
+    return (lo <= 0) & (hi >= 0) | near
 
 
 def _nodes_of_cells(cells: np.ndarray) -> np.ndarray:

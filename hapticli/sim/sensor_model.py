@@ -112,4 +112,3 @@ class Bno055Model:
 
     def registers(self, state: PadState) -> RawRegisters:
         return quantise(self.output(state))
-

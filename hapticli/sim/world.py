@@ -279,9 +279,7 @@ class World:
             contact_normal=n,
         )
 
-    def _make(
-        self, t: float, gap: float, n: np.ndarray, point: np.ndarray, clamped: bool, on_object: bool
-    ) -> None:
+    def _make(self, t: float, gap: float, n: np.ndarray, point: np.ndarray, clamped: bool, on_object: bool) -> None:
         # make instant between the previous and this step, from the gap closing linearly
         t_make = t
         if self._t is not None and self._gap is not None and np.isfinite(self._gap) and self._gap > 0 >= gap:
