@@ -70,3 +70,17 @@ def test_thin_plate_needs_a_margin_on_R():
     dmax = max(np.linalg.norm(p - q) for p in P for q in P)
     assert np.linalg.eigvalsh(joint(ThinPlate(dmax), P, P)).min() < 0
     assert np.linalg.eigvalsh(joint(ThinPlate(1.5 * dmax), P, P)).min() > 0
+
+
+@pytest.mark.parametrize("kernel", KERNELS, ids=lambda k: k.name)
+@pytest.mark.parametrize("same", [True, False])
+def test_joint_matrix_is_the_blocks_of_cross(kernel, same):
+    """The strided in-place assembly equals the block matrix of the reference `cross` blocks."""
+    rng = np.random.default_rng(11)
+    Xv = rng.normal(size=(6, 3))
+    Xg = Xv if same else rng.normal(size=(4, 3))
+    blocks = np.block([
+        [cross(kernel, Xv, Xv, "value", "value"), cross(kernel, Xv, Xg, "value", "grad")],
+        [cross(kernel, Xg, Xv, "grad", "value"), cross(kernel, Xg, Xg, "grad", "grad")],
+    ])  # fmt: skip
+    np.testing.assert_allclose(joint(kernel, Xv, Xg), blocks, rtol=1e-12, atol=1e-12)

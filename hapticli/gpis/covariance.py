@@ -53,21 +53,44 @@ def cross(kernel: Kernel, U: np.ndarray, V: np.ndarray, u: Kind, v: Kind) -> np.
 
 
 def joint(kernel: Kernel, Xv: np.ndarray, Xg: np.ndarray) -> np.ndarray:
-    """The prior covariance of all observations: values at Xv and gradients at Xg."""
+    """The prior covariance of all observations: values at Xv and gradients at Xg.
+
+    Blocks are written straight into strided slices of one matrix (no block temporaries), because for
+    thousands of contacts this matrix is the largest allocation of the whole tool.
+    """
     nv, ng, D = len(Xv), len(Xg), Xv.shape[1]
     K = np.empty((nv + ng * D, nv + ng * D))
     K[:nv, :nv] = cross(kernel, Xv, Xv, "value", "value")
-    if ng:
-        K[:nv, nv:] = cross(kernel, Xv, Xg, "value", "grad")
-        K[nv:, :nv] = K[:nv, nv:].T
-        K[nv:, nv:] = cross(kernel, Xg, Xg, "grad", "grad")
+    if not ng:
+        return K
+    d = [Xv[:, a, None] - Xg[None, :, a] for a in range(D)]
+    r = np.sqrt(sum(da * da for da in d))
+    psi1 = kernel.psi1(r)
+    for b in range(D):  # cov(f(v_i), df/dx_b(g_j)) = -psi1 d_b
+        K[:nv, nv + b :: D] = -psi1 * d[b]
+    K[nv:, :nv] = K[:nv, nv:].T
+    if Xg is not Xv:
+        d = [Xg[:, a, None] - Xg[None, :, a] for a in range(D)]
+        r = np.sqrt(sum(da * da for da in d))
+        psi1 = kernel.psi1(r)
+    psi2 = kernel.psi2(r)
+    for a in range(D):
+        for b in range(a, D):
+            block = d[a] * d[b]
+            block *= psi2
+            if a == b:
+                block += psi1
+            np.negative(block, out=block)
+            K[nv + a :: D, nv + b :: D] = block
+            if b != a:
+                K[nv + b :: D, nv + a :: D] = block  # symmetric: d_a d_b = d_b d_a
     return K
 
 
 def joint_bytes(nv: int, ng: int, dim: int) -> int:
-    """Peak memory of `joint` plus its Cholesky factor: the matrix, one block temporary, the factor."""
+    """Peak memory of `joint` and its in-place Cholesky factor: the matrix plus a few (n, n) temporaries."""
     m = nv + ng * dim
-    return 8 * (3 * m * m)
+    return 8 * (m * m + (dim + 4) * max(nv, ng) ** 2)
 
 
 def prediction_cross(kernel: Kernel, X: np.ndarray, Xv: np.ndarray, Xg: np.ndarray, kind: Kind) -> np.ndarray:
