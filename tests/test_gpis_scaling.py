@@ -1,0 +1,95 @@
+"""The fast paths against the plain dense computation on small problems, method choice, memory guard."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import trimesh
+
+from hapticli.errors import NumericalError
+from hapticli.gpis import covariance, local, model
+from hapticli.gpis.local import fit_local, split_leaves
+from hapticli.gpis.model import Hyper, dense_bytes, fit
+from hapticli.meshing.surface import mesh_field
+from hapticli.reconstruction import DENSE_LIMIT, choose_method
+
+
+def _bottle(n, seed=1):
+    mesh = trimesh.creation.capsule(height=0.1, radius=0.03)
+    points, faces = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    return mesh, points, mesh.face_normals[faces]
+
+
+def _gap(a, b):
+    pa = trimesh.sample.sample_surface(a, 2000, seed=3)[0]
+    pb = trimesh.sample.sample_surface(b, 2000, seed=4)[0]
+    return 0.5 * (trimesh.proximity.closest_point(b, pa)[1].mean() + trimesh.proximity.closest_point(a, pb)[1].mean())
+
+
+def test_thin_plate_fast_mean_equals_the_plain_posterior_mean():
+    _, p, n = _bottle(200)
+    m = fit(p, n)
+    x = np.random.default_rng(2).uniform(-0.1, 0.1, size=(500, 3))
+    xn = m.frame.to_model(x)
+    plain = covariance.prediction_cross(m.kernel, xn, m.Xv, m.Xg, "value") @ m.alpha + m.prior.value(xn)
+    np.testing.assert_allclose(m(x), m.frame.value_scale * plain, rtol=1e-9, atol=1e-12)
+
+
+def test_local_experts_match_the_exact_solution():
+    _, p, n = _bottle(900)
+    exact = fit(p, n)
+    experts = fit_local(p, n, Hyper(), leaf_size=120)
+    assert len(experts.experts) >= 8
+    exact_mesh, grid, _ = mesh_field(exact, p, 64)
+    local_mesh, _, _ = mesh_field(experts, p, 64)
+    assert local_mesh.is_watertight
+    assert _gap(exact_mesh, local_mesh) < 0.1 * grid.h
+    x = p[:300] + 0.002 * np.random.default_rng(0).normal(size=(300, 3))
+    assert np.abs(experts(x) - exact(x)).max() < 0.1 * grid.h
+
+
+def test_local_gradient_is_the_derivative_of_the_blend():
+    _, p, n = _bottle(500)
+    experts = fit_local(p, n, Hyper(), leaf_size=80)
+    x = p[:50] + 0.004
+    _, g = experts(x, grad=True)
+    eps = 1e-6
+    fd = np.column_stack([(experts(x + eps * e) - experts(x - eps * e)) / (2 * eps) for e in np.eye(3)])
+    np.testing.assert_allclose(g, fd, rtol=1e-4, atol=1e-6)
+
+
+def test_leaves_partition_the_contacts():
+    p = np.random.default_rng(0).normal(size=(1000, 3))
+    leaves = split_leaves(p, 100)
+    assert max(map(len, leaves)) <= 100
+    assert np.array_equal(np.sort(np.concatenate(leaves)), np.arange(1000))
+
+
+def test_uncovered_points_are_decided_by_the_background_expert():
+    _, p, n = _bottle(400)
+    experts = fit_local(p, n, Hyper(), leaf_size=100)
+    far = np.array([[1.0, 1.0, 1.0]])
+    assert not np.all(np.abs(experts.frame.to_model(far) - experts.centres) < experts.halves, axis=1).any()
+    assert experts(far)[0] == pytest.approx(experts.background(far)[0])
+    assert local.BACKGROUND_SIZE < 400 and len(experts.background.Xv) == local.BACKGROUND_SIZE
+
+
+def test_method_choice(monkeypatch):
+    assert choose_method(100, 3, True, "auto") == "dense"
+    assert choose_method(DENSE_LIMIT + 1, 3, True, "auto") == "local"
+    assert choose_method(50_000, 3, False, "auto") == "dense"  # the baseline is a global fit
+    assert choose_method(100, 3, True, "local") == "local"
+    import hapticli.reconstruction as rec
+
+    monkeypatch.setattr(rec.psutil, "virtual_memory", lambda: SimpleNamespace(available=dense_bytes(1000, 3, True)))
+    assert choose_method(1000, 3, True, "auto") == "local"  # would not fit: switch, do not get killed
+
+
+def test_memory_estimate_and_guard(monkeypatch):
+    # the covariance alone is (4N)^2 doubles
+    assert dense_bytes(1000, 3, True) >= 8 * 4000**2
+    assert dense_bytes(20_000, 3, True) > 50 * 2**30
+    monkeypatch.setattr(model.psutil, "virtual_memory", lambda: SimpleNamespace(available=64 * 2**20))
+    _, p, n = _bottle(1500)
+    with pytest.raises(NumericalError, match="GiB"):
+        fit(p, n)
