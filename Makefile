@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out
 
-.PHONY: demo test lint bench paper sample-data clean
+.PHONY: demo test bench accuracy bench-hardware paper sample-data clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -25,8 +25,17 @@ test: $(VENV)/.installed
 	$(BIN)/ruff check hapticli tests benchmarks
 	$(BIN)/python -m pytest -q
 
+## bench: reconstruction cost and accuracy from 15 to 20,000 contacts (a table on stdout)
 bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/reconstruct.py
+
+## accuracy: the GPIS accuracy table of the README (Chamfer-L1 with and without normals)
+accuracy: $(VENV)/.installed
+	$(BIN)/python benchmarks/accuracy.py
+
+## bench-hardware: frame rate, lost frames and TPDO rates of the emulated sensor and drives (60 s)
+bench-hardware: $(VENV)/.installed
+	$(BIN)/python benchmarks/hardware_rates.py --seconds 60
 
 clean:
 	rm -rf $(OUT) .pytest_cache
