@@ -1,0 +1,173 @@
+"""The contact detector online: fed IMU and joint samples as they arrive, for `record`'s guarded moves.
+
+Same channels (channels.py), same decision logic (events.ContactStateMachine), same threshold derivation
+(thresholds.py) and alignment estimate (alignment.py) as the batch detector; only the bookkeeping of a
+stream lives here. An IMU sample is evaluated as soon as a joint sample at or after its time has arrived
+(joint TPDOs come every 10 ms, so that costs at most one joint period), so the tilt uses the same
+interpolated joint angles as the batch detector would; if the joints go quiet for longer than
+`max_joint_lag`, the last joint state is held.
+
+Before free-air statistics exist: with `thresholds` and `alignment` given, it decides from the first
+sample; otherwise it first collects `warmup` seconds of samples (the sensor must hang free and, ideally,
+the arm be still), estimates what is missing from them, and only then starts deciding (`ready`).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from hapticli.config.arm import ArmConfig
+from hapticli.detection.alignment import Alignment, estimate_alignment
+from hapticli.detection.channels import (
+    TipPoses,
+    accel_magnitude,
+    interpolate_joints,
+    sensor_in_base,
+    tilt_angles,
+    tip_poses,
+)
+from hapticli.detection.events import ContactEvent, ContactStateMachine
+from hapticli.detection.thresholds import Thresholds, robust_noise, thresholds_from_noise
+
+if TYPE_CHECKING:
+    from hapticli.hardware.joints import JointSample
+    from hapticli.hardware.sensor import ImuSample
+
+DEFAULT_WARMUP = 0.5  # s of free-air samples before deciding, when thresholds/alignment must be estimated
+MAX_JOINT_LAG = 0.05  # s: evaluate an IMU sample with held joints if no newer joint sample came by then
+
+
+class StreamingDetector:
+    """Make/break events from a live stream.
+
+        det = StreamingDetector(arm)                 # or thresholds=..., alignment=... to skip warm-up
+        bus.subscribe(det.add_joints)
+        for s in link.read(timeout):                 # ImuSample
+            for event in det.add_imu(s):
+                if event.kind is EventKind.MAKE: stop the arm
+
+    Both add_* methods are thread-safe and return the events that the new sample released (a joint sample
+    can release IMU samples that waited for it); `on_event`, if given, is called for each of them too.
+    A make event fires at the sample where a threshold is crossed (event.t is the start of the rising
+    edge, event.t_decided the crossing). A break event says with `confirmed` whether the contact was real
+    (tilted for at least min_duration) or chatter/an impact without contact.
+    """
+
+    def __init__(
+        self,
+        arm: ArmConfig,
+        thresholds: Thresholds | None = None,
+        alignment: Rotation | None = None,
+        *,
+        warmup: float = DEFAULT_WARMUP,
+        max_joint_lag: float = MAX_JOINT_LAG,
+        on_event: Callable[[ContactEvent], None] | None = None,
+    ) -> None:
+        self.arm = arm
+        self._thresholds = None if thresholds is None else thresholds.validated(arm.sensor.max_bend)
+        self._alignment = None if alignment is None else Alignment(alignment, 0.0, 0, 0)
+        self.warmup = warmup
+        self.max_joint_lag = max_joint_lag
+        self.on_event = on_event
+        self._lock = threading.Lock()
+        self._joints: deque[tuple[float, np.ndarray]] = deque(maxlen=256)
+        self._pending: deque[ImuSample] = deque()
+        self._warm: list[tuple[np.ndarray, TipPoses, float]] = []  # (orientation, poses, accel)
+        self._t_warm: float | None = None
+        self._machine: ContactStateMachine | None = None
+        self.events: list[ContactEvent] = []
+        self.last: tuple[float, float, float] | None = None  # newest (t, accel, tilt) evaluated
+        if self._thresholds is not None and self._alignment is not None:
+            self._machine = ContactStateMachine(self._thresholds)
+
+    @property
+    def ready(self) -> bool:
+        """True once the detector decides (thresholds and alignment known)."""
+        return self._machine is not None
+
+    @property
+    def in_contact(self) -> bool:
+        return self._machine is not None and self._machine.in_contact
+
+    @property
+    def thresholds(self) -> Thresholds | None:
+        return self._thresholds
+
+    @property
+    def alignment(self) -> Alignment | None:
+        return self._alignment
+
+    def add_joints(self, sample: JointSample) -> list[ContactEvent]:
+        with self._lock:
+            self._joints.append((float(sample.t), np.asarray(sample.position, dtype=float).copy()))
+            return self._drain()
+
+    def add_imu(self, sample: ImuSample) -> list[ContactEvent]:
+        with self._lock:
+            self._pending.append(sample)
+            return self._drain()
+
+    def finish(self) -> list[ContactEvent]:
+        """End of the stream: evaluate what still waits (held joints) and close an open contact."""
+        with self._lock:
+            events = self._drain(force=True)
+            if self._machine is not None:
+                events += self._emit(self._machine.finish())
+            return events
+
+    def _drain(self, force: bool = False) -> list[ContactEvent]:
+        events: list[ContactEvent] = []
+        while self._pending and self._joints:
+            s = self._pending[0]
+            t_last = self._joints[-1][0]
+            newest = self._pending[-1].t
+            if not (t_last >= s.t or force or newest - t_last > self.max_joint_lag):
+                break
+            self._pending.popleft()
+            events += self._evaluate(s)
+        return events
+
+    def _evaluate(self, s: ImuSample) -> list[ContactEvent]:
+        t = float(s.t)
+        tj = np.fromiter((j[0] for j in self._joints), float, len(self._joints))
+        qj = np.stack([j[1] for j in self._joints])
+        k = int(np.searchsorted(tj, t))  # the two joint samples around t (or the nearest one)
+        lo, hi = max(k - 1, 0), min(k + 1, len(tj))
+        poses = tip_poses(self.arm, interpolate_joints(tj[lo:hi], qj[lo:hi], np.array([t])))
+        accel = float(accel_magnitude(s.linear_acceleration)[0])
+        if self._machine is None:
+            self._t_warm = t if self._t_warm is None else self._t_warm
+            self._warm.append((np.asarray(s.orientation, dtype=float), poses, accel))
+            if t - self._t_warm >= self.warmup:
+                self._finish_warmup()
+            return []
+        tilt = float(tilt_angles(self.arm, poses, sensor_in_base(self._alignment.rotation, s.orientation))[0])
+        self.last = (t, accel, tilt)
+        return self._emit(self._machine.update(t, accel, tilt))
+
+    def _finish_warmup(self) -> None:
+        orient = np.stack([w[0] for w in self._warm])
+        poses = TipPoses.concatenate([w[1] for w in self._warm])
+        if self._alignment is None:
+            self._alignment = estimate_alignment(orient, poses.neutral)
+        if self._thresholds is None:
+            tilt = tilt_angles(self.arm, poses, sensor_in_base(self._alignment.rotation, orient))
+            accel = np.array([w[2] for w in self._warm])
+            self._thresholds = thresholds_from_noise(robust_noise(accel), robust_noise(tilt)).validated(
+                self.arm.sensor.max_bend
+            )
+        self._machine = ContactStateMachine(self._thresholds)
+        self._warm.clear()
+
+    def _emit(self, events: list[ContactEvent]) -> list[ContactEvent]:
+        self.events.extend(events)
+        if self.on_event is not None:
+            for e in events:
+                self.on_event(e)
+        return events
