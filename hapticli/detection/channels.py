@@ -1,7 +1,13 @@
 """The two detection channels and the per-sample geometry they come from.
 
-acceleration: |gravity-compensated linear acceleration| (the BNO055 reports it in its body frame; the
-              magnitude needs no frame).
+acceleration: |gravity-compensated linear acceleration| (the BNO055 reports it in its body frame), and
+              the part of it the arm's own motion does not explain: the pad's kinematic acceleration
+              (from the joint velocities the drives report, by forward kinematics, differenced over one
+              joint period either side) turned into the sensor frame and subtracted, at the delay (up
+              to sensor_delay) that explains the measurement best. The paper's arm
+              moved slowly enough to threshold the raw signal; transit moves and stops of a faster arm
+              accelerate the pad by metres per second squared, an impact decelerates the pad while the
+              arm keeps going. The decisions use the residual, the plot shows both.
 tilt:         the bend angle of the spring: the angle between the sensor's measured orientation, turned
               into the base frame by the earth->base alignment, and its neutral orientation for the current
               arm pose (forward kinematics of the joint angles interpolated to the IMU sample's time).
@@ -18,7 +24,10 @@ from scipy.spatial.transform import Rotation
 
 from hapticli.config.arm import ArmConfig
 from hapticli.kinematics.chain import forward
-from hapticli.kinematics.spring import bend_angle, bend_from_orientation, mount_rotation
+from hapticli.kinematics.spring import arc_offset, bend_angle, bend_from_orientation, mount_rotation
+
+VELOCITY_STEP = 1e-3  # s: the finite step of the pad velocity's directional derivative along qdot
+DELAY_GRID = 0.0025  # s between the candidate sensor delays
 
 
 @dataclass(frozen=True)
@@ -40,8 +49,10 @@ class Channels:
     """The detector's inputs at each IMU sample."""
 
     t: np.ndarray  # (N,) s
-    accel: np.ndarray  # (N,) m/s^2
+    accel: np.ndarray  # (N,) m/s^2, |measured linear acceleration|
+    contact_accel: np.ndarray  # (N,) m/s^2, |measured minus the arm's own acceleration|
     tilt: np.ndarray  # (N,) rad
+    joint_speed: np.ndarray  # (N,) rad/s, norm of the joint velocities (arm moving or at rest)
 
 
 def interpolate_joints(t_joints: np.ndarray, position: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -67,6 +78,50 @@ def sensor_in_base(alignment: Rotation, orientation_xyzw: np.ndarray) -> np.ndar
 def tilt_angles(arm: ArmConfig, poses: TipPoses, R_sensor_base: np.ndarray) -> np.ndarray:
     """The spring's bend angle (rad) at each sample."""
     return bend_angle(bend_from_orientation(arm.sensor, poses.R_tip, R_sensor_base))
+
+
+def pad_velocity(arm: ArmConfig, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+    """Velocity (N,3) of the unbent pad's centre in the base frame for joint angles and velocities (N,J):
+    a central difference of forward kinematics along qdot (exact to O(step^2), vectorised)."""
+    q, qdot = np.atleast_2d(q), np.atleast_2d(qdot)
+    h = VELOCITY_STEP
+    offset = arc_offset(np.zeros(3), arm.sensor.spring_length)  # unbent pad centre in the fingertip frame
+    (R1, p1), (R0, p0) = forward(arm, q + h * qdot), forward(arm, q - h * qdot)
+    return (p1 - p0 + (R1 - R0) @ offset) / (2.0 * h)
+
+
+def acceleration_step(arm: ArmConfig) -> float:
+    """The half-width of the kinematic acceleration's difference: one joint-state period."""
+    return arm.bus.tpdo_period_ms / 1000.0
+
+
+def arm_acceleration(
+    t_joints: np.ndarray, v_pad: np.ndarray, t: np.ndarray, step: float, max_delay: float
+) -> np.ndarray:
+    """The pad's kinematic acceleration (N,K,3) at times t - delay for K delays in 0..max_delay: pad
+    velocities (from the joint samples at t_joints) interpolated at +- step, differenced. Needs joint
+    samples up to t + step. The sensor's output may lag the joint states (fusion filtering, frame
+    transport); the residual takes the best-matching delay, and a sensor cannot lead the motion."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    delays = np.linspace(0.0, max_delay, max(1, int(np.ceil(max_delay / DELAY_GRID))) + 1)
+    tt = (t[:, None] - delays[None, :]).ravel()
+    a = (interpolate_joints(t_joints, v_pad, tt + step) - interpolate_joints(t_joints, v_pad, tt - step)) / (2 * step)
+    return a.reshape(len(t), len(delays), 3)
+
+
+def contact_acceleration(linear_acceleration: np.ndarray, R_sensor_base: np.ndarray, a_arm: np.ndarray) -> np.ndarray:
+    """|measured linear acceleration (sensor frame) - the arm's own acceleration turned into that frame|,
+    for the best of the candidate delays of `a_arm` (N,K,3)."""
+    a_arm_body = np.einsum(
+        "nji,nkj->nki", np.reshape(R_sensor_base, (-1, 3, 3)), np.reshape(a_arm, (-1, a_arm.shape[-2], 3))
+    )
+    diff = np.atleast_2d(linear_acceleration)[:, None, :] - a_arm_body
+    return np.linalg.norm(diff, axis=-1).min(axis=1)
+
+
+def joint_speed(velocity: np.ndarray) -> np.ndarray:
+    """Norm of joint velocity vector(s): the arm rests when this is ~0."""
+    return np.linalg.norm(np.atleast_2d(velocity), axis=-1)
 
 
 def accel_magnitude(linear_acceleration: np.ndarray) -> np.ndarray:

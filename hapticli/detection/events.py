@@ -4,6 +4,11 @@ Channels (paper Sec. IV, Fig. 6): the magnitude of the gravity-compensated linea
 spike at make) and the tilt of the sensor away from its neutral pose for the current arm pose (the pad
 turning flat against the surface). The batch detector and the online StreamingDetector both feed this
 machine, so `record`'s guarded moves stop on exactly the contacts that `detect` later reports.
+
+A contact is held while the pad is tilted, or, after an impact, while the arm rests: a pad that lands
+flat on a surface met head-on (how guarded moves approach) shows no tilt at all, only the impact spike,
+and stays pressed there until the arm moves again (the retract). Whether the arm moves comes from the
+joint states (the same samples that give the neutral pose), not from the IMU.
 """
 
 from __future__ import annotations
@@ -24,8 +29,8 @@ class EventKind(StrEnum):
 class ContactEvent:
     """A make or break. `t` is the instant it happened (make: start of the rising edge, break: first
     sample of the release); `t_decided` the sample at which the machine knew (t_decided - t = latency).
-    `confirmed` (break only) says whether the contact was real: the tilt stayed above the break threshold
-    for at least min_duration in total; unconfirmed contacts are chatter or impacts without contact."""
+    `confirmed` (break only) says whether the contact was real: held (tilted, or resting after an impact
+    spike) for at least min_duration; unconfirmed ones are chatter, bumps, or sustained arm acceleration."""
 
     kind: EventKind
     t: float
@@ -47,75 +52,110 @@ class ContactStateMachine:
 
     Make: acceleration above accel_make or tilt above tilt_make (fires on that very sample). The make
     instant is moved back over the rising edge (samples still above the accel make or tilt break level,
-    at most onset_window), because a fast tilt crosses the make level a sample or two after touching.
-    Break: tilt below tilt_break for break_hold, and not before min_duration after make (debounce).
+    at most onset_window), because a fast tilt crosses the make level a sample or two after touching,
+    to halfway between the edge's first sample and the quiet one before it.
+    Held: tilt above tilt_break; or, when the make was an impact (a spike while the arm moved), the arm
+    at rest (or still within stop_window of the impact, stopping).
+    Break: not held for break_hold, and not before min_duration after make (debounce).
     """
 
     def __init__(self, thresholds: Thresholds) -> None:
         self.thresholds = thresholds
-        self._history: deque[tuple[float, float, float]] = deque()
+        self._history: deque[tuple[float, float, float, bool]] = deque()
         self._in_contact = False
-        self._t_make = 0.0
-        self._tilted_time = 0.0
-        self._below_since: float | None = None
         self._t_prev: float | None = None
+        self._reset_contact(0.0)
+
+    def _reset_contact(self, t_make: float) -> None:
+        self._t_make = t_make
+        self._impact = False  # made by an acceleration spike while the arm moved
+        self._spike_end: float | None = None  # first sample back below accel_make
+        self._tilted_time = 0.0
+        self._rest_time = 0.0
+        self._released_since: float | None = None
 
     @property
     def in_contact(self) -> bool:
         return self._in_contact
 
-    def update(self, t: float, accel: float, tilt: float) -> list[ContactEvent]:
-        """Feed one sample (time s, |linear acceleration| m/s^2, tilt rad); return the events it causes."""
+    def update(self, t: float, accel: float, tilt: float, moving: bool) -> list[ContactEvent]:
+        """Feed one sample: time (s), |linear acceleration| (m/s^2), tilt (rad), and whether the arm's
+        joints move (speed above still_speed); return the events it causes."""
         th = self.thresholds
         dt = 0.0 if self._t_prev is None else max(t - self._t_prev, 0.0)
         self._t_prev = t
-        self._history.append((t, accel, tilt))
+        self._history.append((t, accel, tilt, moving))
         while self._history and self._history[0][0] < t - th.onset_window:
             self._history.popleft()
         if not self._in_contact:
             if accel > th.accel_make or tilt > th.tilt_make:
                 self._in_contact = True
-                self._t_make = self._onset()
-                self._tilted_time = dt if tilt > th.tilt_break else 0.0
-                self._below_since = None
+                self._reset_contact(self._onset())
+                # an impact stops the pad, not the arm: the arm still moves when the spike shows (a spike
+                # while the arm itself comes to rest is its own deceleration, imperfectly subtracted)
+                self._impact = accel > th.accel_make and moving
+                self._hold(t, dt, accel, tilt, moving)
                 return [ContactEvent(EventKind.MAKE, self._t_make, t)]
             return []
-        if tilt > th.tilt_break:
-            self._tilted_time += dt
-            self._below_since = None
-        elif self._below_since is None:
-            self._below_since = t
+        held = self._hold(t, dt, accel, tilt, moving)
+        if held:
+            self._released_since = None
+        elif self._released_since is None:
+            self._released_since = t
         if (
-            self._below_since is not None
-            and t - self._below_since >= th.break_hold
+            self._released_since is not None
+            and t - self._released_since >= th.break_hold
             and t - self._t_make >= th.min_duration
         ):
-            return [self._break(self._below_since, t)]
+            return [self._break(self._released_since, t)]
         return []
+
+    def _hold(self, t: float, dt: float, accel: float, tilt: float, moving: bool) -> bool:
+        """Account one sample of an open contact; True if it holds the contact."""
+        th = self.thresholds
+        if self._spike_end is None and accel <= th.accel_make:
+            self._spike_end = t
+        if self._impact and self._spike_end is None and t - self._t_make > th.spike_max:
+            self._impact = False  # sustained acceleration: the arm's own motion, not an impact
+        tilted = tilt > th.tilt_break
+        resting = self._impact and not moving
+        if tilted:
+            self._tilted_time += dt
+        if resting:
+            self._rest_time += dt
+        stopping = self._impact and t - self._t_make <= th.stop_window
+        return tilted or resting or stopping
 
     def finish(self) -> list[ContactEvent]:
         """End of the stream: close an open contact at the last sample."""
         if not self._in_contact or self._t_prev is None:
             return []
-        t_end = self._below_since if self._below_since is not None else self._t_prev
+        t_end = self._released_since if self._released_since is not None else self._t_prev
         return [self._break(t_end, self._t_prev)]
 
     def _break(self, t_break: float, t_now: float) -> ContactEvent:
+        th = self.thresholds
         self._in_contact = False
         self._history.clear()
-        confirmed = self._tilted_time >= self.thresholds.min_duration
+        spike = self._spike_end is not None and self._spike_end - self._t_make <= th.spike_max
+        confirmed = self._tilted_time >= th.min_duration or (
+            self._impact and spike and self._rest_time >= th.min_duration
+        )
         return ContactEvent(EventKind.BREAK, t_break, t_now, confirmed)
 
     def _onset(self) -> float:
-        """Earliest sample of the contiguous rising edge that ends at the newest sample."""
+        """The make instant: between the last quiet sample before the rising edge that ends at the newest
+        sample and the edge's first sample (the midpoint halves the worst-case error of either end)."""
         th = self.thresholds
-        onset = self._history[-1][0]
-        for t, accel, tilt in reversed(self._history):
+        first = self._history[-1][0]
+        quiet: float | None = None
+        for t, accel, tilt, _ in reversed(self._history):
             if accel > th.accel_make or tilt > th.tilt_break:
-                onset = t
+                first = t
             else:
+                quiet = t
                 break
-        return onset
+        return first if quiet is None else 0.5 * (quiet + first)
 
 
 def intervals_from_events(events: list[ContactEvent]) -> list[ContactInterval]:

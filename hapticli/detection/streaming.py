@@ -2,10 +2,11 @@
 
 Same channels (channels.py), same decision logic (events.ContactStateMachine), same threshold derivation
 (thresholds.py) and alignment estimate (alignment.py) as the batch detector; only the bookkeeping of a
-stream lives here. An IMU sample is evaluated as soon as a joint sample at or after its time has arrived
-(joint TPDOs come every 10 ms, so that costs at most one joint period), so the tilt uses the same
-interpolated joint angles as the batch detector would; if the joints go quiet for longer than
-`max_joint_lag`, the last joint state is held.
+stream lives here. An IMU sample is evaluated as soon as joint states up to one joint period after its
+time have arrived (the arm's own acceleration is differenced over +- one period; joint TPDOs come every
+10 ms, so a make fires 10-20 ms after the sample that shows it), so the channels use the same interpolated
+joint states as the batch detector; if the joints go quiet for longer than `max_joint_lag`, the last
+joint state is held.
 
 Before free-air statistics exist: with `thresholds` and `alignment` given, it decides from the first
 sample; otherwise it first collects `warmup` seconds of samples (the sensor must hang free and, ideally,
@@ -26,8 +27,12 @@ from hapticli.config.arm import ArmConfig
 from hapticli.detection.alignment import Alignment, estimate_alignment
 from hapticli.detection.channels import (
     TipPoses,
-    accel_magnitude,
+    acceleration_step,
+    arm_acceleration,
+    contact_acceleration,
     interpolate_joints,
+    joint_speed,
+    pad_velocity,
     sensor_in_base,
     tilt_angles,
     tip_poses,
@@ -76,13 +81,17 @@ class StreamingDetector:
         self.max_joint_lag = max_joint_lag
         self.on_event = on_event
         self._lock = threading.Lock()
-        self._joints: deque[tuple[float, np.ndarray]] = deque(maxlen=256)
+        # (t, q, qdot, pad velocity) of the last joint states: enough for interpolation and the difference
+        self._joints: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=64)
+        self._step = acceleration_step(arm)
+        self._delay = (thresholds or Thresholds()).sensor_delay
         self._pending: deque[ImuSample] = deque()
-        self._warm: list[tuple[np.ndarray, TipPoses, float]] = []  # (orientation, poses, accel)
+        # warm-up samples: (t, orientation, linear acceleration, arm acceleration, poses)
+        self._warm: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, TipPoses]] = []
         self._t_warm: float | None = None
         self._machine: ContactStateMachine | None = None
         self.events: list[ContactEvent] = []
-        self.last: tuple[float, float, float] | None = None  # newest (t, accel, tilt) evaluated
+        self.last: tuple[float, float, float, float] | None = None  # newest (t, accel, tilt, joint speed)
         if self._thresholds is not None and self._alignment is not None:
             self._machine = ContactStateMachine(self._thresholds)
 
@@ -105,7 +114,9 @@ class StreamingDetector:
 
     def add_joints(self, sample: JointSample) -> list[ContactEvent]:
         with self._lock:
-            self._joints.append((float(sample.t), np.asarray(sample.position, dtype=float).copy()))
+            q = np.array(sample.position, dtype=float)
+            qdot = np.array(sample.velocity, dtype=float)
+            self._joints.append((float(sample.t), q, qdot, pad_velocity(self.arm, q, qdot)[0]))
             return self._drain()
 
     def add_imu(self, sample: ImuSample) -> list[ContactEvent]:
@@ -122,43 +133,49 @@ class StreamingDetector:
             return events
 
     def _drain(self, force: bool = False) -> list[ContactEvent]:
+        """Evaluate the waiting IMU samples whose joint states (up to t + one period) have arrived."""
         events: list[ContactEvent] = []
         while self._pending and self._joints:
             s = self._pending[0]
             t_last = self._joints[-1][0]
             newest = self._pending[-1].t
-            if not (t_last >= s.t or force or newest - t_last > self.max_joint_lag):
+            if not (t_last >= s.t + self._step or force or newest - t_last > self.max_joint_lag):
                 break
             self._pending.popleft()
             events += self._evaluate(s)
         return events
 
     def _evaluate(self, s: ImuSample) -> list[ContactEvent]:
-        t = float(s.t)
+        t = np.array([float(s.t)])
         tj = np.fromiter((j[0] for j in self._joints), float, len(self._joints))
-        qj = np.stack([j[1] for j in self._joints])
-        k = int(np.searchsorted(tj, t))  # the two joint samples around t (or the nearest one)
-        lo, hi = max(k - 1, 0), min(k + 1, len(tj))
-        poses = tip_poses(self.arm, interpolate_joints(tj[lo:hi], qj[lo:hi], np.array([t])))
-        accel = float(accel_magnitude(s.linear_acceleration)[0])
+        q, qdot, v_pad = (np.stack([j[i] for j in self._joints]) for i in (1, 2, 3))
+        poses = tip_poses(self.arm, interpolate_joints(tj, q, t))
+        speed = float(joint_speed(interpolate_joints(tj, qdot, t))[0])
+        a_arm = arm_acceleration(tj, v_pad, t, self._step, self._delay)
         if self._machine is None:
-            self._t_warm = t if self._t_warm is None else self._t_warm
-            self._warm.append((np.asarray(s.orientation, dtype=float), poses, accel))
-            if t - self._t_warm >= self.warmup:
+            self._t_warm = t[0] if self._t_warm is None else self._t_warm
+            self._warm.append(
+                (t[0], np.asarray(s.orientation, float), np.asarray(s.linear_acceleration, float), a_arm[0], poses)
+            )
+            if t[0] - self._t_warm >= self.warmup:
                 self._finish_warmup()
             return []
-        tilt = float(tilt_angles(self.arm, poses, sensor_in_base(self._alignment.rotation, s.orientation))[0])
-        self.last = (t, accel, tilt)
-        return self._emit(self._machine.update(t, accel, tilt))
+        R_sensor = sensor_in_base(self._alignment.rotation, s.orientation)
+        tilt = float(tilt_angles(self.arm, poses, R_sensor)[0])
+        accel = float(contact_acceleration(s.linear_acceleration, R_sensor, a_arm)[0])
+        self.last = (t[0], accel, tilt, speed)
+        return self._emit(self._machine.update(t[0], accel, tilt, speed > self._thresholds.still_speed))
 
     def _finish_warmup(self) -> None:
-        orient = np.stack([w[0] for w in self._warm])
-        poses = TipPoses.concatenate([w[1] for w in self._warm])
+        orient = np.stack([w[1] for w in self._warm])
+        poses = TipPoses.concatenate([w[4] for w in self._warm])
         if self._alignment is None:
             self._alignment = estimate_alignment(orient, poses.neutral)
         if self._thresholds is None:
-            tilt = tilt_angles(self.arm, poses, sensor_in_base(self._alignment.rotation, orient))
-            accel = np.array([w[2] for w in self._warm])
+            R_sensor = sensor_in_base(self._alignment.rotation, orient)
+            tilt = tilt_angles(self.arm, poses, R_sensor)
+            lin = np.stack([w[2] for w in self._warm])
+            accel = contact_acceleration(lin, R_sensor, np.stack([w[3] for w in self._warm]))
             self._thresholds = thresholds_from_noise(robust_noise(accel), robust_noise(tilt)).validated(
                 self.arm.sensor.max_bend
             )

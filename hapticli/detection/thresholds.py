@@ -8,7 +8,7 @@ that minority, so the thresholds follow the sensor's real noise instead of a han
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -33,24 +33,35 @@ class Thresholds:
     accel_make:   |gravity-compensated linear acceleration| above which an impact (make) is declared.
     tilt_make:    tilt from the neutral pose above which a contact is declared.
     tilt_break:   tilt below which the contact is considered released (hysteresis: < tilt_make).
-    min_duration: a contact must show tilt above tilt_break this long in total, else it was chatter.
-    break_hold:   tilt must stay below tilt_break this long before break is declared.
+    min_duration: a contact must be held this long in total (tilted, or resting after an impact), else
+                  it was chatter or a bump.
+    break_hold:   the contact must stay released this long before break is declared.
     onset_window: how far back from the trigger the make instant may be placed (the rising edge).
+    still_speed:  joint speed (rad/s, norm over the joints) below which the arm counts as at rest.
+    spike_max:    an impact is a spike: the acceleration must fall below accel_make within this time
+                  (a transit move's sustained acceleration does not).
+    stop_window:  after an impact the arm must come to rest within this time (the guarded move stops).
+    sensor_delay: largest lag of the sensor's acceleration output behind the joint states over which the
+                  arm's own acceleration is matched before the rest counts as contact acceleration.
     """
 
     accel_make: float = 3.0
     tilt_make: float = math.radians(6.0)
     tilt_break: float = math.radians(3.0)
     min_duration: float = 0.08
-    break_hold: float = 0.04
+    break_hold: float = 0.03
     onset_window: float = 0.1
+    still_speed: float = 0.01
+    spike_max: float = 0.1
+    stop_window: float = 0.3
+    sensor_delay: float = 0.02
 
     def validated(self, max_bend: float | None = None) -> Thresholds:
         """Return self, or raise InputError naming the first value that makes no sense."""
-        for name in ("accel_make", "tilt_make", "tilt_break", "min_duration", "break_hold", "onset_window"):
-            value = getattr(self, name)
+        for f in fields(self):
+            value = getattr(self, f.name)
             if not math.isfinite(value):
-                raise InputError(f"threshold {name} must be a finite number, got {value}")
+                raise InputError(f"threshold {f.name} must be a finite number, got {value}")
         if self.accel_make <= 0:
             raise InputError(f"acceleration threshold must be positive, got {self.accel_make} m/s^2")
         if self.tilt_break <= 0:
@@ -65,8 +76,17 @@ class Thresholds:
                 f"make tilt threshold ({math.degrees(self.tilt_make):g} deg) must be below the spring's "
                 f"maximum bend ({math.degrees(max_bend):g} deg)"
             )
-        if self.min_duration < 0 or self.break_hold < 0 or self.onset_window < 0:
-            raise InputError("min duration, break hold and onset window must not be negative")
+        for name in (
+            "min_duration",
+            "break_hold",
+            "onset_window",
+            "still_speed",
+            "spike_max",
+            "stop_window",
+            "sensor_delay",
+        ):
+            if getattr(self, name) < 0:
+                raise InputError(f"{name.replace('_', ' ')} must not be negative, got {getattr(self, name)}")
         return self
 
     def with_overrides(self, **values: float | None) -> Thresholds:

@@ -1,0 +1,167 @@
+"""`detect` over a whole session: channels, alignment and thresholds from the session itself, then the
+same state machine the streaming detector runs, then one oriented contact per confirmed interval.
+
+Two passes, because the free-air samples that the alignment and the noise levels need are only known
+once the contacts are: pass 1 uses every sample with robust estimators (contacts are a minority and get
+clipped), pass 2 re-estimates both from the samples outside pass 1's contacts and detects again.
+Values given by the user (`overrides`) replace the derived thresholds in both passes.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hapticli.config.arm import ArmConfig
+from hapticli.detection.alignment import Alignment, estimate_alignment
+from hapticli.detection.channels import (
+    Channels,
+    accel_magnitude,
+    acceleration_step,
+    arm_acceleration,
+    contact_acceleration,
+    interpolate_joints,
+    joint_speed,
+    pad_velocity,
+    sensor_in_base,
+    tilt_angles,
+    tip_poses,
+)
+from hapticli.detection.contacts import ContactEstimate, SampleGeometry, as_contacts, estimate_contact
+from hapticli.detection.events import (
+    ContactEvent,
+    ContactInterval,
+    ContactStateMachine,
+    intervals_from_events,
+)
+from hapticli.detection.thresholds import NoiseLevel, Thresholds, robust_noise, thresholds_from_noise
+from hapticli.errors import InputError
+from hapticli.io.contacts import Contacts
+
+if TYPE_CHECKING:
+    from hapticli.session.reader import Session
+
+log = logging.getLogger(__name__)
+
+PRE_MAKE_MARGIN = 0.05  # s before a make that may already be disturbed (not free air)
+POST_BREAK_MARGIN = 0.2  # s after a break while the spring still straightens and rings
+
+
+@dataclass(frozen=True)
+class Detection:
+    """Everything `detect` found, for the CLI, the plot and scoring."""
+
+    channels: Channels
+    events: list[ContactEvent]
+    intervals: list[ContactInterval]
+    alignment: Alignment
+    thresholds: Thresholds
+    accel_noise: NoiseLevel
+    tilt_noise: NoiseLevel
+    estimates: list[ContactEstimate]  # confirmed contacts, before the confidence cut
+    contacts: Contacts  # confirmed contacts with confidence >= min_confidence
+
+
+def run_machine(thresholds: Thresholds, channels: Channels) -> list[ContactEvent]:
+    """The state machine over a whole recording (what StreamingDetector does sample by sample)."""
+    machine = ContactStateMachine(thresholds)
+    moving = channels.joint_speed > thresholds.still_speed
+    events: list[ContactEvent] = []
+    for t, a, tilt, m in zip(channels.t, channels.contact_accel, channels.tilt, moving, strict=True):
+        events += machine.update(float(t), float(a), float(tilt), bool(m))
+    return events + machine.finish()
+
+
+def free_air_mask(t: np.ndarray, intervals: list[ContactInterval]) -> np.ndarray:
+    """Samples away from every (confirmed or not) contact."""
+    free = np.ones(len(t), dtype=bool)
+    for iv in intervals:
+        free &= ~((t >= iv.t_make - PRE_MAKE_MARGIN) & (t <= iv.t_break + POST_BREAK_MARGIN))
+    return free
+
+
+def detect(
+    t_imu: np.ndarray,
+    orientation: np.ndarray,
+    linear_acceleration: np.ndarray,
+    t_joints: np.ndarray,
+    joint_position: np.ndarray,
+    joint_velocity: np.ndarray,
+    arm: ArmConfig,
+    overrides: Mapping[str, float | None] | None = None,
+    min_confidence: float = 0.0,
+) -> Detection:
+    """Contacts from IMU samples (session clock, earth-frame orientation xyzw, linear acceleration) and
+    joint states; `overrides` are Thresholds fields to set instead of deriving them."""
+    if not 0.0 <= min_confidence <= 1.0:
+        raise InputError(f"--min-confidence must be within 0..1, got {min_confidence}")
+    if len(t_imu) < 2 or len(t_joints) < 1:
+        raise InputError(f"too few samples to detect contacts ({len(t_imu)} IMU, {len(t_joints)} joint)")
+    overrides = dict(overrides or {})
+    poses = tip_poses(arm, interpolate_joints(t_joints, joint_position, t_imu))
+    speed = joint_speed(interpolate_joints(t_joints, joint_velocity, t_imu))
+    accel = accel_magnitude(linear_acceleration)
+    base = Thresholds().with_overrides(**overrides)  # unknown names fail here, before any work
+    v_pad = pad_velocity(arm, joint_position, joint_velocity)
+    a_arm = arm_acceleration(t_joints, v_pad, t_imu, acceleration_step(arm), base.sensor_delay)
+    free = np.ones(len(t_imu), dtype=bool)
+    result: tuple | None = None
+    for _ in range(2):
+        alignment = estimate_alignment(orientation[free], poses.neutral[free])
+        R_sensor = sensor_in_base(alignment.rotation, orientation)
+        contact = contact_acceleration(linear_acceleration, R_sensor, a_arm)
+        channels = Channels(t_imu, accel, contact, tilt_angles(arm, poses, R_sensor), speed)
+        noise_a, noise_t = robust_noise(contact[free]), robust_noise(channels.tilt[free])
+        thresholds = (
+            thresholds_from_noise(noise_a, noise_t, base).with_overrides(**overrides).validated(arm.sensor.max_bend)
+        )
+        events = run_machine(thresholds, channels)
+        intervals = intervals_from_events(events)
+        result = (alignment, R_sensor, channels, noise_a, noise_t, thresholds, events, intervals)
+        nxt = free_air_mask(t_imu, intervals) & (contact <= thresholds.accel_make)
+        if nxt.sum() < max(10, len(t_imu) // 10):
+            break  # hardly any free air left: keep pass 1 (it used robust estimators over everything)
+        free = nxt
+    alignment, R_sensor, channels, noise_a, noise_t, thresholds, events, intervals = result  # type: ignore[misc]
+    log.info(alignment.describe())
+    log.info(
+        "thresholds: accel make %.3g m/s^2 (free-air median %.3g, sigma %.3g), tilt make %.2f / break %.2f deg "
+        "(free-air median %.2f, sigma %.2f deg)",
+        thresholds.accel_make, noise_a.median, noise_a.sigma, math.degrees(thresholds.tilt_make),
+        math.degrees(thresholds.tilt_break), math.degrees(noise_t.median), math.degrees(noise_t.sigma),
+    )  # fmt: skip
+    samples = SampleGeometry(t_imu, R_sensor, speed > thresholds.still_speed)
+    estimates = [
+        e
+        for iv in intervals
+        if iv.confirmed and (e := estimate_contact(arm, iv, samples, t_joints, joint_position)) is not None
+    ]
+    log.info(
+        "%d contact(s) confirmed of %d make event(s); %d below confidence %.2f",
+        len(estimates), len(intervals), sum(e.confidence < min_confidence for e in estimates), min_confidence,
+    )  # fmt: skip
+    kept = [e for e in estimates if e.confidence >= min_confidence]
+    return Detection(channels, events, intervals, alignment, thresholds, noise_a, noise_t, estimates, as_contacts(kept))
+
+
+def detect_session(
+    session: Session, overrides: Mapping[str, float | None] | None = None, min_confidence: float = 0.0
+) -> Detection:
+    """detect() on a loaded session (hapticli.session.reader.Session)."""
+    imu, joints = session.imu, session.joints
+    return detect(
+        imu.t, imu.orientation, imu.linear_acceleration,
+        joints.t, joints.position, joints.velocity, session.arm(), overrides, min_confidence,
+    )  # fmt: skip
+
+
+def detect_contacts(
+    session: Session, overrides: Mapping[str, float | None] | None = None, min_confidence: float = 0.0
+) -> Contacts:
+    """The contract's entry point: oriented contacts of a session (what `reconstruct SESSION` uses)."""
+    return detect_session(session, overrides, min_confidence).contacts
