@@ -50,10 +50,11 @@ class ContactInterval:
 class ContactStateMachine:
     """Free <-> contact with hysteresis, a break hold time and a minimum contact duration.
 
-    Make: acceleration above accel_make or tilt above tilt_make (fires on that very sample). The make
-    instant is moved back over the rising edge (samples still above the accel make or tilt break level,
-    at most onset_window), because a fast tilt crosses the make level a sample or two after touching,
-    to halfway between the edge's first sample and the quiet one before it.
+    Make: acceleration rising above accel_make (a sustained acceleration cannot make twice) or tilt above
+    tilt_make (fires on that very sample). The make
+    instant is moved back over the rising edge of the triggering channel (samples still above the accel
+    make or the tilt break level, at most onset_window), because a fast tilt crosses the make level a
+    sample or two after touching, to halfway between the edge's first sample and the quiet one before.
     Held: tilt above tilt_break; or, when the make was an impact (a spike while the arm moved), the arm
     at rest (or still within stop_window of the impact, stopping).
     Break: not held for break_hold, and not before min_duration after make (debounce).
@@ -64,6 +65,7 @@ class ContactStateMachine:
         self._history: deque[tuple[float, float, float, bool]] = deque()
         self._in_contact = False
         self._t_prev: float | None = None
+        self._accel_prev = 0.0
         self._reset_contact(0.0)
 
     def _reset_contact(self, t_make: float) -> None:
@@ -82,18 +84,21 @@ class ContactStateMachine:
         """Feed one sample: time (s), |linear acceleration| (m/s^2), tilt (rad), and whether the arm's
         joints move (speed above still_speed); return the events it causes."""
         th = self.thresholds
+        t, accel, tilt = float(t), float(accel), float(tilt)
         dt = 0.0 if self._t_prev is None else max(t - self._t_prev, 0.0)
         self._t_prev = t
         self._history.append((t, accel, tilt, moving))
         while self._history and self._history[0][0] < t - th.onset_window:
             self._history.popleft()
+        rising = accel > th.accel_make >= self._accel_prev  # an acceleration make needs a rising edge
+        self._accel_prev = accel
         if not self._in_contact:
-            if accel > th.accel_make or tilt > th.tilt_make:
+            if rising or tilt > th.tilt_make:
                 self._in_contact = True
-                self._reset_contact(self._onset())
+                self._reset_contact(self._onset(by_accel=rising))
                 # an impact stops the pad, not the arm: the arm still moves when the spike shows (a spike
                 # while the arm itself comes to rest is its own deceleration, imperfectly subtracted)
-                self._impact = accel > th.accel_make and moving
+                self._impact = rising and moving
                 self._hold(t, dt, accel, tilt, moving)
                 return [ContactEvent(EventKind.MAKE, self._t_make, t)]
             return []
@@ -143,14 +148,16 @@ class ContactStateMachine:
         )
         return ContactEvent(EventKind.BREAK, t_break, t_now, confirmed)
 
-    def _onset(self) -> float:
-        """The make instant: between the last quiet sample before the rising edge that ends at the newest
-        sample and the edge's first sample (the midpoint halves the worst-case error of either end)."""
+    def _onset(self, by_accel: bool) -> float:
+        """The make instant: between the last quiet sample before the rising edge of the channel that
+        triggered (ending at the newest sample) and the edge's first sample (the midpoint halves the
+        worst-case error of either end). Only the triggering channel counts: the other one's noise must
+        not stretch the edge."""
         th = self.thresholds
         first = self._history[-1][0]
         quiet: float | None = None
         for t, accel, tilt, _ in reversed(self._history):
-            if accel > th.accel_make or tilt > th.tilt_break:
+            if (accel > th.accel_make) if by_accel else (tilt > th.tilt_break):
                 first = t
             else:
                 quiet = t

@@ -1,0 +1,83 @@
+"""`hapticli detect SESSION.mcap -o contacts.ply`: contact events and oriented contacts from a session."""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import click
+
+from hapticli.cli.common import handle_errors, progress
+from hapticli.detection.batch import detect_session
+from hapticli.io.contacts import write_contacts
+from hapticli.session.reader import load_session
+
+log = logging.getLogger(__name__)
+
+
+def _radians(value: float | None) -> float | None:
+    return None if value is None else math.radians(value)
+
+
+@click.command("detect")
+@click.argument("session", type=click.Path(dir_okay=False))
+@click.option(
+    "-o",
+    "--output",
+    default="-",
+    show_default=True,
+    help="Contacts file: .ply (x y z nx ny nz t confidence), .csv, or - for CSV on stdout.",
+)
+@click.option(
+    "--accel-threshold",
+    type=float,
+    metavar="M/S2",
+    help="Make on contact acceleration above this (default: from the session's free-air noise).",
+)
+@click.option("--tilt-make", type=float, metavar="DEG", help="Make on tilt above this (default: from noise).")
+@click.option("--tilt-break", type=float, metavar="DEG", help="Break below this tilt (default: from noise).")
+@click.option("--min-duration", type=float, metavar="S", help="Shortest real contact (default 0.08 s).")
+@click.option("--break-hold", type=float, metavar="S", help="Release must last this long (default 0.03 s).")
+@click.option(
+    "--min-confidence", type=float, default=0.0, show_default=True, help="Drop contacts below this confidence (0..1)."
+)
+@click.option(
+    "--plot",
+    "plot_path",
+    type=click.Path(dir_okay=False),
+    metavar="FIG.png",
+    help="Also draw both channels with the make/break instants (paper Fig. 6).",
+)
+@handle_errors
+def cmd(
+    session: str,
+    output: str,
+    accel_threshold: float | None,
+    tilt_make: float | None,
+    tilt_break: float | None,
+    min_duration: float | None,
+    break_hold: float | None,
+    min_confidence: float,
+    plot_path: str | None,
+) -> None:
+    """Detect contacts in SESSION and write them as an oriented point cloud."""
+    s = load_session(session, require=("imu", "joints"))
+    overrides = {
+        "accel_make": accel_threshold,
+        "tilt_make": _radians(tilt_make),
+        "tilt_break": _radians(tilt_break),
+        "min_duration": min_duration,
+        "break_hold": break_hold,
+    }
+    detection = detect_session(s, overrides, min_confidence)
+    contacts = detection.contacts
+    if len(contacts) == 0:
+        log.warning("%s: no contact detected (%d make event(s) rejected); writing an empty file",
+                    session, len(detection.intervals))  # fmt: skip
+    write_contacts(output, contacts)
+    if plot_path is not None:
+        from hapticli.detection.plot import plot_detection  # matplotlib only when asked for
+
+        truth = s.ground_truth.t_make if s.ground_truth is not None else None
+        plot_detection(detection, plot_path, truth)
+    progress(f"{len(contacts)} contact(s) from {session}" + ("" if output == "-" else f" -> {output}"))

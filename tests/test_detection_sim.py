@@ -1,0 +1,320 @@
+"""Detection on sessions from the simulator's own components.
+
+A scripted bench drives the simulated world (hapticli.sim.world: true arm with link-length errors,
+object, spring pad, impact ringing) and the BNO055 model (hapticli.sim.sensor_model: earth-frame yaw,
+wandering fusion error, accelerometer noise, register quantisation) along guarded moves: transit in joint
+space, approach along a ray at a slow speed until the StreamingDetector fires, stop, dwell, retract.
+Joint states are the drives' encoder counts. Nothing of the detector is mocked; the scripted motion only
+stands in for the recorder (hapticli.record), which the bench does not depend on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from hapticli.config.arm import ArmConfig, load_arm
+from hapticli.detection.batch import detect, run_machine
+from hapticli.detection.events import EventKind
+from hapticli.detection.scoring import score
+from hapticli.detection.streaming import StreamingDetector
+from hapticli.hardware.bno055_frame import acceleration_ms2, angular_velocity_rads, quaternion_xyzw
+from hapticli.hardware.joints import JointSample
+from hapticli.hardware.sensor import ImuSample
+from hapticli.kinematics.chain import Unreachable, inverse
+from hapticli.session.writer import SessionWriter
+from hapticli.sim.config import load_sim_config
+from hapticli.sim.sensor_model import Bno055Model, quantise
+from hapticli.sim.world import World
+
+DT = 0.001  # s, bench integration step
+JOINT_PERIOD = 10  # steps between joint states (100 Hz TPDOs)
+IMU_PERIOD = 10  # steps between BNO055 frames (100 Hz), offset by IMU_PHASE steps from the joints
+IMU_PHASE = 3
+STOP_DELAY = 0.01  # s from the detector firing to the drives decelerating (one TPDO cycle)
+STOP_TIME = 0.02  # s of deceleration after a quick stop
+DWELL = 0.4  # s
+STANDOFF = 0.03  # m before the surface where an approach starts
+MAX_TRAVEL = 0.05  # m
+PAD_ACCEL = 1.0  # m/s^2: speed ramps of guarded moves (the drives' acceleration limits)
+
+
+@dataclass(frozen=True)
+class Ray:
+    """A pad target on the surface and the finger (= travel) direction, tilted by `tilt_deg` about the
+    base y axis from head-on."""
+
+    x: float
+    z: float
+    normal_deg: float  # surface normal's angle from +z towards +x
+    tilt_deg: float = 0.0
+
+    def direction(self) -> np.ndarray:
+        a = math.radians(self.normal_deg + self.tilt_deg)
+        return -np.array([math.sin(a), 0.0, math.cos(a)])
+
+    def target(self) -> np.ndarray:
+        return np.array([self.x, 0.0, self.z])
+
+
+# The stairs at x = 0.30 (hapticli/sim/objects.py): treads at z = 0.03 and 0.05, top at 0.10, the 45
+# degree face from (0.325, 0.10) to (0.375, 0.05). Head-on rays, tilted ones, one beyond the max bend.
+STAIRS_RAYS = (
+    Ray(0.2375, 0.03, 0.0),
+    Ray(0.2575, 0.05, 0.0, -15.0),
+    Ray(0.285, 0.10, 0.0),
+    Ray(0.31, 0.10, 0.0, -20.0),
+    Ray(0.35, 0.075, 45.0, -30.0),
+    Ray(0.30, 0.10, 0.0, 30.0),
+    Ray(0.295, 0.10, 0.0, -45.0),  # the pad rests on its rim: clamped, wrong normal
+)
+
+
+@dataclass
+class Recording:
+    arm: ArmConfig
+    imu: list[ImuSample] = field(default_factory=list)
+    joints: list[JointSample] = field(default_factory=list)
+    truth: list = field(default_factory=list)  # sim.world.GroundTruthContact
+    online: list = field(default_factory=list)  # the bench's StreamingDetector events
+    fired: list = field(default_factory=list)  # bench time at which each of them was returned
+    yaw: float = 0.0
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return dict(
+            t_imu=np.array([s.t for s in self.imu]),
+            orientation=np.array([s.orientation for s in self.imu]),
+            linear_acceleration=np.array([s.linear_acceleration for s in self.imu]),
+            t_joints=np.array([j.t for j in self.joints]),
+            joint_position=np.array([j.position for j in self.joints]),
+            joint_velocity=np.array([j.velocity for j in self.joints]),
+        )
+
+
+def _pad_ik(arm: ArmConfig, pad: np.ndarray, d: np.ndarray, q0: np.ndarray | None) -> np.ndarray:
+    return inverse(arm, pad - arm.sensor.spring_length * d, d, q0)
+
+
+def _ray_path(arm: ArmConfig, ray: Ray, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Joint vectors every millimetre along the ray (s from the start), like the recorder's paths."""
+    d = ray.direction()
+    start = ray.target() - STANDOFF * d
+    s = np.arange(0.0, MAX_TRAVEL + 1e-9, 0.001)
+    qs = [_pad_ik(arm, start, d, q0)]
+    for si in s[1:]:
+        try:
+            qs.append(_pad_ik(arm, start + si * d, d, qs[-1]))
+        except Unreachable:
+            break  # the rest of the travel is out of reach: the path ends here
+    return s[: len(qs)], np.array(qs)
+
+
+class _Bench:
+    def __init__(self, arm: ArmConfig, seed: int, yaw_deg: float, object_name: str) -> None:
+        sim = load_sim_config(
+            seed=seed, overrides={"object": {"name": object_name}, "sensor": {"yaw_offset_deg": yaw_deg}}
+        )
+        rng = sim.rng()
+        world_rng, sensor_rng = rng.spawn(2)
+        self.arm = arm
+        self.world = World(arm, sim, world_rng)
+        self.model = Bno055Model(sim.sensor, sensor_rng)
+        self.approach_speed = sim.approach_speed
+        self.retract_speed = sim.retract_speed
+        self.rec = Recording(arm, yaw=sim.sensor.yaw_offset)
+        self.detector = StreamingDetector(arm, warmup=0.8)
+        self.k = 0
+        self.q = np.zeros(arm.dof)
+        self.q_prev = np.zeros(arm.dof)
+
+    @property
+    def t(self) -> float:
+        return self.k * DT
+
+    def tick(self, q: np.ndarray) -> list:
+        """Advance one step with the drives' true angles q; returns the detector's events."""
+        self.q_prev, self.q = self.q, np.asarray(q, dtype=float)
+        self.k += 1
+        events = []
+        if self.k % JOINT_PERIOD == 0:
+            counts = [j.to_counts(a) for j, a in zip(self.arm.joints, self.q, strict=True)]
+            pos = np.array([j.to_angle(c) for j, c in zip(self.arm.joints, counts, strict=True)])
+            vel = np.round((self.q - self.q_prev) / DT * 651.8986) / 651.8986
+            sample = JointSample(self.t, pos, vel, np.full(self.arm.dof, 0x1237))
+            self.rec.joints.append(sample)
+            events += self.detector.add_joints(sample)
+        if self.k % IMU_PERIOD == IMU_PHASE:
+            regs = quantise(self.model.output(self.world.step(self.t, self.q)))
+            s = ImuSample(
+                self.t, len(self.rec.imu), int(self.t * 1e6), quaternion_xyzw(regs),
+                acceleration_ms2(regs.linear_acceleration), acceleration_ms2(regs.gravity),
+                angular_velocity_rads(regs.gyro), np.array([3, 3, 3, 3]),
+            )  # fmt: skip
+            self.rec.imu.append(s)
+            events += self.detector.add_imu(s)
+        self.rec.online += events
+        self.rec.fired += [self.t] * len(events)
+        return events
+
+    def hold(self, seconds: float) -> None:
+        for _ in range(round(seconds / DT)):
+            self.tick(self.q)
+
+    def transit(self, q_goal: np.ndarray, speed: float = 0.8) -> None:
+        """Joint-space move with a cosine velocity profile (smooth, sustained arm acceleration)."""
+        q0 = self.q.copy()
+        T = max(float(np.max(np.abs(q_goal - q0))) / speed, 0.2)
+        for i in range(1, round(T / DT) + 1):
+            u = 0.5 - 0.5 * math.cos(math.pi * i * DT / T)
+            self.tick(q0 + u * (q_goal - q0))
+
+    def _along(self, s_path: np.ndarray, q_path: np.ndarray, s: float) -> np.ndarray:
+        return np.array([np.interp(s, s_path, q_path[:, j]) for j in range(self.arm.dof)])
+
+    def guarded(self, ray: Ray) -> None:
+        """Approach (speed ramped at PAD_ACCEL) until the detector fires, quick stop, dwell, retract."""
+        s_path, q_path = _ray_path(self.arm, ray, self.q)
+        d = ray.direction()
+        self.transit(_pad_ik(self.arm, ray.target() - STANDOFF * d + np.array([0.0, 0.0, 0.08]), d, self.q))
+        self.transit(q_path[0])
+        self.hold(0.2)
+        s, v, stopping = 0.0, 0.0, None
+        while s < s_path[-1] and (stopping is None or v > 0):
+            events = self.tick(self._along(s_path, q_path, s))
+            if stopping is None and any(e.kind is EventKind.MAKE for e in events):
+                stopping = self.t + STOP_DELAY
+            if stopping is not None and self.t >= stopping:
+                v = max(0.0, v - self.approach_speed * DT / STOP_TIME)
+            elif stopping is None:
+                v = min(self.approach_speed, v + PAD_ACCEL * DT)
+            s += v * DT
+        self.hold(DWELL)
+        v = 0.0
+        while s > 0:
+            brake = v * v / (2 * PAD_ACCEL) >= s
+            v = max(v - PAD_ACCEL * DT, 1e-4) if brake else min(self.retract_speed, v + PAD_ACCEL * DT)
+            s = max(0.0, s - v * DT)
+            self.tick(self._along(s_path, q_path, s))
+        self.hold(0.2)
+
+
+def record_bench(
+    seed: int = 0, yaw_deg: float = 37.0, rays: tuple[Ray, ...] = STAIRS_RAYS, object_name: str = "stairs"
+) -> Recording:
+    arm = load_arm("planar4")
+    bench = _Bench(arm, seed, yaw_deg, object_name)
+    d0 = rays[0].direction()
+    home = _pad_ik(arm, rays[0].target() - 0.06 * d0, d0, None)
+    bench.q = bench.q_prev = home
+    bench.hold(1.0)  # free air at rest: the detector's warm-up
+    for ray in rays:
+        bench.guarded(ray)
+    final = bench.detector.finish()
+    bench.rec.online += final
+    bench.rec.fired += [bench.t] * len(final)
+    bench.rec.truth = bench.world.completed_contacts()
+    return bench.rec
+
+
+def write_session(rec: Recording, path, imu: bool = True, joints: bool = True) -> None:
+    """The recording as a session file, through the session layer's writer."""
+    names = [j.name for j in rec.arm.joints]
+    with SessionWriter(path, {"arm": {"name": rec.arm.name, "toml": rec.arm.source}}) as w:
+        if joints:
+            for j in rec.joints:
+                w.write_joint_state(j.t, names, j.position, j.velocity)
+        if imu:
+            for s in rec.imu:
+                w.write_imu(s)
+        for c in rec.truth:
+            t_break = c.t_break if np.isfinite(c.t_break) else rec.imu[-1].t
+            w.write_ground_truth(c.t_make, t_break, c.point, c.normal)
+
+
+# ------------------------------------------------------------------------------------------------ tests
+TEST_RAYS = (STAIRS_RAYS[0], STAIRS_RAYS[1], STAIRS_RAYS[3], STAIRS_RAYS[5], STAIRS_RAYS[6])
+
+
+@pytest.fixture(scope="module")
+def rec() -> Recording:
+    return record_bench(seed=4, yaw_deg=37.0, rays=TEST_RAYS)
+
+
+@pytest.fixture(scope="module")
+def detection(rec):
+    return detect(arm=rec.arm, **rec.arrays())
+
+
+def _truth(rec: Recording):
+    return (
+        np.array([c.t_make for c in rec.truth]),
+        np.array([c.point for c in rec.truth]),
+        np.array([c.normal for c in rec.truth]),
+        np.array([c.clamped for c in rec.truth]),
+    )
+
+
+def test_batch_detection_finds_every_contact_with_accurate_times_normals_and_points(rec, detection):
+    t_make, point, normal, clamped = _truth(rec)
+    assert len(t_make) == len(TEST_RAYS)
+    sc = score(detection.contacts, t_make, point, normal)
+    assert sc.precision == 1.0 and sc.recall == 1.0
+    assert np.abs(sc.make_error).max() <= 0.02
+    fine = ~clamped[sc.pairs[:, 1]]
+    # the fusion error is 1 degree RMS: twice that bounds the median, and every unclamped contact
+    assert np.median(np.degrees(sc.normal_error[fine])) <= 2.0
+    assert np.degrees(sc.normal_error[fine]).max() <= 3.5
+    # link-length errors of 1 mm per link and encoder quantisation: a few millimetres
+    assert np.median(sc.position_error[fine]) <= 0.005
+    # the contact on the pad's rim (tilt beyond the max bend) is flagged and its confidence cut
+    conf = detection.contacts.confidence[sc.pairs[:, 0]]
+    assert clamped.sum() == 1
+    assert conf[~fine].max() < 0.5 <= conf[fine].min()
+    assert [e.at_max_bend for e in detection.estimates] == list(clamped[sc.pairs[np.argsort(sc.pairs[:, 0]), 1]])
+
+
+def test_alignment_recovers_the_sensor_yaw_and_any_yaw_gives_the_same_contacts(rec, detection):
+    yaw = detection.alignment.rotation.as_euler("ZYX")[0]
+    assert math.degrees(yaw) == pytest.approx(-37.0, abs=0.5)  # base_R_earth undoes the earth frame's yaw
+    extra = Rotation.from_euler("z", np.random.default_rng(99).uniform(-np.pi, np.pi))
+    arrays = rec.arrays()
+    arrays["orientation"] = (extra * Rotation.from_quat(arrays["orientation"])).as_quat()
+    turned = detect(arm=rec.arm, **arrays)
+    assert len(turned.contacts) == len(detection.contacts)
+    np.testing.assert_allclose(turned.contacts.normals, detection.contacts.normals, atol=1e-9)
+    np.testing.assert_allclose(turned.contacts.points, detection.contacts.points, atol=1e-9)
+    np.testing.assert_allclose(turned.contacts.t, detection.contacts.t)
+    # base_R_earth' = base_R_earth * extra^-1: the estimate absorbs exactly the extra turn
+    assert (detection.alignment.rotation.inv() * turned.alignment.rotation * extra).magnitude() < 1e-6
+
+
+def _stream(rec: Recording, detector: StreamingDetector) -> list:
+    """Replay the recording in arrival order (joint states and IMU samples interleaved by time)."""
+    items = sorted([(j.t, 0, j) for j in rec.joints] + [(s.t, 1, s) for s in rec.imu], key=lambda x: (x[0], x[1]))
+    events = []
+    for _, kind, sample in items:
+        events += detector.add_joints(sample) if kind == 0 else detector.add_imu(sample)
+    return events + detector.finish()
+
+
+def test_streaming_detector_makes_the_batch_decisions(rec, detection):
+    streamed = _stream(rec, StreamingDetector(rec.arm, detection.thresholds, detection.alignment.rotation))
+    assert [(e.kind, e.t, e.confirmed) for e in streamed] == [(e.kind, e.t, e.confirmed) for e in detection.events]
+    assert run_machine(detection.thresholds, detection.channels) == detection.events
+
+
+def test_streaming_detector_fires_within_a_few_samples_of_the_true_make(rec):
+    """The bench's own online detector (warm-up from the first free-air samples) stopped the arm."""
+    t_make = np.array([c.t_make for c in rec.truth])
+    makes = [(e, t) for e, t in zip(rec.online, rec.fired, strict=True) if e.kind is EventKind.MAKE]
+    confirmed = [m for m, b in zip(makes, rec.online[1::2], strict=True) if b.confirmed]
+    assert len(confirmed) == len(t_make)
+    for (m, fired), t in zip(confirmed, t_make, strict=True):
+        assert abs(m.t - t) <= 0.02
+        assert m.t_decided - t <= IMU_PERIOD * DT + 1e-9  # decided on the first 100 Hz sample after touching
+        # ... and returned once the joint states one period later were in: within three samples in all
+        assert fired - t <= 3 * IMU_PERIOD * DT + 1e-9
