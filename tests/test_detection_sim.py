@@ -25,7 +25,7 @@ from hapticli.detection.streaming import StreamingDetector
 from hapticli.hardware.bno055_frame import acceleration_ms2, angular_velocity_rads, quaternion_xyzw
 from hapticli.hardware.joints import JointSample
 from hapticli.hardware.sensor import ImuSample
-from hapticli.kinematics.chain import Unreachable, inverse
+from hapticli.kinematics.chain import Unreachable, forward, inverse
 from hapticli.session.writer import SessionWriter
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.sensor_model import Bno055Model, quantise
@@ -41,12 +41,13 @@ DWELL = 0.4  # s
 STANDOFF = 0.03  # m before the surface where an approach starts
 MAX_TRAVEL = 0.05  # m
 PAD_ACCEL = 1.0  # m/s^2: speed ramps of guarded moves (the drives' acceleration limits)
+SAFE_Z = 0.16  # m: pad height for travel between rays (the stairs are 0.10 high)
 
 
 @dataclass(frozen=True)
 class Ray:
-    """A pad target on the surface and the finger (= travel) direction, tilted by `tilt_deg` about the
-    base y axis from head-on."""
+    """A pad target on the surface (x in the object's frame, z on the table) and the finger (= travel)
+    direction, tilted by `tilt_deg` about the base y axis from head-on."""
 
     x: float
     z: float
@@ -57,20 +58,21 @@ class Ray:
         a = math.radians(self.normal_deg + self.tilt_deg)
         return -np.array([math.sin(a), 0.0, math.cos(a)])
 
-    def target(self) -> np.ndarray:
-        return np.array([self.x, 0.0, self.z])
+    def target(self, object_x: float) -> np.ndarray:
+        return np.array([object_x + self.x, 0.0, self.z])
 
 
-# The stairs at x = 0.30 (hapticli/sim/objects.py): treads at z = 0.03 and 0.05, top at 0.10, the 45
-# degree face from (0.325, 0.10) to (0.375, 0.05). Head-on rays, tilted ones, one beyond the max bend.
+# The stairs (hapticli/sim/objects.py, object frame): treads at z = 0.03 (x -0.075..-0.05) and 0.05
+# (-0.05..-0.025), the top at 0.10 (-0.025..0.025), the 45 degree face from (0.025, 0.10) to (0.075, 0.05).
+# Head-on rays, tilted ones, one beyond the spring's max bend.
 STAIRS_RAYS = (
-    Ray(0.2375, 0.03, 0.0),
-    Ray(0.2575, 0.05, 0.0, -15.0),
-    Ray(0.285, 0.10, 0.0),
-    Ray(0.31, 0.10, 0.0, -20.0),
-    Ray(0.35, 0.075, 45.0, -30.0),
-    Ray(0.30, 0.10, 0.0, 30.0),
-    Ray(0.295, 0.10, 0.0, -45.0),  # the pad rests on its rim: clamped, wrong normal
+    Ray(-0.0625, 0.03, 0.0),
+    Ray(-0.0425, 0.05, 0.0, -15.0),
+    Ray(-0.015, 0.10, 0.0),
+    Ray(0.01, 0.10, 0.0, -20.0),
+    Ray(0.05, 0.075, 45.0, -30.0),
+    Ray(0.0, 0.10, 0.0, 30.0),
+    Ray(-0.005, 0.10, 0.0, -45.0),  # the pad rests on its rim: clamped, wrong normal
 )
 
 
@@ -99,10 +101,9 @@ def _pad_ik(arm: ArmConfig, pad: np.ndarray, d: np.ndarray, q0: np.ndarray | Non
     return inverse(arm, pad - arm.sensor.spring_length * d, d, q0)
 
 
-def _ray_path(arm: ArmConfig, ray: Ray, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _ray_path(arm: ArmConfig, target: np.ndarray, d: np.ndarray, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Joint vectors every millimetre along the ray (s from the start), like the recorder's paths."""
-    d = ray.direction()
-    start = ray.target() - STANDOFF * d
+    start = target - STANDOFF * d
     s = np.arange(0.0, MAX_TRAVEL + 1e-9, 0.001)
     qs = [_pad_ik(arm, start, d, q0)]
     for si in s[1:]:
@@ -111,6 +112,10 @@ def _ray_path(arm: ArmConfig, ray: Ray, q0: np.ndarray) -> tuple[np.ndarray, np.
         except Unreachable:
             break  # the rest of the travel is out of reach: the path ends here
     return s[: len(qs)], np.array(qs)
+
+
+def q_path_start_x(target: np.ndarray, d: np.ndarray) -> float:
+    return float((target - STANDOFF * d)[0])
 
 
 class _Bench:
@@ -123,6 +128,7 @@ class _Bench:
         self.arm = arm
         self.world = World(arm, sim, world_rng)
         self.model = Bno055Model(sim.sensor, sensor_rng)
+        self.object_x = float(sim.object.position[0])
         self.approach_speed = sim.approach_speed
         self.retract_speed = sim.retract_speed
         self.rec = Recording(arm, yaw=sim.sensor.yaw_offset)
@@ -177,9 +183,12 @@ class _Bench:
 
     def guarded(self, ray: Ray) -> None:
         """Approach (speed ramped at PAD_ACCEL) until the detector fires, quick stop, dwell, retract."""
-        s_path, q_path = _ray_path(self.arm, ray, self.q)
-        d = ray.direction()
-        self.transit(_pad_ik(self.arm, ray.target() - STANDOFF * d + np.array([0.0, 0.0, 0.08]), d, self.q))
+        d, target = ray.direction(), ray.target(self.object_x)
+        s_path, q_path = _ray_path(self.arm, target, d, self.q)
+        R, p = forward(self.arm, self.q)  # up, over, down: clear of the object
+        pad_now = p + self.arm.sensor.spring_length * R[:, 2]
+        self.transit(_pad_ik(self.arm, np.array([pad_now[0], 0.0, SAFE_Z]), R[:, 2], self.q))
+        self.transit(_pad_ik(self.arm, np.array([q_path_start_x(target, d), 0.0, SAFE_Z]), d, self.q))
         self.transit(q_path[0])
         self.hold(0.2)
         s, v, stopping = 0.0, 0.0, None
@@ -207,8 +216,8 @@ def record_bench(
 ) -> Recording:
     arm = load_arm("planar4")
     bench = _Bench(arm, seed, yaw_deg, object_name)
-    d0 = rays[0].direction()
-    home = _pad_ik(arm, rays[0].target() - 0.06 * d0, d0, None)
+    d0 = rays[0].direction() if rays else np.array([0.0, 0.0, -1.0])
+    home = _pad_ik(arm, (rays[0].target(bench.object_x) if rays else np.array([0.3, 0.0, 0.16])) - 0.06 * d0, d0, None)
     bench.q = bench.q_prev = home
     bench.hold(1.0)  # free air at rest: the detector's warm-up
     for ray in rays:
@@ -318,3 +327,105 @@ def test_streaming_detector_fires_within_a_few_samples_of_the_true_make(rec):
         assert m.t_decided - t <= IMU_PERIOD * DT + 1e-9  # decided on the first 100 Hz sample after touching
         # ... and returned once the joint states one period later were in: within three samples in all
         assert fired - t <= 3 * IMU_PERIOD * DT + 1e-9
+
+
+# -------------------------------------------------------------------------------------------- the CLI
+@pytest.fixture(scope="module")
+def session_file(rec, tmp_path_factory):
+    path = tmp_path_factory.mktemp("detect") / "session.mcap"
+    write_session(rec, path)
+    return path
+
+
+def _cli(*args: str):
+    from click.testing import CliRunner
+
+    from hapticli.cli.main import cli
+
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def _one_line_error(result, *words: str) -> None:
+    assert result.exit_code == 2, result.output
+    assert isinstance(result.exception, SystemExit)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    for w in words:
+        assert w in lines[0]
+
+
+def test_cli_writes_ply_csv_and_stdout_and_the_plot(rec, session_file, tmp_path):
+    from hapticli.io.contacts import read_contacts
+
+    ply, csv, png = tmp_path / "c.ply", tmp_path / "c.csv", tmp_path / "fig.png"
+    result = _cli("-v", "detect", session_file, "-o", ply, "--plot", png)
+    assert result.exit_code == 0, result.output
+    assert "sensor earth -> base: yaw" in result.stderr  # -v reports the alignment
+    contacts = read_contacts(ply)
+    assert ply.read_bytes().startswith(b"ply\nformat binary_little_endian")
+    assert len(contacts) == len(rec.truth)
+    t_make = np.array([c.t_make for c in rec.truth])
+    np.testing.assert_allclose(contacts.t, t_make, atol=0.02)
+    assert ((contacts.confidence > 0) & (contacts.confidence <= 1)).all()
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert _cli("detect", session_file, "-o", csv).exit_code == 0
+    assert csv.read_text().splitlines()[0] == "x,y,z,nx,ny,nz,t,confidence"
+    np.testing.assert_allclose(read_contacts(csv).points, contacts.points, atol=1e-8)
+    stdout = _cli("detect", session_file, "-o", "-")
+    assert stdout.exit_code == 0 and stdout.stdout.splitlines()[0] == "x,y,z,nx,ny,nz,t,confidence"
+    assert len(stdout.stdout.splitlines()) == 1 + len(contacts)
+    # --min-confidence drops the contact whose pad rested on its rim
+    strict = tmp_path / "strict.csv"
+    assert _cli("detect", session_file, "-o", strict, "--min-confidence", "0.5").exit_code == 0
+    assert len(read_contacts(strict)) == len(contacts) - 1
+
+
+def test_cli_thresholds_by_option(session_file, tmp_path):
+    from hapticli.io.contacts import read_contacts
+
+    # an acceleration threshold above every impact leaves the tilted contacts only
+    out = tmp_path / "tilt_only.csv"
+    assert _cli("detect", session_file, "-o", out, "--accel-threshold", "500").exit_code == 0
+    tilted = read_contacts(out)
+    tilted_rays = sum(abs(r.tilt_deg) >= 10.0 for r in TEST_RAYS)
+    assert len(tilted) == tilted_rays < len(TEST_RAYS)
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (("--tilt-make", "60"), ("maximum bend",)),
+        (("--tilt-make", "2", "--tilt-break", "3"), ("above the break",)),
+        (("--accel-threshold", "-1"), ("positive",)),
+        (("--min-duration", "nan"), ("finite",)),
+        (("--min-confidence", "2"), ("min-confidence",)),
+    ],
+)
+def test_cli_refuses_nonsensical_thresholds(session_file, tmp_path, args, words):
+    out = tmp_path / "never.ply"
+    _one_line_error(_cli("detect", session_file, "-o", out, *args), *words)
+    assert not out.exists()
+
+
+def test_cli_bad_sessions(rec, session_file, tmp_path):
+    no_imu, no_joints, cut = tmp_path / "no_imu.mcap", tmp_path / "no_joints.mcap", tmp_path / "cut.mcap"
+    write_session(rec, no_imu, imu=False)
+    write_session(rec, no_joints, joints=False)
+    data = session_file.read_bytes()
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    _one_line_error(_cli("detect", no_imu, "-o", tmp_path / "a.ply"), "/fingertip/imu")
+    _one_line_error(_cli("detect", no_joints, "-o", tmp_path / "b.ply"), "/joint_states")
+    _one_line_error(_cli("detect", cut, "-o", tmp_path / "c.ply"), "hapticli recover")
+    _one_line_error(_cli("detect", tmp_path / "missing.mcap", "-o", tmp_path / "d.ply"))
+
+
+def test_cli_session_without_contact_gives_an_empty_file_and_a_warning(tmp_path):
+    from hapticli.io.contacts import read_contacts
+
+    free = tmp_path / "free.mcap"
+    write_session(record_bench(seed=2, rays=()), free)
+    out = tmp_path / "none.ply"
+    result = _cli("detect", free, "-o", out)
+    assert result.exit_code == 0, result.output
+    assert "WARNING: " in result.stderr and "no contact" in result.stderr
+    assert len(read_contacts(out)) == 0
