@@ -1,13 +1,18 @@
 """Contact detection scored against the simulator's ground truth, per object and seed.
 
-    python benchmarks/detection.py SESSION.mcap ...          score recorded sessions
-    python benchmarks/detection.py --record OUT_DIR           record the default plans first (stairs and
-        [--seeds 0,1,2] [--arm6-contacts 100]                 halfpipe on planar4, a 6-DOF session on
-                                                              arm6), through `hapticli record --sim`
+    python benchmarks/detection.py SESSION.mcap ...       score recorded simulated sessions
+    python benchmarks/detection.py --record OUT_DIR       record the default plans first through
+        [--seeds 0,1,2] [--arm6-contacts 100]             `hapticli record --sim` (stairs and halfpipe on
+                                                          planar4, and a 6-DOF session on arm6), then score
+    python benchmarks/detection.py --bench [--seeds ...]  the scripted bench of tests/test_detection_sim.py
+        [--arm6-contacts N]                               (the simulator's world and BNO055 model driven
+                                                          along guarded moves without the threaded recorder)
 
-Prints one row per session: contacts true/detected, precision, recall, make-time error (median/max),
-normal error (median/90th percentile) against twice the simulated orientation noise, position error
-(median/90th percentile, and the median signed error along the true normal).
+One row per session: true and detected contacts, precision, recall, make-time error (median/max), normal
+error (median/90th percentile over all matched contacts, and the median over confident ones, >= 0.5:
+a pad resting on its rim reports the rim's normal by design) against twice the simulated orientation
+noise, position error (median/90th percentile, median along the true normal), and the estimated yaw of
+the sensor's earth frame.
 """
 
 from __future__ import annotations
@@ -20,29 +25,70 @@ import time
 import tomllib
 from pathlib import Path
 
-from hapticli.detection.batch import detect_session
+import numpy as np
+
+from hapticli.detection.batch import Detection, detect, detect_session
 from hapticli.detection.scoring import score
 from hapticli.errors import HapticliError
 from hapticli.session.reader import load_session
 
-OBJECTS = (("stairs", "planar4", None), ("halfpipe", "planar4", None))
+PLANAR_OBJECTS = ("stairs", "halfpipe")
 ARM6_OBJECT = "stairs"
+
+HEADER = (
+    f"{'session':24s} {'object':8s} {'arm':7s} {'seed':>4s} {'true':>4s} {'det':>4s} {'prec':>5s} {'recall':>6s} "
+    f"{'make ms':>11s} {'normal deg':>11s} {'conf':>9s} {'2x noise':>8s} {'pos mm':>11s} {'conf':>5s} "
+    f"{'along n':>7s} {'yaw deg':>7s}"
+)
+FOOTER = (
+    "make ms: median/max |detected - true make|; normal deg, pos mm: median/90th percentile over matched contacts; "
+    "conf: number of matched contacts with confidence >= 0.5 and their median normal (deg) / position (mm) error; "
+    "along n: median signed position error along the true normal (+ outside)"
+)
+
+
+def format_row(name: str, obj: str, arm: str, seed: str, det: Detection, truth, noise_deg: float) -> str:
+    t_make, point, normal = truth
+    s = score(det.contacts, t_make, point, normal).summary()
+    yaw = math.degrees(det.alignment.rotation.as_euler("ZYX")[0])
+    return (
+        f"{name[:24]:24s} {obj[:8]:8s} {arm[:7]:7s} {seed:>4s} {len(t_make):4d} {len(det.contacts):4d} "
+        f"{s['precision']:5.3f} {s['recall']:6.3f} {s['make_err_median_ms']:5.1f}/{s['make_err_max_ms']:5.1f} "
+        f"{s['normal_err_median_deg']:5.2f}/{s['normal_err_p90_deg']:5.1f} {int(s['confident']):3d} "
+        f"{s['normal_err_confident_median_deg']:5.2f} {2 * noise_deg:8.2f} "
+        f"{s['pos_err_median_mm']:5.2f}/{s['pos_err_p90_mm']:5.2f} {s['pos_err_confident_median_mm']:5.2f} "
+        f"{s['pos_err_normal_median_mm']:7.2f} {yaw:7.2f}"
+    )
+
+
+def _orientation_noise_deg(sim_toml: str | None) -> float:
+    if not sim_toml:
+        return math.nan
+    return float(tomllib.loads(sim_toml).get("sensor", {}).get("orientation_noise_deg", math.nan))
+
+
+def session_row(path: Path) -> str:
+    session = load_session(path, require=("imu", "joints", "ground_truth"))
+    gt = session.ground_truth
+    sim = session.metadata.get("sim", {})
+    return format_row(
+        path.name, sim.get("object", "?"), session.metadata.get("arm", {}).get("name", "?"), sim.get("seed", "?"),
+        detect_session(session), (gt.t_make, gt.point, gt.normal), _orientation_noise_deg(sim.get("toml")),
+    )  # fmt: skip
 
 
 def record(out_dir: Path, seeds: list[int], arm6_contacts: int) -> list[Path]:
     """Sessions of the default plans (and one 6-DOF session per seed) via the record command."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    jobs = [(obj, arm, n, seed) for seed in seeds for obj, arm, n in OBJECTS]
+    jobs = [(obj, "planar4", None, seed) for seed in seeds for obj in PLANAR_OBJECTS]
     if arm6_contacts > 0:
         jobs += [(ARM6_OBJECT, "arm6", arm6_contacts, seed) for seed in seeds]
     paths = []
     for obj, arm, n, seed in jobs:
         path = out_dir / f"{obj}_{arm}_seed{seed}.mcap"
         cmd = [sys.executable, "-m", "hapticli", "-q", "record", "--sim", obj, "--seed", str(seed), "-o", str(path)]
-        if arm != "planar4":
-            cmd += ["--arm", arm]
-        if n is not None:
-            cmd += ["--contacts", str(n)]
+        cmd += [] if arm == "planar4" else ["--arm", arm]
+        cmd += [] if n is None else ["--contacts", str(n)]
         t0 = time.monotonic()
         subprocess.run(cmd, check=True)
         print(f"recorded {path.name} in {time.monotonic() - t0:.1f} s wall", file=sys.stderr)
@@ -50,60 +96,54 @@ def record(out_dir: Path, seeds: list[int], arm6_contacts: int) -> list[Path]:
     return paths
 
 
-def _orientation_noise_deg(metadata: dict[str, dict[str, str]]) -> float:
-    text = metadata.get("sim", {}).get("toml")
-    if not text:
-        return math.nan
-    return float(tomllib.loads(text).get("sensor", {}).get("orientation_noise_deg", math.nan))
+def bench_rows(seeds: list[int], arm6_contacts: int) -> None:
+    """Sessions from the test suite's scripted bench (real world and sensor model, scripted motion)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+    import test_detection_sim as bench
 
+    from hapticli.sim.config import load_sim_config
 
-HEADER = (
-    f"{'session':28s} {'object':9s} {'arm':8s} {'seed':>4s} {'true':>4s} {'det':>4s} {'prec':>5s} {'recall':>6s} "
-    f"{'make ms':>13s} {'normal deg':>11s} {'2x noise':>8s} {'pos mm':>11s} {'along n':>7s} {'align':>22s}"
-)
-
-
-def row(path: Path) -> str:
-    session = load_session(path, require=("imu", "joints", "ground_truth"))
-    det = detect_session(session)
-    gt = session.ground_truth
-    sc = score(det.contacts, gt.t_make, gt.point, gt.normal)
-    s = sc.summary()
-    meta = session.metadata
-    yaw = math.degrees(det.alignment.rotation.as_euler("ZYX")[0])
-    return (
-        f"{path.name[:28]:28s} {meta.get('sim', {}).get('object', '?')[:9]:9s} "
-        f"{meta.get('arm', {}).get('name', '?')[:8]:8s} "
-        f"{meta.get('sim', {}).get('seed', '?'):>4s} {sc.truth:4d} {sc.detected:4d} {s['precision']:5.3f} "
-        f"{s['recall']:6.3f} {s['make_err_median_ms']:6.1f}/{s['make_err_max_ms']:6.1f} "
-        f"{s['normal_err_median_deg']:5.2f}/{s['normal_err_p90_deg']:5.2f} {2 * _orientation_noise_deg(meta):8.2f} "
-        f"{s['pos_err_median_mm']:5.2f}/{s['pos_err_p90_mm']:5.2f} {s['pos_err_normal_median_mm']:7.2f} "
-        f"yaw {yaw:7.2f} +-{math.degrees(det.alignment.spread):4.2f}"
-    )
+    noise = math.degrees(load_sim_config().sensor.orientation_noise)
+    jobs = [
+        (obj, "planar4", {"stairs": bench.STAIRS_RAYS, "halfpipe": bench.HALFPIPE_RAYS}[obj]) for obj in PLANAR_OBJECTS
+    ]
+    for seed in seeds:
+        for obj, arm, rays in jobs + ([(ARM6_OBJECT, "arm6", None)] if arm6_contacts > 0 else []):
+            rays = rays if rays is not None else bench.surface_rays(obj, arm6_contacts, seed)
+            t0 = time.monotonic()
+            rec = bench.record_bench(seed=seed, rays=rays, object_name=obj, arm_name=arm)
+            wall = time.monotonic() - t0
+            det = detect(arm=rec.arm, **rec.arrays())
+            truth = tuple(np.array([getattr(c, k) for c in rec.truth]) for k in ("t_make", "point", "normal"))
+            name = f"bench, {len(rays) - rec.skipped} of {len(rays)} rays"
+            print(format_row(name, obj, arm, str(seed), det, truth, noise), flush=True)
+            print(f"  {rec.imu[-1].t:.0f} s session, {sum(c.clamped for c in rec.truth)} contact(s) on the pad's rim, "
+                  f"bench {wall:.0f} s wall", file=sys.stderr)  # fmt: skip
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("sessions", nargs="*", type=Path)
     ap.add_argument("--record", type=Path, metavar="OUT_DIR", help="record the default sessions into OUT_DIR first")
-    ap.add_argument("--seeds", default="0,1,2", help="seeds to record (comma-separated)")
-    ap.add_argument("--arm6-contacts", type=int, default=100, help="contacts of the 6-DOF session (0: none)")
+    ap.add_argument("--bench", action="store_true", help="score the scripted bench instead of recorded sessions")
+    ap.add_argument("--seeds", default="0,1,2", help="seeds (comma-separated)")
+    ap.add_argument("--arm6-contacts", type=int, default=100, help="rays of the 6-DOF session (0: none)")
     args = ap.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",")]
     paths = list(args.sessions)
     if args.record is not None:
-        paths += record(args.record, [int(s) for s in args.seeds.split(",")], args.arm6_contacts)
-    if not paths:
-        ap.error("give session files or --record OUT_DIR")
+        paths += record(args.record, seeds, args.arm6_contacts)
+    if not paths and not args.bench:
+        ap.error("give session files, --record OUT_DIR or --bench")
     print(HEADER)
+    if args.bench:
+        bench_rows(seeds, args.arm6_contacts)
     for path in paths:
         try:
-            print(row(path))
+            print(session_row(path))
         except HapticliError as exc:
-            print(f"{path.name[:28]:28s} error: {exc}")
-    print(
-        "make ms: median/max |detected - true make|; normal deg and pos mm: median/90th percentile; "
-        "along n: median signed position error along the true normal (+ outside)"
-    )
+            print(f"{path.name[:24]:24s} error: {exc}")
+    print(FOOTER)
 
 
 if __name__ == "__main__":

@@ -37,7 +37,7 @@ def run(accel, tilt, moving, th: Thresholds = TH):
 
 def test_robust_noise_ignores_contacts_and_spikes():
     rng = np.random.default_rng(3)
-    sigma = 0.05
+    sigma = 0.1
     free = 0.3 + rng.normal(0.0, sigma, 8000)
     contaminated = np.concatenate([free, rng.uniform(2.0, 12.0, 2000)])  # 20 % contacts and impacts
     noise = robust_noise(contaminated)

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
+import trimesh
 from scipy.spatial.transform import Rotation
 
 from hapticli.config.arm import ArmConfig, load_arm
@@ -28,6 +29,7 @@ from hapticli.hardware.sensor import ImuSample
 from hapticli.kinematics.chain import Unreachable, forward, inverse
 from hapticli.session.writer import SessionWriter
 from hapticli.sim.config import load_sim_config
+from hapticli.sim.objects import object_mesh
 from hapticli.sim.sensor_model import Bno055Model, quantise
 from hapticli.sim.world import World
 
@@ -41,39 +43,85 @@ DWELL = 0.4  # s
 STANDOFF = 0.03  # m before the surface where an approach starts
 MAX_TRAVEL = 0.05  # m
 PAD_ACCEL = 1.0  # m/s^2: speed ramps of guarded moves (the drives' acceleration limits)
-SAFE_Z = 0.16  # m: pad height for travel between rays (the stairs are 0.10 high)
+SAFE_HEIGHT = 0.06  # m above the object's top for travel between rays
 
 
 @dataclass(frozen=True)
 class Ray:
-    """A pad target on the surface (x in the object's frame, z on the table) and the finger (= travel)
-    direction, tilted by `tilt_deg` about the base y axis from head-on."""
+    """A pad target on the surface (object frame: footprint centre at the origin, on the table) with the
+    surface normal there, and the finger (= travel) direction: minus the normal turned by `tilt_deg`
+    about `tilt_axis`."""
 
-    x: float
-    z: float
-    normal_deg: float  # surface normal's angle from +z towards +x
+    point: tuple[float, float, float]
+    normal: tuple[float, float, float]
     tilt_deg: float = 0.0
+    tilt_axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
 
     def direction(self) -> np.ndarray:
-        a = math.radians(self.normal_deg + self.tilt_deg)
-        return -np.array([math.sin(a), 0.0, math.cos(a)])
+        n = np.asarray(self.normal, dtype=float)
+        axis = np.asarray(self.tilt_axis, dtype=float)
+        return Rotation.from_rotvec(math.radians(self.tilt_deg) * axis / np.linalg.norm(axis)).apply(
+            -n / np.linalg.norm(n)
+        )
 
-    def target(self, object_x: float) -> np.ndarray:
-        return np.array([object_x + self.x, 0.0, self.z])
+    def target(self, object_xy: np.ndarray) -> np.ndarray:
+        return np.asarray(self.point, dtype=float) + np.array([object_xy[0], object_xy[1], 0.0])
+
+
+def planar_ray(x: float, z: float, normal_deg: float, tilt_deg: float = 0.0) -> Ray:
+    """A ray in the planar arm's x-z plane; the normal's angle is from +z towards +x."""
+    a = math.radians(normal_deg)
+    return Ray((x, 0.0, z), (math.sin(a), 0.0, math.cos(a)), tilt_deg)
 
 
 # The stairs (hapticli/sim/objects.py, object frame): treads at z = 0.03 (x -0.075..-0.05) and 0.05
 # (-0.05..-0.025), the top at 0.10 (-0.025..0.025), the 45 degree face from (0.025, 0.10) to (0.075, 0.05).
 # Head-on rays, tilted ones, one beyond the spring's max bend.
 STAIRS_RAYS = (
-    Ray(-0.0625, 0.03, 0.0),
-    Ray(-0.0425, 0.05, 0.0, -15.0),
-    Ray(-0.015, 0.10, 0.0),
-    Ray(0.01, 0.10, 0.0, -20.0),
-    Ray(0.05, 0.075, 45.0, -30.0),
-    Ray(0.0, 0.10, 0.0, 30.0),
-    Ray(-0.005, 0.10, 0.0, -45.0),  # the pad rests on its rim: clamped, wrong normal
+    planar_ray(-0.0625, 0.03, 0.0),
+    planar_ray(-0.0425, 0.05, 0.0, -15.0),
+    planar_ray(-0.015, 0.10, 0.0),
+    planar_ray(0.01, 0.10, 0.0, -20.0),
+    planar_ray(0.05, 0.075, 45.0, -30.0),
+    planar_ray(0.0, 0.10, 0.0, 30.0),
+    planar_ray(-0.005, 0.10, 0.0, -45.0),  # the pad rests on its rim: clamped, wrong normal
 )
+
+
+def _dent(phi_deg: float, tilt_deg: float = 0.0) -> Ray:
+    """A point of the halfpipe's dent (radius 0.05 about (0, 0.08)), phi from its bottom towards +x."""
+    phi = math.radians(phi_deg)
+    return planar_ray(0.05 * math.sin(phi), 0.08 - 0.05 * math.cos(phi), -phi_deg, tilt_deg)
+
+
+# The halfpipe: flat tops at z = 0.08 (|x| 0.05..0.075), the dent between them.
+HALFPIPE_RAYS = (
+    planar_ray(-0.0625, 0.08, 0.0),
+    _dent(-40.0),
+    _dent(-15.0, 10.0),
+    _dent(0.0),
+    _dent(20.0, -15.0),
+    _dent(45.0),
+    planar_ray(0.0625, 0.08, 0.0, -20.0),
+)
+
+
+def surface_rays(object_name: str, count: int, seed: int, max_tilt_deg: float = 25.0) -> tuple[Ray, ...]:
+    """Rays at random points of an object's upward or sideways faces, away from its edges, tilted at
+    random up to max_tilt_deg: for a 3-D arm."""
+    mesh = object_mesh(object_name)
+    rng = np.random.default_rng(seed)
+    points, faces = trimesh.sample.sample_surface(mesh, 40 * count, seed=seed)
+    normals = mesh.face_normals[faces]
+    keep = (normals[:, 2] > -0.1) & (points[:, 2] > 0.015)
+    keep &= trimesh.proximity.ProximityQuery(mesh).signed_distance(points + 0.006 * normals) < -0.0055
+    rays = []
+    for p, n in zip(points[keep], normals[keep], strict=True):
+        axis = np.cross(n, rng.normal(size=3))
+        rays.append(Ray(tuple(p), tuple(n), float(rng.uniform(0.0, max_tilt_deg)), tuple(axis)))
+        if len(rays) == count:
+            break
+    return tuple(rays)
 
 
 @dataclass
@@ -84,6 +132,7 @@ class Recording:
     truth: list = field(default_factory=list)  # sim.world.GroundTruthContact
     online: list = field(default_factory=list)  # the bench's StreamingDetector events
     fired: list = field(default_factory=list)  # bench time at which each of them was returned
+    skipped: int = 0  # rays out of reach
     yaw: float = 0.0
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -114,10 +163,6 @@ def _ray_path(arm: ArmConfig, target: np.ndarray, d: np.ndarray, q0: np.ndarray)
     return s[: len(qs)], np.array(qs)
 
 
-def q_path_start_x(target: np.ndarray, d: np.ndarray) -> float:
-    return float((target - STANDOFF * d)[0])
-
-
 class _Bench:
     def __init__(self, arm: ArmConfig, seed: int, yaw_deg: float, object_name: str) -> None:
         sim = load_sim_config(
@@ -128,7 +173,9 @@ class _Bench:
         self.arm = arm
         self.world = World(arm, sim, world_rng)
         self.model = Bno055Model(sim.sensor, sensor_rng)
-        self.object_x = float(sim.object.position[0])
+        self.object_xy = np.asarray(sim.object.position, dtype=float)
+        self.safe_z = float(self.world.mesh.bounds[1][2]) + SAFE_HEIGHT
+        self.skipped = 0
         self.approach_speed = sim.approach_speed
         self.retract_speed = sim.retract_speed
         self.rec = Recording(arm, yaw=sim.sensor.yaw_offset)
@@ -178,17 +225,50 @@ class _Bench:
             u = 0.5 - 0.5 * math.cos(math.pi * i * DT / T)
             self.tick(q0 + u * (q_goal - q0))
 
+    def travel(self, pad: np.ndarray, d: np.ndarray, speed: float = 0.15) -> None:
+        """The pad along a straight line to `pad` (finger turning towards `d` on the way), cosine speed
+        profile: Cartesian travel, so that a 3-D arm does not sweep through the object between rays."""
+        R, p = forward(self.arm, self.q)
+        d0 = R[:, 2]
+        p0 = p + self.arm.sensor.spring_length * d0
+        n = max(2, int(np.ceil(np.linalg.norm(pad - p0) / 0.005)) + 1)
+        turn = Rotation.align_vectors([d], [d0])[0].as_rotvec()
+        qs = [self.q]
+        for u in np.linspace(0.0, 1.0, n)[1:]:
+            qs.append(_pad_ik(self.arm, p0 + u * (pad - p0), Rotation.from_rotvec(u * turn).apply(d0), qs[-1]))
+        qs = np.array(qs)
+        if np.abs(np.diff(qs, axis=0)).max() > 0.3:
+            raise Unreachable("the inverse kinematics jumps branches along the travel")
+        T = max(float(np.linalg.norm(pad - p0)) / speed, 0.3)
+        grid = np.linspace(0.0, 1.0, n)
+        for i in range(1, round(T / DT) + 1):
+            u = 0.5 - 0.5 * math.cos(math.pi * i * DT / T)
+            self.tick(np.array([np.interp(u, grid, qs[:, j]) for j in range(self.arm.dof)]))
+
+    def move_to(self, pad: np.ndarray, d: np.ndarray) -> None:
+        """Cartesian travel if inverse kinematics follows the line, else a joint-space transit."""
+        try:
+            self.travel(pad, d)
+        except Unreachable:
+            self.transit(_pad_ik(self.arm, pad, d, self.q))
+
     def _along(self, s_path: np.ndarray, q_path: np.ndarray, s: float) -> np.ndarray:
         return np.array([np.interp(s, s_path, q_path[:, j]) for j in range(self.arm.dof)])
 
     def guarded(self, ray: Ray) -> None:
-        """Approach (speed ramped at PAD_ACCEL) until the detector fires, quick stop, dwell, retract."""
-        d, target = ray.direction(), ray.target(self.object_x)
-        s_path, q_path = _ray_path(self.arm, target, d, self.q)
+        """Approach (speed ramped at PAD_ACCEL) until the detector fires, quick stop, dwell, retract.
+        A ray that inverse kinematics cannot reach is skipped before anything moves."""
+        d, target = ray.direction(), ray.target(self.object_xy)
         R, p = forward(self.arm, self.q)  # up, over, down: clear of the object
         pad_now = p + self.arm.sensor.spring_length * R[:, 2]
-        self.transit(_pad_ik(self.arm, np.array([pad_now[0], 0.0, SAFE_Z]), R[:, 2], self.q))
-        self.transit(_pad_ik(self.arm, np.array([q_path_start_x(target, d), 0.0, SAFE_Z]), d, self.q))
+        start = target - STANDOFF * d
+        try:
+            s_path, q_path = _ray_path(self.arm, target, d, self.q)
+            self.move_to(np.array([pad_now[0], pad_now[1], self.safe_z]), R[:, 2])
+            self.move_to(np.array([start[0], start[1], self.safe_z]), d)
+        except Unreachable:
+            self.skipped += 1  # out of reach: go on from wherever the arm is
+            return
         self.transit(q_path[0])
         self.hold(0.2)
         s, v, stopping = 0.0, 0.0, None
@@ -212,20 +292,27 @@ class _Bench:
 
 
 def record_bench(
-    seed: int = 0, yaw_deg: float = 37.0, rays: tuple[Ray, ...] = STAIRS_RAYS, object_name: str = "stairs"
+    seed: int = 0,
+    yaw_deg: float = 37.0,
+    rays: tuple[Ray, ...] = STAIRS_RAYS,
+    object_name: str = "stairs",
+    arm_name: str = "planar4",
 ) -> Recording:
-    arm = load_arm("planar4")
+    """A whole session on the bench: one second at rest in free air (the online detector's warm-up), then
+    every reachable ray."""
+    arm = load_arm(arm_name)
     bench = _Bench(arm, seed, yaw_deg, object_name)
-    d0 = rays[0].direction() if rays else np.array([0.0, 0.0, -1.0])
-    home = _pad_ik(arm, (rays[0].target(bench.object_x) if rays else np.array([0.3, 0.0, 0.16])) - 0.06 * d0, d0, None)
-    bench.q = bench.q_prev = home
-    bench.hold(1.0)  # free air at rest: the detector's warm-up
+    d0 = np.array([0.0, 0.0, -1.0])
+    above = rays[0].target(bench.object_xy) if rays else np.array([*bench.object_xy, 0.0])
+    bench.q = bench.q_prev = _pad_ik(arm, np.array([above[0], above[1], bench.safe_z]), d0, None)
+    bench.hold(1.0)
     for ray in rays:
         bench.guarded(ray)
     final = bench.detector.finish()
     bench.rec.online += final
     bench.rec.fired += [bench.t] * len(final)
     bench.rec.truth = bench.world.completed_contacts()
+    bench.rec.skipped = bench.skipped
     return bench.rec
 
 
@@ -387,7 +474,7 @@ def test_cli_thresholds_by_option(session_file, tmp_path):
     out = tmp_path / "tilt_only.csv"
     assert _cli("detect", session_file, "-o", out, "--accel-threshold", "500").exit_code == 0
     tilted = read_contacts(out)
-    tilted_rays = sum(abs(r.tilt_deg) >= 10.0 for r in TEST_RAYS)
+    tilted_rays = sum(abs(r.tilt_deg) >= 10.0 for r in TEST_RAYS)  # all planar rays on flat faces
     assert len(tilted) == tilted_rays < len(TEST_RAYS)
 
 

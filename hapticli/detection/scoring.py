@@ -14,6 +14,7 @@ import numpy as np
 from hapticli.io.contacts import Contacts
 
 MATCH_TOLERANCE = 0.1  # s between detected and true make times for a match
+CONFIDENT = 0.5  # the errors are also given over contacts at least this confident (pad not on its rim)
 
 
 @dataclass(frozen=True)
@@ -25,6 +26,7 @@ class Score:
     normal_error: np.ndarray  # (K,) rad
     position_error: np.ndarray  # (K,) m, distance
     position_error_normal: np.ndarray  # (K,) m, signed, along the true normal (+ = outside the surface)
+    confidence: np.ndarray  # (K,) the matched detections' confidence (NaN if the contacts have none)
 
     @property
     def matched(self) -> int:
@@ -45,6 +47,7 @@ class Score:
             return float(f(values)) * scale if len(values) else math.nan
 
         abs_make = np.abs(self.make_error)
+        sure = self.confidence >= CONFIDENT
         return {
             "precision": self.precision,
             "recall": self.recall,
@@ -52,6 +55,9 @@ class Score:
             "make_err_max_ms": stat(abs_make, np.max, 1e3),
             "normal_err_median_deg": stat(self.normal_error, np.median, 180 / math.pi),
             "normal_err_p90_deg": stat(self.normal_error, lambda v: np.percentile(v, 90), 180 / math.pi),
+            "confident": float(sure.sum()),
+            "normal_err_confident_median_deg": stat(self.normal_error[sure], np.median, 180 / math.pi),
+            "pos_err_confident_median_mm": stat(self.position_error[sure], np.median, 1e3),
             "pos_err_median_mm": stat(self.position_error, np.median, 1e3),
             "pos_err_p90_mm": stat(self.position_error, lambda v: np.percentile(v, 90), 1e3),
             "pos_err_normal_median_mm": stat(self.position_error_normal, np.median, 1e3),
@@ -84,12 +90,14 @@ def score(
     """Score detected contacts (with times) against true make times, points and unit normals."""
     if contacts.t is None:
         raise ValueError("contacts without times cannot be matched to ground truth")
+    point = np.asarray(point, float).reshape(-1, 3)
+    normal = np.asarray(normal, float).reshape(-1, 3)
     pairs = match_by_time(contacts.t, t_make, tolerance)
     i, j = pairs[:, 0], pairs[:, 1]
-    n_true = np.asarray(normal, float)[j]
+    n_true = normal[j]
     n_true = n_true / np.linalg.norm(n_true, axis=1, keepdims=True) if len(j) else n_true
     n_det = contacts.normals[i] / np.linalg.norm(contacts.normals[i], axis=1, keepdims=True) if len(i) else n_true
-    diff = contacts.points[i] - np.asarray(point, float)[j]
+    diff = contacts.points[i] - point[j]
     return Score(
         detected=len(contacts),
         truth=len(t_make),
@@ -98,4 +106,5 @@ def score(
         normal_error=np.arccos(np.clip(np.einsum("ij,ij->i", n_det, n_true), -1.0, 1.0)),
         position_error=np.linalg.norm(diff, axis=1),
         position_error_normal=np.einsum("ij,ij->i", diff, n_true),
+        confidence=np.full(len(i), np.nan) if contacts.confidence is None else contacts.confidence[i],
     )

@@ -21,7 +21,7 @@ ACCEL_MAKE_SIGMAS = 10.0
 TILT_MAKE_SIGMAS = 8.0
 TILT_BREAK_SIGMAS = 4.0
 # Floors, so that a very clean (or quantised-to-constant) channel cannot give a zero threshold.
-MIN_ACCEL_MAKE = 0.5  # m/s^2
+MIN_ACCEL_MAKE = 1.0  # m/s^2: above what the subtraction of the arm's own fast moves leaves
 MIN_TILT_MAKE = math.radians(3.0)
 MIN_TILT_BREAK = math.radians(1.5)
 
@@ -53,7 +53,7 @@ class Thresholds:
     onset_window: float = 0.1
     still_speed: float = 0.01
     spike_max: float = 0.1
-    stop_window: float = 0.3
+    stop_window: float = 0.2
     sensor_delay: float = 0.02
 
     def validated(self, max_bend: float | None = None) -> Thresholds:
