@@ -43,13 +43,13 @@ def test_robust_noise_ignores_contacts_and_spikes():
     noise = robust_noise(contaminated)
     assert noise.median == pytest.approx(0.3, abs=0.01)
     assert noise.sigma == pytest.approx(sigma, rel=0.1)
-    # the tilt (a bend angle: Rayleigh-like, about 0.7 deg median for 1 deg of fusion noise)
-    tilt = robust_noise(np.radians(np.hypot(*rng.normal(0.0, 0.58, (2, 5000)))))
+    # the tilt (a bend angle: Rayleigh-like, about 0.9 deg median for 1.4 deg of fusion noise)
+    tilt = robust_noise(np.radians(np.hypot(*rng.normal(0.0, 0.8, (2, 5000)))))
     th = thresholds_from_noise(noise, tilt)
     assert th.accel_make == pytest.approx(noise.median + ACCEL_MAKE_SIGMAS * noise.sigma)
     assert th.tilt_make == pytest.approx(tilt.median + TILT_MAKE_SIGMAS * tilt.sigma)
     assert th.tilt_break == pytest.approx(tilt.median + TILT_BREAK_SIGMAS * tilt.sigma)
-    assert math.radians(2.0) < th.tilt_break < th.tilt_make < math.radians(5.0)  # hysteresis
+    assert math.radians(2.0) < th.tilt_break < th.tilt_make < math.radians(8.0)  # hysteresis
 
 
 def test_thresholds_have_floors_for_a_quantised_constant_channel():

@@ -44,6 +44,8 @@ STANDOFF = 0.03  # m before the surface where an approach starts
 MAX_TRAVEL = 0.05  # m
 PAD_ACCEL = 1.0  # m/s^2: speed ramps of guarded moves (the drives' acceleration limits)
 SAFE_HEIGHT = 0.06  # m above the object's top for travel between rays
+WARMUP = 3.0  # s at rest in free air for the online detector (the recorder's default): the fusion error
+# wanders with a 0.5 s correlation time, a shorter look underestimates it
 
 
 @dataclass(frozen=True)
@@ -179,7 +181,7 @@ class _Bench:
         self.approach_speed = sim.approach_speed
         self.retract_speed = sim.retract_speed
         self.rec = Recording(arm, yaw=sim.sensor.yaw_offset)
-        self.detector = StreamingDetector(arm, warmup=0.8)
+        self.detector = StreamingDetector(arm, warmup=WARMUP)
         self.k = 0
         self.q = np.zeros(arm.dof)
         self.q_prev = np.zeros(arm.dof)
@@ -237,9 +239,11 @@ class _Bench:
         for u in np.linspace(0.0, 1.0, n)[1:]:
             qs.append(_pad_ik(self.arm, p0 + u * (pad - p0), Rotation.from_rotvec(u * turn).apply(d0), qs[-1]))
         qs = np.array(qs)
-        if np.abs(np.diff(qs, axis=0)).max() > 0.3:
+        steps = np.abs(np.diff(qs, axis=0))
+        if steps.max() > 0.1:
             raise Unreachable("the inverse kinematics jumps branches along the travel")
-        T = max(float(np.linalg.norm(pad - p0)) / speed, 0.3)
+        # no joint faster than a transit's (the drives' limits): time from the longest joint path too
+        T = max(float(np.linalg.norm(pad - p0)) / speed, float(steps.sum(axis=0).max()) / 0.8, 0.3)
         grid = np.linspace(0.0, 1.0, n)
         for i in range(1, round(T / DT) + 1):
             u = 0.5 - 0.5 * math.cos(math.pi * i * DT / T)
@@ -298,14 +302,14 @@ def record_bench(
     object_name: str = "stairs",
     arm_name: str = "planar4",
 ) -> Recording:
-    """A whole session on the bench: one second at rest in free air (the online detector's warm-up), then
-    every reachable ray."""
+    """A whole session on the bench: WARMUP at rest in free air (the online detector's warm-up), then every
+    reachable ray."""
     arm = load_arm(arm_name)
     bench = _Bench(arm, seed, yaw_deg, object_name)
     d0 = np.array([0.0, 0.0, -1.0])
     above = rays[0].target(bench.object_xy) if rays else np.array([*bench.object_xy, 0.0])
     bench.q = bench.q_prev = _pad_ik(arm, np.array([above[0], above[1], bench.safe_z]), d0, None)
-    bench.hold(1.0)
+    bench.hold(WARMUP + 0.2)
     for ray in rays:
         bench.guarded(ray)
     final = bench.detector.finish()

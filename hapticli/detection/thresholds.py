@@ -22,8 +22,8 @@ TILT_MAKE_SIGMAS = 8.0
 TILT_BREAK_SIGMAS = 4.0
 # Floors, so that a very clean (or quantised-to-constant) channel cannot give a zero threshold.
 MIN_ACCEL_MAKE = 1.0  # m/s^2: above what the subtraction of the arm's own fast moves leaves
-MIN_TILT_MAKE = math.radians(3.0)
-MIN_TILT_BREAK = math.radians(1.5)
+MIN_TILT_MAKE = math.radians(4.0)  # the BNO055's fused orientation is good to a degree or two
+MIN_TILT_BREAK = math.radians(2.0)
 
 
 @dataclass(frozen=True)
