@@ -44,7 +44,9 @@ if TYPE_CHECKING:
     from hapticli.hardware.joints import JointSample
     from hapticli.hardware.sensor import ImuSample
 
-DEFAULT_WARMUP = 0.5  # s of free-air samples before deciding, when thresholds/alignment must be estimated
+# s of still free-air samples before deciding, when thresholds/alignment must be estimated: the BNO055's
+# fusion error wanders with a correlation time of about half a second, a shorter look underestimates it
+DEFAULT_WARMUP = 3.0
 MAX_JOINT_LAG = 0.05  # s: evaluate an IMU sample with held joints if no newer joint sample came by then
 
 
@@ -58,10 +60,12 @@ class StreamingDetector:
                 if event.kind is EventKind.MAKE: stop the arm
 
     Both add_* methods are thread-safe and return the events that the new sample released (a joint sample
-    can release IMU samples that waited for it); `on_event`, if given, is called for each of them too.
-    A make event fires at the sample where a threshold is crossed (event.t is the start of the rising
-    edge, event.t_decided the crossing). A break event says with `confirmed` whether the contact was real
-    (tilted for at least min_duration) or chatter/an impact without contact.
+    can release IMU samples that waited for it); `on_event`, if given, is called for each of them too
+    (under the detector's lock: it must not call back into the detector).
+    A make event is decided at the IMU sample where a threshold is crossed (event.t_decided; event.t is the
+    estimated touch, the start of the rising edge) and returned as soon as the joint states one period
+    later are in. A break event says with `confirmed` whether the contact was real (tilted, or resting
+    after an impact spike, for at least min_duration) or chatter, a bump, or the arm's own acceleration.
     """
 
     def __init__(
