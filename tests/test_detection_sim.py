@@ -520,3 +520,14 @@ def test_cli_session_without_contact_gives_an_empty_file_and_a_warning(tmp_path)
     assert result.exit_code == 0, result.output
     assert "WARNING: " in result.stderr and "no contact" in result.stderr
     assert len(read_contacts(out)) == 0
+
+
+def test_samples_before_the_fusion_starts_are_left_out(rec, detection):
+    """A BNO055 reports an all-zero quaternion until its fusion runs."""
+    arrays = rec.arrays()
+    arrays["orientation"][:50] = 0.0
+    started = detect(arm=rec.arm, **arrays)
+    assert len(started.channels.t) == len(detection.channels.t) - 50
+    assert len(started.contacts) == len(detection.contacts)
+    cos = np.einsum("ij,ij->i", started.contacts.normals, detection.contacts.normals)
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.2

@@ -31,6 +31,7 @@ from hapticli.detection.channels import (
     sensor_in_base,
     tilt_angles,
     tip_poses,
+    valid_samples,
 )
 from hapticli.detection.contacts import ContactEstimate, SampleGeometry, as_contacts, estimate_contact
 from hapticli.detection.events import (
@@ -100,6 +101,10 @@ def detect(
     joint states; `overrides` are Thresholds fields to set instead of deriving them."""
     if not 0.0 <= min_confidence <= 1.0:
         raise InputError(f"--min-confidence must be within 0..1, got {min_confidence}")
+    valid = valid_samples(orientation, linear_acceleration)
+    if not valid.all():
+        log.info("%d IMU sample(s) without a fusion output (zero quaternion, NaN) left out", int((~valid).sum()))
+        t_imu, orientation, linear_acceleration = t_imu[valid], orientation[valid], linear_acceleration[valid]
     if len(t_imu) < 2 or len(t_joints) < 1:
         raise InputError(f"too few samples to detect contacts ({len(t_imu)} IMU, {len(t_joints)} joint)")
     overrides = dict(overrides or {})

@@ -55,6 +55,18 @@ class Channels:
     joint_speed: np.ndarray  # (N,) rad/s, norm of the joint velocities (arm moving or at rest)
 
 
+def valid_samples(orientation: np.ndarray, linear_acceleration: np.ndarray) -> np.ndarray:
+    """IMU samples that carry a fusion output: a BNO055 reports an all-zero quaternion until its fusion
+    has started, and a corrupted value must not reach the rotation maths."""
+    q = np.atleast_2d(orientation)
+    norm = np.linalg.norm(q, axis=-1)
+    return (
+        np.isfinite(q).all(axis=-1)
+        & np.isfinite(np.atleast_2d(linear_acceleration)).all(axis=-1)
+        & (np.abs(norm - 1.0) < 0.05)
+    )
+
+
 def interpolate_joints(t_joints: np.ndarray, position: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Joint angles (N,J) at times t, linear between joint samples, held at the first/last sample outside
     them (so that the streaming detector, which only has the past, computes the same as the batch)."""

@@ -36,6 +36,7 @@ from hapticli.detection.channels import (
     sensor_in_base,
     tilt_angles,
     tip_poses,
+    valid_samples,
 )
 from hapticli.detection.events import ContactEvent, ContactStateMachine
 from hapticli.detection.thresholds import Thresholds, robust_noise, thresholds_from_noise
@@ -124,6 +125,9 @@ class StreamingDetector:
             return self._drain()
 
     def add_imu(self, sample: ImuSample) -> list[ContactEvent]:
+        """Feed one IMU sample; one without a fusion output (zero quaternion) is ignored."""
+        if not valid_samples(sample.orientation, sample.linear_acceleration)[0]:
+            return []
         with self._lock:
             self._pending.append(sample)
             return self._drain()
