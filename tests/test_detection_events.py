@@ -129,10 +129,11 @@ def test_a_head_on_impact_is_held_while_the_arm_rests():
 
 
 def test_spikes_that_are_not_impacts_are_rejected():
-    # the arm already at rest when the spike shows (its own stop, imperfectly subtracted)
-    accel, tilt, moving = _impact(200, 50, 50)
-    _, intervals = run(accel, tilt, moving)
-    assert len(intervals) == 1 and not intervals[0].confirmed
+    # the arm at rest when the spike shows, or from the next sample on (its own stop, imperfectly subtracted)
+    for stop in (50, 51):
+        accel, tilt, moving = _impact(200, 50, stop)
+        _, intervals = run(accel, tilt, moving)
+        assert len(intervals) == 1 and not intervals[0].confirmed
     # a sustained acceleration (longer than spike_max), then rest: a transit move, not an impact
     accel, tilt, moving = _impact(200, 50, 70, spike_len=15)
     _, intervals = run(accel, tilt, moving)

@@ -71,6 +71,7 @@ class ContactStateMachine:
     def _reset_contact(self, t_make: float) -> None:
         self._t_make = t_make
         self._impact = False  # made by an acceleration spike while the arm moved
+        self._samples_since_make = 0
         self._spike_end: float | None = None  # first sample back below accel_make
         self._tilted_time = 0.0
         self._rest_time = 0.0
@@ -96,9 +97,11 @@ class ContactStateMachine:
             if rising or tilt > th.tilt_make:
                 self._in_contact = True
                 self._reset_contact(self._onset(by_accel=rising))
-                # an impact stops the pad, not the arm: the arm still moves when the spike shows (a spike
-                # while the arm itself comes to rest is its own deceleration, imperfectly subtracted)
+                # an impact stops the pad, not the arm: the arm still moves when the spike shows and on the
+                # next sample (a guarded move stops only after the make has fired); a spike while the arm
+                # itself comes to rest is its own deceleration, imperfectly subtracted
                 self._impact = rising and moving
+                self._samples_since_make = 0
                 self._hold(t, dt, accel, tilt, moving)
                 return [ContactEvent(EventKind.MAKE, self._t_make, t)]
             return []
@@ -118,6 +121,9 @@ class ContactStateMachine:
     def _hold(self, t: float, dt: float, accel: float, tilt: float, moving: bool) -> bool:
         """Account one sample of an open contact; True if it holds the contact."""
         th = self.thresholds
+        if self._samples_since_make == 1 and not moving:
+            self._impact = False
+        self._samples_since_make += 1
         if self._spike_end is None and accel <= th.accel_make:
             self._spike_end = t
         if self._impact and self._spike_end is None and t - self._t_make > th.spike_max:
