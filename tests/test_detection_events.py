@@ -30,7 +30,7 @@ def run(accel, tilt, moving, th: Thresholds = TH):
     machine = ContactStateMachine(th)
     events = []
     for i, (a, b, m) in enumerate(zip(accel, tilt, moving, strict=True)):
-        events += machine.update(i * DT, float(a), float(b), bool(m))
+        events += machine.update(i * DT, a, b, 0.2 * m)  # 0.2 rad/s: a guarded approach
     events += machine.finish()
     return events, intervals_from_events(events)
 
@@ -138,6 +138,12 @@ def test_spikes_that_are_not_impacts_are_rejected():
     accel, tilt, moving = _impact(200, 50, 70, spike_len=15)
     _, intervals = run(accel, tilt, moving)
     assert len(intervals) == 1 and not intervals[0].confirmed
+    # a spike while the arm brakes, then rest: the end of a move
+    accel, tilt, _ = _impact(200, 50, 55)
+    speed = np.concatenate([np.full(46, 0.5), np.linspace(0.5, 0.0, 9), np.zeros(145)])
+    machine = ContactStateMachine(TH)
+    events = [e for i in range(200) for e in machine.update(i * DT, accel[i], tilt[i], speed[i])] + machine.finish()
+    assert not intervals_from_events(events)[0].confirmed
     # a spike while the arm keeps moving (a bump, no contact)
     accel, tilt, moving = _impact(200, 50, 200)
     _, intervals = run(accel, tilt, moving)

@@ -71,10 +71,9 @@ class Detection:
 def run_machine(thresholds: Thresholds, channels: Channels) -> list[ContactEvent]:
     """The state machine over a whole recording (what StreamingDetector does sample by sample)."""
     machine = ContactStateMachine(thresholds)
-    moving = channels.joint_speed > thresholds.still_speed
     events: list[ContactEvent] = []
-    for t, a, tilt, m in zip(channels.t, channels.contact_accel, channels.tilt, moving, strict=True):
-        events += machine.update(float(t), float(a), float(tilt), bool(m))
+    for t, a, tilt, v in zip(channels.t, channels.contact_accel, channels.tilt, channels.joint_speed, strict=True):
+        events += machine.update(t, a, tilt, v)
     return events + machine.finish()
 
 

@@ -19,6 +19,11 @@ from enum import StrEnum
 
 from hapticli.detection.thresholds import Thresholds
 
+# An arm whose joint speed fell below this fraction of its peak over the last BRAKING_WINDOW seconds is
+# braking: an acceleration spike then is (the residual of) its own deceleration, not an impact.
+BRAKING_FRACTION = 0.8
+BRAKING_WINDOW = 0.05
+
 
 class EventKind(StrEnum):
     MAKE = "make"
@@ -81,14 +86,15 @@ class ContactStateMachine:
     def in_contact(self) -> bool:
         return self._in_contact
 
-    def update(self, t: float, accel: float, tilt: float, moving: bool) -> list[ContactEvent]:
-        """Feed one sample: time (s), |linear acceleration| (m/s^2), tilt (rad), and whether the arm's
-        joints move (speed above still_speed); return the events it causes."""
+    def update(self, t: float, accel: float, tilt: float, joint_speed: float) -> list[ContactEvent]:
+        """Feed one sample: time (s), contact acceleration (m/s^2), tilt (rad) and the arm's joint speed
+        (rad/s, the norm over the joints); return the events it causes."""
         th = self.thresholds
-        t, accel, tilt = float(t), float(accel), float(tilt)
+        t, accel, tilt, joint_speed = float(t), float(accel), float(tilt), float(joint_speed)
+        moving = joint_speed > th.still_speed
         dt = 0.0 if self._t_prev is None else max(t - self._t_prev, 0.0)
         self._t_prev = t
-        self._history.append((t, accel, tilt, moving))
+        self._history.append((t, accel, tilt, joint_speed))
         while self._history and self._history[0][0] < t - th.onset_window:
             self._history.popleft()
         rising = accel > th.accel_make >= self._accel_prev  # an acceleration make needs a rising edge
@@ -97,10 +103,12 @@ class ContactStateMachine:
             if rising or tilt > th.tilt_make:
                 self._in_contact = True
                 self._reset_contact(self._onset(by_accel=rising))
-                # an impact stops the pad, not the arm: the arm still moves when the spike shows and on the
-                # next sample (a guarded move stops only after the make has fired); a spike while the arm
-                # itself comes to rest is its own deceleration, imperfectly subtracted
-                self._impact = rising and moving
+                # an impact stops the pad, not the arm: the arm still moves, and is not braking yet, when
+                # the spike shows, and still moves on the next sample (a guarded move stops only after the
+                # make has fired); a spike while the arm itself slows down or comes to rest is its own
+                # deceleration, imperfectly subtracted
+                recent = max(h[3] for h in self._history if h[0] >= t - BRAKING_WINDOW)
+                self._impact = rising and moving and joint_speed >= BRAKING_FRACTION * recent
                 self._samples_since_make = 0
                 self._hold(t, dt, accel, tilt, moving)
                 return [ContactEvent(EventKind.MAKE, self._t_make, t)]

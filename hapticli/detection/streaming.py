@@ -172,7 +172,7 @@ class StreamingDetector:
         tilt = float(tilt_angles(self.arm, poses, R_sensor)[0])
         accel = float(contact_acceleration(s.linear_acceleration, R_sensor, a_arm)[0])
         self.last = (t[0], accel, tilt, speed)
-        return self._emit(self._machine.update(t[0], accel, tilt, speed > self._thresholds.still_speed))
+        return self._emit(self._machine.update(t[0], accel, tilt, speed))
 
     def _finish_warmup(self) -> None:
         orient = np.stack([w[1] for w in self._warm])
