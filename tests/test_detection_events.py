@@ -144,6 +144,11 @@ def test_spikes_that_are_not_impacts_are_rejected():
     machine = ContactStateMachine(TH)
     events = [e for i in range(200) for e in machine.update(i * DT, accel[i], tilt[i], speed[i])] + machine.finish()
     assert not intervals_from_events(events)[0].confirmed
+    # ... or starts braking right at the spike (the step in the drives' acceleration at a move's end)
+    speed = np.concatenate([np.full(51, 0.5), np.linspace(0.475, 0.0, 8), np.zeros(141)])
+    machine = ContactStateMachine(TH)
+    events = [e for i in range(200) for e in machine.update(i * DT, accel[i], tilt[i], speed[i])] + machine.finish()
+    assert not intervals_from_events(events)[0].confirmed
     # a spike while the arm keeps moving (a bump, no contact)
     accel, tilt, moving = _impact(200, 50, 200)
     _, intervals = run(accel, tilt, moving)

@@ -28,6 +28,7 @@ from hapticli.kinematics.spring import arc_offset, bend_angle, bend_from_orienta
 
 VELOCITY_STEP = 1e-3  # s: the finite step of the pad velocity's directional derivative along qdot
 DELAY_GRID = 0.0025  # s between the candidate sensor delays
+MODEL_ERROR = 0.5  # fraction of the arm's own acceleration that its subtraction may leave behind
 
 
 @dataclass(frozen=True)
@@ -123,12 +124,15 @@ def arm_acceleration(
 
 def contact_acceleration(linear_acceleration: np.ndarray, R_sensor_base: np.ndarray, a_arm: np.ndarray) -> np.ndarray:
     """|measured linear acceleration (sensor frame) - the arm's own acceleration turned into that frame|,
-    for the best of the candidate delays of `a_arm` (N,K,3)."""
+    for the best of the candidate delays of `a_arm` (N,K,3), less what the subtraction itself may be off
+    by: MODEL_ERROR of the arm's acceleration (joint states and IMU frames are sampled at different
+    instants and smoothed differently, so a drive's step in acceleration leaves a residual of its size)."""
     a_arm_body = np.einsum(
         "nji,nkj->nki", np.reshape(R_sensor_base, (-1, 3, 3)), np.reshape(a_arm, (-1, a_arm.shape[-2], 3))
     )
     diff = np.atleast_2d(linear_acceleration)[:, None, :] - a_arm_body
-    return np.linalg.norm(diff, axis=-1).min(axis=1)
+    residual = np.linalg.norm(diff, axis=-1).min(axis=1)
+    return np.maximum(residual - MODEL_ERROR * np.linalg.norm(a_arm_body, axis=-1).max(axis=1), 0.0)
 
 
 def joint_speed(velocity: np.ndarray) -> np.ndarray:

@@ -19,9 +19,11 @@ from enum import StrEnum
 
 from hapticli.detection.thresholds import Thresholds
 
-# An arm whose joint speed fell below this fraction of its peak over the last BRAKING_WINDOW seconds is
-# braking: an acceleration spike then is (the residual of) its own deceleration, not an impact.
-BRAKING_FRACTION = 0.8
+# An impact stops the pad, not the arm: at the spike and on the next sample the arm still moves at its
+# speed (a guarded move stops only after the make has fired). An arm whose joint speed is below this
+# fraction of its peak over the last BRAKING_WINDOW seconds, or drops below it by the next sample, is
+# braking: a spike then is (the residual of) its own deceleration, not an impact.
+STEADY_FRACTION = 0.97
 BRAKING_WINDOW = 0.05
 
 
@@ -103,17 +105,14 @@ class ContactStateMachine:
             if rising or tilt > th.tilt_make:
                 self._in_contact = True
                 self._reset_contact(self._onset(by_accel=rising))
-                # an impact stops the pad, not the arm: the arm still moves, and is not braking yet, when
-                # the spike shows, and still moves on the next sample (a guarded move stops only after the
-                # make has fired); a spike while the arm itself slows down or comes to rest is its own
-                # deceleration, imperfectly subtracted
                 recent = max(h[3] for h in self._history if h[0] >= t - BRAKING_WINDOW)
-                self._impact = rising and moving and joint_speed >= BRAKING_FRACTION * recent
+                self._impact = rising and moving and joint_speed >= STEADY_FRACTION * recent
+                self._speed_at_make = joint_speed
                 self._samples_since_make = 0
-                self._hold(t, dt, accel, tilt, moving)
+                self._hold(t, dt, accel, tilt, joint_speed)
                 return [ContactEvent(EventKind.MAKE, self._t_make, t)]
             return []
-        held = self._hold(t, dt, accel, tilt, moving)
+        held = self._hold(t, dt, accel, tilt, joint_speed)
         if held:
             self._released_since = None
         elif self._released_since is None:
@@ -126,18 +125,18 @@ class ContactStateMachine:
             return [self._break(self._released_since, t)]
         return []
 
-    def _hold(self, t: float, dt: float, accel: float, tilt: float, moving: bool) -> bool:
+    def _hold(self, t: float, dt: float, accel: float, tilt: float, joint_speed: float) -> bool:
         """Account one sample of an open contact; True if it holds the contact."""
         th = self.thresholds
-        if self._samples_since_make == 1 and not moving:
-            self._impact = False
+        if self._samples_since_make == 1 and joint_speed < STEADY_FRACTION * self._speed_at_make:
+            self._impact = False  # the arm slows down right at the spike: its own stop
         self._samples_since_make += 1
         if self._spike_end is None and accel <= th.accel_make:
             self._spike_end = t
         if self._impact and self._spike_end is None and t - self._t_make > th.spike_max:
             self._impact = False  # sustained acceleration: the arm's own motion, not an impact
         tilted = tilt > th.tilt_break
-        resting = self._impact and not moving
+        resting = self._impact and joint_speed <= th.still_speed
         if tilted:
             self._tilted_time += dt
         if resting:
