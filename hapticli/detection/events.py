@@ -57,19 +57,21 @@ class ContactInterval:
 class ContactStateMachine:
     """Free <-> contact with hysteresis, a break hold time and a minimum contact duration.
 
-    Make: acceleration rising above accel_make (a sustained acceleration cannot make twice) or tilt above
-    tilt_make (fires on that very sample). The make
-    instant is moved back over the rising edge of the triggering channel (samples still above the accel
-    make or the tilt break level, at most onset_window), because a fast tilt crosses the make level a
-    sample or two after touching, to halfway between the edge's first sample and the quiet one before.
-    Held: tilt above tilt_break; or, when the make was an impact (a spike while the arm moved), the arm
-    at rest (or still within stop_window of the impact, stopping).
+    Make: contact acceleration rising above accel_make (a sustained acceleration cannot make twice) or
+    tilt above tilt_make; it fires on that very sample. The make instant is moved back over the rising
+    edge of the triggering channel (samples still above the accel make or the tilt break level, at most
+    onset_window), because a fast tilt crosses the make level a sample or two after touching, to halfway
+    between the edge's first sample and the quiet one before.
+    Held: tilt above tilt_break; or, when the make was an impact (a spike while the arm moved steadily,
+    see STEADY_FRACTION), the arm at rest (or still within stop_window of the impact, stopping).
     Break: not held for break_hold, and not before min_duration after make (debounce).
+    Confirmed: tilted for min_duration in total, or an impact (a spike shorter than spike_max) followed
+    by min_duration at rest.
     """
 
     def __init__(self, thresholds: Thresholds) -> None:
         self.thresholds = thresholds
-        self._history: deque[tuple[float, float, float, bool]] = deque()
+        self._history: deque[tuple[float, float, float, float]] = deque()  # (t, accel, tilt, joint speed)
         self._in_contact = False
         self._t_prev: float | None = None
         self._accel_prev = 0.0
