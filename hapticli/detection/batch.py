@@ -24,6 +24,7 @@ from hapticli.detection.channels import (
     accel_magnitude,
     acceleration_step,
     arm_acceleration,
+    arm_motion_known,
     contact_acceleration,
     interpolate_joints,
     joint_speed,
@@ -113,12 +114,15 @@ def detect(
     base = Thresholds().with_overrides(**overrides)  # unknown names fail here, before any work
     v_pad = pad_velocity(arm, joint_position, joint_velocity)
     a_arm = arm_acceleration(t_joints, v_pad, t_imu, acceleration_step(arm), base.sensor_delay)
+    known = arm_motion_known(t_joints, t_imu, acceleration_step(arm), base.sensor_delay)
+    if not known.all():
+        log.info("%d IMU sample(s) in gaps of the joint states: no impact decided there", int((~known).sum()))
     free = np.ones(len(t_imu), dtype=bool)
     result: tuple | None = None
     for _ in range(2):
         alignment = estimate_alignment(orientation[free], poses.neutral[free])
         R_sensor = sensor_in_base(alignment.rotation, orientation)
-        contact = contact_acceleration(linear_acceleration, R_sensor, a_arm)
+        contact = np.where(known, contact_acceleration(linear_acceleration, R_sensor, a_arm), 0.0)
         channels = Channels(t_imu, accel, contact, tilt_angles(arm, poses, R_sensor), speed)
         noise_a, noise_t = robust_noise(contact[free]), robust_noise(channels.tilt[free])
         thresholds = (

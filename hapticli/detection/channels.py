@@ -29,6 +29,7 @@ from hapticli.kinematics.spring import arc_offset, bend_angle, bend_from_orienta
 VELOCITY_STEP = 1e-3  # s: the finite step of the pad velocity's directional derivative along qdot
 DELAY_GRID = 0.0025  # s between the candidate sensor delays
 MODEL_ERROR = 0.5  # fraction of the arm's own acceleration that its subtraction may leave behind
+MAX_JOINT_GAP = 2.5  # joint-state periods: a longer gap leaves the arm's acceleration unknown
 
 
 @dataclass(frozen=True)
@@ -120,6 +121,18 @@ def arm_acceleration(
     tt = (t[:, None] - delays[None, :]).ravel()
     a = (interpolate_joints(t_joints, v_pad, tt + step) - interpolate_joints(t_joints, v_pad, tt - step)) / (2 * step)
     return a.reshape(len(t), len(delays), 3)
+
+
+def arm_motion_known(t_joints: np.ndarray, t: np.ndarray, step: float, max_delay: float) -> np.ndarray:
+    """(N,) bool: the joint states around each time (the span arm_acceleration differences over) have no
+    gap longer than MAX_JOINT_GAP periods. Across a gap (late or lost TPDOs on a busy bus or host) the
+    arm's own acceleration is unknown, so no acceleration there can be called a contact's."""
+    t_joints = np.asarray(t_joints, dtype=float)
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    bad = np.concatenate([[0], np.cumsum(np.diff(t_joints) > MAX_JOINT_GAP * step)])
+    lo = np.clip(np.searchsorted(t_joints, t - max_delay - step) - 1, 0, len(t_joints) - 1)
+    hi = np.clip(np.searchsorted(t_joints, t + step), 0, len(t_joints) - 1)
+    return bad[hi] - bad[lo] == 0
 
 
 def contact_acceleration(linear_acceleration: np.ndarray, R_sensor_base: np.ndarray, a_arm: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ from hapticli.detection.channels import (
     TipPoses,
     acceleration_step,
     arm_acceleration,
+    arm_motion_known,
     contact_acceleration,
     interpolate_joints,
     joint_speed,
@@ -170,7 +171,8 @@ class StreamingDetector:
             return []
         R_sensor = sensor_in_base(self._alignment.rotation, s.orientation)
         tilt = float(tilt_angles(self.arm, poses, R_sensor)[0])
-        accel = float(contact_acceleration(s.linear_acceleration, R_sensor, a_arm)[0])
+        known = arm_motion_known(tj, t, self._step, self._delay)[0]
+        accel = float(contact_acceleration(s.linear_acceleration, R_sensor, a_arm)[0]) if known else 0.0
         self.last = (t[0], accel, tilt, speed)
         return self._emit(self._machine.update(t[0], accel, tilt, speed))
 
