@@ -172,3 +172,13 @@ def test_alignment_is_robust_to_contacts_among_the_free_air_samples():
     assert est.used <= n - bent.sum() + 5
     with pytest.raises(InputError, match="free-air"):
         estimate_alignment(measured.as_quat()[:3], neutral.as_matrix()[:3])
+
+
+def test_the_arms_own_acceleration_is_unknown_across_a_gap_in_the_joint_states():
+    from hapticli.detection.channels import arm_motion_known
+
+    t_joints = np.concatenate([np.arange(0.0, 1.0, 0.01), np.arange(1.1, 2.0, 0.01)])  # 100 ms without TPDOs
+    t = np.arange(0.005, 2.0, 0.01)
+    known = arm_motion_known(t_joints, t, step=0.01, max_delay=0.02)
+    assert not known[(t > 1.0) & (t < 1.09)].any()
+    assert known[(t < 0.95) | (t > 1.15)].all()
