@@ -6,6 +6,7 @@ import click
 
 from hapticli import __version__
 from hapticli.cli.common import setup_logging
+from hapticli.cli.detect import cmd as detect_cmd
 from hapticli.cli.evaluate import cmd as evaluate_cmd
 from hapticli.cli.firmware import firmware
 from hapticli.cli.reconstruct import reconstruct
@@ -24,6 +25,7 @@ def cli(verbose: int, quiet: bool) -> None:
     setup_logging(verbose, quiet)
 
 
+cli.add_command(detect_cmd)
 cli.add_command(reconstruct)
 cli.add_command(info)
 cli.add_command(recover)
