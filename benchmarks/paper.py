@@ -1,0 +1,197 @@
+"""The paper's experiments with numbers: 'Stairs' and 'Halfpipe', GPIS with and without normals (issue 6).
+
+For each object and seed a simulated session is recorded with the real recorder (`hapticli record --sim`,
+the paper's default plans: 15 contacts on the stairs, 13 on the halfpipe; then 30 and 100 contacts),
+contacts are detected, the object is reconstructed with and without normals on the planar arm's path
+(2-D profile in its plane, extruded by the object's true depth, which a planar arm cannot observe), and
+scored against the session's reference mesh: the 2-D profile in the arm's plane (the metric that matters
+for a planar arm) and the 3-D surface (table excluded). Sessions are cached in OUT/sessions, so a re-run
+only recomputes what is missing.
+
+    python benchmarks/paper.py --out out/paper [--seeds 10] [--jobs 2] [--readme README.md]
+
+Writes OUT/results.md (the table; with --readme also the README's block between its paper markers),
+OUT/results.json, OUT/fig4_stairs.png and OUT/fig5_halfpipe.png (like the paper's Figs. 4 and 5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from hapticli.detection.batch import detect_contacts
+from hapticli.evaluation.evaluate import evaluate_meshes
+from hapticli.evaluation.profile import section_polylines
+from hapticli.evaluation.result import EvaluationSettings
+from hapticli.evaluation.support import AxisPlane, SupportPlane
+from hapticli.io.contacts import clean_contacts
+from hapticli.io.meshes import mesh_from_bytes
+from hapticli.meshing.surface import HalfSpace
+from hapticli.reconstruction import ReconstructOptions, reconstruct
+from hapticli.session.reader import load_session
+
+OBJECTS = {"stairs": 15, "halfpipe": 13}  # the paper's contact counts
+MORE_CONTACTS = (30, 100)
+ARM_PLANE = AxisPlane(1, 0.0)  # planar4 works in y = 0
+TABLE = SupportPlane(HalfSpace(np.array([0.0, 0.0, 1.0]), 0.0), band=1e-3)
+METRICS = [  # (key, label, scale, unit)
+    ("profile_chamfer", "profile Chamfer-L1", 1e3, "mm"),
+    ("profile_hausdorff", "profile Hausdorff", 1e3, "mm"),
+    ("chamfer", "3-D Chamfer-L1", 1e3, "mm"),
+    ("fscore", "F-score @ 2 mm", 1.0, ""),
+    ("normal_consistency", "normal consistency", 1.0, ""),
+    ("iou", "volumetric IoU", 1.0, ""),
+]
+
+
+def record(path: Path, obj: str, seed: int, contacts: int | None) -> None:
+    """One simulated session through the real recorder (skipped when the file exists)."""
+    if path.exists():
+        return
+    cmd = [sys.executable, "-m", "hapticli", "-q", "record", "--sim", obj, "--seed", str(seed), "-o", str(path)]
+    if contacts is not None:
+        cmd += ["--contacts", str(contacts)]
+    subprocess.run(cmd, check=True)
+
+
+def score(session_path: Path) -> dict:
+    """Detect, reconstruct with and without normals, evaluate; metrics per method."""
+    session = load_session(session_path, require=("imu", "joints"))
+    reference = mesh_from_bytes(session.reference_mesh, "stl", f"{session_path} (reference.stl)")
+    contacts = clean_contacts(detect_contacts(session), str(session_path))
+    depth = float(np.ptp(reference.vertices[:, 1]))
+    settings = EvaluationSettings(samples=50_000, seed=0, tau=2e-3, support=TABLE, plane=ARM_PLANE)
+    out = {"contacts": len(contacts)}
+    for normals in (True, False):
+        rec = reconstruct(contacts.points, contacts.normals, ReconstructOptions(normals=normals, depth=depth,
+                                                                                planar=True))  # fmt: skip
+        result = evaluate_meshes(rec.mesh, reference, settings)
+        out["with" if normals else "without"] = {
+            "profile_chamfer": result.profile.chamfer_l1,
+            "profile_hausdorff": result.profile.hausdorff,
+            "chamfer": result.surface.chamfer_l1,
+            "fscore": result.fscore_absolute.fscore,
+            "normal_consistency": result.surface.normal_consistency,
+            "iou": result.volume.iou,
+            "contour": [rec.plane.to_space(c)[:, [0, 2]].tolist() for c in rec.contours],
+        }
+    out["points"] = contacts.points[:, [0, 2]].tolist()
+    out["normals"] = contacts.normals[:, [0, 2]].tolist()
+    out["section"] = [p.tolist() for p in section_polylines(reference, ARM_PLANE)]
+    return out
+
+
+def summarise(results: dict, seeds: list[int]) -> str:
+    """The markdown table: mean and standard deviation over seeds of every metric."""
+    lines = ["| object | contacts | normals | " + " | ".join(f"{label}" + (f" [{u}]" if u else "")
+                                                           for _, label, _, u in METRICS) + " |",
+             "|---|---|---|" + "---|" * len(METRICS)]  # fmt: skip
+    for obj, default in OBJECTS.items():
+        for n in (default, *MORE_CONTACTS):
+            runs = [results[f"{obj}_{n}_{s}"] for s in seeds if f"{obj}_{n}_{s}" in results]
+            if not runs:
+                continue
+            detected = np.mean([r["contacts"] for r in runs])
+            for method in ("without", "with"):
+                cells = []
+                for key, _, scale, _ in METRICS:
+                    v = np.array([r[method][key] for r in runs if r[method][key] is not None], float) * scale
+                    cells.append(f"{v.mean():.3g} +- {v.std():.2g}" if len(v) else "n/a")
+                lines.append(f"| {obj} | {n} ({detected:.1f} detected) | {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def figure(run: dict, obj: str, path: Path, number: int) -> None:
+    """Like the paper's Figs. 4/5: contacts, reconstruction without and with normals, overlay (cm)."""
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4), dpi=130, sharex=True, sharey=True)
+    titles = ["(a) contacts and measured normals", "(b) GPIS without normals", "(c) GPIS with normals",
+              "(d) overlay: object and GPIS with normals"]  # fmt: skip
+    p, n = np.array(run["points"]) * 100, np.array(run["normals"])
+    for i, (ax, title) in enumerate(zip(axes, titles, strict=True)):
+        for line in run["section"]:
+            line = np.array(line) * 100
+            if i in (0, 3):  # the actual object, as in the paper's photographs
+                ax.fill(line[:, 0], line[:, 1], color="0.85", zorder=0)
+            ax.plot(line[:, 0], line[:, 1], "-", color="0.4", lw=1, zorder=1)
+        ax.set_title(title, fontsize=9)
+        ax.set_aspect("equal")
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("x [cm]")
+    for ax, method in ((axes[1], "without"), (axes[2], "with"), (axes[3], "with")):
+        for c in run[method]["contour"]:
+            c = np.vstack([c, c[:1]]) * 100
+            ax.plot(c[:, 0], c[:, 1], "-", color="tab:blue", lw=2, zorder=2)
+    for ax in axes[:3]:
+        ax.plot(p[:, 0], p[:, 1], "o", color="tab:red", ms=3, zorder=3)
+    axes[0].quiver(p[:, 0], p[:, 1], n[:, 0], n[:, 1], color="tab:red", angles="xy", width=0.005, zorder=3)
+    axes[0].set_ylabel("z [cm]")
+    fig.suptitle(f"Fig. {number}: '{obj.capitalize()}', {len(p)} contacts (simulated session, arm plane y = 0)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def update_readme(readme: Path, table: str) -> None:
+    """Replace the block between the README's paper markers with the new table."""
+    begin, end = "<!-- paper-table:begin -->", "<!-- paper-table:end -->"
+    text = readme.read_text()
+    if begin not in text or end not in text:
+        raise SystemExit(f"{readme}: no {begin} ... {end} block to update")
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    readme.write_text(f"{head}{begin}\n{table}\n{end}{tail}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=Path, default=Path("out/paper"))
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="sessions recorded at once")
+    ap.add_argument("--readme", type=Path, help="update this README's paper table")
+    args = ap.parse_args()
+    sessions = args.out / "sessions"
+    sessions.mkdir(parents=True, exist_ok=True)
+    seeds = list(range(args.seeds))
+    jobs = [(obj, n, s) for obj, default in OBJECTS.items() for n in (default, *MORE_CONTACTS) for s in seeds]
+    started = time.perf_counter()
+
+    def run(job: tuple[str, int, int]) -> tuple[str, dict]:
+        obj, n, s = job
+        path = sessions / f"{obj}_{n}_s{s}.mcap"
+        record(path, obj, s, None if n == OBJECTS[obj] else n)
+        result = score(path)
+        print(f"  {path.name}: {result['contacts']} contacts, profile Chamfer-L1 "
+              f"{result['without']['profile_chamfer'] * 1e3:.2f} mm without / "
+              f"{result['with']['profile_chamfer'] * 1e3:.2f} mm with normals "
+              f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
+        return f"{obj}_{n}_{s}", result
+
+    print(f"paper study: {len(jobs)} sessions, {args.jobs} at a time", file=sys.stderr)
+    with ThreadPoolExecutor(args.jobs) as pool:
+        results = dict(pool.map(run, jobs))
+    table = summarise(results, seeds)
+    (args.out / "results.md").write_text(table + "\n")
+    (args.out / "results.json").write_text(json.dumps({k: {m: v[m] for m in ("contacts", "with", "without")}
+                                                        for k, v in results.items()}, indent=1))  # fmt: skip
+    for number, (obj, default) in enumerate(OBJECTS.items(), start=4):
+        figure(results[f"{obj}_{default}_0"], obj, args.out / f"fig{number}_{obj}.png", number)
+    if args.readme:
+        update_readme(args.readme, table)
+    print(table)
+    print(f"paper study: {time.perf_counter() - started:.0f} s; outputs in {args.out}/", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
