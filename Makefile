@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out
+DEPTH  ?= 0.08   # the simulated objects' depth across the planar arm's plane (it cannot see it)
 
 .PHONY: demo test bench accuracy bench-hardware paper sample-data clean
 
@@ -14,11 +15,25 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
-## demo: the simulated pipeline end to end; outputs in $(OUT)/
+## demo: the simulated pipeline end to end (record, detect, reconstruct with and without normals, evaluate)
 demo: $(VENV)/.installed
 	@mkdir -p $(OUT)
-	$(BIN)/hapticli reconstruct sample_data/stairs_contacts.ply -o $(OUT)/stairs.stl --contour $(OUT)/stairs_contour.png
-	@echo "demo outputs in $(OUT)/: stairs.stl (reconstructed mesh), stairs_contour.png (contour, contacts, normals)"
+	$(BIN)/hapticli record --sim stairs --seed 0 -o $(OUT)/stairs.mcap
+	$(BIN)/hapticli detect $(OUT)/stairs.mcap -o $(OUT)/stairs_contacts.ply --plot $(OUT)/stairs_signals.png
+	$(BIN)/hapticli reconstruct $(OUT)/stairs_contacts.ply -o $(OUT)/stairs.stl --depth $(DEPTH) \
+		--contour $(OUT)/stairs_contour.png
+	$(BIN)/hapticli reconstruct $(OUT)/stairs_contacts.ply -o $(OUT)/stairs_no_normals.stl --no-normals \
+		--depth $(DEPTH) --contour $(OUT)/stairs_no_normals_contour.png
+	$(BIN)/hapticli evaluate $(OUT)/stairs.stl $(OUT)/stairs.mcap --tau 2mm --plot $(OUT)/stairs_overlay.png \
+		| tee $(OUT)/stairs_evaluation.txt
+	$(BIN)/hapticli evaluate $(OUT)/stairs_no_normals.stl $(OUT)/stairs.mcap --tau 2mm \
+		--plot $(OUT)/stairs_no_normals_overlay.png > $(OUT)/stairs_no_normals_evaluation.txt
+	@echo
+	@echo "demo outputs in $(OUT)/:"
+	@echo "  stairs.mcap                  simulated session (open it in Foxglove; hapticli info $(OUT)/stairs.mcap)"
+	@echo "  stairs_contacts.ply          detected oriented contacts; stairs_signals.png: the detector's channels"
+	@echo "  stairs.stl, stairs_no_normals.stl   GPIS with and without normals; *_contour.png: the profiles"
+	@echo "  stairs_evaluation.txt, stairs_no_normals_evaluation.txt, *_overlay.png: scored against the truth"
 
 ## test: install with the test extras, lint, then run the whole suite
 test: $(VENV)/.installed
@@ -36,6 +51,18 @@ accuracy: $(VENV)/.installed
 ## bench-hardware: frame rate, lost frames and TPDO rates of the emulated sensor and drives (60 s)
 bench-hardware: $(VENV)/.installed
 	$(BIN)/python benchmarks/hardware_rates.py --seconds 60
+
+## paper: the paper's study with numbers; writes $(OUT)/paper/ and updates the README's table
+paper: $(VENV)/.installed
+	$(BIN)/python benchmarks/paper.py --out $(OUT)/paper --readme README.md
+
+## sample-data: regenerate sample_data/ (default simulated sessions, their contacts and reference meshes)
+sample-data: $(VENV)/.installed
+	for obj in stairs halfpipe; do \
+		$(BIN)/hapticli record --sim $$obj --seed 0 -o sample_data/$$obj.mcap && \
+		$(BIN)/hapticli detect sample_data/$$obj.mcap -o sample_data/$${obj}_contacts.ply && \
+		$(BIN)/hapticli info sample_data/$$obj.mcap --reference sample_data/$$obj.stl > /dev/null || exit 1; \
+	done
 
 clean:
 	rm -rf $(OUT) .pytest_cache

@@ -250,6 +250,13 @@ def test_info_lists_topics_rates_lost_frames_and_metadata(written: Written) -> N
     assert d["duration"] == pytest.approx(written.joint_t[-1] - T0, abs=1e-6)  # first IMU .. last joints
 
 
+def test_info_writes_the_reference_mesh(written: Written, tmp_path: Path) -> None:
+    out = tmp_path / "ref.stl"
+    result = CliRunner().invoke(cli, ["info", str(written.path), "--reference", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.read_bytes() == STL
+
+
 def _cli_error(args: list[str]) -> str:
     result = CliRunner().invoke(cli, args)
     assert result.exit_code == 2, result.output

@@ -10,7 +10,8 @@ import click
 
 from hapticli.cli.common import handle_errors
 from hapticli.errors import InputError
-from hapticli.session.reader import load_session
+from hapticli.io.atomic import atomic_output
+from hapticli.session.reader import load_session, read_reference_mesh
 from hapticli.session.recover import recover as recover_file
 from hapticli.session.schema import PARTS
 from hapticli.session.summary import SessionSummary, summarize
@@ -53,10 +54,22 @@ def _print_summary(s: SessionSummary) -> None:
     metavar="PARTS",
     help=f"Also decode the session and fail unless it has these parts (comma-separated: {', '.join(PARTS)}).",
 )
+@click.option(
+    "--reference",
+    "reference_out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Also write the session's reference mesh (its reference.stl attachment) to this STL file.",
+)
 @handle_errors
-def info(session: Path, as_json: bool, require: str) -> None:
+def info(session: Path, as_json: bool, require: str, reference_out: Path | None) -> None:
     """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION.mcap."""
     summary = summarize(session)
+    if reference_out is not None:
+        data = read_reference_mesh(session)
+        if data is None:
+            raise InputError(f"{session}: the session has no reference.stl attachment")
+        with atomic_output(reference_out) as tmp:
+            tmp.write_bytes(data)
     parts = [p.strip() for p in require.split(",") if p.strip()]
     unknown = [p for p in parts if p not in PARTS]
     if unknown:
