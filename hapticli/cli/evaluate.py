@@ -90,17 +90,12 @@ def load_reference(path: Path) -> Reference:
     """A reference mesh file, or the `reference.stl` attachment (and the arm) of a session .mcap."""
     if path.suffix.lower() != ".mcap":
         return Reference(load_mesh(path), from_session=False)
-    from hapticli.session.reader import UNREADABLE, corrupt, open_session, read_reference_mesh
+    from hapticli.session.reader import read_metadata, read_reference_mesh
 
     data = read_reference_mesh(path)
     if data is None:
         raise InputError(f"{path}: the session has no reference.stl attachment; pass the reference mesh file")
-    stream, reader = open_session(path)
-    with stream:
-        try:
-            arm_text = next((m.metadata.get("toml") for m in reader.iter_metadata() if m.name == "arm"), None)
-        except UNREADABLE as exc:
-            raise corrupt(path, "cannot read metadata", exc) from None
+    arm_text = read_metadata(path).get("arm", {}).get("toml")
     plane = None
     if arm_text is not None:
         normal = arm_from_text(arm_text, f"{path}: arm metadata").plane_normal

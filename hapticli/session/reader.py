@@ -265,3 +265,13 @@ def read_reference_mesh(path: str | os.PathLike[str]) -> bytes | None:
             return _reference(reader)
         except UNREADABLE as exc:
             raise corrupt(path, "cannot read attachments", exc) from None
+
+
+def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
+    """The metadata records (arm, sensor, plan, sim, tool version), without decoding a single message."""
+    f, reader = open_session(path)
+    with f:
+        try:
+            return {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        except UNREADABLE as exc:
+            raise corrupt(path, "cannot read metadata", exc) from None
