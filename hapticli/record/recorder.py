@@ -1,0 +1,482 @@
+"""The exploration loop: guarded moves along a plan's rays, recording everything into a session.
+
+The recorder only knows the small hardware interfaces (JointBus, SensorLink, Clock), the session writer
+and the contact detector, so it drives a real arm and the simulated bench through the same code. Per ray:
+inverse kinematics along the whole ray first (an unreachable ray is skipped and logged, not a crash),
+travel to its start (via the plan's clearance height), a short still pause in free air, then the guarded
+approach: joint set-points streamed along the straight line at the ray's slow speed while the
+StreamingDetector watches the live IMU and joint streams; on a make event the arm halts where it is,
+dwells until the sensor has settled, and retracts along the ray. Reaching the ray's maximum travel
+without contact is a miss. A recording thread writes every IMU sample and joint state (plus /tf) as they
+arrive and feeds the detector; the plan thread only moves the arm and writes events.
+
+A stop request (Ctrl-C, SIGTERM) halts the arm, retracts along the ray when it was on one (a second request
+skips that), and returns; a HardwareError halts the arm as far as it still answers and returns it in the
+summary. Either way everything recorded so far is in the session, whose owner then closes it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from hapticli.config.arm import ArmConfig
+from hapticli.detection.events import EventKind
+from hapticli.detection.streaming import StreamingDetector
+from hapticli.errors import HardwareError
+from hapticli.hardware.clock import Clock
+from hapticli.hardware.joints import JointBus, JointSample
+from hapticli.hardware.sensor import ImuSample, SensorLink
+from hapticli.kinematics.chain import Unreachable, forward, link_poses
+from hapticli.kinematics.spring import pad_pose
+from hapticli.record.path import RayPath, pad_pose_ik, solve_ray
+from hapticli.record.plan import ApproachRay, Plan
+from hapticli.record.stopping import StopRequest
+from hapticli.session.schema import BASE_FRAME, IMU_FRAME
+from hapticli.session.writer import SessionWriter
+
+
+@dataclass(frozen=True)
+class RecordSettings:
+    """How the arm moves between and along rays (session-clock seconds, SI units)."""
+
+    travel_speed: float = 0.7  # fraction of each joint's max velocity for moves between rays
+    retract_speed: float = 0.05  # m/s back along a ray after a contact or a miss
+    tick: float = 0.01  # s between checks of the plan thread
+    free_air_pause: float = 0.3  # s still at each ray's start: free-air samples for the earth->base alignment
+    settle_rate: float = 0.05  # rad/s: the pad has settled once |angular velocity| stays below this ...
+    settle_time: float = 0.1  # ... for this long (and at least the sensor's free-air noise allows)
+    max_dwell: float = 1.0  # s: give up waiting for the pad to settle
+    detector_warmup: float = 3.0  # s of still free-air samples for the detector's noise and alignment: the
+    # fusion error wanders slowly (BNO055: ~1 deg over ~0.5 s), a shorter look underestimates it
+    max_joint_lag: float = 0.15  # s an IMU sample may wait for the joint state of its time (TPDOs can come
+    # late on a busy host; evaluating with held joints during a move would read as a tilt)
+    warmup_timeout: float = 10.0  # s for the detector's free-air warm-up before the first move
+    move_margin: float = 3.0  # s beyond the expected duration before a move counts as stalled
+    tf_period: float = 0.02  # s between /tf messages (joint states are all written)
+    position_tolerance_counts: int = 3  # encoder counts: a joint within this of its set-point has arrived
+
+
+RAMP_SEGMENTS = 3  # set-point segments over which a streamed move reaches its speed
+
+
+class TruthSource(Protocol):
+    """True contacts from a simulation, (t_make, t_break, point (3,), normal (3,)) each."""
+
+    def drain(self) -> list[tuple[float, float, np.ndarray, np.ndarray]]:
+        """Contacts that have ended since the last call."""
+
+    def finish(self) -> list[tuple[float, float, np.ndarray, np.ndarray]]:
+        """Contacts that have ended, and an open one closed now (the end of the session)."""
+
+
+@dataclass
+class RecordSummary:
+    planned: int
+    contacts: int = 0
+    misses: int = 0
+    unreachable: int = 0
+    stopped: str = ""  # the signal that stopped the plan early, or ""
+    fault: HardwareError | None = None
+    session_seconds: float = 0.0
+    wall_seconds: float = 0.0
+    imu_samples: int = 0
+    joint_samples: int = 0
+    lost_frames: int = 0
+
+    def line(self) -> str:
+        """The progress line: contacts made of planned, misses, elapsed."""
+        return (f"contacts {self.contacts}/{self.planned}, misses {self.misses}, unreachable {self.unreachable}, "
+                f"elapsed {self.wall_seconds:.1f} s (session {self.session_seconds:.1f} s)")
+
+
+class _Stopped(Exception):
+    """Internal: a stop request seen by the plan thread."""
+
+
+def tf_transforms(arm: ArmConfig, q: np.ndarray) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """The arm's links and fingertip in the base frame, as /tf transforms (each a child of the base)."""
+    names = [f"{j.name}_link" for j in arm.joints] + ["fingertip"]
+    return [(BASE_FRAME, name, T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat())
+            for name, T in zip(names, link_poses(arm, q), strict=True)]
+
+
+def sensor_mount_transform(arm: ArmConfig) -> tuple[str, str, np.ndarray, np.ndarray]:
+    """The unbent sensor body in the fingertip frame, for /tf_static."""
+    R, p = pad_pose(arm.sensor, np.eye(3), np.zeros(3))
+    return ("fingertip", IMU_FRAME, p, Rotation.from_matrix(R).as_quat())
+
+
+class Recorder:
+    """Runs plans on one arm; construct with the opened devices, then call run(plan) once."""
+
+    def __init__(
+        self,
+        arm: ArmConfig,
+        joints: JointBus,
+        sensor: SensorLink,
+        writer: SessionWriter,
+        clock: Clock,
+        detector: StreamingDetector,
+        *,
+        settings: RecordSettings | None = None,
+        truth: TruthSource | None = None,
+        stop: StopRequest | None = None,
+        report: Callable[[str], None] | None = None,
+    ) -> None:
+        self.arm, self.joints, self.sensor, self.writer, self.clock = arm, joints, sensor, writer, clock
+        self.detector = detector
+        self.settings = settings or RecordSettings()
+        self.truth = truth
+        self.stop = stop or StopRequest()
+        self.report = report or (lambda _line: None)
+        self._names = tuple(j.name for j in arm.joints)
+        self._tolerance = np.array([self.settings.position_tolerance_counts / j.counts_per_radian
+                                    for j in arm.joints])
+        self._vmax = np.array([j.max_velocity for j in arm.joints])
+        self._joint_queue: deque[JointSample] = deque()
+        self._quit = threading.Event()
+        self._fault: HardwareError | None = None
+        self._error: BaseException | None = None
+        self._contact = threading.Event()
+        self._make_time = 0.0
+        self._make_channels: tuple[float, float, float] | None = None  # (t, accel, tilt) that decided it
+        self._last_motion_t = -np.inf  # last IMU sample whose angular speed was above the settle rate
+        self._settle_rate = self.settings.settle_rate
+        self._warm_gyro: list[float] = []
+        self._last_tf = -np.inf
+        self._thread: threading.Thread | None = None
+        self._on_ray: tuple[RayPath, int] | None = None  # the ray the pad is on, and the last set-point index
+        self._imu_count = 0
+        self._joint_count = 0
+
+    # -- the plan ------------------------------------------------------------------------------------
+
+    def run(self, plan: Plan) -> RecordSummary:
+        summary = RecordSummary(planned=len(plan.rays))
+        wall0, t0 = time.monotonic(), self.clock.now()
+
+        def refresh() -> None:
+            summary.wall_seconds = time.monotonic() - wall0
+            summary.session_seconds = self.clock.now() - t0
+
+        self.joints.subscribe(self._joint_queue.append)
+        self._thread = threading.Thread(target=self._record_loop, name="recorder-streams", daemon=True)
+        self._thread.start()
+        self.writer.write_tf(self.clock.now(), [sensor_mount_transform(self.arm)], static=True)
+        self._event("start", f"plan {plan.origin}: {len(plan.rays)} rays")
+        try:
+            self.joints.enable()
+            self._warm_up()
+            for i, ray in enumerate(plan.rays):
+                outcome = self._explore(i, ray, plan)
+                if outcome == "contact":
+                    summary.contacts += 1
+                elif outcome == "miss":
+                    summary.misses += 1
+                else:
+                    summary.unreachable += 1
+                refresh()
+                self.report(f"record: ray {i + 1}/{len(plan.rays)} {outcome}; {summary.line()}")
+        except _Stopped:
+            summary.stopped = self.stop.reason
+            self._event("stopped", f"{self.stop.reason}: stopping the arm")
+            self._safe_stop()
+        except HardwareError as exc:
+            summary.fault = exc
+            self._event("fault", str(exc))
+            self._halt_quietly()
+        finally:
+            self._finish_streams()
+        refresh()
+        summary.imu_samples, summary.joint_samples = self._imu_count, self._joint_count
+        summary.lost_frames = self.sensor.stats.lost
+        self._event("end", f"{summary.line()}; {summary.imu_samples} IMU samples, "
+                           f"{summary.lost_frames} lost frames")
+        return summary
+
+    def _warm_up(self) -> None:
+        """Hold still in free air until the detector has its noise levels and earth->base alignment."""
+        deadline = self.clock.now() + self.settings.warmup_timeout
+        while not self.detector.ready:
+            self._check()
+            if self.clock.now() > deadline:
+                raise HardwareError(f"sensor {getattr(self.sensor, 'port_url', '')}: no usable IMU stream within "
+                                    f"{self.settings.warmup_timeout:g} s (is the Arduino sending?)")
+            self.clock.sleep(self.settings.tick)
+        gyro = np.array(self._warm_gyro)
+        if gyro.size:  # settle threshold at least 5x the free-air gyro noise (robust)
+            noise = float(np.median(gyro) + 5 * 1.4826 * np.median(np.abs(gyro - np.median(gyro))))
+            self._settle_rate = max(self.settings.settle_rate, noise)
+        self._event("ready", f"detector ready: {self.detector.thresholds}; settle below "
+                             f"{self._settle_rate:.3f} rad/s")
+
+    def _explore(self, i: int, ray: ApproachRay, plan: Plan) -> str:
+        """One ray: 'contact', 'miss' or 'unreachable'."""
+        q_now = self._position()
+        try:
+            path = solve_ray(self.arm, ray, q_now)
+        except Unreachable as exc:
+            self._event("unreachable", f"ray {i}: {exc}")
+            return "unreachable"
+        if not path.complete:
+            self._event("unreachable", f"ray {i}: reachable for {path.length * 1000:.0f} of "
+                                       f"{ray.max_travel * 1000:.0f} mm only")
+        for q in self._travel_waypoints(i, ray, path, plan.clearance_z):
+            self._travel(q)
+        self._travel(path.q[0])
+        self._on_ray = (path, 0)
+        self._pause(self.settings.free_air_pause)
+        self._wait_free(i)
+        index = self._stream(path, 0, len(path.s) - 1, ray.speed, guarded=True)
+        if self._contact.is_set():
+            t_make, channels = self._make_time, self._make_channels
+            self._dwell()
+            R, p = forward(self.arm, self._position())
+            pad = pad_pose(self.arm.sensor, R, p)[1]
+            why = "" if channels is None else (f" (|a| {channels[1]:.1f} m/s^2, tilt "
+                                               f"{np.degrees(channels[2]):.1f} deg)")
+            self._event("contact", f"ray {i}: contact made at t={t_make:.3f} s{why} after "
+                                   f"{path.s[index] * 1000:.1f} mm; pad (unbent) at "
+                                   f"{np.round(pad, 4).tolist()} m")
+            outcome = "contact"
+        else:
+            self._event("miss", f"ray {i}: no contact within {path.length * 1000:.0f} mm of travel")
+            outcome = "miss"
+        self._retract()
+        return outcome
+
+    # -- motions -------------------------------------------------------------------------------------
+
+    def _position(self) -> np.ndarray:
+        return np.clip(np.asarray(self.joints.latest().position, dtype=float), self.arm.lower, self.arm.upper)
+
+    def _travel_waypoints(self, i: int, ray: ApproachRay, path: RayPath, clearance_z: float | None
+                          ) -> list[np.ndarray]:
+        """Up to the clearance height where the pad is, then over the ray's start (nothing without one)."""
+        if clearance_z is None:
+            return []
+        q_now = self._position()
+        R, p = forward(self.arm, q_now)
+        pad = pad_pose(self.arm.sensor, R, p)[1]
+        targets = []
+        if pad[2] < clearance_z:
+            targets.append((np.array([pad[0], pad[1], clearance_z]), R[:, 2], q_now))
+        if ray.start[2] < clearance_z:
+            targets.append((np.array([ray.start[0], ray.start[1], clearance_z]), ray.direction, path.q[0]))
+        out = []
+        for pad_target, direction, q0 in targets:
+            try:
+                out.append(pad_pose_ik(self.arm, pad_target, direction, q0))
+            except Unreachable:
+                self._event("warning", f"ray {i}: clearance waypoint {np.round(pad_target, 3).tolist()} "
+                                       "out of reach, moving directly")
+        return out
+
+    def _travel(self, q: np.ndarray) -> None:
+        """A synchronous joint move (every joint arrives together) at the travel speed; waits for it."""
+        q_now = self._position()
+        dq = np.abs(q - q_now)
+        duration = float(np.max(dq / (self.settings.travel_speed * self._vmax)))
+        if duration < 1e-6:
+            return
+        velocity = np.clip(dq / duration, 1e-3 * self._vmax, self._vmax)
+        self.joints.move_to(q, velocity)
+        self._wait_reached(q, duration)
+
+    def _wait_reached(self, q: np.ndarray, expected: float) -> None:
+        deadline = self.clock.now() + expected + self.settings.move_margin
+        while True:
+            self._check()
+            s = self.joints.latest()
+            if np.all(np.abs(np.asarray(s.position) - q) <= self._tolerance):
+                return
+            if self.clock.now() > deadline:
+                worst = int(np.argmax(np.abs(np.asarray(s.position) - q)))
+                raise HardwareError(f"joint {self._names[worst]} (node {self.arm.joints[worst].node_id}) did not "
+                                    f"reach its set-point within {expected + self.settings.move_margin:.1f} s")
+            self.clock.sleep(self.settings.tick)
+
+    def _stream(self, path: RayPath, i_from: int, i_to: int, speed: float, guarded: bool) -> int:
+        """Set-points along the path from index i_from to i_to at `speed` (m/s of the pad). A guarded move
+        halts on the first make event; returns the index of the last set-point sent."""
+        if guarded:
+            self._contact.clear()
+        step = -1 if i_to < i_from else 1
+        indices = range(i_from + step, i_to + step, step)
+        index = i_from
+        t_start = self.clock.now()
+        t_next = t_start
+        for n, k in enumerate(indices):
+            dq = np.abs(path.q[k] - path.q[k - step])
+            # ramp the speed up over the first segments: a step to full speed would be an acceleration
+            # spike of its own, which the detector could take for an impact
+            dt = abs(path.s[k] - path.s[k - step]) / (speed * min(1.0, (n + 1) / RAMP_SEGMENTS))
+            t_next += dt
+            self.joints.move_to(path.q[k], np.clip(dq / dt, 1e-3 * self._vmax, self._vmax))
+            index = k
+            self._on_ray = (path, index)
+            while self.clock.now() < t_next:
+                self._check(allow_stop=guarded)
+                if guarded and self._contact.is_set():
+                    self._halt()
+                    return index
+                self.clock.sleep(min(self.settings.tick, t_next - self.clock.now()))
+        if not guarded:
+            self._wait_reached(path.q[index], 0.0)
+            return index
+        # the last set-point: wait for the arm to get there, still guarded
+        deadline = self.clock.now() + self.settings.move_margin
+        while self.clock.now() < deadline:
+            self._check()
+            if self._contact.is_set():
+                self._halt()
+                return index
+            if np.all(np.abs(np.asarray(self.joints.latest().position) - path.q[index]) <= self._tolerance):
+                break
+            self.clock.sleep(self.settings.tick)
+        return index
+
+    def _halt(self) -> None:
+        """Stop where the arm is: a new set-point at the current position (the drives brake to it)."""
+        self.joints.move_to(self._position(), self._vmax)
+
+    def _dwell(self) -> None:
+        """Wait until the pad has stopped turning (or max_dwell): the orientation is then the surface's."""
+        t_halt = self.clock.now()
+        while self.clock.now() - t_halt < self.settings.max_dwell:
+            self._check()
+            quiet_since = max(t_halt, self._last_motion_t)
+            if self.clock.now() - quiet_since >= self.settings.settle_time:
+                return
+            self.clock.sleep(self.settings.tick)
+
+    def _retract(self) -> None:
+        """Back along the ray to its start; not interruptible by a first stop request (it is the safe way)."""
+        if self._on_ray is None:
+            return
+        path, index = self._on_ray
+        self._stream(path, index, 0, self.settings.retract_speed, guarded=False)
+        self._on_ray = None
+
+    def _pause(self, seconds: float) -> None:
+        t_end = self.clock.now() + seconds
+        while self.clock.now() < t_end:
+            self._check()
+            self.clock.sleep(min(self.settings.tick, t_end - self.clock.now()))
+
+    def _wait_free(self, i: int) -> None:
+        """Before a guarded move the detector must be out of contact (a make during travel has ended)."""
+        deadline = self.clock.now() + self.settings.max_dwell
+        while self.detector.in_contact and self.clock.now() < deadline:
+            self._check()
+            self.clock.sleep(self.settings.tick)
+        if self.detector.in_contact:
+            last = self.detector.last
+            now = "" if last is None else f" (|a| {last[1]:.1f} m/s^2, tilt {np.degrees(last[2]):.1f} deg)"
+            self._event("warning", f"ray {i}: detector still in contact at the ray's start{now}")
+
+    def _safe_stop(self) -> None:
+        """After a stop request: halt, then retract along the ray unless the request was urgent."""
+        with contextlib.suppress(HardwareError):
+            self._halt()
+            if not self.stop.urgent and self._on_ray is not None:
+                self._event("stopped", "retracting along the ray")
+                try:
+                    self._retract()
+                except _Stopped:
+                    self._halt()
+
+    def _halt_quietly(self) -> None:
+        with contextlib.suppress(HardwareError):
+            self.joints.quick_stop()
+
+    def _check(self, allow_stop: bool = True) -> None:
+        """Raise what the recording thread met, or a stop request (a second one even when not allowed)."""
+        if self._fault is not None:
+            raise self._fault
+        if self._error is not None:
+            raise RuntimeError("recording thread failed") from self._error
+        if self.stop.requested and (allow_stop or self.stop.urgent):
+            raise _Stopped
+
+    def _event(self, kind: str, text: str) -> None:
+        self.writer.write_event(self.clock.now(), kind, text)
+
+    # -- the recording thread ------------------------------------------------------------------------
+
+    def _record_loop(self) -> None:
+        try:
+            while not self._quit.is_set():
+                self._drain(self.sensor.read(0.02))
+        except HardwareError as exc:
+            self._fault = exc
+        except Exception as exc:  # a bug must not pass silently in a thread
+            self._error = exc
+
+    def _drain(self, imu: list[ImuSample]) -> None:
+        """Write and detect the samples that arrived, in time order; write finished true contacts."""
+        joints = []
+        while self._joint_queue:
+            joints.append(self._joint_queue.popleft())
+        stream: list[tuple[float, int, ImuSample | JointSample]] = [(s.t, 0, s) for s in joints]
+        stream += [(s.t, 1, s) for s in imu]
+        stream.sort(key=lambda e: (e[0], e[1]))
+        for _, kind, sample in stream:
+            if kind == 0:
+                self._on_joints(sample)  # type: ignore[arg-type]
+            else:
+                self._on_imu(sample)  # type: ignore[arg-type]
+        if self.truth is not None:
+            for t_make, t_break, point, normal in self.truth.drain():
+                self.writer.write_ground_truth(t_make, t_break, point, normal)
+
+    def _on_joints(self, s: JointSample) -> None:
+        self.writer.write_joint_state(s.t, self._names, s.position, s.velocity)
+        self._joint_count += 1
+        if s.t - self._last_tf >= self.settings.tf_period:
+            self.writer.write_tf(s.t, tf_transforms(self.arm, np.asarray(s.position, dtype=float)))
+            self._last_tf = s.t
+        self._on_events(self.detector.add_joints(s))
+
+    def _on_imu(self, s: ImuSample) -> None:
+        self.writer.write_imu(s)
+        self._imu_count += 1
+        rate = float(np.linalg.norm(s.angular_velocity))
+        if not self.detector.ready:
+            self._warm_gyro.append(rate)
+        elif rate > self._settle_rate:
+            self._last_motion_t = s.t
+        self._on_events(self.detector.add_imu(s))
+
+    def _on_events(self, events: list) -> None:
+        for e in events:
+            last = self.detector.last
+            channels = "" if last is None else f", |a| {last[1]:.1f} m/s^2, tilt {np.degrees(last[2]):.1f} deg"
+            self.writer.write_event(e.t_decided, f"detector_{e.kind}", f"at t={e.t:.3f} s{channels}"
+                                    + (f", confirmed {e.confirmed}" if e.kind is EventKind.BREAK else ""))
+            if e.kind is EventKind.MAKE and not self._contact.is_set():
+                self._make_time = e.t
+                self._make_channels = self.detector.last
+                self._contact.set()
+
+    def _finish_streams(self) -> None:
+        """Stop the recording thread, write what is still queued, close the detector and the truth."""
+        self._quit.set()
+        if self._thread is not None:
+            self._thread.join()
+        with contextlib.suppress(HardwareError):
+            self._drain(self.sensor.read(0.0))
+        self._drain([])
+        self.detector.finish()
+        if self.truth is not None:
+            for t_make, t_break, point, normal in self.truth.finish():
+                self.writer.write_ground_truth(t_make, t_break, point, normal)

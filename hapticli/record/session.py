@@ -1,0 +1,78 @@
+"""One recording: the session file opened with its metadata, the detector, the recorder, the plan run.
+
+Real and simulated hardware both come here with a JointBus, a SensorLink and a Clock; a simulation adds
+its truth source, reference mesh and 'sim' metadata. The file is written in place (SessionWriter): a run
+that is stopped or meets a hardware fault still ends with a complete, readable file of everything recorded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from hapticli.config.arm import ArmConfig
+from hapticli.detection.streaming import StreamingDetector
+from hapticli.detection.thresholds import Thresholds
+from hapticli.hardware.clock import Clock
+from hapticli.hardware.joints import JointBus
+from hapticli.hardware.sensor import SensorLink
+from hapticli.record.plan import Plan
+from hapticli.record.recorder import Recorder, RecordSettings, RecordSummary, TruthSource
+from hapticli.record.stopping import StopRequest
+from hapticli.session.writer import SessionWriter
+
+
+def session_metadata(arm: ArmConfig, plan: Plan, settings: RecordSettings,
+                     sim: dict[str, str] | None = None) -> dict[str, dict[str, str]]:
+    """Metadata records: the arm file, the sensor mounting, the plan, the recorder settings (and the sim).
+    The tool version is added by the writer."""
+    s = arm.sensor
+    records = {
+        "arm": {"name": arm.name, "toml": arm.source},
+        "sensor": {
+            "port": s.port,
+            "baudrate": str(s.baudrate),
+            "spring_length": repr(s.spring_length),
+            "max_bend_deg": repr(float(np.degrees(s.max_bend))),
+            "mount_rpy": repr(s.mount_rpy.tolist()),
+            "face_axis": repr(s.face_axis.tolist()),
+        },
+        "plan": {"origin": plan.origin, "rays": str(len(plan.rays)), "toml": plan.to_toml()},
+        "record": {k: repr(v) for k, v in asdict(settings).items()},
+    }
+    if sim is not None:
+        records["sim"] = sim
+    return records
+
+
+def record_session(
+    path: str | Path,
+    arm: ArmConfig,
+    joints: JointBus,
+    sensor: SensorLink,
+    clock: Clock,
+    plan: Plan,
+    *,
+    settings: RecordSettings | None = None,
+    sim_metadata: dict[str, str] | None = None,
+    truth: TruthSource | None = None,
+    reference_stl: bytes | None = None,
+    stop: StopRequest | None = None,
+    report: Callable[[str], None] | None = None,
+) -> RecordSummary:
+    """Record `plan` into the session file at `path`; the summary says how it went (and carries a fault)."""
+    settings = settings or RecordSettings()
+    metadata = session_metadata(arm, plan, settings, sim_metadata)
+    with SessionWriter(path, metadata) as writer:
+        if reference_stl is not None:
+            writer.attach_reference(reference_stl)
+        # fixed thresholds for guarded moves (the detector's documented defaults): thresholds derived from a
+        # few seconds of a still arm's noise would fire on the arm's own motion; the alignment is estimated
+        detector = StreamingDetector(arm, Thresholds(), warmup=settings.detector_warmup,
+                                     max_joint_lag=settings.max_joint_lag)
+        recorder = Recorder(arm, joints, sensor, writer, clock, detector, settings=settings, truth=truth,
+                            stop=stop, report=report)
+        return recorder.run(plan)

@@ -1,0 +1,191 @@
+"""`--contacts N`: approach rays spread over the side of an object that the arm can reach.
+
+Candidates are points on the object's surface (for a planar arm: on its section with the arm's plane, with
+in-plane normals), each approached from a stand-off outside the object along a direction APPROACH_TILT
+off minus its normal (the pad must tilt to lie flat: that tilt is the measurement, and the detector's
+clearest sign of contact).
+Candidates facing the table, too close to the table, near a crease (the pad would land on an edge), or
+whose stand-off line is blocked by another part of the object are dropped. Farthest-point sampling in a
+metric of position plus normal angle then picks N of them one at a time, keeping the first candidates it
+finds reachable (inverse kinematics at start, expected contact and end of travel), so that every distinct
+face gets rays before any face gets a second, as the paper's experimenter placed them by hand.
+The object may be the real one (simulation) or a rough stand-in model (a bounding box on a real bench):
+a guarded move only needs the ray to cross the surface somewhere within its travel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from hapticli.config.arm import ArmConfig
+from hapticli.errors import InputError
+from hapticli.kinematics.chain import Unreachable
+from hapticli.record.path import pad_pose_ik, tip_for_pad
+from hapticli.record.plan import DEFAULT_APPROACH_SPEED, ApproachRay, Plan
+
+STANDOFF = 0.03  # m from the start of a ray to the surface it aims at
+OVERSHOOT = 0.02  # m of travel beyond the expected surface before the move counts as a miss
+CLEARANCE = 0.03  # m above the object's top (plus the stand-off) for travel between rays
+TABLE_MARGIN = 0.012  # m: lowest contact height, so that the finger stays clear of the table
+CREASE_RADIUS = 0.008  # m: no rays this close to an edge (normals turning by more than CREASE_ANGLE)
+CREASE_ANGLE = np.radians(25.0)
+NORMAL_WEIGHT = 0.03  # m per rad of normal difference in the spreading metric
+MAX_DOWNWARD = -0.2  # smallest normal z: faces that look down (undersides) cannot be approached from above
+UNREACHABLE_RADIUS = 0.006  # m (in the spreading metric) around an unreachable candidate not tried
+APPROACH_TILT = np.radians(18.0)  # rays meet the surface this far off its normal (max bend is 40 deg)
+AZIMUTHS = 6  # tilt directions tried around a 3-D normal
+SECTION_SPACING = 0.001  # m between candidates along a planar arm's section
+SURFACE_SAMPLES = 6000  # candidates on a 3-D object's surface
+
+DEFAULT_CONTACTS = {"stairs": 15, "halfpipe": 13}  # the paper's sessions
+
+
+def _section_candidates(mesh: trimesh.Trimesh, plane_normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points along the object's section with the arm's plane (through the base), with in-plane normals."""
+    lines, faces = trimesh.intersections.mesh_plane(mesh, plane_normal, np.zeros(3), return_faces=True)
+    points, normals = [], []
+    for (a, b), f in zip(lines, faces, strict=True):
+        n = mesh.face_normals[f] - (mesh.face_normals[f] @ plane_normal) * plane_normal
+        norm = np.linalg.norm(n)
+        if norm < 0.5:  # the surface is nearly parallel to the plane: the pad cannot meet it head-on
+            continue
+        k = max(1, int(np.linalg.norm(b - a) / SECTION_SPACING))
+        u = (np.arange(k) + 0.5) / k
+        points.append(a + u[:, None] * (b - a))
+        normals.append(np.repeat((n / norm)[None], k, axis=0))
+    if not points:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    return np.concatenate(points), np.concatenate(normals)
+
+
+def _surface_candidates(mesh: trimesh.Trimesh, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    points, faces = trimesh.sample.sample_surface(mesh, SURFACE_SAMPLES, seed=seed)
+    return np.asarray(points), mesh.face_normals[faces]
+
+
+def _drop_unsuitable(mesh: trimesh.Trimesh, p: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    keep = (n[:, 2] >= MAX_DOWNWARD) & (p[:, 2] >= TABLE_MARGIN)
+    start = p + STANDOFF * n
+    keep &= start[:, 2] >= TABLE_MARGIN
+    p, n, start = p[keep], n[keep], start[keep]
+    if len(p) == 0:
+        return p, n
+    # creases: any neighbour within CREASE_RADIUS whose normal turns by more than CREASE_ANGLE
+    tree = cKDTree(p)
+    near_edge = np.zeros(len(p), dtype=bool)
+    for i, nbrs in enumerate(tree.query_ball_point(p, CREASE_RADIUS)):
+        near_edge[i] = np.any(n[nbrs] @ n[i] < np.cos(CREASE_ANGLE))
+    p, n, start = p[~near_edge], n[~near_edge], start[~near_edge]
+    if len(p) == 0:
+        return p, n
+    # the line from the stand-off to the target must meet the object first at the target
+    index_tri, index_ray, hits = mesh.ray.intersects_id(start, -n, multiple_hits=False, return_locations=True)
+    first = np.full(len(p), np.inf)
+    first[index_ray] = np.linalg.norm(hits - start[index_ray], axis=1)
+    clear = np.abs(first - STANDOFF) < 0.002
+    return p[clear], n[clear]
+
+
+def _reachable(arm: ArmConfig, ray: ApproachRay, target: np.ndarray, q_home: np.ndarray, reach: float,
+               shoulder: np.ndarray) -> bool:
+    """IK at the start, the expected contact and the end of travel (cheap distance test first)."""
+    for pad in (ray.start, ray.point(ray.max_travel)):
+        if np.linalg.norm(tip_for_pad(arm, pad, ray.direction) - shoulder) > reach:
+            return False
+    q = q_home
+    try:
+        for pad in (ray.start, target, ray.point(ray.max_travel)):
+            q = pad_pose_ik(arm, pad, ray.direction, q)
+    except Unreachable:
+        return False
+    return True
+
+
+def _approach_directions(n: np.ndarray, plane_normal: np.ndarray | None) -> list[np.ndarray]:
+    """Directions APPROACH_TILT off minus the normal (in the arm's plane for a planar arm), the most
+    downward first: a pad meeting the surface at an angle has to tilt to lie flat, which is both what the
+    sensor measures and what the detector's tilt channel sees."""
+    if plane_normal is not None:
+        axes = [plane_normal, -plane_normal]
+    else:
+        u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        w = np.cross(n, u)
+        axes = [np.cos(a) * u + np.sin(a) * w for a in np.linspace(0, 2 * np.pi, AZIMUTHS, endpoint=False)]
+    dirs = [Rotation.from_rotvec(APPROACH_TILT * a).apply(-n) for a in axes]
+    return sorted(dirs, key=lambda d: d[2])
+
+
+def _first_usable_ray(mesh: trimesh.Trimesh, arm: ArmConfig, p: np.ndarray, n: np.ndarray, speed: float,
+                      q_home: np.ndarray, reach: float, shoulder: np.ndarray) -> ApproachRay | None:
+    """The first approach direction onto (p, n) whose stand-off line is clear and which the arm reaches."""
+    for d in _approach_directions(n, arm.plane_normal):
+        start = p - STANDOFF * d
+        if start[2] < TABLE_MARGIN:
+            continue
+        _, _, hit = mesh.ray.intersects_id(start[None], d[None], multiple_hits=False, return_locations=True)
+        if len(hit) == 0 or abs(np.linalg.norm(hit[0] - start) - STANDOFF) > 0.002:
+            continue
+        ray = ApproachRay(start, d, STANDOFF + OVERSHOOT, speed)
+        if _reachable(arm, ray, p, q_home, reach, shoulder):
+            return ray
+    return None
+
+
+def _arm_reach(arm: ArmConfig) -> tuple[np.ndarray, float]:
+    """The first joint's position and an upper bound of the tip's distance from it."""
+    lengths = [np.linalg.norm(j.origin_xyz) for j in arm.joints[1:]] + [np.linalg.norm(arm.tip_xyz)]
+    return arm.joints[0].origin_xyz, float(sum(lengths))
+
+
+def _order_for_travel(rays: list[ApproachRay]) -> list[ApproachRay]:
+    """Greedy nearest-neighbour tour over the rays' starts, from the ray whose start is highest."""
+    left = list(range(len(rays)))
+    i = max(left, key=lambda k: rays[k].start[2])
+    tour = [i]
+    left.remove(i)
+    while left:
+        last = rays[tour[-1]]
+        i = min(left, key=lambda k: np.linalg.norm(rays[k].start - last.start)
+                + NORMAL_WEIGHT * np.arccos(np.clip(rays[k].direction @ last.direction, -1, 1)))
+        tour.append(i)
+        left.remove(i)
+    return [rays[k] for k in tour]
+
+
+def spread_rays(mesh: trimesh.Trimesh, arm: ArmConfig, count: int, seed: int = 0,
+                approach_speed: float = DEFAULT_APPROACH_SPEED) -> Plan:
+    """A plan of up to `count` reachable, well-spread approach rays onto `mesh` (in the base frame).
+    Fewer rays when fewer are reachable; none is an InputError."""
+    if count < 1:
+        raise InputError(f"--contacts must be at least 1, got {count}")
+    if arm.plane_normal is not None:
+        p, n = _section_candidates(mesh, arm.plane_normal)
+    else:
+        p, n = _surface_candidates(mesh, seed)
+    p, n = _drop_unsuitable(mesh, p, n)
+    shoulder, reach = _arm_reach(arm)
+    q_home = 0.5 * (arm.lower + arm.upper)
+    chosen: list[ApproachRay] = []
+    alive = np.ones(len(p), dtype=bool)
+    dist = np.full(len(p), np.inf)
+    i = int(np.argmax(p[:, 2])) if len(p) else -1  # start on top: it is always approachable from above
+    while len(p) and len(chosen) < count and alive.any():
+        alive[i] = False
+        d = np.linalg.norm(p - p[i], axis=1) + NORMAL_WEIGHT * np.arccos(np.clip(n @ n[i], -1, 1))
+        ray = _first_usable_ray(mesh, arm, p[i], n[i], approach_speed, q_home, reach, shoulder)
+        if ray is not None:
+            chosen.append(ray)
+            dist = np.minimum(dist, d)
+        else:  # its close neighbours on the same face are out of reach too: skip their IK
+            alive &= d > UNREACHABLE_RADIUS
+        i = int(np.argmax(np.where(alive, dist, -np.inf)))
+    if not chosen:
+        raise InputError(f"no point of the object is within reach of arm '{arm.name}' "
+                         f"(object bounds {np.round(mesh.bounds, 3).tolist()} m)")
+    clearance_z = float(mesh.bounds[1, 2] + STANDOFF + CLEARANCE)
+    origin = f"{len(chosen)} rays spread over the reachable surface (asked for {count}, seed {seed})"
+    return Plan(tuple(_order_for_travel(chosen)), approach_speed, clearance_z, origin)

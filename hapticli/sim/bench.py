@@ -1,0 +1,182 @@
+"""The simulated bench: emulated drives, emulated Arduino and the world, opened like real hardware.
+
+One ScaledClock drives everything. The arm's CiA 402 drives are emulated on a private python-can
+`virtual` channel and the host talks to them through the same CanOpenJointBus as to a real arm; the
+emulated Arduino writes BNO055 frames into a pty that the same SerialSensorLink opens by its path. Every
+frame's registers come from the world simulation, stepped with the drives' TRUE joint angles (the world's
+arm has link-length errors, the drives report whole encoder counts), so the recorder sees exactly what it
+would see on a real bench: joint states over CAN and IMU frames over serial, nothing else.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import math
+import os
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import can
+import canopen
+import numpy as np
+import trimesh
+
+from hapticli.config.arm import ArmConfig
+from hapticli.hardware.bno055_frame import RawRegisters
+from hapticli.hardware.canopen_bus import CanOpenJointBus
+from hapticli.hardware.clock import ScaledClock
+from hapticli.hardware.sensor import SerialSensorLink
+from hapticli.sim.config import SimConfig
+from hapticli.sim.emulated_arduino import EmulatedArduino
+from hapticli.sim.emulated_drive import EmulatedDrive
+from hapticli.sim.objects import object_mesh, place_on_table
+from hapticli.sim.sensor_model import Bno055Model
+from hapticli.sim.world import World
+
+_channels = itertools.count()
+_HISTORY_STEPS = 512  # physics steps (2 ms each) of drive history: 1 s of session time
+
+TrueContact = tuple[float, float, np.ndarray, np.ndarray]
+
+
+class WorldTruth:
+    """The world's true contacts handed out once each (a recorder's TruthSource)."""
+
+    def __init__(self, world: World, clock: ScaledClock) -> None:
+        self.world = world
+        self.clock = clock
+        self._given = 0
+
+    def _take(self, close_open: bool) -> list[TrueContact]:
+        out = []
+        for c in self.world.completed_contacts()[self._given:]:
+            if math.isnan(c.t_break) and not close_open:
+                break
+            t_break = c.t_break if not math.isnan(c.t_break) else max(c.t_make, self.clock.now())
+            out.append((c.t_make, t_break, c.point, c.normal))
+        self._given += len(out)
+        return out
+
+    def drain(self) -> list[TrueContact]:
+        return self._take(close_open=False)
+
+    def finish(self) -> list[TrueContact]:
+        return self._take(close_open=True)
+
+
+@dataclass
+class SimulatedBench:
+    """The opened simulated hardware: hand `joints`, `sensor` and `clock` to the recorder."""
+
+    arm: ArmConfig
+    sim: SimConfig
+    clock: ScaledClock
+    joints: CanOpenJointBus
+    sensor: SerialSensorLink
+    world: World
+    drives: list[_TimedDrive]  # the emulated drives (fault injection, true angles)
+    arduino: EmulatedArduino
+    truth: WorldTruth
+
+    def reference_stl(self) -> bytes:
+        """The object's true mesh in the base frame, as binary STL."""
+        return self.world.mesh.export(file_type="stl")
+
+    def metadata(self) -> dict[str, str]:
+        """The 'sim' metadata record: what it takes to re-simulate the session, and the true arm errors."""
+        true_links = [np.round(j.origin_xyz, 6).tolist() for j in self.world.true_arm.joints]
+        return {
+            "toml": self.sim.source,
+            "seed": str(self.sim.seed),
+            "object": self.sim.object.name,
+            "time_scale": repr(self.sim.time_scale),
+            "true_joint_origins": repr(true_links),
+            "true_tip_xyz": repr(np.round(self.world.true_arm.tip_xyz, 6).tolist()),
+        }
+
+
+def object_in_base(sim: SimConfig) -> trimesh.Trimesh:
+    """The sim's object placed on the table in the base frame (what World builds), e.g. for planning
+    before the bench is up: nothing may stall the sensor stream once the Arduino sends."""
+    return place_on_table(object_mesh(sim.object.name, sim.object.longest_side), sim.object.position,
+                          sim.object.yaw)
+
+
+class _TimedDrive(EmulatedDrive):
+    """An EmulatedDrive that also keeps the session times of its recent states.
+
+    A drive thread steps its physics once per tick and the Arduino's thread may run late on a busy
+    machine, so the drive's current position belongs to another instant than the frame being made; the
+    world differentiates positions twice (acceleration), which would turn that jitter into fake impacts.
+    With a short history of timed states the source takes the angle at the frame's own time.
+    """
+
+    def start(self, position: float = 0.0) -> EmulatedDrive:
+        self.state_time = self.clock.now()
+        self._history: deque[tuple[float, float]] = deque([(self.state_time, float(position))],
+                                                          maxlen=_HISTORY_STEPS)
+        return super().start(position)
+
+    def _step(self, dt: float) -> None:  # _run integrates exactly the clock's elapsed time in these steps
+        super()._step(dt)
+        self.state_time += dt
+        self._history.append((self.state_time, self.position))
+
+    def angle_at(self, t: float) -> float:
+        """The true joint angle at session time t: interpolated in the history, extrapolated past its end."""
+        with self._lock:
+            if t >= self.state_time:
+                return self.position + self.velocity * (t - self.state_time)
+            times, angles = zip(*self._history, strict=True)
+        return float(np.interp(t, times, angles))
+
+
+def _start_drives(arm: ArmConfig, channel: str, clock: ScaledClock, q0: np.ndarray | None
+                  ) -> tuple[canopen.Network, list[_TimedDrive]]:
+    """One emulated drive per joint on the virtual channel (as EmulatedArm, with timed drives)."""
+    network = canopen.Network(can.Bus(interface="virtual", channel=channel, receive_own_messages=False))
+    network.connect()
+    drives = [_TimedDrive(j.node_id, j, network, clock) for j in arm.joints]
+    for drive, q in zip(drives, np.zeros(arm.dof) if q0 is None else q0, strict=True):
+        drive.start(float(q))
+    return network, drives
+
+
+def _source_at(world: World, model: Bno055Model, drives: list[_TimedDrive]) -> Callable[[float], RawRegisters]:
+    """The Arduino's register source, with the drives' true angles at the frame's own time t."""
+
+    def source(t: float) -> RawRegisters:
+        return model.registers(world.step(t, np.array([d.angle_at(t) for d in drives])))
+
+    return source
+
+
+def _stop_drives(network: canopen.Network, drives: list[_TimedDrive]) -> None:
+    for drive in drives:
+        drive.stop()
+    network.disconnect()
+
+
+@contextlib.contextmanager
+def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None) -> Iterator[SimulatedBench]:
+    """Bring up drives (at joint angles q0, default all zero), Arduino and world; tear all down on exit."""
+    clock = ScaledClock(sim.time_scale)
+    rng_world, rng_sensor = sim.rng().spawn(2)  # fixed order: the same seed gives the same world and noise
+    world = World(arm, sim, rng_world)
+    model = Bno055Model(sim.sensor, rng_sensor)
+    channel = f"hapticli-sim-{os.getpid()}-{next(_channels)}"
+    with contextlib.ExitStack() as stack:
+        network, drives = _start_drives(arm, channel, clock, q0)
+        stack.callback(_stop_drives, network, drives)
+        arduino = EmulatedArduino(_source_at(world, model, drives), clock, rate_hz=sim.sensor.rate_hz)
+        stack.callback(arduino.close)
+        arduino.start()
+        sensor = SerialSensorLink(arduino.port, arm.sensor.baudrate, clock)
+        stack.callback(sensor.close)
+        host_bus = can.Bus(interface="virtual", channel=channel)
+        stack.callback(host_bus.shutdown)
+        joints = CanOpenJointBus(arm, host_bus, clock)
+        stack.callback(joints.close)
+        yield SimulatedBench(arm, sim, clock, joints, sensor, world, drives, arduino, WorldTruth(world, clock))
