@@ -6,6 +6,7 @@ import click
 
 from hapticli import __version__
 from hapticli.cli.common import setup_logging
+from hapticli.cli.record import cmd as record_cmd
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -20,6 +21,7 @@ def cli(verbose: int, quiet: bool) -> None:
     setup_logging(verbose, quiet)
 
 
+cli.add_command(record_cmd)
 
 
 def main() -> None:

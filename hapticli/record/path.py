@@ -24,9 +24,11 @@ def tip_for_pad(arm: ArmConfig, pad: np.ndarray, direction: np.ndarray) -> np.nd
     return np.asarray(pad, dtype=float) - arm.sensor.spring_length * np.asarray(direction, dtype=float)
 
 
-def pad_pose_ik(arm: ArmConfig, pad: np.ndarray, direction: np.ndarray, q0: np.ndarray | None) -> np.ndarray:
-    """Joint angles that put the pad at `pad` with the finger along `direction`; raises Unreachable."""
-    return inverse(arm, tip_for_pad(arm, pad, direction), direction, q0)
+def pad_pose_ik(arm: ArmConfig, pad: np.ndarray, direction: np.ndarray, q0: np.ndarray | None,
+                restarts: int = 8) -> np.ndarray:
+    """Joint angles that put the pad at `pad` with the finger along `direction`; raises Unreachable.
+    `restarts`: random starts after q0 and mid-range (fewer: faster failures, more missed solutions)."""
+    return inverse(arm, tip_for_pad(arm, pad, direction), direction, q0, restarts=restarts)
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ import numpy as np
 from hapticli.config.toml import get, get_vector, read_toml
 from hapticli.errors import ConfigError
 
-DEFAULT_APPROACH_SPEED = 0.02  # m/s: slow enough that the spring takes the impact, fast enough to make a spike
+DEFAULT_APPROACH_SPEED = 0.02  # m/s: slow enough for the spring to take the impact, fast enough for a spike
 MAX_APPROACH_SPEED = 0.2  # m/s: beyond this a guarded move is not guarded any more
 
 

@@ -37,7 +37,7 @@ from hapticli.hardware.joints import JointBus, JointSample
 from hapticli.hardware.sensor import ImuSample, SensorLink
 from hapticli.kinematics.chain import Unreachable, forward, link_poses
 from hapticli.kinematics.spring import pad_pose
-from hapticli.record.path import RayPath, pad_pose_ik, solve_ray
+from hapticli.record.path import PATH_STEP, RayPath, pad_pose_ik, solve_ray
 from hapticli.record.plan import ApproachRay, Plan
 from hapticli.record.stopping import StopRequest
 from hapticli.session.schema import BASE_FRAME, IMU_FRAME
@@ -55,6 +55,7 @@ class RecordSettings:
     settle_rate: float = 0.05  # rad/s: the pad has settled once |angular velocity| stays below this ...
     settle_time: float = 0.1  # ... for this long (and at least the sensor's free-air noise allows)
     max_dwell: float = 1.0  # s: give up waiting for the pad to settle
+    free_wait: float = 0.3  # s to wait at a ray's start for the detector to leave a contact begun in travel
     detector_warmup: float = 3.0  # s of still free-air samples for the detector's noise and alignment: the
     # fusion error wanders slowly (BNO055: ~1 deg over ~0.5 s), a shorter look underestimates it
     max_joint_lag: float = 0.15  # s an IMU sample may wait for the joint state of its time (TPDOs can come
@@ -65,7 +66,15 @@ class RecordSettings:
     position_tolerance_counts: int = 3  # encoder counts: a joint within this of its set-point has arrived
 
 
-RAMP_SEGMENTS = 3  # set-point segments over which a streamed move reaches its speed
+RAMP_TIME = 0.15  # s over which a streamed move reaches its speed: a step to full speed would be an
+# acceleration spike of its own, which the detector could take for an impact
+
+
+def _ramped_distance(speed: float, elapsed: float) -> float:
+    """Distance covered after `elapsed` s when the speed rises linearly over RAMP_TIME, then stays."""
+    if elapsed < RAMP_TIME:
+        return 0.5 * speed * elapsed * elapsed / RAMP_TIME
+    return speed * (elapsed - 0.5 * RAMP_TIME)
 
 
 class TruthSource(Protocol):
@@ -94,12 +103,18 @@ class RecordSummary:
 
     def line(self) -> str:
         """The progress line: contacts made of planned, misses, elapsed."""
-        return (f"contacts {self.contacts}/{self.planned}, misses {self.misses}, unreachable {self.unreachable}, "
-                f"elapsed {self.wall_seconds:.1f} s (session {self.session_seconds:.1f} s)")
+        return (f"contacts {self.contacts}/{self.planned}, misses {self.misses}, "
+                f"unreachable {self.unreachable}, elapsed {self.wall_seconds:.1f} s "
+                f"(session {self.session_seconds:.1f} s)")
 
 
 class _Stopped(Exception):
     """Internal: a stop request seen by the plan thread."""
+
+
+def _channels_text(last: tuple[float, float, float] | None) -> str:
+    """The detector's channels at its newest sample, for event texts."""
+    return "" if last is None else f" (|a| {last[1]:.1f} m/s^2, tilt {np.degrees(last[2]):.1f} deg)"
 
 
 def tf_transforms(arm: ArmConfig, q: np.ndarray) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
@@ -148,6 +163,7 @@ class Recorder:
         self._error: BaseException | None = None
         self._contact = threading.Event()
         self._make_time = 0.0
+        self._guard_from = np.inf  # session time since which detector events count for the guarded move
         self._make_channels: tuple[float, float, float] | None = None  # (t, accel, tilt) that decided it
         self._last_motion_t = -np.inf  # last IMU sample whose angular speed was above the settle rate
         self._settle_rate = self.settings.settle_rate
@@ -209,8 +225,8 @@ class Recorder:
         while not self.detector.ready:
             self._check()
             if self.clock.now() > deadline:
-                raise HardwareError(f"sensor {getattr(self.sensor, 'port_url', '')}: no usable IMU stream within "
-                                    f"{self.settings.warmup_timeout:g} s (is the Arduino sending?)")
+                raise HardwareError(f"sensor {getattr(self.sensor, 'port_url', '')}: no usable IMU stream "
+                                    f"within {self.settings.warmup_timeout:g} s (is the Arduino sending?)")
             self.clock.sleep(self.settings.tick)
         gyro = np.array(self._warm_gyro)
         if gyro.size:  # settle threshold at least 5x the free-air gyro noise (robust)
@@ -242,10 +258,8 @@ class Recorder:
             self._dwell()
             R, p = forward(self.arm, self._position())
             pad = pad_pose(self.arm.sensor, R, p)[1]
-            why = "" if channels is None else (f" (|a| {channels[1]:.1f} m/s^2, tilt "
-                                               f"{np.degrees(channels[2]):.1f} deg)")
-            self._event("contact", f"ray {i}: contact made at t={t_make:.3f} s{why} after "
-                                   f"{path.s[index] * 1000:.1f} mm; pad (unbent) at "
+            self._event("contact", f"ray {i}: contact made at t={t_make:.3f} s{_channels_text(channels)} "
+                                   f"after {path.s[index] * 1000:.1f} mm; pad (unbent) at "
                                    f"{np.round(pad, 4).tolist()} m")
             outcome = "contact"
         else:
@@ -261,24 +275,26 @@ class Recorder:
 
     def _travel_waypoints(self, i: int, ray: ApproachRay, path: RayPath, clearance_z: float | None
                           ) -> list[np.ndarray]:
-        """Up to the clearance height where the pad is, then over the ray's start (nothing without one)."""
+        """Up to the clearance height where the pad is, turn the finger to the ray's direction there, across
+        at that height, down to the ray's start (nothing without a clearance height). Each leg changes either
+        the pad's position or the finger's direction, so a joint-space move stays close to it."""
         if clearance_z is None:
             return []
         q_now = self._position()
         R, p = forward(self.arm, q_now)
         pad = pad_pose(self.arm.sensor, R, p)[1]
-        targets = []
-        if pad[2] < clearance_z:
-            targets.append((np.array([pad[0], pad[1], clearance_z]), R[:, 2], q_now))
-        if ray.start[2] < clearance_z:
-            targets.append((np.array([ray.start[0], ray.start[1], clearance_z]), ray.direction, path.q[0]))
+        lift = np.array([pad[0], pad[1], max(pad[2], clearance_z)])
+        over = np.array([ray.start[0], ray.start[1], max(ray.start[2], clearance_z)])
+        legs = [(lift, ray.direction, path.q[0]), (over, ray.direction, path.q[0])]
+        if pad[2] < clearance_z:  # first straight up, keeping the finger's direction
+            legs.insert(0, (lift, R[:, 2], q_now))
         out = []
-        for pad_target, direction, q0 in targets:
+        for pad_target, direction, q0 in legs:
             try:
-                out.append(pad_pose_ik(self.arm, pad_target, direction, q0))
+                out.append(pad_pose_ik(self.arm, pad_target, direction, out[-1] if out else q0))
             except Unreachable:
-                self._event("warning", f"ray {i}: clearance waypoint {np.round(pad_target, 3).tolist()} "
-                                       "out of reach, moving directly")
+                self._event("warning", f"ray {i}: travel waypoint {np.round(pad_target, 3).tolist()} out of "
+                                       "reach, skipped")
         return out
 
     def _travel(self, q: np.ndarray) -> None:
@@ -296,54 +312,63 @@ class Recorder:
         deadline = self.clock.now() + expected + self.settings.move_margin
         while True:
             self._check()
-            s = self.joints.latest()
-            if np.all(np.abs(np.asarray(s.position) - q) <= self._tolerance):
+            if self._arrived(q):
                 return
             if self.clock.now() > deadline:
-                worst = int(np.argmax(np.abs(np.asarray(s.position) - q)))
-                raise HardwareError(f"joint {self._names[worst]} (node {self.arm.joints[worst].node_id}) did not "
-                                    f"reach its set-point within {expected + self.settings.move_margin:.1f} s")
+                worst = int(np.argmax(np.abs(np.asarray(self.joints.latest().position) - q)))
+                joint = self.arm.joints[worst]
+                raise HardwareError(f"joint {joint.name} (node {joint.node_id}) did not reach its set-point "
+                                    f"within {expected + self.settings.move_margin:.1f} s")
             self.clock.sleep(self.settings.tick)
 
     def _stream(self, path: RayPath, i_from: int, i_to: int, speed: float, guarded: bool) -> int:
-        """Set-points along the path from index i_from to i_to at `speed` (m/s of the pad). A guarded move
-        halts on the first make event; returns the index of the last set-point sent."""
+        """Move the pad along the path from index i_from to i_to at `speed` (m/s), by time: every tick the
+        set-point is the path sample one step ahead of where the pad should be by now, so a slow bus (a
+        set-point is several SDO transfers per drive) only makes the set-points coarser, never the move
+        slower or the guard blind. A guarded move halts as soon as the detector reports contact. Returns
+        the index of the last set-point sent."""
         if guarded:
+            self._guard_from = self.clock.now()
             self._contact.clear()
-        step = -1 if i_to < i_from else 1
-        indices = range(i_from + step, i_to + step, step)
+        forward_ = i_to >= i_from
+        s_from, s_to = path.s[i_from], path.s[i_to]
         index = i_from
         t_start = self.clock.now()
-        t_next = t_start
-        for n, k in enumerate(indices):
-            dq = np.abs(path.q[k] - path.q[k - step])
-            # ramp the speed up over the first segments: a step to full speed would be an acceleration
-            # spike of its own, which the detector could take for an impact
-            dt = abs(path.s[k] - path.s[k - step]) / (speed * min(1.0, (n + 1) / RAMP_SEGMENTS))
-            t_next += dt
-            self.joints.move_to(path.q[k], np.clip(dq / dt, 1e-3 * self._vmax, self._vmax))
-            index = k
-            self._on_ray = (path, index)
-            while self.clock.now() < t_next:
-                self._check(allow_stop=guarded)
-                if guarded and self._contact.is_set():
-                    self._halt()
-                    return index
-                self.clock.sleep(min(self.settings.tick, t_next - self.clock.now()))
-        if not guarded:
-            self._wait_reached(path.q[index], 0.0)
-            return index
-        # the last set-point: wait for the arm to get there, still guarded
-        deadline = self.clock.now() + self.settings.move_margin
-        while self.clock.now() < deadline:
-            self._check()
-            if self._contact.is_set():
+        while True:
+            self._check(allow_stop=guarded)
+            if guarded and self._contact.is_set():
                 self._halt()
                 return index
-            if np.all(np.abs(np.asarray(self.joints.latest().position) - path.q[index]) <= self._tolerance):
+            done = min(_ramped_distance(speed, self.clock.now() - t_start) + PATH_STEP, abs(s_to - s_from))
+            k = path.index_at(s_from + done) if forward_ else int(np.searchsorted(path.s, s_from - done))
+            k = max(k, index) if forward_ else min(k, index)
+            if k != index:
+                dq = np.abs(path.q[k] - path.q[index])
+                velocity = dq / max(abs(path.s[k] - path.s[index]), 1e-9) * speed
+                self.joints.move_to(path.q[k], np.clip(velocity, 1e-3 * self._vmax, self._vmax))
+                index = k
+                self._on_ray = (path, index)
+            if index == i_to:
                 break
             self.clock.sleep(self.settings.tick)
+        # the last set-point: wait for the arm to get there (still guarded)
+        deadline = self.clock.now() + self.settings.move_margin
+        while not self._arrived(path.q[index]):
+            self._check(allow_stop=guarded)
+            if guarded and self._contact.is_set():
+                self._halt()
+                return index
+            if self.clock.now() > deadline:
+                if guarded:
+                    return index
+                raise HardwareError(f"joints on {self.arm.name}: the arm did not follow the path set-points "
+                                    f"within {self.settings.move_margin:.1f} s")
+            self.clock.sleep(self.settings.tick)
         return index
+
+    def _arrived(self, q: np.ndarray) -> bool:
+        """Every joint within a few encoder counts of q."""
+        return bool(np.all(np.abs(np.asarray(self.joints.latest().position) - q) <= self._tolerance))
 
     def _halt(self) -> None:
         """Stop where the arm is: a new set-point at the current position (the drives brake to it)."""
@@ -375,14 +400,13 @@ class Recorder:
 
     def _wait_free(self, i: int) -> None:
         """Before a guarded move the detector must be out of contact (a make during travel has ended)."""
-        deadline = self.clock.now() + self.settings.max_dwell
+        deadline = self.clock.now() + self.settings.free_wait
         while self.detector.in_contact and self.clock.now() < deadline:
             self._check()
             self.clock.sleep(self.settings.tick)
         if self.detector.in_contact:
-            last = self.detector.last
-            now = "" if last is None else f" (|a| {last[1]:.1f} m/s^2, tilt {np.degrees(last[2]):.1f} deg)"
-            self._event("warning", f"ray {i}: detector still in contact at the ray's start{now}")
+            self._event("warning", f"ray {i}: detector still in contact at the ray's start"
+                                   f"{_channels_text(self.detector.last)}")
 
     def _safe_stop(self) -> None:
         """After a stop request: halt, then retract along the ray unless the request was urgent."""
@@ -459,14 +483,23 @@ class Recorder:
 
     def _on_events(self, events: list) -> None:
         for e in events:
-            last = self.detector.last
-            channels = "" if last is None else f", |a| {last[1]:.1f} m/s^2, tilt {np.degrees(last[2]):.1f} deg"
-            self.writer.write_event(e.t_decided, f"detector_{e.kind}", f"at t={e.t:.3f} s{channels}"
+            self.writer.write_event(e.t_decided, f"detector_{e.kind}", f"at t={e.t:.3f} s"
+                                    f"{_channels_text(self.detector.last)}"
                                     + (f", confirmed {e.confirmed}" if e.kind is EventKind.BREAK else ""))
-            if e.kind is EventKind.MAKE and not self._contact.is_set():
-                self._make_time = e.t
-                self._make_channels = self.detector.last
-                self._contact.set()
+            if e.kind is EventKind.MAKE and e.t >= self._guard_from and not self._contact.is_set():
+                self._touch(e.t)
+        last = self.detector.last
+        thresholds = self.detector.thresholds
+        if (last is not None and thresholds is not None and last[0] >= self._guard_from
+                and last[2] > thresholds.tilt_make and not self._contact.is_set()):
+            # the state machine may still be in a contact that began during travel (no new make edge):
+            # the pad tilting beyond the make threshold during the guarded move is contact all the same
+            self._touch(last[0])
+
+    def _touch(self, t: float) -> None:
+        self._make_time = t
+        self._make_channels = self.detector.last
+        self._contact.set()
 
     def _finish_streams(self) -> None:
         """Stop the recording thread, write what is still queued, close the detector and the truth."""

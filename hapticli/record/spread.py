@@ -34,9 +34,11 @@ CREASE_RADIUS = 0.008  # m: no rays this close to an edge (normals turning by mo
 CREASE_ANGLE = np.radians(25.0)
 NORMAL_WEIGHT = 0.03  # m per rad of normal difference in the spreading metric
 MAX_DOWNWARD = -0.2  # smallest normal z: faces that look down (undersides) cannot be approached from above
-UNREACHABLE_RADIUS = 0.006  # m (in the spreading metric) around an unreachable candidate not tried
+UNREACHABLE_RADIUS = 0.015  # m (in the spreading metric) around an unreachable candidate not tried
 APPROACH_TILT = np.radians(18.0)  # rays meet the surface this far off its normal (max bend is 40 deg)
-AZIMUTHS = 6  # tilt directions tried around a 3-D normal
+PLANNING_RESTARTS = 1  # IK restarts per reachability test: most candidates that fail are far out of reach
+AZIMUTHS = 6  # tilt directions around a 3-D normal, of which the TRIED most downward ones are tried
+TRIED = 3
 SECTION_SPACING = 0.001  # m between candidates along a planar arm's section
 SURFACE_SAMPLES = 6000  # candidates on a 3-D object's surface
 
@@ -82,7 +84,7 @@ def _drop_unsuitable(mesh: trimesh.Trimesh, p: np.ndarray, n: np.ndarray) -> tup
     if len(p) == 0:
         return p, n
     # the line from the stand-off to the target must meet the object first at the target
-    index_tri, index_ray, hits = mesh.ray.intersects_id(start, -n, multiple_hits=False, return_locations=True)
+    _, index_ray, hits = mesh.ray.intersects_id(start, -n, multiple_hits=False, return_locations=True)
     first = np.full(len(p), np.inf)
     first[index_ray] = np.linalg.norm(hits - start[index_ray], axis=1)
     clear = np.abs(first - STANDOFF) < 0.002
@@ -98,7 +100,7 @@ def _reachable(arm: ArmConfig, ray: ApproachRay, target: np.ndarray, q_home: np.
     q = q_home
     try:
         for pad in (ray.start, target, ray.point(ray.max_travel)):
-            q = pad_pose_ik(arm, pad, ray.direction, q)
+            q = pad_pose_ik(arm, pad, ray.direction, q, restarts=PLANNING_RESTARTS)
     except Unreachable:
         return False
     return True
@@ -116,7 +118,7 @@ def _approach_directions(n: np.ndarray, plane_normal: np.ndarray | None) -> list
         w = np.cross(n, u)
         axes = [np.cos(a) * u + np.sin(a) * w for a in np.linspace(0, 2 * np.pi, AZIMUTHS, endpoint=False)]
     dirs = [Rotation.from_rotvec(APPROACH_TILT * a).apply(-n) for a in axes]
-    return sorted(dirs, key=lambda d: d[2])
+    return sorted(dirs, key=lambda d: d[2])[:TRIED]
 
 
 def _first_usable_ray(mesh: trimesh.Trimesh, arm: ArmConfig, p: np.ndarray, n: np.ndarray, speed: float,

@@ -144,7 +144,8 @@ def _start_drives(arm: ArmConfig, channel: str, clock: ScaledClock, q0: np.ndarr
     return network, drives
 
 
-def _source_at(world: World, model: Bno055Model, drives: list[_TimedDrive]) -> Callable[[float], RawRegisters]:
+def _source_at(world: World, model: Bno055Model, drives: list[_TimedDrive]
+               ) -> Callable[[float], RawRegisters]:
     """The Arduino's register source, with the drives' true angles at the frame's own time t."""
 
     def source(t: float) -> RawRegisters:
@@ -179,4 +180,5 @@ def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None
         stack.callback(host_bus.shutdown)
         joints = CanOpenJointBus(arm, host_bus, clock)
         stack.callback(joints.close)
-        yield SimulatedBench(arm, sim, clock, joints, sensor, world, drives, arduino, WorldTruth(world, clock))
+        truth = WorldTruth(world, clock)
+        yield SimulatedBench(arm, sim, clock, joints, sensor, world, drives, arduino, truth)
