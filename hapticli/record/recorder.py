@@ -66,6 +66,8 @@ class RecordSettings:
     position_tolerance_counts: int = 3  # encoder counts: a joint within this of its set-point has arrived
 
 
+SET_POINT_LEAD = 0.3  # s of travel that the set-point is ahead of the pad: the drives never reach it and
+# brake before the next one comes (a stop-and-go is an acceleration the detector could take for an impact)
 RAMP_TIME = 0.15  # s over which a streamed move reaches its speed: a step to full speed would be an
 # acceleration spike of its own, which the detector could take for an impact
 
@@ -184,6 +186,9 @@ class Recorder:
             summary.wall_seconds = time.monotonic() - wall0
             summary.session_seconds = self.clock.now() - t0
 
+        # frames queued before the session started (a serial port buffers them from the moment it opens) are
+        # not part of it: they would arrive all at once, stale
+        self.sensor.read(0.0)
         self.joints.subscribe(self._joint_queue.append)
         self._thread = threading.Thread(target=self._record_loop, name="recorder-streams", daemon=True)
         self._thread.start()
@@ -323,7 +328,8 @@ class Recorder:
 
     def _stream(self, path: RayPath, i_from: int, i_to: int, speed: float, guarded: bool) -> int:
         """Move the pad along the path from index i_from to i_to at `speed` (m/s), by time: every tick the
-        set-point is the path sample one step ahead of where the pad should be by now, so a slow bus (a
+        set-point is the path sample SET_POINT_LEAD ahead of where the pad should be by now (the profile
+        velocity sets the speed), so a slow bus (a
         set-point is several SDO transfers per drive) only makes the set-points coarser, never the move
         slower or the guard blind. A guarded move halts as soon as the detector reports contact. Returns
         the index of the last set-point sent."""
@@ -339,7 +345,8 @@ class Recorder:
             if guarded and self._contact.is_set():
                 self._halt()
                 return index
-            done = min(_ramped_distance(speed, self.clock.now() - t_start) + PATH_STEP, abs(s_to - s_from))
+            lead = max(PATH_STEP, speed * SET_POINT_LEAD)
+            done = min(_ramped_distance(speed, self.clock.now() - t_start) + lead, abs(s_to - s_from))
             k = path.index_at(s_from + done) if forward_ else int(np.searchsorted(path.s, s_from - done))
             k = max(k, index) if forward_ else min(k, index)
             if k != index:

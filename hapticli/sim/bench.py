@@ -171,14 +171,16 @@ def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None
     with contextlib.ExitStack() as stack:
         network, drives = _start_drives(arm, channel, clock, q0)
         stack.callback(_stop_drives, network, drives)
+        host_bus = can.Bus(interface="virtual", channel=channel)
+        stack.callback(host_bus.shutdown)
+        joints = CanOpenJointBus(arm, host_bus, clock)
+        stack.callback(joints.close)
+        # the Arduino last, right before its reader: frames queued in the pty before anyone reads them are
+        # a backlog that arrives all at once
         arduino = EmulatedArduino(_source_at(world, model, drives), clock, rate_hz=sim.sensor.rate_hz)
         stack.callback(arduino.close)
         arduino.start()
         sensor = SerialSensorLink(arduino.port, arm.sensor.baudrate, clock)
         stack.callback(sensor.close)
-        host_bus = can.Bus(interface="virtual", channel=channel)
-        stack.callback(host_bus.shutdown)
-        joints = CanOpenJointBus(arm, host_bus, clock)
-        stack.callback(joints.close)
         truth = WorldTruth(world, clock)
         yield SimulatedBench(arm, sim, clock, joints, sensor, world, drives, arduino, truth)
