@@ -10,12 +10,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from hapticli.config.arm import ArmConfig
 from hapticli.kinematics.chain import Unreachable, inverse
 from hapticli.record.plan import ApproachRay
 
 PATH_STEP = 0.002  # m between IK samples along a ray: set-point spacing of a guarded move
+TRAVEL_STEP = 0.005  # m between IK samples of a travel move
 
 
 def tip_for_pad(arm: ArmConfig, pad: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -32,25 +34,65 @@ def pad_pose_ik(arm: ArmConfig, pad: np.ndarray, direction: np.ndarray, q0: np.n
 
 
 @dataclass(frozen=True)
-class RayPath:
-    """A ray solved into joint space: arc lengths s (K,) from the start and joint vectors q (K,J)."""
+class JointPath:
+    """A pad motion solved into joint space: path parameter s (K,) in metres (pad travel, plus
+    TURN_LENGTH per radian of finger turn) and joint vectors q (K,J), continuous in joint space."""
 
-    ray: ApproachRay
     s: np.ndarray
     q: np.ndarray
-
-    @property
-    def complete(self) -> bool:
-        """True when the whole max travel is reachable; otherwise the path ends where reach ends."""
-        return bool(self.s[-1] >= self.ray.max_travel - 1e-9)
 
     @property
     def length(self) -> float:
         return float(self.s[-1])
 
     def index_at(self, s: float) -> int:
-        """Index of the last sample at or before arc length s."""
+        """Index of the last sample at or before s."""
         return int(np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 1))
+
+
+@dataclass(frozen=True)
+class RayPath(JointPath):
+    """An approach ray solved into joint space (s is the distance along the ray)."""
+
+    ray: ApproachRay
+
+    @property
+    def complete(self) -> bool:
+        """True when the whole max travel is reachable; otherwise the path ends where reach ends."""
+        return bool(self.s[-1] >= self.ray.max_travel - 1e-9)
+
+
+TURN_LENGTH = 0.1  # m of path per radian of finger turn: paces a turn in place like a short move
+MAX_JOINT_STEP = 0.25  # rad between neighbouring samples; more means IK jumped to another branch
+
+
+def _direction_at(d_from: np.ndarray, d_to: np.ndarray, u: float) -> np.ndarray:
+    """The finger direction a fraction u of the way (great circle) from d_from to d_to."""
+    axis = np.cross(d_from, d_to)
+    norm = float(np.linalg.norm(axis))
+    angle = float(np.arctan2(norm, d_from @ d_to))
+    if norm < 1e-12:
+        return d_from
+    return Rotation.from_rotvec(axis / norm * angle * u).apply(d_from)
+
+
+def solve_line(arm: ArmConfig, pad_from: np.ndarray, pad_to: np.ndarray, d_from: np.ndarray,
+               d_to: np.ndarray, q0: np.ndarray | None, step: float = TRAVEL_STEP) -> JointPath:
+    """The pad on the straight line pad_from -> pad_to while the finger turns from d_from to d_to, by IK
+    every `step` of path, warm-started; raises Unreachable when any sample is out of reach or the
+    solution would jump branches (a joint-space move between the ends could sweep through the object)."""
+    pad_from, pad_to = np.asarray(pad_from, dtype=float), np.asarray(pad_to, dtype=float)
+    angle = float(np.arccos(np.clip(np.asarray(d_from) @ np.asarray(d_to), -1.0, 1.0)))
+    length = max(float(np.linalg.norm(pad_to - pad_from)), TURN_LENGTH * angle)
+    u = np.linspace(0.0, 1.0, max(1, int(np.ceil(length / step))) + 1)
+    qs: list[np.ndarray] = []
+    for ui in u:
+        d = _direction_at(np.asarray(d_from, dtype=float), np.asarray(d_to, dtype=float), ui)
+        q = pad_pose_ik(arm, pad_from + ui * (pad_to - pad_from), d, qs[-1] if qs else q0)
+        if qs and np.max(np.abs(q - qs[-1])) > MAX_JOINT_STEP:
+            raise Unreachable(f"the line to {np.round(pad_to, 3).tolist()} crosses an IK branch change")
+        qs.append(q)
+    return JointPath(u * length, np.array(qs))
 
 
 def solve_ray(arm: ArmConfig, ray: ApproachRay, q0: np.ndarray | None, step: float = PATH_STEP) -> RayPath:
@@ -66,8 +108,7 @@ def solve_ray(arm: ArmConfig, ray: ApproachRay, q0: np.ndarray | None, step: flo
             q = pad_pose_ik(arm, ray.point(s), ray.direction, qs[-1])
         except Unreachable:
             break
-        # a jump to another IK branch would swing the arm through the object: treat it as the end of reach
-        if np.max(np.abs(q - qs[-1])) > 0.2:
+        if np.max(np.abs(q - qs[-1])) > MAX_JOINT_STEP:  # another branch: the end of continuous reach
             break
         qs.append(q)
-    return RayPath(ray, s_all[: len(qs)], np.array(qs))
+    return RayPath(s_all[: len(qs)], np.array(qs), ray)

@@ -18,6 +18,7 @@ summary. Either way everything recorded so far is in the session, whose owner th
 from __future__ import annotations
 
 import contextlib
+import itertools
 import threading
 import time
 from collections import deque
@@ -37,7 +38,7 @@ from hapticli.hardware.joints import JointBus, JointSample
 from hapticli.hardware.sensor import ImuSample, SensorLink
 from hapticli.kinematics.chain import Unreachable, forward, link_poses
 from hapticli.kinematics.spring import pad_pose
-from hapticli.record.path import PATH_STEP, RayPath, pad_pose_ik, solve_ray
+from hapticli.record.path import PATH_STEP, JointPath, RayPath, pad_pose_ik, solve_line, solve_ray
 from hapticli.record.plan import ApproachRay, Plan
 from hapticli.record.stopping import StopRequest
 from hapticli.session.schema import BASE_FRAME, IMU_FRAME
@@ -48,12 +49,13 @@ from hapticli.session.writer import SessionWriter
 class RecordSettings:
     """How the arm moves between and along rays (session-clock seconds, SI units)."""
 
-    travel_speed: float = 0.7  # fraction of each joint's max velocity for moves between rays
+    travel_speed: float = 0.7  # fraction of each joint's max velocity for joint-space moves
+    travel_speed_pad: float = 0.1  # m/s of the pad on the straight legs between rays
     retract_speed: float = 0.05  # m/s back along a ray after a contact or a miss
     tick: float = 0.01  # s between checks of the plan thread
     free_air_pause: float = 0.3  # s still at each ray's start: free-air samples for the earth->base alignment
     settle_rate: float = 0.05  # rad/s: the pad has settled once |angular velocity| stays below this ...
-    settle_time: float = 0.1  # ... for this long (and at least the sensor's free-air noise allows)
+    settle_time: float = 0.2  # ... for this long (longer than the detector's minimum contact duration)
     max_dwell: float = 1.0  # s: give up waiting for the pad to settle
     free_wait: float = 0.3  # s to wait at a ray's start for the detector to leave a contact begun in travel
     detector_warmup: float = 3.0  # s of still free-air samples for the detector's noise and alignment: the
@@ -66,8 +68,10 @@ class RecordSettings:
     position_tolerance_counts: int = 3  # encoder counts: a joint within this of its set-point has arrived
 
 
+MAX_UNCONFIRMED = 3  # makes without tilt (impacts, the arm's own jerks) after which a ray is given up
 SET_POINT_LEAD = 0.3  # s of travel that the set-point is ahead of the pad: the drives never reach it and
 # brake before the next one comes (a stop-and-go is an acceleration the detector could take for an impact)
+TRAVEL_LEAD = 0.1  # s: unguarded moves keep their set-points closer, so the pad stays near its line
 RAMP_TIME = 0.15  # s over which a streamed move reaches its speed: a step to full speed would be an
 # acceleration spike of its own, which the detector could take for an impact
 
@@ -159,6 +163,7 @@ class Recorder:
         self._tolerance = np.array([self.settings.position_tolerance_counts / j.counts_per_radian
                                     for j in arm.joints])
         self._vmax = np.array([j.max_velocity for j in arm.joints])
+        self._amax = np.array([j.max_acceleration for j in arm.joints])
         self._joint_queue: deque[JointSample] = deque()
         self._quit = threading.Event()
         self._fault: HardwareError | None = None
@@ -175,6 +180,7 @@ class Recorder:
         self._on_ray: tuple[RayPath, int] | None = None  # the ray the pad is on, and the last set-point index
         self._imu_count = 0
         self._joint_count = 0
+        self._parking = np.zeros(arm.dof)  # the pose at enable(): assumed clear of everything
 
     # -- the plan ------------------------------------------------------------------------------------
 
@@ -196,6 +202,7 @@ class Recorder:
         self._event("start", f"plan {plan.origin}: {len(plan.rays)} rays")
         try:
             self.joints.enable()
+            self._parking = self._position()
             self._warm_up()
             for i, ray in enumerate(plan.rays):
                 outcome = self._explore(i, ray, plan)
@@ -251,25 +258,32 @@ class Recorder:
         if not path.complete:
             self._event("unreachable", f"ray {i}: reachable for {path.length * 1000:.0f} of "
                                        f"{ray.max_travel * 1000:.0f} mm only")
-        for q in self._travel_waypoints(i, ray, path, plan.clearance_z):
-            self._travel(q)
-        self._travel(path.q[0])
+        self._travel_to(i, ray, path, plan.clearance_z)
         self._on_ray = (path, 0)
         self._pause(self.settings.free_air_pause)
         self._wait_free(i)
-        index = self._stream(path, 0, len(path.s) - 1, ray.speed, guarded=True)
-        if self._contact.is_set():
+        index, outcome = 0, "miss"
+        for _ in range(MAX_UNCONFIRMED + 1):
+            index = self._stream(path, index, len(path.s) - 1, ray.speed, guarded=True)
+            if not self._contact.is_set():
+                break
             t_make, channels = self._make_time, self._make_channels
-            self._dwell()
+            confirmed = self._dwell()
             R, p = forward(self.arm, self._position())
             pad = pad_pose(self.arm.sensor, R, p)[1]
-            self._event("contact", f"ray {i}: contact made at t={t_make:.3f} s{_channels_text(channels)} "
-                                   f"after {path.s[index] * 1000:.1f} mm; pad (unbent) at "
-                                   f"{np.round(pad, 4).tolist()} m")
-            outcome = "contact"
-        else:
+            travelled = float((pad - ray.start) @ ray.direction)
+            if confirmed:
+                self.writer.write_event(t_make, "contact", f"ray {i}: contact made{_channels_text(channels)} "
+                                        f"after {travelled * 1000:.1f} mm; pad (unbent) at "
+                                        f"{np.round(pad, 4).tolist()} m")
+                outcome = "contact"
+                break
+            # the detector's own test of a real contact (a confirmed break): the pad stays tilted
+            self.writer.write_event(t_make, "unconfirmed", f"ray {i}: make{_channels_text(channels)} after "
+                                    f"{travelled * 1000:.1f} mm without the pad tilting; going on")
+            index = int(np.argmin(np.linalg.norm(path.q - self._position(), axis=1)))
+        if outcome == "miss":
             self._event("miss", f"ray {i}: no contact within {path.length * 1000:.0f} mm of travel")
-            outcome = "miss"
         self._retract()
         return outcome
 
@@ -278,29 +292,36 @@ class Recorder:
     def _position(self) -> np.ndarray:
         return np.clip(np.asarray(self.joints.latest().position, dtype=float), self.arm.lower, self.arm.upper)
 
-    def _travel_waypoints(self, i: int, ray: ApproachRay, path: RayPath, clearance_z: float | None
-                          ) -> list[np.ndarray]:
-        """Up to the clearance height where the pad is, turn the finger to the ray's direction there, across
-        at that height, down to the ray's start (nothing without a clearance height). Each leg changes either
-        the pad's position or the finger's direction, so a joint-space move stays close to it."""
-        if clearance_z is None:
-            return []
-        q_now = self._position()
-        R, p = forward(self.arm, q_now)
-        pad = pad_pose(self.arm.sensor, R, p)[1]
-        lift = np.array([pad[0], pad[1], max(pad[2], clearance_z)])
-        over = np.array([ray.start[0], ray.start[1], max(ray.start[2], clearance_z)])
-        legs = [(lift, ray.direction, path.q[0]), (over, ray.direction, path.q[0])]
-        if pad[2] < clearance_z:  # first straight up, keeping the finger's direction
-            legs.insert(0, (lift, R[:, 2], q_now))
-        out = []
-        for pad_target, direction, q0 in legs:
+    def _travel_to(self, i: int, ray: ApproachRay, path: RayPath, clearance_z: float | None) -> None:
+        """To the ray's start in straight legs: up to the clearance height where the pad is, across at that
+        height, turn the finger to the ray's direction above the start, down to it (without a clearance
+        height: one straight leg). Each leg is streamed like an approach, so the pad stays on its line; a leg
+        that cannot be followed (out of reach, IK branch change) becomes a joint-space move to its end."""
+        R, p = forward(self.arm, self._position())
+        pad, d_now = pad_pose(self.arm.sensor, R, p)[1], R[:, 2]
+        points = [(pad, d_now)]
+        if clearance_z is not None:
+            lift = np.array([pad[0], pad[1], max(pad[2], clearance_z)])
+            over = np.array([ray.start[0], ray.start[1], max(ray.start[2], clearance_z)])
+            points += [(lift, d_now), (over, d_now), (over, ray.direction)]
+        points.append((ray.start, ray.direction))
+        for (a, d_a), (b, d_b) in itertools.pairwise(points):
+            if np.linalg.norm(b - a) < 1e-4 and d_a @ d_b > np.cos(1e-3):
+                continue
             try:
-                out.append(pad_pose_ik(self.arm, pad_target, direction, out[-1] if out else q0))
-            except Unreachable:
-                self._event("warning", f"ray {i}: travel waypoint {np.round(pad_target, 3).tolist()} out of "
-                                       "reach, skipped")
-        return out
+                leg = solve_line(self.arm, a, b, d_a, d_b, self._position())
+            except Unreachable as exc:
+                self._event("warning", f"ray {i}: travel leg to {np.round(b, 3).tolist()}: {exc}; "
+                                       "through the parking pose in joint space")
+                # via the pose the session started in (parked clear of the object): a joint-space move
+                # between two configurations near the object could sweep the pad through it
+                self._travel(self._parking)
+                with contextlib.suppress(Unreachable):  # seeded from the configuration the descent needs
+                    self._travel(pad_pose_ik(self.arm, b, d_b, path.q[0]))
+                continue
+            self._travel(leg.q[0])
+            self._stream(leg, 0, len(leg.s) - 1, self.settings.travel_speed_pad, guarded=False)
+        self._travel(path.q[0])
 
     def _travel(self, q: np.ndarray) -> None:
         """A synchronous joint move (every joint arrives together) at the travel speed; waits for it."""
@@ -326,7 +347,7 @@ class Recorder:
                                     f"within {expected + self.settings.move_margin:.1f} s")
             self.clock.sleep(self.settings.tick)
 
-    def _stream(self, path: RayPath, i_from: int, i_to: int, speed: float, guarded: bool) -> int:
+    def _stream(self, path: JointPath, i_from: int, i_to: int, speed: float, guarded: bool) -> int:
         """Move the pad along the path from index i_from to i_to at `speed` (m/s), by time: every tick the
         set-point is the path sample SET_POINT_LEAD ahead of where the pad should be by now (the profile
         velocity sets the speed), so a slow bus (a
@@ -345,7 +366,7 @@ class Recorder:
             if guarded and self._contact.is_set():
                 self._halt()
                 return index
-            lead = max(PATH_STEP, speed * SET_POINT_LEAD)
+            lead = max(PATH_STEP, speed * (SET_POINT_LEAD if guarded else TRAVEL_LEAD))
             done = min(_ramped_distance(speed, self.clock.now() - t_start) + lead, abs(s_to - s_from))
             k = path.index_at(s_from + done) if forward_ else int(np.searchsorted(path.s, s_from - done))
             k = max(k, index) if forward_ else min(k, index)
@@ -378,17 +399,34 @@ class Recorder:
         return bool(np.all(np.abs(np.asarray(self.joints.latest().position) - q) <= self._tolerance))
 
     def _halt(self) -> None:
-        """Stop where the arm is: a new set-point at the current position (the drives brake to it)."""
-        self.joints.move_to(self._position(), self._vmax)
+        """Stop as soon as the drives can: the set-point is where each joint comes to rest braking at its
+        maximum deceleration from its current velocity (a set-point at the current position would be
+        passed and then returned to: the pad would lift off and touch again)."""
+        s = self.joints.latest()
+        v = np.asarray(s.velocity, dtype=float)
+        q_stop = np.asarray(s.position, dtype=float) + v * np.abs(v) / (2.0 * self._amax)
+        self.joints.move_to(np.clip(q_stop, self.arm.lower, self.arm.upper), self._vmax)
 
-    def _dwell(self) -> None:
-        """Wait until the pad has stopped turning (or max_dwell): the orientation is then the surface's."""
+    def _dwell(self) -> bool:
+        """Wait until the pad has stopped turning (or max_dwell): the orientation is then the surface's.
+        True when the contact is confirmed the way the detector confirms one: the tilt stayed above its
+        break threshold for at least its minimum contact duration."""
         t_halt = self.clock.now()
-        while self.clock.now() - t_halt < self.settings.max_dwell:
+        thresholds = self.detector.thresholds
+        tilted, last_t = 0.0, None
+        while True:
             self._check()
+            last = self.detector.last
+            if last is not None and thresholds is not None and last[0] != last_t:
+                if last_t is not None and last[2] > thresholds.tilt_break:
+                    tilted += max(last[0] - last_t, 0.0)
+                last_t = last[0]
+            # settled in the detector's own time: it evaluates samples up to max_joint_lag late
             quiet_since = max(t_halt, self._last_motion_t)
-            if self.clock.now() - quiet_since >= self.settings.settle_time:
-                return
+            seen = -np.inf if last_t is None else last_t
+            if (self.clock.now() - t_halt >= self.settings.max_dwell
+                    or seen - quiet_since >= self.settings.settle_time):
+                return thresholds is not None and tilted >= thresholds.min_duration
             self.clock.sleep(self.settings.tick)
 
     def _retract(self) -> None:

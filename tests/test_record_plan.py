@@ -1,0 +1,177 @@
+"""Plans: the TOML format, its errors, and rays spread over the reachable side of an object (no bench)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from click.testing import CliRunner
+
+from hapticli.cli.main import cli
+from hapticli.config.arm import load_arm
+from hapticli.errors import ConfigError, InputError
+from hapticli.record.path import solve_ray
+from hapticli.record.plan import DEFAULT_APPROACH_SPEED, load_plan, parse_plan
+from hapticli.record.spread import APPROACH_TILT, STANDOFF, spread_rays
+from hapticli.sim.objects import load_stl, make_object, place_on_table
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+
+PLAN = """
+approach_speed = 0.01
+clearance_z = 0.2
+[[rays]]
+start = [0.30, 0.0, 0.15]
+direction = [0.0, 0.0, -2.0]
+max_travel = 0.06
+[[rays]]
+start = [0.20, 0.0, 0.05]
+direction = [1.0, 0.0, 0.0]
+max_travel = 0.04
+speed = 0.03
+"""
+
+
+def test_plan_file_is_read_with_defaults_and_unit_directions(tmp_path: Path) -> None:
+    path = tmp_path / "plan.toml"
+    path.write_text(PLAN)
+    plan = load_plan(path)
+    assert len(plan.rays) == 2
+    assert plan.approach_speed == 0.01 and plan.clearance_z == 0.2
+    np.testing.assert_allclose(plan.rays[0].direction, [0.0, 0.0, -1.0])
+    assert plan.rays[0].speed == 0.01  # the plan's default
+    assert plan.rays[1].speed == 0.03  # its own
+    np.testing.assert_allclose(plan.rays[1].point(0.01), [0.21, 0.0, 0.05])
+
+
+def test_plan_written_as_toml_reads_back_the_same(tmp_path: Path) -> None:
+    path = tmp_path / "plan.toml"
+    path.write_text(PLAN)
+    plan = load_plan(path)
+    again = tmp_path / "again.toml"
+    again.write_text(plan.to_toml())
+    back = load_plan(again)
+    assert back.clearance_z == plan.clearance_z and back.approach_speed == plan.approach_speed
+    for a, b in zip(plan.rays, back.rays, strict=True):
+        np.testing.assert_allclose(a.start, b.start, atol=1e-6)
+        np.testing.assert_allclose(a.direction, b.direction, atol=1e-6)
+        assert a.max_travel == pytest.approx(b.max_travel) and a.speed == b.speed
+
+
+def test_plan_syntax_error_names_the_line(tmp_path: Path) -> None:
+    path = tmp_path / "plan.toml"
+    path.write_text("approach_speed = 0.02\n[[rays]]\nstart = [0.3, 0.0,, 0.1]\nmax_travel = 0.05\n")
+    with pytest.raises(ConfigError, match="line 3"):
+        load_plan(path)
+
+
+START = "start = [0.3, 0.0, 0.1]"
+DOWN = "direction = [0.0, 0.0, -1.0]"
+
+
+@pytest.mark.parametrize(
+    ("ray", "message"),
+    [
+        (f"{START}\ndirection = [0.0, 0.0, 0.0]\nmax_travel = 0.05", r"rays\[0\].*non-zero"),
+        (f"{START}\n{DOWN}\nmax_travel = -0.05", r"rays\[0\].max_travel"),
+        (f"{START}\n{DOWN}\nmax_travel = 0.05\nspeed = 2.0", r"rays\[0\].speed"),
+        (f"{DOWN}\nmax_travel = 0.05", r"rays\[0\]: missing key 'start'"),
+        (f"start = [0.3, 0.0]\n{DOWN}\nmax_travel = 0.05", r"rays\[0\].start: expected 3"),
+    ],
+)
+def test_bad_ray_values_name_the_ray(ray: str, message: str) -> None:
+    import tomllib
+
+    with pytest.raises(ConfigError, match=message):
+        parse_plan(tomllib.loads(f"[[rays]]\n{ray}\n"), "plan.toml")
+
+
+def test_a_plan_without_rays_is_refused() -> None:
+    with pytest.raises(ConfigError, match="missing key 'rays'"):
+        parse_plan({"approach_speed": 0.02}, "plan.toml")
+
+
+def _first_hits(mesh: trimesh.Trimesh, plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    starts = np.array([r.start for r in plan.rays])
+    dirs = np.array([r.direction for r in plan.rays])
+    tri, ray, loc = mesh.ray.intersects_id(starts, dirs, multiple_hits=False, return_locations=True)
+    order = np.argsort(ray)
+    assert np.array_equal(ray[order], np.arange(len(starts))), "every ray must meet the object"
+    return loc[order], mesh.face_normals[tri[order]], dirs
+
+
+def test_planar_rays_lie_in_the_arm_plane_meet_faces_obliquely_and_are_reachable() -> None:
+    arm = load_arm("planar4")
+    box = trimesh.creation.box([0.10, 0.08, 0.08])
+    box.apply_translation([0.28, 0.0, 0.04])
+    plan = spread_rays(box, arm, 8)
+    assert len(plan.rays) == 8
+    assert plan.clearance_z > box.bounds[1, 2]
+    hits, normals, dirs = _first_hits(box, plan)
+    starts = np.array([r.start for r in plan.rays])
+    np.testing.assert_allclose(starts[:, 1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(dirs[:, 1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(hits - starts, axis=1), STANDOFF, atol=0.002)
+    tilt = np.arccos(np.clip(-np.einsum("ij,ij->i", normals, dirs), -1, 1))
+    np.testing.assert_allclose(tilt, APPROACH_TILT, atol=np.radians(0.5))
+    assert normals[:, 2].min() > -0.2  # nothing from below
+    for ray in plan.rays:
+        assert solve_ray(arm, ray, None).complete
+    # spread: no two rays aim at nearly the same spot
+    d = np.linalg.norm(hits[:, None] - hits[None], axis=-1) + np.eye(len(hits))
+    assert d.min() > 0.005
+
+
+def test_default_stairs_plan_touches_treads_risers_and_top() -> None:
+    arm = load_arm("planar4")
+    stairs = place_on_table(make_object("stairs"), np.array([0.30, 0.0]))
+    plan = spread_rays(stairs, arm, 15)
+    assert len(plan.rays) == 15
+    hits, normals, _ = _first_hits(stairs, plan)
+    up = normals[:, 2] > 0.99
+    heights = {round(float(z), 3) for z in hits[up, 2]}
+    assert {0.03, 0.05, 0.1} <= heights  # first and second tread, top
+    assert np.sum(normals[:, 0] < -0.99) >= 3  # risers facing the arm
+
+
+def test_nothing_within_reach_is_an_input_error() -> None:
+    far = trimesh.creation.box([0.1, 0.1, 0.1])
+    far.apply_translation([3.0, 0.0, 0.05])
+    with pytest.raises(InputError, match="within reach"):
+        spread_rays(far, load_arm("planar4"), 5)
+
+
+def test_arm6_rays_over_a_shared_mesh_start_outside_and_are_reachable() -> None:
+    path = SHARED / "meshes" / "YcbMustardBottle.stl"
+    if not path.exists():
+        pytest.skip(f"{path} not present")
+    arm = load_arm("arm6")
+    bottle = place_on_table(load_stl(path, 0.15), np.array([0.30, 0.0]))
+    plan = spread_rays(bottle, arm, 6)
+    assert len(plan.rays) == 6
+    hits, normals, _ = _first_hits(bottle, plan)
+    starts = np.array([r.start for r in plan.rays])
+    assert not bottle.contains(starts).any()
+    np.testing.assert_allclose(np.linalg.norm(hits - starts, axis=1), STANDOFF, atol=0.002)
+    assert np.ptp(normals, axis=0).max() > 0.5  # from more than one side
+    for ray in plan.rays:
+        assert solve_ray(arm, ray, None).length > STANDOFF
+
+
+def test_cli_refuses_conflicting_or_missing_plan_options(tmp_path: Path) -> None:
+    runner = CliRunner()
+    plan = tmp_path / "plan.toml"
+    plan.write_text(PLAN)
+    out = tmp_path / "s.mcap"
+    both = runner.invoke(cli, ["record", "--sim", "stairs", "--plan", str(plan), "--contacts", "3",
+                               "-o", str(out)])
+    assert both.exit_code == 2 and "either --plan or --contacts" in both.output
+    real = runner.invoke(cli, ["record", "--arm", "planar4", "-o", str(out)])
+    assert real.exit_code == 2 and "needs --plan" in real.output
+    plan.write_text("[[rays]]\nstart = [0.3, 0.0,, 0.1]\n")
+    broken = runner.invoke(cli, ["record", "--sim", "stairs", "--plan", str(plan), "-o", str(out)])
+    assert broken.exit_code == 2 and "line 2" in broken.output
+    assert not out.exists()
+    assert DEFAULT_APPROACH_SPEED > 0

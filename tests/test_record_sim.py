@@ -1,0 +1,177 @@
+"""The recorder on the simulated bench, end to end: real CAN/serial code paths, sessions read back.
+
+Each test runs a short simulated session (a few rays, ~10 s wall): a contact, a miss and an unreachable ray
+in one plan; the 6-DOF arm on a shared mesh; a drive fault; Ctrl-C during a move; the same seed twice.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from hapticli.config.arm import load_arm
+from hapticli.errors import HardwareError
+from hapticli.record.plan import ApproachRay, Plan
+from hapticli.record.session import record_session
+from hapticli.record.spread import spread_rays
+from hapticli.session.reader import load_session
+from hapticli.sim.bench import object_in_base, simulated_bench
+from hapticli.sim.config import load_sim_config
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+TIME_SCALE = 2.5  # what this 2-core machine sustains with every device thread (see the record notes)
+TILT = np.radians(18.0)
+
+
+def _sim(obj: str = "stairs", seed: int = 0):
+    return load_sim_config(None, seed=seed, overrides={"object": {"name": obj}, "time_scale": TIME_SCALE})
+
+
+def _record(tmp_path: Path, arm_name: str, sim, plan: Plan, name: str = "s.mcap", during=None):
+    arm = load_arm(arm_name)
+    path = tmp_path / name
+    with simulated_bench(arm, sim) as bench:
+        if during is not None:
+            during(bench)
+        summary = record_session(path, arm, bench.joints, bench.sensor, bench.clock, plan,
+                                 sim_metadata=bench.metadata(), truth=bench.truth,
+                                 reference_stl=bench.reference_stl())
+    return path, summary
+
+
+def _ray(start, direction, travel=0.05) -> ApproachRay:
+    d = np.asarray(direction, dtype=float)
+    return ApproachRay(np.asarray(start, dtype=float), d / np.linalg.norm(d), travel, 0.02)
+
+
+# onto the stairs' top (z = 0.10 at x = 0.275..0.325 with the default placement), 18 degrees off vertical
+TOP = _ray([0.30 - 0.03 * np.sin(TILT), 0.0, 0.10 + 0.03 * np.cos(TILT)], [np.sin(TILT), 0.0, -np.cos(TILT)])
+MISS = _ray([0.15, 0.0, 0.20], [np.sin(TILT), 0.0, -np.cos(TILT)], travel=0.04)  # free air before the object
+FAR = _ray([0.90, 0.0, 0.10], [0.0, 0.0, -1.0])  # out of the planar arm's reach
+
+
+def _true_contacts_of_recorded(s) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For each contact the recorder reported (stamped with the detector's make time), the true contact
+    (point, normal) it detected: the one whose interval is nearest, at most the detector's onset window."""
+    gt = s.ground_truth
+    assert gt is not None
+    out = []
+    for t, kind, text in s.events:
+        if kind == "contact":
+            gap = np.maximum(gt.t_make - t, 0.0) + np.maximum(t - gt.t_break, 0.0)
+            k = int(np.argmin(gap))
+            assert gap[k] <= 0.1, f"{text}: no true contact within 0.1 s of its make"
+            out.append((gt.point[k], gt.normal[k]))
+    return out
+
+
+def test_contact_miss_and_unreachable_recorded_and_read_back(tmp_path: Path) -> None:
+    sim = _sim()
+    plan = Plan((TOP, MISS, FAR), 0.02, 0.18, "test plan")
+    path, summary = _record(tmp_path, "planar4", sim, plan)
+    assert (summary.contacts, summary.misses, summary.unreachable) == (1, 1, 1)
+    assert summary.fault is None and not summary.stopped
+
+    s = load_session(path)
+    kinds = [kind for _, kind, _ in s.events]
+    for kind in ("start", "ready", "contact", "miss", "unreachable", "end"):
+        assert kind in kinds
+    assert any(kind == "detector_make" for kind in kinds)
+    # the recorder stopped on a true contact on the top, where the ray aims, with the top's normal
+    (point, normal), = _true_contacts_of_recorded(s)
+    np.testing.assert_allclose(point, [0.30, 0.0, 0.10], atol=0.006)
+    np.testing.assert_allclose(normal, [0.0, 0.0, 1.0], atol=1e-6)
+    # streams, frames and metadata
+    # every IMU sample the link delivered is in the file; the sequence numbers miss exactly the lost ones
+    assert len(s.imu.t) == summary.imu_samples > 500
+    seq = np.sort(s.imu.seq)
+    assert seq[-1] - seq[0] + 1 - len(seq) == summary.lost_frames
+    assert s.joints.names == ("shoulder", "elbow", "wrist", "finger") and len(s.joints.t) > 500
+    assert s.topics["/tf"] > 100 and s.topics["/tf_static"] == 1
+    assert s.arm().name == "planar4"
+    assert s.metadata["sim"]["seed"] == "0" and s.metadata["sim"]["object"] == "stairs"
+    assert s.metadata["plan"]["rays"] == "3"
+    reference = trimesh.load(trimesh.util.wrap_as_stream(s.reference_mesh), file_type="stl")
+    np.testing.assert_allclose(reference.bounds, object_in_base(sim).bounds, atol=1e-6)
+
+
+def test_arm6_explores_a_shared_mesh(tmp_path: Path) -> None:
+    mesh_path = SHARED / "meshes" / "YcbMustardBottle.stl"
+    if not mesh_path.exists():
+        pytest.skip(f"{mesh_path} not present")
+    sim = _sim(str(mesh_path))
+    arm = load_arm("arm6")
+    plan = spread_rays(object_in_base(sim), arm, 2)
+    path, summary = _record(tmp_path, "arm6", sim, plan)
+    assert summary.contacts >= 1 and summary.fault is None
+    s = load_session(path)
+    assert len(s.joints.names) == 6
+    reference = trimesh.load(trimesh.util.wrap_as_stream(s.reference_mesh), file_type="stl")
+    points = np.array([p for p, _ in _true_contacts_of_recorded(s)])
+    _, distance, _ = trimesh.proximity.closest_point(reference, points)
+    assert np.all(distance < 0.002)  # the recorder stopped on the object, not in free air
+
+
+def test_drive_fault_stops_the_arm_and_keeps_the_session(tmp_path: Path) -> None:
+    def fault_soon(bench) -> None:
+        threading.Timer(4.0, bench.drives[1].inject_fault).start()
+
+    plan = Plan((TOP, TOP, TOP), 0.02, 0.18, "test plan")
+    path, summary = _record(tmp_path, "planar4", _sim(), plan, during=fault_soon)
+    assert isinstance(summary.fault, HardwareError)
+    assert "node 2" in str(summary.fault)
+    s = load_session(path)
+    assert any(kind == "fault" for _, kind, _ in s.events)
+    assert len(s.joints.t) > 100 and len(s.imu.t) > 100
+
+
+def test_same_seed_gives_the_same_contacts(tmp_path: Path) -> None:
+    side = _ray([0.225 - 0.03 * np.cos(TILT), 0.0, 0.015 + 0.03 * np.sin(TILT)],
+                [np.cos(TILT), 0.0, -np.sin(TILT)])  # onto the first riser (x = 0.225, normal -x)
+    plan = Plan((TOP, side), 0.02, 0.18, "test plan")
+    paths = [_record(tmp_path, "planar4", _sim(seed=7), plan, f"s{k}.mcap")[0] for k in range(2)]
+    sessions = [load_session(p) for p in paths]
+    a, b = (_true_contacts_of_recorded(s) for s in sessions)
+    assert len(a) == len(b) == 2
+    for (pa, na), (pb, nb) in zip(a, b, strict=True):
+        np.testing.assert_allclose(pa, pb, atol=0.0015)  # where the pad touched, to sampling jitter
+        np.testing.assert_allclose(na, nb, atol=1e-9)
+    assert sessions[0].metadata["sim"] == sessions[1].metadata["sim"]  # the same true arm, noise, object
+    contacts = [[text.split(":")[0] for _, kind, text in s.events if kind == "contact"] for s in sessions]
+    assert contacts[0] == contacts[1] == ["ray 0", "ray 1"]
+
+
+def test_sigint_during_a_move_leaves_a_complete_session(tmp_path: Path) -> None:
+    out = tmp_path / "s.mcap"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hapticli", "record", "--sim", "stairs", "--contacts", "4",
+         "--time-scale", str(TIME_SCALE), "-o", str(out)],
+        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
+    )
+    try:
+        assert proc.stderr is not None
+        for line in proc.stderr:  # the first ray done: the arm is on its way to the second
+            if "ray 1/4" in line:
+                break
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "stopped by SIGINT" in err
+    s = load_session(out)
+    kinds = [kind for _, kind, _ in s.events]
+    assert "stopped" in kinds and kinds[-1] == "end"
+    assert kinds.count("contact") >= 1
