@@ -24,8 +24,9 @@ from hapticli.record.plan import ApproachRay, Plan
 from hapticli.record.session import record_session
 from hapticli.record.spread import spread_rays
 from hapticli.session.reader import load_session
-from hapticli.sim.bench import object_in_base, simulated_bench
+from hapticli.sim.bench import simulated_bench
 from hapticli.sim.config import load_sim_config
+from hapticli.sim.world import object_in_base
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(__file__).resolve().parents[2] / "shared"

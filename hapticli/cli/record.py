@@ -82,8 +82,9 @@ def cmd(output: str, sim_object: str | None, arm_name: str, plan_path: str | Non
 
 def _record_sim(output: str, arm: ArmConfig, sim_object: str, plan_path: str | None, contacts: int | None,
                 sim_config: str | None, seed: int, time_scale: float | None, stop: StopRequest) -> None:
-    from hapticli.sim.bench import object_in_base, simulated_bench
+    from hapticli.sim.bench import simulated_bench
     from hapticli.sim.config import load_sim_config
+    from hapticli.sim.world import object_in_base
 
     overrides: dict = {"object": {"name": sim_object}}
     if time_scale is not None:
@@ -91,11 +92,12 @@ def _record_sim(output: str, arm: ArmConfig, sim_object: str, plan_path: str | N
     sim = load_sim_config(sim_config, seed=seed, overrides=overrides)
     count = DEFAULT_CONTACTS.get(sim_object, 15)
     # plan before the bench is up: once the emulated Arduino sends, nothing may keep the reader waiting
-    plan = _plan(plan_path, contacts, lambda: object_in_base(sim), arm, count, seed, sim.approach_speed)
+    mesh = object_in_base(sim)
+    plan = _plan(plan_path, contacts, lambda: mesh, arm, count, seed, sim.approach_speed)
     settings = RecordSettings(retract_speed=sim.retract_speed)
     progress(f"record: {len(plan.rays)} rays on the simulated {sim_object} with arm {arm.name} "
              f"(time scale {sim.time_scale:g}, seed {seed})")
-    with simulated_bench(arm, sim) as bench, stop_on_signals(stop):
+    with simulated_bench(arm, sim, mesh=mesh) as bench, stop_on_signals(stop):
         summary = record_session(output, arm, bench.joints, bench.sensor, bench.clock, plan,
                                  settings=settings, sim_metadata=bench.metadata(), truth=bench.truth,
                                  reference_stl=bench.reference_stl(), stop=stop, report=progress)

@@ -62,7 +62,7 @@ class RayPath(JointPath):
         return bool(self.s[-1] >= self.ray.max_travel - 1e-9)
 
 
-TURN_LENGTH = 0.1  # m of path per radian of finger turn: paces a turn in place like a short move
+TURN_LENGTH = 0.07  # m of path per radian of finger turn: paces a turn in place like a short move
 MAX_JOINT_STEP = 0.25  # rad between neighbouring samples; more means IK jumped to another branch
 
 

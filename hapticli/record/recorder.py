@@ -50,10 +50,10 @@ class RecordSettings:
     """How the arm moves between and along rays (session-clock seconds, SI units)."""
 
     travel_speed: float = 0.7  # fraction of each joint's max velocity for joint-space moves
-    travel_speed_pad: float = 0.1  # m/s of the pad on the straight legs between rays
+    travel_speed_pad: float = 0.15  # m/s of the pad on the straight legs between rays
     retract_speed: float = 0.05  # m/s back along a ray after a contact or a miss
     tick: float = 0.01  # s between checks of the plan thread
-    free_air_pause: float = 0.3  # s still at each ray's start: free-air samples for the earth->base alignment
+    free_air_pause: float = 0.2  # s still at each ray's start: free-air samples for the earth->base alignment
     settle_rate: float = 0.05  # rad/s: the pad has settled once |angular velocity| stays below this ...
     settle_time: float = 0.2  # ... for this long (longer than the detector's minimum contact duration)
     max_dwell: float = 1.0  # s: give up waiting for the pad to settle
@@ -68,6 +68,7 @@ class RecordSettings:
     position_tolerance_counts: int = 3  # encoder counts: a joint within this of its set-point has arrived
 
 
+MIN_JOINT_SPEED = 0.02  # rad/s: a joint that barely moves on a segment must still close its residual error
 MAX_UNCONFIRMED = 3  # makes without tilt (impacts, the arm's own jerks) after which a ray is given up
 SET_POINT_LEAD = 0.3  # s of travel that the set-point is ahead of the pad: the drives never reach it and
 # brake before the next one comes (a stop-and-go is an acceleration the detector could take for an impact)
@@ -330,7 +331,7 @@ class Recorder:
         duration = float(np.max(dq / (self.settings.travel_speed * self._vmax)))
         if duration < 1e-6:
             return
-        velocity = np.clip(dq / duration, 1e-3 * self._vmax, self._vmax)
+        velocity = np.clip(dq / duration, MIN_JOINT_SPEED, self._vmax)
         self.joints.move_to(q, velocity)
         self._wait_reached(q, duration)
 
@@ -373,7 +374,7 @@ class Recorder:
             if k != index:
                 dq = np.abs(path.q[k] - path.q[index])
                 velocity = dq / max(abs(path.s[k] - path.s[index]), 1e-9) * speed
-                self.joints.move_to(path.q[k], np.clip(velocity, 1e-3 * self._vmax, self._vmax))
+                self.joints.move_to(path.q[k], np.clip(velocity, MIN_JOINT_SPEED, self._vmax))
                 index = k
                 self._on_ray = (path, index)
             if index == i_to:
@@ -430,10 +431,12 @@ class Recorder:
             self.clock.sleep(self.settings.tick)
 
     def _retract(self) -> None:
-        """Back along the ray to its start; not interruptible by a first stop request (it is the safe way)."""
+        """Back along the ray to its start, from the path sample nearest to where the arm is (the last
+        set-point lies ahead of it); not interruptible by a first stop request (it is the safe way out)."""
         if self._on_ray is None:
             return
-        path, index = self._on_ray
+        path, _ = self._on_ray
+        index = int(np.argmin(np.linalg.norm(path.q - self._position(), axis=1)))
         self._stream(path, index, 0, self.settings.retract_speed, guarded=False)
         self._on_ray = None
 

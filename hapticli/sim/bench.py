@@ -31,7 +31,6 @@ from hapticli.hardware.sensor import SerialSensorLink
 from hapticli.sim.config import SimConfig
 from hapticli.sim.emulated_arduino import EmulatedArduino
 from hapticli.sim.emulated_drive import EmulatedDrive
-from hapticli.sim.objects import object_mesh, place_on_table
 from hapticli.sim.sensor_model import Bno055Model
 from hapticli.sim.world import World
 
@@ -97,13 +96,6 @@ class SimulatedBench:
         }
 
 
-def object_in_base(sim: SimConfig) -> trimesh.Trimesh:
-    """The sim's object placed on the table in the base frame (what World builds), e.g. for planning
-    before the bench is up: nothing may stall the sensor stream once the Arduino sends."""
-    return place_on_table(object_mesh(sim.object.name, sim.object.longest_side), sim.object.position,
-                          sim.object.yaw)
-
-
 class _TimedDrive(EmulatedDrive):
     """An EmulatedDrive that also keeps the session times of its recent states.
 
@@ -161,11 +153,13 @@ def _stop_drives(network: canopen.Network, drives: list[_TimedDrive]) -> None:
 
 
 @contextlib.contextmanager
-def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None) -> Iterator[SimulatedBench]:
-    """Bring up drives (at joint angles q0, default all zero), Arduino and world; tear all down on exit."""
+def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None,
+                    mesh: trimesh.Trimesh | None = None) -> Iterator[SimulatedBench]:
+    """Bring up drives (at joint angles q0, default all zero), Arduino and world (with `mesh` in the base
+    frame instead of the sim file's object, e.g. the one a plan was made for); tear all down on exit."""
     clock = ScaledClock(sim.time_scale)
     rng_world, rng_sensor = sim.rng().spawn(2)  # fixed order: the same seed gives the same world and noise
-    world = World(arm, sim, rng_world)
+    world = World(arm, sim, rng_world, mesh)
     model = Bno055Model(sim.sensor, rng_sensor)
     channel = f"hapticli-sim-{os.getpid()}-{next(_channels)}"
     with contextlib.ExitStack() as stack:
