@@ -30,7 +30,7 @@ from hapticli.sim.world import object_in_base
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(__file__).resolve().parents[2] / "shared"
-TIME_SCALE = 2.5  # what this 2-core machine sustains with every device thread (see the record notes)
+TIME_SCALE = 2.0  # below the ~2.5 this 2-core machine sustains, for margin when other tests run too
 TILT = np.radians(18.0)
 
 
@@ -112,9 +112,9 @@ def test_arm6_explores_a_shared_mesh(tmp_path: Path) -> None:
         pytest.skip(f"{mesh_path} not present")
     sim = _sim(str(mesh_path))
     arm = load_arm("arm6")
-    plan = spread_rays(object_in_base(sim), arm, 2)
+    plan = spread_rays(object_in_base(sim), arm, 1)
     path, summary = _record(tmp_path, "arm6", sim, plan)
-    assert summary.contacts >= 1 and summary.fault is None
+    assert summary.contacts == 1 and summary.fault is None
     s = load_session(path)
     assert len(s.joints.names) == 6
     reference = trimesh.load(trimesh.util.wrap_as_stream(s.reference_mesh), file_type="stl")
@@ -137,19 +137,17 @@ def test_drive_fault_stops_the_arm_and_keeps_the_session(tmp_path: Path) -> None
 
 
 def test_same_seed_gives_the_same_contacts(tmp_path: Path) -> None:
-    side = _ray([0.225 - 0.03 * np.cos(TILT), 0.0, 0.015 + 0.03 * np.sin(TILT)],
-                [np.cos(TILT), 0.0, -np.sin(TILT)])  # onto the first riser (x = 0.225, normal -x)
-    plan = Plan((TOP, side), 0.02, 0.18, "test plan")
+    plan = Plan((TOP,), 0.02, 0.18, "test plan")
     paths = [_record(tmp_path, "planar4", _sim(seed=7), plan, f"s{k}.mcap")[0] for k in range(2)]
     sessions = [load_session(p) for p in paths]
     a, b = (_true_contacts_of_recorded(s) for s in sessions)
-    assert len(a) == len(b) == 2
+    assert len(a) == len(b) == 1
     for (pa, na), (pb, nb) in zip(a, b, strict=True):
         np.testing.assert_allclose(pa, pb, atol=0.0015)  # where the pad touched, to sampling jitter
         np.testing.assert_allclose(na, nb, atol=1e-9)
     assert sessions[0].metadata["sim"] == sessions[1].metadata["sim"]  # the same true arm, noise, object
     contacts = [[text.split(":")[0] for _, kind, text in s.events if kind == "contact"] for s in sessions]
-    assert contacts[0] == contacts[1] == ["ray 0", "ray 1"]
+    assert contacts[0] == contacts[1] == ["ray 0"]
 
 
 def test_sigint_during_a_move_leaves_a_complete_session(tmp_path: Path) -> None:

@@ -3,12 +3,14 @@
 The recorder only knows the small hardware interfaces (JointBus, SensorLink, Clock), the session writer
 and the contact detector, so it drives a real arm and the simulated bench through the same code. Per ray:
 inverse kinematics along the whole ray first (an unreachable ray is skipped and logged, not a crash),
-travel to its start (via the plan's clearance height), a short still pause in free air, then the guarded
-approach: joint set-points streamed along the straight line at the ray's slow speed while the
-StreamingDetector watches the live IMU and joint streams; on a make event the arm halts where it is,
-dwells until the sensor has settled, and retracts along the ray. Reaching the ray's maximum travel
-without contact is a miss. A recording thread writes every IMU sample and joint state (plus /tf) as they
-arrive and feeds the detector; the plan thread only moves the arm and writes events.
+travel to its start in straight legs (via the plan's clearance height), a short still pause in free air,
+then the guarded approach: joint set-points streamed along the straight line at the ray's slow speed
+while the StreamingDetector watches the live IMU and joint streams; on a make event the arm brakes to a
+halt, dwells until the sensor has settled, and the contact counts if the pad stayed tilted the way the
+detector confirms contacts (otherwise the approach goes on: an impact without contact); then it retracts
+along the ray. Reaching the ray's maximum travel without contact is a miss. A recording thread writes
+every IMU sample and joint state (plus /tf) as they arrive and feeds the detector; the plan thread only
+moves the arm and writes events.
 
 A stop request (Ctrl-C, SIGTERM) halts the arm, retracts along the ray when it was on one (a second request
 skips that), and returns; a HardwareError halts the arm as far as it still answers and returns it in the
