@@ -390,10 +390,9 @@ class Recorder:
                 self._halt()
                 return index
             if self.clock.now() > deadline:
-                if guarded:
-                    return index
-                raise HardwareError(f"joints on {self.arm.name}: the arm did not follow the path set-points "
-                                    f"within {self.settings.move_margin:.1f} s")
+                if not guarded:  # close the rest as a joint move (which knows a stall from a slow joint)
+                    self._travel(path.q[index])
+                return index
             self.clock.sleep(self.settings.tick)
         return index
 
