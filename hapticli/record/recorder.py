@@ -51,8 +51,8 @@ from hapticli.session.writer import SessionWriter
 class RecordSettings:
     """How the arm moves between and along rays (session-clock seconds, SI units)."""
 
-    travel_speed: float = 0.7  # fraction of each joint's max velocity for joint-space moves
-    travel_speed_pad: float = 0.15  # m/s of the pad on the straight legs between rays
+    travel_speed: float = 0.9  # fraction of each joint's max velocity for joint-space moves
+    travel_speed_pad: float = 0.25  # m/s of the pad on the straight legs between rays
     retract_speed: float = 0.05  # m/s back along a ray after a contact or a miss
     tick: float = 0.01  # s between checks of the plan thread
     free_air_pause: float = 0.2  # s still at each ray's start: free-air samples for the earth->base alignment
