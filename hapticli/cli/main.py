@@ -10,6 +10,7 @@ from hapticli.cli.detect import cmd as detect_cmd
 from hapticli.cli.evaluate import cmd as evaluate_cmd
 from hapticli.cli.firmware import firmware
 from hapticli.cli.reconstruct import reconstruct
+from hapticli.cli.record import cmd as record_cmd
 from hapticli.cli.session import info, recover
 
 
@@ -31,6 +32,7 @@ cli.add_command(info)
 cli.add_command(recover)
 cli.add_command(firmware)
 cli.add_command(evaluate_cmd)
+cli.add_command(record_cmd)
 
 
 def main() -> None:
