@@ -216,6 +216,9 @@ def test_mcap_ros2_decoder_reads_every_message(written: Written) -> None:
 def test_lost_frames_counts_gaps_across_the_wrap() -> None:
     assert lost_frames(np.array([65534, 65535, 0, 1])) == 0
     assert lost_frames(np.array([65534, 1, 2, 5])) == 4
+    # frames whose stamps sort slightly out of order are not 65535 lost frames
+    assert lost_frames(np.array([10, 12, 11, 13])) == 0
+    assert lost_frames(np.array([65535, 1, 0, 3])) == 1
     assert lost_frames(np.array([7, 7, 8])) == 0  # a repeat is not a loss
     assert lost_frames(np.array([3])) == 0
 

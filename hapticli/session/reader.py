@@ -79,12 +79,14 @@ class Session:
 
 
 def lost_frames(seq: np.ndarray) -> int:
-    """Frames missing between consecutive u16 sequence numbers (wrap-around aware; repeats count zero)."""
+    """Frames missing from a run of u16 sequence numbers: wrap-around aware; repeats and frames whose stamps
+    sort slightly out of order count zero (each step is taken as the nearest one modulo 2^16)."""
     if len(seq) < 2:
         return 0
-    gaps = (np.diff(np.asarray(seq, np.int64)) - 1) % SEQUENCE_MODULUS
-    gaps[gaps == SEQUENCE_MODULUS - 1] = 0  # a repeated number: not a loss
-    return int(gaps.sum())
+    step = np.diff(np.asarray(seq, np.int64)) % SEQUENCE_MODULUS
+    step[step > SEQUENCE_MODULUS // 2] -= SEQUENCE_MODULUS  # a step back: reordered, not 65535 lost
+    unwrapped = np.concatenate([[0], np.cumsum(step)])
+    return int(unwrapped.max() - unwrapped.min() + 1 - len(np.unique(unwrapped)))
 
 
 def corrupt(path: str | os.PathLike[str], what: str, exc: BaseException) -> InputError:
