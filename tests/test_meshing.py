@@ -64,7 +64,9 @@ def test_support_plane_closes_the_surface_and_removes_what_is_below():
 def test_planar_detection_and_extrusion_is_a_closed_prism():
     a = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     ring = np.column_stack([np.cos(a), np.zeros_like(a), np.sin(a)])
-    assert is_planar(ring) and not is_planar(ring + [0, 1e-3, 0] * np.random.default_rng(1).normal(size=(40, 1)))
+    wobble = [0, 1, 0] * np.random.default_rng(1).normal(size=(40, 1))
+    assert is_planar(ring) and is_planar(ring + 1e-3 * wobble)  # sensor noise off a planar arm's plane
+    assert not is_planar(ring + 0.05 * wobble)  # a 3-D exploration
     plane = fit_plane(ring)
     uv = plane.to_plane(ring)
     hole = 0.5 * uv[::-1]

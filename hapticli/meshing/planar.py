@@ -19,7 +19,10 @@ from hapticli.errors import NumericalError
 from hapticli.meshing.grid import Field, Grid, Progress, sample_near_surface
 from hapticli.meshing.surface import BOX_MARGIN, box_around
 
-PLANAR_TOLERANCE = 1e-6  # out-of-plane spread, relative to the in-plane extent, that still counts as planar
+# Out-of-plane spread (singular values of the centred points) relative to the in-plane spread that still
+# counts as planar: a planar arm's measured contacts leave its plane by the sensor's noise (about 0.1 %),
+# a 3-D exploration by tens of percent.
+PLANAR_TOLERANCE = 1e-2
 
 
 @dataclass(frozen=True)
@@ -66,7 +69,7 @@ def is_planar(points: np.ndarray) -> bool:
     if len(points) < 3:
         return False
     s = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
-    return bool(s[0] > 0 and s[2] <= PLANAR_TOLERANCE * s[0] * np.sqrt(len(points)))
+    return bool(s[0] > 0 and s[2] <= PLANAR_TOLERANCE * s[0])
 
 
 def contour_field(
