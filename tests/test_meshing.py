@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hapticli.meshing.grid import Grid, sample_dense, sample_near_surface
-from hapticli.meshing.planar import extrude, fit_plane, is_planar
+from hapticli.meshing.planar import axis_name, extrude, fit_plane, is_planar
 from hapticli.meshing.surface import HalfSpace, keep_touched_components, mesh_field, surface_from_values
 
 
@@ -75,3 +75,11 @@ def test_planar_detection_and_extrusion_is_a_closed_prism():
     expected = 0.5 * abs(np.sum(uv[:, 0] * np.roll(uv[:, 1], -1) - np.roll(uv[:, 0], -1) * uv[:, 1]))
     assert prism.volume == pytest.approx(0.75 * expected * 0.3, rel=1e-6)
     assert np.abs(np.abs(prism.vertices @ plane.normal) - 0.15).max() < 1e-9
+
+
+def test_plane_axes_follow_the_base_frame():
+    """A planar arm in y = 0: contours in (x, z), like the paper's side views."""
+    pts = np.random.default_rng(2).normal(size=(30, 3)) * [1, 0, 1]
+    plane = fit_plane(pts)
+    assert axis_name(plane.e1) == "x" and axis_name(plane.e2) == "z"
+    np.testing.assert_allclose(plane.to_plane(pts), pts[:, [0, 2]] - pts.mean(axis=0)[[0, 2]], atol=1e-12)

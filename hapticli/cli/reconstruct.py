@@ -89,10 +89,14 @@ def reconstruct(input_path: str, output: str, contour_path: str | None, **kw) ->
         raise InputError("--contour needs planar contacts (all in one plane)")
     save_mesh(output, result.mesh, {"variance": result.variance} if result.variance is not None else None)
     if contour_path:
+        from hapticli.meshing.planar import axis_name
         from hapticli.plots.contour import plot_contour
 
-        plot_contour(contour_path, result.contours, result.points2d, result.normals2d,
-                     f"GPIS {'with' if opts.normals else 'without'} normals, {len(contacts)} contacts")  # fmt: skip
+        plot_contour(
+            contour_path, result.contours, result.points2d, result.normals2d,
+            (axis_name(result.plane.e1), axis_name(result.plane.e2)),
+            f"GPIS {'with' if opts.normals else 'without'} normals, {len(contacts)} contacts",
+        )  # fmt: skip
     log.info("%d grid nodes evaluated, %.2f s", result.evaluated, time.perf_counter() - started)
     click.echo(f"{output}: {len(result.mesh.vertices)} vertices, {len(result.mesh.faces)} faces, "
                f"watertight={result.mesh.is_watertight}")  # fmt: skip

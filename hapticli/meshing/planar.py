@@ -52,16 +52,30 @@ class Plane:
 
 
 def fit_plane(points: np.ndarray, normal: np.ndarray | None = None) -> Plane:
-    """The best-fit plane of the points, or the plane through their centroid with the given normal."""
+    """The best-fit plane of the points (or the plane with the given normal) through their centroid.
+
+    The in-plane axes follow the base frame where they can: e1 and e2 are the two base axes with the
+    longest projections onto the plane (in x, y, z order), so a planar arm working in y = 0 gets
+    e1 = x and e2 = z, and its contours read like the paper's side views.
+    """
     centre = points.mean(axis=0)
     if normal is None:
         _, _, vt = np.linalg.svd(points - centre, full_matrices=False)
         normal = vt[2]
     normal = normal / np.linalg.norm(normal)
-    helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
-    e1 = np.cross(normal, helper)
-    e1 /= np.linalg.norm(e1)
-    return Plane(centre, e1, np.cross(normal, e1))
+    projected = np.eye(3) - np.outer(normal, normal)  # rows: the base axes projected onto the plane
+    first, second = sorted(np.argsort(-np.linalg.norm(projected, axis=1))[:2])
+    e1 = projected[first] / np.linalg.norm(projected[first])
+    e2 = projected[second] - (projected[second] @ e1) * e1
+    return Plane(centre, e1, e2 / np.linalg.norm(e2))
+
+
+def axis_name(v: np.ndarray) -> str:
+    """'x', '-z', ... for a vector along a base axis, else its components."""
+    i = int(np.argmax(np.abs(v)))
+    if np.isclose(abs(v[i]), 1.0, atol=1e-3):
+        return ("-" if v[i] < 0 else "") + "xyz"[i]
+    return "(" + ", ".join(f"{c:.2f}" for c in v) + ")"
 
 
 def is_planar(points: np.ndarray) -> bool:

@@ -18,6 +18,7 @@ def plot_contour(
     contours: list[np.ndarray],
     points: np.ndarray,
     normals: np.ndarray,
+    axes: tuple[str, str] = ("u", "v"),
     title: str = "",
 ) -> None:
     """Write a PNG or SVG (by suffix) of the contour with the contacts and their normals (mm)."""
@@ -34,8 +35,8 @@ def plot_contour(
     ax.quiver(p[:, 0], p[:, 1], normals[:, 0], normals[:, 1], color="tab:red", angles="xy", scale_units="xy",
               scale=1 / arrow, width=0.004, label="measured normals")  # fmt: skip
     ax.set_aspect("equal")
-    ax.set_xlabel("u in the contacts' plane [mm]")
-    ax.set_ylabel("v [mm]")
+    ax.set_xlabel(f"{axes[0]} [mm] (in the contacts' plane)")
+    ax.set_ylabel(f"{axes[1]} [mm]")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title or "GPIS contour")
