@@ -71,18 +71,21 @@ def _upsample(values: np.ndarray) -> np.ndarray:
     return values
 
 
-def _corner_views(values: np.ndarray) -> list[np.ndarray]:
-    """The 2^D corner values of every cell, as arrays of the cell grid's shape."""
-    cells = tuple(n - 1 for n in values.shape)
-    return [values[tuple(slice(o, o + c) for o, c in zip(offset, cells, strict=True))]
-            for offset in itertools.product((0, 1), repeat=values.ndim)]  # fmt: skip
+def _cell_extremes(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum and maximum of every cell's 2^D corners, separably: one pairwise pass per axis."""
+    lo = hi = values
+    for axis in range(values.ndim):
+        a = [slice(None)] * values.ndim
+        b = [slice(None)] * values.ndim
+        a[axis], b[axis] = slice(0, -1), slice(1, None)
+        lo = np.minimum(lo[tuple(a)], lo[tuple(b)])
+        hi = np.maximum(hi[tuple(a)], hi[tuple(b)])
+    return lo, hi
 
 
 def _active_cells(values: np.ndarray) -> np.ndarray:
     """Cells that may contain the zero level: a sign change, or |f| small against f's spread over them."""
-    corners = _corner_views(values)
-    lo = np.minimum.reduce(corners)
-    hi = np.maximum.reduce(corners)
+    lo, hi = _cell_extremes(values)
     near = np.minimum(np.abs(lo), np.abs(hi)) <= NEAR_FACTOR * (hi - lo)
     return (lo <= 0) & (hi >= 0) | near
 

@@ -73,15 +73,20 @@ def surface_from_values(values: np.ndarray, grid: Grid) -> trimesh.Trimesh:
 
 def keep_touched_components(mesh: trimesh.Trimesh, points: np.ndarray, tol: float) -> trimesh.Trimesh:
     """Drop components that no contact lies within `tol` of (phantoms far from the data)."""
-    parts = mesh.split(only_watertight=False)
-    if len(parts) <= 1:
+    labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(mesh.faces))
+    if labels.max(initial=0) == 0:
         return mesh
-    kept = [p for p in parts if (cKDTree(p.vertices).query(points, k=1)[0] <= tol).any()]
-    if len(kept) < len(parts):
-        log.info("dropped %d phantom component(s) far from every contact", len(parts) - len(kept))
-    if not kept:
+    vertex_label = np.empty(len(mesh.vertices), dtype=labels.dtype)
+    vertex_label[mesh.faces.ravel()] = np.repeat(labels, 3)
+    distance, nearest = cKDTree(mesh.vertices).query(points, k=1)
+    touched = np.unique(vertex_label[nearest[distance <= tol]])
+    if not len(touched):
         raise NumericalError("no surface component passes near the contacts")
-    return trimesh.util.concatenate(kept)
+    dropped = labels.max() + 1 - len(touched)
+    if dropped:
+        log.info("dropped %d phantom component(s) far from every contact", dropped)
+        mesh = mesh.submesh([np.flatnonzero(np.isin(labels, touched))], append=True)
+    return mesh
 
 
 def mesh_field(
