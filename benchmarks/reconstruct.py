@@ -126,6 +126,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="N <= 1000 and res <= 128 only")
     ap.add_argument("--one", nargs=3, metavar=("SHAPE", "N", "RES"), help=argparse.SUPPRESS)
     ap.add_argument("--method", default="auto")
+    ap.add_argument("--sizes", help="comma-separated contact counts (default 15,100,1000,5000,20000)")
     args = ap.parse_args()
     if args.one:
         name, n, res = args.one[0], int(args.one[1]), int(args.one[2])
@@ -133,6 +134,8 @@ def main() -> None:
         print(json.dumps(run_one(name, n, res, args.method, reference, compare_dense=n <= 5000)))
         return
     sizes = [15, 100, 1000] if args.quick else [15, 100, 1000, 5000, 20000]
+    if args.sizes:
+        sizes = [int(v) for v in args.sizes.split(",")]
     resolutions = [64, 128] if args.quick else [64, 128, 256]
     configs = [(s, n, r, "auto") for s in ("sphere", "YcbMustardBottle") for n in sizes for r in resolutions]
     configs += (

@@ -92,21 +92,16 @@ class LocalGPIS:
             """Accumulate one model's weighted prediction at `rows` (called by one thread per expert)."""
             for s in range(0, len(rows), CHUNK_ROWS):
                 r, ws = rows[s : s + CHUNK_ROWS], w[s : s + CHUNK_ROWS]
-                if grad or var:
-                    out = model(x[r], grad=grad, var=var)
-                    f = out[0] / self.frame.value_scale
-                else:
-                    f = model.mean_normalised(xn[r])
+                f, g, v = model.predict_normalised(xn[r], grad, var, threads=False)
                 with lock:
                     W[r] += ws
                     F[r] += ws * f
                     if grad:
-                        g = out[1] * (self.frame.scale / self.frame.value_scale)
                         dws = dw[s : s + CHUNK_ROWS]
                         dF[r] += ws[:, None] * g + f[:, None] * dws
                         dW[r] += dws
                     if var:
-                        V[r] += ws * out[-1]
+                        V[r] += ws * v
 
         def expert(i: int) -> None:
             rows = np.flatnonzero(np.all(np.abs(xn - self.centres[i]) < self.halves[i], axis=1))
@@ -124,7 +119,7 @@ class LocalGPIS:
         if grad:
             out.append((self.frame.value_scale / self.frame.scale) * (dF - value[:, None] * dW) / W[:, None])
         if var:
-            out.append(V / W)
+            out.append(self.frame.value_scale**2 * V / W)
         return out[0] if len(out) == 1 else tuple(out)
 
 
@@ -152,7 +147,8 @@ def fit_local(
         inside = np.flatnonzero(np.all(np.abs(xn - centres[k]) <= halves[k], axis=1))
         return fit_in_frame(points[inside], normals[inside], frame, hyper, prior)
 
-    with ThreadPoolExecutor(max(1, (os.cpu_count() or 1))) as pool, threadpool_limits(1):
+    # the BLAS limit must outlive the pool: changing OpenBLAS's threads under running workers corrupts its heap
+    with threadpool_limits(1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
         experts = list(pool.map(fit_expert, range(len(leaves))))
     rng = np.random.default_rng(seed)
     sub = rng.choice(len(points), size=min(BACKGROUND_SIZE, len(points)), replace=False)

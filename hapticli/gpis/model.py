@@ -129,14 +129,20 @@ class GPISModel:
         x = np.atleast_2d(np.asarray(x, dtype=float))
         if x.shape[1] != self.dim:
             raise InputError(f"query points have {x.shape[1]} coordinates, the model {self.dim}")
-        xn = self.frame.to_model(x)
+        f, g, v = self.predict_normalised(self.frame.to_model(x), grad, var, threads=True)
         vs = self.frame.value_scale
-        out: list[np.ndarray] = [vs * parallel_rows(xn, self.mean_normalised, max(len(self.Xv), len(self.Xg)))]
-        if grad:
-            out.append((vs / self.frame.scale) * self._blocks(xn, self._grad_chunk, self.dim))
-        if var:
-            out.append(vs**2 * self._blocks(xn, self._var_chunk, 1)[:, 0])
+        out = [vs * f] + ([(vs / self.frame.scale) * g] if grad else []) + ([vs**2 * v] if var else [])
         return out[0] if len(out) == 1 else tuple(out)
+
+    def predict_normalised(
+        self, xn: np.ndarray, grad: bool, var: bool, threads: bool
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """f_n, its gradient and variance at normalised points (threads=False inside other workers)."""
+        width = max(len(self.Xv), len(self.Xg))
+        f = parallel_rows(xn, self.mean_normalised, width) if threads else self.mean_normalised(xn)
+        g = self._blocks(xn, self._grad_chunk, self.dim) if grad else None
+        v = self._blocks(xn, self._var_chunk, 1)[:, 0] if var else None
+        return f, g, v
 
     # --- evaluation (the hot path: every grid node goes through mean_normalised) -------------------------
 
