@@ -147,7 +147,8 @@ def main() -> None:
         proc = subprocess.run([sys.executable, __file__, "--one", name, str(n), str(res), "--method", method],
                               capture_output=True, text=True)  # fmt: skip
         if proc.returncode != 0:
-            print(f"| {name} | {n} | {res} | failed: {proc.stderr.strip().splitlines()[-1]} |", flush=True)
+            reason = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}"])[-1]
+            print(f"| {name} | {n} | {res} | failed: {reason} |", flush=True)
             continue
         print(fmt(json.loads(proc.stdout.strip().splitlines()[-1])), flush=True)
     print(
