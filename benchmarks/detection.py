@@ -4,7 +4,7 @@
     python benchmarks/detection.py --record OUT_DIR       record the default plans first through
         [--seeds 0,1,2] [--arm6-contacts 100]             `hapticli record --sim` (stairs and halfpipe on
                                                           planar4, and a 6-DOF session on arm6), then score
-    python benchmarks/detection.py --bench [--seeds ...]  the scripted bench of tests/test_detection_sim.py
+    python benchmarks/detection.py --bench [--seeds ...]  the scripted bench of hapticli.detection.bench
         [--arm6-contacts N]                               (the simulator's world and BNO055 model driven
                                                           along guarded moves without the threaded recorder)
 
@@ -98,9 +98,7 @@ def record(out_dir: Path, seeds: list[int], arm6_contacts: int) -> list[Path]:
 
 def bench_rows(seeds: list[int], arm6_contacts: int) -> None:
     """Sessions from the test suite's scripted bench (real world and sensor model, scripted motion)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-    import test_detection_sim as bench
-
+    from hapticli.detection import bench
     from hapticli.sim.config import load_sim_config
 
     noise = math.degrees(load_sim_config().sensor.orientation_noise)
