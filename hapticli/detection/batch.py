@@ -42,6 +42,7 @@ from hapticli.detection.events import (
     intervals_from_events,
 )
 from hapticli.detection.thresholds import NoiseLevel, Thresholds, robust_noise, thresholds_from_noise
+from hapticli.detection.timebase import Timebase, rebuild_imu_times
 from hapticli.errors import InputError
 from hapticli.io.contacts import Contacts
 
@@ -67,6 +68,7 @@ class Detection:
     tilt_noise: NoiseLevel
     estimates: list[ContactEstimate]  # confirmed contacts, before the confidence cut
     contacts: Contacts  # confirmed contacts with confidence >= min_confidence
+    timebase: Timebase | None = None  # how the IMU times were rebuilt (None: stamps used as they are)
 
 
 def run_machine(thresholds: Thresholds, channels: Channels) -> list[ContactEvent]:
@@ -96,17 +98,29 @@ def detect(
     arm: ArmConfig,
     overrides: Mapping[str, float | None] | None = None,
     min_confidence: float = 0.0,
+    angular_velocity: np.ndarray | None = None,
+    seq: np.ndarray | None = None,
 ) -> Detection:
     """Contacts from IMU samples (session clock, earth-frame orientation xyzw, linear acceleration) and
-    joint states; `overrides` are Thresholds fields to set instead of deriving them."""
+    joint states; `overrides` are Thresholds fields to set instead of deriving them. With the gyro's
+    `angular_velocity` the IMU times are first rebuilt on the sensor's sample clock (timebase.py; with
+    the frames' sequence numbers `seq` lost frames keep their slots), else the stamps are used as they are."""
     if not 0.0 <= min_confidence <= 1.0:
         raise InputError(f"--min-confidence must be within 0..1, got {min_confidence}")
     valid = valid_samples(orientation, linear_acceleration)
     if not valid.all():
         log.info("%d IMU sample(s) without a fusion output (zero quaternion, NaN) left out", int((~valid).sum()))
         t_imu, orientation, linear_acceleration = t_imu[valid], orientation[valid], linear_acceleration[valid]
+        angular_velocity = None if angular_velocity is None else angular_velocity[valid]
+        seq = None if seq is None else seq[valid]
     if len(t_imu) < 2 or len(t_joints) < 1:
         raise InputError(f"too few samples to detect contacts ({len(t_imu)} IMU, {len(t_joints)} joint)")
+    timebase = None
+    if angular_velocity is not None:
+        t_imu, timebase = rebuild_imu_times(t_imu, angular_velocity, t_joints, joint_position, joint_velocity, arm, seq)
+        order = np.argsort(t_imu, kind="stable")
+        t_imu, orientation, linear_acceleration = t_imu[order], orientation[order], linear_acceleration[order]
+        log.info(timebase.describe())
     overrides = dict(overrides or {})
     poses = tip_poses(arm, interpolate_joints(t_joints, joint_position, t_imu))
     speed = joint_speed(interpolate_joints(t_joints, joint_velocity, t_imu))
@@ -154,7 +168,9 @@ def detect(
         len(estimates), len(intervals), sum(e.confidence < min_confidence for e in estimates), min_confidence,
     )  # fmt: skip
     kept = [e for e in estimates if e.confidence >= min_confidence]
-    return Detection(channels, events, intervals, alignment, thresholds, noise_a, noise_t, estimates, as_contacts(kept))
+    return Detection(
+        channels, events, intervals, alignment, thresholds, noise_a, noise_t, estimates, as_contacts(kept), timebase
+    )
 
 
 def detect_session(
@@ -165,6 +181,7 @@ def detect_session(
     return detect(
         imu.t, imu.orientation, imu.linear_acceleration,
         joints.t, joints.position, joints.velocity, session.arm(), overrides, min_confidence,
+        imu.angular_velocity, imu.seq,
     )  # fmt: skip
 
 

@@ -1,0 +1,127 @@
+"""The IMU samples' times, rebuilt on the sensor's own sample clock and put on the joint states' clock.
+
+Why: an IMU sample's session time is its device time mapped through a fitted offset and drift
+(hardware.sensor.DeviceClockFit); every refit moves the mapping, so on a busy host the stamps step by
+tens of milliseconds at block boundaries and wander by a hundred or more. The BNO055, however, delivers
+its fusion output at a fixed rate. Both channels compare the sensor against forward kinematics at the
+sample's time, and a make time is only as good as that time: during a 2 rad/s transit move 100 ms of
+stamp error is a 10 degree fake tilt and an arm acceleration subtracted at the wrong instant.
+
+So: (1) the samples are put back on a regular grid of FRAME_PERIOD, indexed by the frames' sequence
+numbers (lost frames leave their slots empty, reordered stamps fall back into place), (2) the grid's
+one free offset is the shift that makes the measured angular velocity (gyro, sensor frame) agree best
+with the one forward kinematics gives from the joint states (the sensor hangs in its neutral pose in
+free air; transit moves start and stop sharply, which pins the shift down to a few milliseconds).
+Stamps already regular come back unchanged but for that shift.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hapticli.config.arm import ArmConfig
+from hapticli.kinematics.chain import forward
+from hapticli.kinematics.spring import mount_rotation
+
+FRAME_PERIOD = 0.01  # s: the BNO055's NDOF fusion output rate is 100 Hz (hardware.bno055_frame)
+STEP_TOLERANCE = 0.25  # of a period: a spacing further off than this is a step of the stamps' mapping
+SEQUENCE_MODULUS = 1 << 16  # the frames' sequence numbers are u16
+MAX_SHIFT = 0.3  # s searched either side of the first stamp's offset
+COARSE_STEP = 0.005  # s
+FINE_STEP = 0.0005  # s
+MIN_RATE = 0.3  # rad/s of predicted angular speed for a sample to inform the shift
+MAX_SAMPLES = 4000  # informative samples used for the shift (evenly thinned)
+ROTATION_STEP = 1e-3  # s: finite step of the angular velocity along qdot
+
+
+@dataclass(frozen=True)
+class Timebase:
+    """What rebuilding the IMU times did: stamp steps removed, the shift to the joint clock, and how
+    far the stamps were from the rebuilt times (median/max), for -v."""
+
+    steps: int
+    shift: float
+    deviation_median: float
+    deviation_max: float
+    informative: int
+
+    def describe(self) -> str:
+        return (
+            f"IMU times: {self.steps} step(s) of the stamps' mapping removed, shift {1e3 * self.shift:.1f} ms to "
+            f"the joint clock from {self.informative} moving sample(s); stamps were off by "
+            f"{1e3 * self.deviation_median:.1f} ms median, {1e3 * self.deviation_max:.1f} ms max"
+        )
+
+
+def unwrap_sequence(seq: np.ndarray) -> np.ndarray:
+    """u16 sequence numbers as a running frame index: each step is taken as the nearest one modulo 2^16
+    (a small step back is a reordered frame, not 65535 lost ones), as session.reader counts losses."""
+    step = np.diff(np.asarray(seq, np.int64)) % SEQUENCE_MODULUS
+    step[step > SEQUENCE_MODULUS // 2] -= SEQUENCE_MODULUS
+    return np.concatenate([[0], np.cumsum(step)])
+
+
+def regular_grid(t: np.ndarray, seq: np.ndarray | None = None, period: float = FRAME_PERIOD) -> tuple[np.ndarray, int]:
+    """Sample times on a regular grid from the first stamp, one period per frame of the sequence numbers
+    (one per sample without them), and the number of stamp steps that this removes."""
+    t = np.asarray(t, dtype=float)
+    index = np.arange(len(t)) if seq is None else unwrap_sequence(seq)
+    grid = t[0] + period * index
+    steps = int(np.count_nonzero(np.abs(np.diff(t) - np.diff(grid)) > STEP_TOLERANCE * period))
+    return grid, steps
+
+
+def predicted_body_rate(arm: ArmConfig, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """(N,3) angular velocity of the unbent sensor in its own frame from joint angles and velocities:
+    what its gyro reads in free air."""
+    q, qdot = np.atleast_2d(position), np.atleast_2d(velocity)
+    h = ROTATION_STEP
+    mount = mount_rotation(arm.sensor)
+    (R1, _), (R0, _), (R, _) = forward(arm, q + h * qdot), forward(arm, q - h * qdot), forward(arm, q)
+    N1, N0, N = R1 @ mount, R0 @ mount, R @ mount
+    W = np.einsum("nji,njk->nik", N, (N1 - N0) / (2 * h))  # N^T dN/dt = skew(omega_body)
+    return np.stack([W[:, 2, 1] - W[:, 1, 2], W[:, 0, 2] - W[:, 2, 0], W[:, 1, 0] - W[:, 0, 1]], axis=1) / 2
+
+
+def estimate_shift(
+    t_grid: np.ndarray, gyro: np.ndarray, t_joints: np.ndarray, body_rate: np.ndarray
+) -> tuple[float, int]:
+    """The shift s (s) for which gyro(t_grid + s) best matches the predicted rate (robust: the median
+    of the vector differences' norms over moving samples), coarse then fine; 0 without motion."""
+    pred_at = np.column_stack([np.interp(t_grid, t_joints, body_rate[:, k]) for k in range(3)])
+    moving = np.flatnonzero(np.linalg.norm(pred_at, axis=1) > MIN_RATE)
+    if len(moving) < 20:
+        return 0.0, len(moving)
+    idx = moving[:: max(1, len(moving) // MAX_SAMPLES)]
+    g = np.asarray(gyro, dtype=float)[idx]
+
+    def cost(s: float) -> float:
+        p = np.column_stack([np.interp(t_grid[idx] + s, t_joints, body_rate[:, k]) for k in range(3)])
+        return float(np.median(np.linalg.norm(g - p, axis=1)))
+
+    coarse = np.arange(-MAX_SHIFT, MAX_SHIFT + 1e-9, COARSE_STEP)
+    best = coarse[int(np.argmin([cost(s) for s in coarse]))]
+    fine = np.arange(best - COARSE_STEP, best + COARSE_STEP + 1e-9, FINE_STEP)
+    return float(fine[int(np.argmin([cost(s) for s in fine]))]), len(moving)
+
+
+def rebuild_imu_times(
+    t_imu: np.ndarray,
+    gyro: np.ndarray,
+    t_joints: np.ndarray,
+    joint_position: np.ndarray,
+    joint_velocity: np.ndarray,
+    arm: ArmConfig,
+    seq: np.ndarray | None = None,
+) -> tuple[np.ndarray, Timebase]:
+    """IMU times on the sensor's regular sample clock, shifted onto the joint states' clock (the caller
+    re-sorts if reordered frames make them non-monotonic)."""
+    grid, steps = regular_grid(t_imu, seq)
+    rate = predicted_body_rate(arm, joint_position, joint_velocity)
+    # the rebuilt gyro sample at grid time g really happened at g + shift on the joints' clock
+    shift, informative = estimate_shift(grid, gyro, np.asarray(t_joints, float), rate)
+    t_new = grid + shift
+    dev = np.abs(np.asarray(t_imu, float) - t_new)
+    return t_new, Timebase(steps, shift, float(np.median(dev)), float(np.max(dev)), informative)
