@@ -25,6 +25,10 @@ from hapticli.detection.thresholds import Thresholds
 # braking: a spike then is (the residual of) its own deceleration, not an impact.
 STEADY_FRACTION = 0.97
 BRAKING_WINDOW = 0.05
+# A contact made by an acceleration spike that has neither tilted nor rested when, this long after its make,
+# the tilt rises through the make level, was a bump (or the arm's own jolt) ahead of a contact of its own:
+# the real touch is where the tilt begins (a pad that touches tilts within a sample or two of its impact).
+LATE_TILT = 0.05
 
 
 class EventKind(StrEnum):
@@ -64,7 +68,9 @@ class ContactStateMachine:
     between the edge's first sample and the quiet one before.
     Held: tilt above tilt_break; or, when the make was an impact (a spike while the arm moved steadily,
     see STEADY_FRACTION), the arm at rest (or still within stop_window of the impact, stopping).
-    Break: not held for break_hold, and not before min_duration after make (debounce).
+    Break: not held for break_hold, and not before min_duration after make (debounce). An acceleration
+    make followed more than LATE_TILT later by a tilt above tilt_make, with no tilt or rest between, breaks
+    (unconfirmed) where that tilt's edge begins and a new contact makes there.
     Confirmed: tilted for min_duration in total, or an impact (a spike shorter than spike_max) followed
     by min_duration at rest.
     """
@@ -84,6 +90,7 @@ class ContactStateMachine:
         self._spike_end: float | None = None  # first sample back below accel_make
         self._tilted_time = 0.0
         self._rest_time = 0.0
+        self._was_tilted = False  # tilted above tilt_break at any sample of this contact
         self._released_since: float | None = None
 
     @property
@@ -105,15 +112,14 @@ class ContactStateMachine:
         self._accel_prev = accel
         if not self._in_contact:
             if rising or tilt > th.tilt_make:
-                self._in_contact = True
-                self._reset_contact(self._onset(by_accel=rising))
-                recent = max(h[3] for h in self._history if h[0] >= t - BRAKING_WINDOW)
-                self._impact = rising and moving and joint_speed >= STEADY_FRACTION * recent
-                self._speed_at_make = joint_speed
-                self._samples_since_make = 0
-                self._hold(t, dt, accel, tilt, joint_speed)
-                return [ContactEvent(EventKind.MAKE, self._t_make, t)]
+                return [self._make(t, dt, accel, tilt, joint_speed, rising, moving)]
             return []
+        if tilt > th.tilt_make and not self._was_tilted and self._rest_time == 0.0 and t - self._t_make > LATE_TILT:
+            onset = max(self._onset(by_accel=False), self._t_make)
+            history = list(self._history)
+            ended = self._break(onset, t)
+            self._history.extend(history)
+            return [ended, self._make(t, dt, accel, tilt, joint_speed, False, moving)]
         held = self._hold(t, dt, accel, tilt, joint_speed)
         if held:
             self._released_since = None
@@ -127,6 +133,18 @@ class ContactStateMachine:
             return [self._break(self._released_since, t)]
         return []
 
+    def _make(
+        self, t: float, dt: float, accel: float, tilt: float, joint_speed: float, by_accel: bool, moving: bool
+    ) -> ContactEvent:
+        self._in_contact = True
+        self._reset_contact(self._onset(by_accel=by_accel))
+        recent = max(h[3] for h in self._history if h[0] >= t - BRAKING_WINDOW)
+        self._impact = by_accel and moving and joint_speed >= STEADY_FRACTION * recent
+        self._speed_at_make = joint_speed
+        self._samples_since_make = 0
+        self._hold(t, dt, accel, tilt, joint_speed)
+        return ContactEvent(EventKind.MAKE, self._t_make, t)
+
     def _hold(self, t: float, dt: float, accel: float, tilt: float, joint_speed: float) -> bool:
         """Account one sample of an open contact; True if it holds the contact."""
         th = self.thresholds
@@ -138,6 +156,7 @@ class ContactStateMachine:
         if self._impact and self._spike_end is None and t - self._t_make > th.spike_max:
             self._impact = False  # sustained acceleration: the arm's own motion, not an impact
         tilted = tilt > th.tilt_break
+        self._was_tilted |= tilted
         resting = self._impact and joint_speed <= th.still_speed
         if tilted:
             self._tilted_time += dt
