@@ -8,6 +8,13 @@ time have arrived (the arm's own acceleration is differenced over +- one period;
 joint states as the batch detector; if the joints go quiet for longer than `max_joint_lag`, the last
 joint state is held.
 
+IMU times: a sample's stamp is its device time through the host's fitted clock mapping, which steps at
+every refit (timebase.py); a stamp stepping back would hold a contact open until the stamps catch up
+again, one stepping forward would compare the sensor with the wrong arm pose. So the detector times IMU
+samples itself, on the sensor's frame clock: FRAME_PERIOD per sequence number from an anchor, the median
+offset of the stamps over the first ANCHOR_SAMPLES samples. Its event times are on that clock, and the
+same samples replayed in sequence order give the same events.
+
 Before free-air statistics exist: with `thresholds` and `alignment` given, it decides from the first
 sample; otherwise it first collects `warmup` seconds of samples (the sensor must hang free and, ideally,
 the arm be still), estimates what is missing from them, and only then starts deciding (`ready`).
@@ -18,6 +25,7 @@ from __future__ import annotations
 import threading
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -41,6 +49,7 @@ from hapticli.detection.channels import (
 )
 from hapticli.detection.events import ContactEvent, ContactStateMachine
 from hapticli.detection.thresholds import Thresholds, robust_noise, thresholds_from_noise
+from hapticli.detection.timebase import FRAME_PERIOD, SEQUENCE_MODULUS
 
 if TYPE_CHECKING:
     from hapticli.hardware.joints import JointSample
@@ -49,7 +58,41 @@ if TYPE_CHECKING:
 # s of still free-air samples before deciding, when thresholds/alignment must be estimated: the BNO055's
 # fusion error wanders with a correlation time of about half a second, a shorter look underestimates it
 DEFAULT_WARMUP = 3.0
-MAX_JOINT_LAG = 0.05  # s: evaluate an IMU sample with held joints if no newer joint sample came by then
+MAX_JOINT_LAG = 0.15  # s: evaluate an IMU sample with held joints if no newer joint sample came by then
+ANCHOR_SAMPLES = 100  # IMU samples whose stamps fix the offset of the detector's frame clock
+
+
+@dataclass(frozen=True)
+class ChannelSample:
+    """One evaluated IMU sample: what the state machine saw and decided (for `record`'s dwell and log)."""
+
+    t: float  # s, on the detector's frame clock
+    accel: float  # m/s^2, contact acceleration
+    tilt: float  # rad
+    joint_speed: float  # rad/s
+    in_contact: bool  # after this sample
+    events: tuple[ContactEvent, ...]  # what this sample caused
+
+
+class FrameClock:
+    """IMU sample times from their sequence numbers: FRAME_PERIOD apart, anchored at the median offset of
+    the first ANCHOR_SAMPLES stamps (then fixed, so that times never step)."""
+
+    def __init__(self) -> None:
+        self._last_seq: int | None = None
+        self._index = 0
+        self._offsets: list[float] = []
+        self._anchor = 0.0
+
+    def time(self, t_stamp: float, seq: int) -> float:
+        if self._last_seq is not None:
+            step = (int(seq) - self._last_seq) % SEQUENCE_MODULUS
+            self._index += step - SEQUENCE_MODULUS if step > SEQUENCE_MODULUS // 2 else step
+        self._last_seq = int(seq)
+        if len(self._offsets) < ANCHOR_SAMPLES:
+            self._offsets.append(float(t_stamp) - FRAME_PERIOD * self._index)
+            self._anchor = float(np.median(self._offsets))
+        return self._anchor + FRAME_PERIOD * self._index
 
 
 class StreamingDetector:
@@ -62,8 +105,10 @@ class StreamingDetector:
                 if event.kind is EventKind.MAKE: stop the arm
 
     Both add_* methods are thread-safe and return the events that the new sample released (a joint sample
-    can release IMU samples that waited for it); `on_event`, if given, is called for each of them too
-    (under the detector's lock: it must not call back into the detector).
+    can release IMU samples that waited for it); `on_event`, if given, is called for each of them too, and
+    `on_sample` with a ChannelSample for every IMU sample evaluated once deciding (both under the
+    detector's lock: they must not call back into the detector). `last` holds the newest
+    (t, accel, tilt, joint speed).
     A make event is decided at the IMU sample where a threshold is crossed (event.t_decided; event.t is the
     estimated touch, the start of the rising edge) and returned as soon as the joint states one period
     later are in. A break event says with `confirmed` whether the contact was real (tilted, or resting
@@ -79,6 +124,7 @@ class StreamingDetector:
         warmup: float = DEFAULT_WARMUP,
         max_joint_lag: float = MAX_JOINT_LAG,
         on_event: Callable[[ContactEvent], None] | None = None,
+        on_sample: Callable[[ChannelSample], None] | None = None,
     ) -> None:
         self.arm = arm
         self._thresholds = None if thresholds is None else thresholds.validated(arm.sensor.max_bend)
@@ -86,12 +132,14 @@ class StreamingDetector:
         self.warmup = warmup
         self.max_joint_lag = max_joint_lag
         self.on_event = on_event
+        self.on_sample = on_sample
+        self._clock = FrameClock()
         self._lock = threading.Lock()
         # (t, q, qdot, pad velocity) of the last joint states: enough for interpolation and the difference
         self._joints: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=64)
         self._step = acceleration_step(arm)
         self._delay = (thresholds or Thresholds()).sensor_delay
-        self._pending: deque[ImuSample] = deque()
+        self._pending: deque[tuple[float, ImuSample]] = deque()  # (frame-clock time, sample)
         # warm-up samples: (t, orientation, linear acceleration, arm acceleration, poses)
         self._warm: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, TipPoses]] = []
         self._t_warm: float | None = None
@@ -130,7 +178,7 @@ class StreamingDetector:
         if not valid_samples(sample.orientation, sample.linear_acceleration)[0]:
             return []
         with self._lock:
-            self._pending.append(sample)
+            self._pending.append((self._clock.time(sample.t, sample.seq), sample))
             return self._drain()
 
     def finish(self) -> list[ContactEvent]:
@@ -145,17 +193,17 @@ class StreamingDetector:
         """Evaluate the waiting IMU samples whose joint states (up to t + one period) have arrived."""
         events: list[ContactEvent] = []
         while self._pending and self._joints:
-            s = self._pending[0]
+            t_s, s = self._pending[0]
             t_last = self._joints[-1][0]
-            newest = self._pending[-1].t
-            if not (t_last >= s.t + self._step or force or newest - t_last > self.max_joint_lag):
+            newest = self._pending[-1][0]
+            if not (t_last >= t_s + self._step or force or newest - t_last > self.max_joint_lag):
                 break
             self._pending.popleft()
-            events += self._evaluate(s)
+            events += self._evaluate(t_s, s)
         return events
 
-    def _evaluate(self, s: ImuSample) -> list[ContactEvent]:
-        t = np.array([float(s.t)])
+    def _evaluate(self, t_s: float, s: ImuSample) -> list[ContactEvent]:
+        t = np.array([t_s])
         tj = np.fromiter((j[0] for j in self._joints), float, len(self._joints))
         q, qdot, v_pad = (np.stack([j[i] for j in self._joints]) for i in (1, 2, 3))
         poses = tip_poses(self.arm, interpolate_joints(tj, q, t))
@@ -171,10 +219,14 @@ class StreamingDetector:
             return []
         R_sensor = sensor_in_base(self._alignment.rotation, s.orientation)
         tilt = float(tilt_angles(self.arm, poses, R_sensor)[0])
-        known = arm_motion_known(tj, t, self._step, self._delay)[0]
+        # held joints (they lag more than max_joint_lag) leave the arm's own acceleration unknown, as a gap does
+        known = arm_motion_known(tj, t, self._step, self._delay)[0] and tj[-1] >= t[0] + self._step
         accel = float(contact_acceleration(s.linear_acceleration, R_sensor, a_arm)[0]) if known else 0.0
         self.last = (t[0], accel, tilt, speed)
-        return self._emit(self._machine.update(t[0], accel, tilt, speed))
+        events = self._emit(self._machine.update(t[0], accel, tilt, speed))
+        if self.on_sample is not None:
+            self.on_sample(ChannelSample(t[0], accel, tilt, speed, self._machine.in_contact, tuple(events)))
+        return events
 
     def _finish_warmup(self) -> None:
         orient = np.stack([w[1] for w in self._warm])
