@@ -182,3 +182,20 @@ def test_the_arms_own_acceleration_is_unknown_across_a_gap_in_the_joint_states()
     known = arm_motion_known(t_joints, t, step=0.01, max_delay=0.02)
     assert not known[(t > 1.0) & (t < 1.09)].any()
     assert known[(t < 0.95) | (t > 1.15)].all()
+
+
+def test_a_bump_before_a_late_tilt_is_split_from_the_contact_that_tilts():
+    n = 60
+    accel, tilt, moving = np.zeros(n), np.zeros(n), np.ones(n, bool)
+    accel[10] = 3.0  # a bump while the arm moves steadily, no tilt, no rest
+    tilt[25:] = math.radians(15.0)  # 150 ms later the pad touches and tilts
+    events, intervals = run(accel, tilt, moving)
+    assert [e.kind for e in events] == [EventKind.MAKE, EventKind.BREAK, EventKind.MAKE, EventKind.BREAK]
+    assert [iv.confirmed for iv in intervals] == [False, True]
+    assert intervals[1].t_make == pytest.approx(24.5 * DT)  # the tilt's edge, not the bump
+    # a tilt right after the impact is the same contact (a pad tilts within a sample or two of touching)
+    tilt[:] = 0.0
+    tilt[12:] = math.radians(15.0)
+    events, intervals = run(accel, tilt, moving)
+    assert len(intervals) == 1 and intervals[0].confirmed
+    assert intervals[0].t_make == pytest.approx(9.5 * DT)

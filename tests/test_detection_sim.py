@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from hapticli.detection.batch import detect, run_machine
 from hapticli.detection.bench import DT, IMU_PERIOD, STAIRS_RAYS, Recording, record_bench
 from hapticli.detection.events import EventKind
 from hapticli.detection.scoring import score
-from hapticli.detection.streaming import StreamingDetector
+from hapticli.detection.streaming import ChannelSample, StreamingDetector
 from hapticli.session.writer import SessionWriter
 
 
@@ -89,9 +90,14 @@ def test_alignment_recovers_the_sensor_yaw_and_any_yaw_gives_the_same_contacts(r
     assert (detection.alignment.rotation.inv() * turned.alignment.rotation * extra).magnitude() < 1e-6
 
 
-def _stream(rec: Recording, detector: StreamingDetector) -> list:
-    """Replay the recording in arrival order (joint states and IMU samples interleaved by time)."""
-    items = sorted([(j.t, 0, j) for j in rec.joints] + [(s.t, 1, s) for s in rec.imu], key=lambda x: (x[0], x[1]))
+def _stream(rec: Recording, detector: StreamingDetector, imu: list | None = None) -> list:
+    """Replay the recording in arrival order (joint states and IMU samples interleaved by time); `imu`:
+    the same samples with other stamps, arriving in the same order."""
+    imu = rec.imu if imu is None else imu
+    items = sorted(
+        [(j.t, 0, j) for j in rec.joints] + [(s.t, 1, x) for s, x in zip(rec.imu, imu, strict=True)],
+        key=lambda x: (x[0], x[1]),
+    )
     events = []
     for _, kind, sample in items:
         events += detector.add_joints(sample) if kind == 0 else detector.add_imu(sample)
@@ -115,6 +121,42 @@ def test_streaming_detector_fires_within_a_few_samples_of_the_true_make(rec):
         assert m.t_decided - t <= IMU_PERIOD * DT + 1e-9  # decided on the first 100 Hz sample after touching
         # ... and returned once the joint states one period later were in: within three samples in all
         assert fired - t <= 3 * IMU_PERIOD * DT + 1e-9
+
+
+def _stepped(t: np.ndarray, seed: int = 5, size: float = 0.08) -> np.ndarray:
+    """Stamps through a host clock mapping that steps once a second after the first one (refits)."""
+    blocks = np.floor((t - t[0]) / 1.0).astype(int)
+    steps = np.random.default_rng(seed).uniform(-size, size, blocks.max() + 1)
+    steps[0] = 0.0
+    return t + steps[blocks]
+
+
+def test_stepping_imu_stamps_give_the_same_contacts(rec, detection):
+    arrays = rec.arrays()
+    arrays["t_imu"] = _stepped(arrays["t_imu"])
+    gyro = np.array([s.angular_velocity for s in rec.imu])
+    seq = np.array([s.seq for s in rec.imu]) % 65536
+    rebuilt = detect(arm=rec.arm, **arrays, angular_velocity=gyro, seq=seq)
+    assert rebuilt.timebase is not None and rebuilt.timebase.steps >= 5
+    assert len(rebuilt.contacts) == len(detection.contacts)
+    np.testing.assert_allclose(rebuilt.contacts.t, detection.contacts.t, atol=0.003)
+    np.testing.assert_allclose(rebuilt.contacts.normals, detection.contacts.normals, atol=0.01)
+
+
+def test_streaming_detector_times_samples_on_the_frame_clock_and_reports_every_sample(rec, detection):
+    stepped = [replace(s, t=t) for s, t in zip(rec.imu, _stepped(np.array([s.t for s in rec.imu])), strict=True)]
+    seen: list[ChannelSample] = []
+    detector = StreamingDetector(rec.arm, detection.thresholds, detection.alignment.rotation, on_sample=seen.append)
+    streamed = _stream(rec, detector, stepped)  # stamps that lie, arriving in order
+    clean = _stream(rec, StreamingDetector(rec.arm, detection.thresholds, detection.alignment.rotation))
+    assert [(e.kind, e.confirmed) for e in streamed] == [(e.kind, e.confirmed) for e in clean]
+    np.testing.assert_allclose([e.t for e in streamed], [e.t for e in clean], atol=1e-6)
+    assert len(seen) == len(rec.imu)  # thresholds and alignment given: every sample is decided on
+    assert [e for s in seen for e in s.events] == streamed[: sum(len(s.events) for s in seen)]
+    assert (seen[-1].t, seen[-1].accel, seen[-1].tilt, seen[-1].joint_speed) == detector.last
+    for s in seen:  # in_contact is the state after the sample: a make opens it, a break closes it
+        if s.events:
+            assert s.in_contact == (s.events[-1].kind is EventKind.MAKE)
 
 
 # -------------------------------------------------------------------------------------------- the CLI

@@ -34,6 +34,9 @@ FINE_STEP = 0.0005  # s
 MIN_RATE = 0.3  # rad/s of predicted angular speed for a sample to inform the shift
 MAX_SAMPLES = 4000  # informative samples used for the shift (evenly thinned)
 ROTATION_STEP = 1e-3  # s: finite step of the angular velocity along qdot
+# the gyro's rate is the mean over the frame before its time (the rotation since the last frame), so it
+# lags the instantaneous rate by half a period
+GYRO_DELAY = FRAME_PERIOD / 2
 
 
 @dataclass(frozen=True)
@@ -88,7 +91,7 @@ def predicted_body_rate(arm: ArmConfig, position: np.ndarray, velocity: np.ndarr
 def estimate_shift(
     t_grid: np.ndarray, gyro: np.ndarray, t_joints: np.ndarray, body_rate: np.ndarray
 ) -> tuple[float, int]:
-    """The shift s (s) for which gyro(t_grid + s) best matches the predicted rate (robust: the median
+    """The shift s (s) for which gyro(t_grid + s) best matches the predicted rate GYRO_DELAY earlier (the median
     of the vector differences' norms over moving samples), coarse then fine; 0 without motion."""
     pred_at = np.column_stack([np.interp(t_grid, t_joints, body_rate[:, k]) for k in range(3)])
     moving = np.flatnonzero(np.linalg.norm(pred_at, axis=1) > MIN_RATE)
@@ -98,7 +101,8 @@ def estimate_shift(
     g = np.asarray(gyro, dtype=float)[idx]
 
     def cost(s: float) -> float:
-        p = np.column_stack([np.interp(t_grid[idx] + s, t_joints, body_rate[:, k]) for k in range(3)])
+        t = t_grid[idx] + s - GYRO_DELAY
+        p = np.column_stack([np.interp(t, t_joints, body_rate[:, k]) for k in range(3)])
         return float(np.median(np.linalg.norm(g - p, axis=1)))
 
     coarse = np.arange(-MAX_SHIFT, MAX_SHIFT + 1e-9, COARSE_STEP)
