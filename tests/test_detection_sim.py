@@ -15,6 +15,7 @@ from hapticli.detection.bench import DT, IMU_PERIOD, STAIRS_RAYS, Recording, rec
 from hapticli.detection.events import EventKind
 from hapticli.detection.scoring import score
 from hapticli.detection.streaming import ChannelSample, StreamingDetector
+from hapticli.detection.timebase import FRAME_PERIOD
 from hapticli.session.writer import SessionWriter
 
 
@@ -143,14 +144,18 @@ def test_stepping_imu_stamps_give_the_same_contacts(rec, detection):
     np.testing.assert_allclose(rebuilt.contacts.normals, detection.contacts.normals, atol=0.01)
 
 
-def test_streaming_detector_times_samples_on_the_frame_clock_and_reports_every_sample(rec, detection):
-    stepped = [replace(s, t=t) for s, t in zip(rec.imu, _stepped(np.array([s.t for s in rec.imu])), strict=True)]
+def test_a_stamp_stepping_back_does_not_hold_a_contact_and_every_sample_is_reported(rec, detection):
+    t = np.array([s.t for s in rec.imu])
+    first_break = next(e.t for e in detection.events if e.kind is EventKind.BREAK)
+    stamps = np.where(t >= first_break - 0.05, t - 0.5, t)  # the mapping steps back 0.5 s just before a break
+    stepped = [replace(s, t=x) for s, x in zip(rec.imu, stamps, strict=True)]
     seen: list[ChannelSample] = []
     detector = StreamingDetector(rec.arm, detection.thresholds, detection.alignment.rotation, on_sample=seen.append)
     streamed = _stream(rec, detector, stepped)  # stamps that lie, arriving in order
     clean = _stream(rec, StreamingDetector(rec.arm, detection.thresholds, detection.alignment.rotation))
-    assert [(e.kind, e.confirmed) for e in streamed] == [(e.kind, e.confirmed) for e in clean]
-    np.testing.assert_allclose([e.t for e in streamed], [e.t for e in clean], atol=1e-6)
+    assert [(e.kind, e.confirmed) for e in streamed[:2]] == [(e.kind, e.confirmed) for e in clean[:2]]
+    assert abs(streamed[1].t - clean[1].t) < 0.02  # broken when it broke, not 0.5 s later
+    assert np.all(np.diff([s.t for s in seen]) >= 0.8 * FRAME_PERIOD - 1e-9)  # the detector's clock never steps back
     assert len(seen) == len(rec.imu)  # thresholds and alignment given: every sample is decided on
     assert [e for s in seen for e in s.events] == streamed[: sum(len(s.events) for s in seen)]
     assert (seen[-1].t, seen[-1].accel, seen[-1].tilt, seen[-1].joint_speed) == detector.last

@@ -9,11 +9,11 @@ joint states as the batch detector; if the joints go quiet for longer than `max_
 joint state is held.
 
 IMU times: a sample's stamp is its device time through the host's fitted clock mapping, which steps at
-every refit (timebase.py); a stamp stepping back would hold a contact open until the stamps catch up
-again, one stepping forward would compare the sensor with the wrong arm pose. So the detector times IMU
-samples itself, on the sensor's frame clock: FRAME_PERIOD per sequence number from an anchor, the median
-offset of the stamps over the first ANCHOR_SAMPLES samples. Its event times are on that clock, and the
-same samples replayed in sequence order give the same events.
+every refit (timebase.py). A stamp stepping back by more than break_hold held a contact open until the
+stamps caught up again (live only: a replay sorted by stamps never steps back). So the detector times
+IMU samples on a clock that never goes back (FrameClock): the stamp, or, where the stamps step back,
+FRAME_PERIOD per sequence number less MAX_SLEW of a period, until the stamps catch up. The batch
+detector rebuilds the whole time base instead (timebase.py), which needs the whole session.
 
 Before free-air statistics exist: with `thresholds` and `alignment` given, it decides from the first
 sample; otherwise it first collects `warmup` seconds of samples (the sensor must hang free and, ideally,
@@ -59,7 +59,7 @@ if TYPE_CHECKING:
 # fusion error wanders with a correlation time of about half a second, a shorter look underestimates it
 DEFAULT_WARMUP = 3.0
 MAX_JOINT_LAG = 0.15  # s: evaluate an IMU sample with held joints if no newer joint sample came by then
-ANCHOR_SAMPLES = 100  # IMU samples whose stamps fix the offset of the detector's frame clock
+MAX_SLEW = 0.2  # of a frame period per sample: after a step back the clock meets the stamps at 0.2 s/s
 
 
 @dataclass(frozen=True)
@@ -75,24 +75,22 @@ class ChannelSample:
 
 
 class FrameClock:
-    """IMU sample times from their sequence numbers: FRAME_PERIOD apart, anchored at the median offset of
-    the first ANCHOR_SAMPLES stamps (then fixed, so that times never step)."""
+    """IMU sample times that never step back: the stamp, but at least the previous time plus (1 - MAX_SLEW)
+    frame periods per sequence number since the previous sample."""
 
     def __init__(self) -> None:
         self._last_seq: int | None = None
-        self._index = 0
-        self._offsets: list[float] = []
-        self._anchor = 0.0
+        self._t = -np.inf
 
     def time(self, t_stamp: float, seq: int) -> float:
-        if self._last_seq is not None:
+        if self._last_seq is None:
+            self._t = float(t_stamp)
+        else:
             step = (int(seq) - self._last_seq) % SEQUENCE_MODULUS
-            self._index += step - SEQUENCE_MODULUS if step > SEQUENCE_MODULUS // 2 else step
+            step = step - SEQUENCE_MODULUS if step > SEQUENCE_MODULUS // 2 else step
+            self._t = max(float(t_stamp), self._t + (1.0 - MAX_SLEW) * FRAME_PERIOD * max(step, 1))
         self._last_seq = int(seq)
-        if len(self._offsets) < ANCHOR_SAMPLES:
-            self._offsets.append(float(t_stamp) - FRAME_PERIOD * self._index)
-            self._anchor = float(np.median(self._offsets))
-        return self._anchor + FRAME_PERIOD * self._index
+        return self._t
 
 
 class StreamingDetector:

@@ -28,8 +28,8 @@ from hapticli.kinematics.spring import mount_rotation
 FRAME_PERIOD = 0.01  # s: the BNO055's NDOF fusion output rate is 100 Hz (hardware.bno055_frame)
 STEP_TOLERANCE = 0.25  # of a period: a spacing further off than this is a step of the stamps' mapping
 SEQUENCE_MODULUS = 1 << 16  # the frames' sequence numbers are u16
-MAX_SHIFT = 0.3  # s searched either side of the first stamp's offset
-COARSE_STEP = 0.005  # s
+MAX_SHIFT = 2.0  # s searched either side of the first stamp's offset (a loaded host maps seconds off)
+COARSE_STEP = 0.01  # s
 FINE_STEP = 0.0005  # s
 MIN_RATE = 0.3  # rad/s of predicted angular speed for a sample to inform the shift
 MAX_SAMPLES = 4000  # informative samples used for the shift (evenly thinned)
