@@ -71,9 +71,12 @@ def session_row(path: Path) -> str:
     session = load_session(path, require=("imu", "joints", "ground_truth"))
     gt = session.ground_truth
     sim = session.metadata.get("sim", {})
+    det = detect_session(session)
+    if det.timebase is not None:
+        print(f"  {path.name}: {det.timebase.describe()}", file=sys.stderr)
     return format_row(
         path.name, sim.get("object", "?"), session.metadata.get("arm", {}).get("name", "?"), sim.get("seed", "?"),
-        detect_session(session), (gt.t_make, gt.point, gt.normal), _orientation_noise_deg(sim.get("toml")),
+        det, (gt.t_make, gt.point, gt.normal), _orientation_noise_deg(sim.get("toml")),
     )  # fmt: skip
 
 
