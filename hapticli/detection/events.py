@@ -29,6 +29,11 @@ BRAKING_WINDOW = 0.05
 # the tilt rises through the make level, was a bump (or the arm's own jolt) ahead of a contact of its own:
 # the real touch is where the tilt begins (a pad that touches tilts within a sample or two of its impact).
 LATE_TILT = 0.05
+# The tilt compares the IMU with forward kinematics of joint states stamped on another clock (TPDO arrival
+# on the host, late by a loaded host's latency): a residual misalignment of TIMING_ALLOWANCE seconds is a
+# fake tilt of the arm's angular speed times that. The machine decides on the tilt less that allowance
+# (guarded approaches move at a fraction of a rad/s, transit moves at a few).
+TIMING_ALLOWANCE = 0.015
 
 
 class EventKind(StrEnum):
@@ -101,7 +106,8 @@ class ContactStateMachine:
         """Feed one sample: time (s), contact acceleration (m/s^2), tilt (rad) and the arm's joint speed
         (rad/s, the norm over the joints); return the events it causes."""
         th = self.thresholds
-        t, accel, tilt, joint_speed = float(t), float(accel), float(tilt), float(joint_speed)
+        t, accel, joint_speed = float(t), float(accel), float(joint_speed)
+        tilt = max(float(tilt) - TIMING_ALLOWANCE * joint_speed, 0.0)
         moving = joint_speed > th.still_speed
         dt = 0.0 if self._t_prev is None else max(t - self._t_prev, 0.0)
         self._t_prev = t
