@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from hapticli.detection.alignment import estimate_alignment
-from hapticli.detection.events import ContactStateMachine, EventKind, intervals_from_events
+from hapticli.detection.events import TIMING_ALLOWANCE, ContactStateMachine, EventKind, intervals_from_events
 from hapticli.detection.thresholds import (
     ACCEL_MAKE_SIGMAS,
     TILT_BREAK_SIGMAS,
@@ -199,3 +199,15 @@ def test_a_bump_before_a_late_tilt_is_split_from_the_contact_that_tilts():
     events, intervals = run(accel, tilt, moving)
     assert len(intervals) == 1 and intervals[0].confirmed
     assert intervals[0].t_make == pytest.approx(9.5 * DT)
+
+
+def test_a_tilt_within_the_timing_allowance_of_a_fast_move_is_no_contact():
+    def contacts(speed: float) -> int:
+        machine = ContactStateMachine(TH)
+        events = []
+        for i in range(50):
+            events += machine.update(i * DT, 0.0, math.radians(7.0) if 10 <= i < 40 else 0.0, speed)
+        return sum(iv.confirmed for iv in intervals_from_events(events + machine.finish()))
+
+    assert contacts(0.2) == 1  # a guarded approach: 7 deg is a contact
+    assert contacts(0.2 + math.radians(3.0) / TIMING_ALLOWANCE) == 0  # a transit move: 3 deg of it is timing
