@@ -16,6 +16,7 @@ from hapticli.detection.events import EventKind
 from hapticli.detection.scoring import score
 from hapticli.detection.streaming import ChannelSample, StreamingDetector
 from hapticli.detection.timebase import FRAME_PERIOD
+from hapticli.hardware.clock import Clock
 from hapticli.session.writer import SessionWriter
 
 
@@ -162,6 +163,44 @@ def test_a_stamp_stepping_back_does_not_hold_a_contact_and_every_sample_is_repor
     for s in seen:  # in_contact is the state after the sample: a make opens it, a break closes it
         if s.events:
             assert s.in_contact == (s.events[-1].kind is EventKind.MAKE)
+
+
+class _ArrivalClock(Clock):
+    """The host clock at each frame's arrival: its true time plus a transport latency of 2-60 ms."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep(self, seconds: float) -> None:
+        self.t += seconds
+
+
+def test_with_the_host_clock_the_streaming_detector_times_samples_by_device_time(rec, detection):
+    """Stamps that step by up to 80 ms each second do not matter when the detector has the arrival clock."""
+    t = np.array([s.t for s in rec.imu])
+    stepped = [replace(s, t=x) for s, x in zip(rec.imu, _stepped(t), strict=True)]
+    latency = 0.002 + np.random.default_rng(8).exponential(0.01, len(t)).clip(0.0, 0.058)
+    clock = _ArrivalClock()
+    detector = StreamingDetector(rec.arm, detection.thresholds, detection.alignment.rotation, clock=clock)
+    items = sorted([(j.t, 0, j) for j in rec.joints] + [(s.t, 1, k) for k, s in enumerate(rec.imu)],
+                   key=lambda x: (x[0], x[1]))  # fmt: skip
+    streamed = []
+    for _, kind, item in items:
+        if kind == 0:
+            streamed += detector.add_joints(item)
+        else:
+            clock.t = t[item] + latency[item]
+            streamed += detector.add_imu(stepped[item])
+    streamed += detector.finish()
+    clean = _stream(rec, StreamingDetector(rec.arm, detection.thresholds, detection.alignment.rotation))
+    assert [(e.kind, e.confirmed) for e in streamed] == [(e.kind, e.confirmed) for e in clean]
+    makes = [e.kind is EventKind.MAKE for e in clean]
+    dt = np.abs(np.array([e.t for e in streamed]) - np.array([e.t for e in clean]))
+    assert dt[makes].max() <= 0.0025  # the lowest latency, 2 ms, is all that is left
+    assert dt.max() <= FRAME_PERIOD + 0.0025  # a release may fall one sample later
 
 
 # -------------------------------------------------------------------------------------------- the CLI

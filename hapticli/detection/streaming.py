@@ -52,6 +52,7 @@ from hapticli.detection.thresholds import Thresholds, robust_noise, thresholds_f
 from hapticli.detection.timebase import FRAME_PERIOD, SEQUENCE_MODULUS
 
 if TYPE_CHECKING:
+    from hapticli.hardware.clock import Clock
     from hapticli.hardware.joints import JointSample
     from hapticli.hardware.sensor import ImuSample
 
@@ -59,6 +60,7 @@ if TYPE_CHECKING:
 # fusion error wanders with a correlation time of about half a second, a shorter look underestimates it
 DEFAULT_WARMUP = 3.0
 MAX_JOINT_LAG = 0.15  # s: evaluate an IMU sample with held joints if no newer joint sample came by then
+DEVICE_US_MODULUS = 1 << 32  # the frames' device time is a u32 microsecond counter
 MAX_SLEW = 0.2  # of a frame period per sample: after a step back the clock meets the stamps at 0.2 s/s
 
 
@@ -76,20 +78,40 @@ class ChannelSample:
 
 class FrameClock:
     """IMU sample times that never step back: the stamp, but at least the previous time plus (1 - MAX_SLEW)
-    frame periods per sequence number since the previous sample."""
+    frame periods per sequence number since the previous sample.
 
-    def __init__(self) -> None:
+    With the host `clock` the stamps are not needed at all: device time plus the smallest (arrival -
+    device time) seen so far, the lower envelope of the transport latency (no drift fit, so no refit
+    steps; a device crystal's drift of tens of ppm is a millisecond in a minute)."""
+
+    def __init__(self, clock: Clock | None = None) -> None:
+        self.clock = clock
         self._last_seq: int | None = None
         self._t = -np.inf
+        self._offset = np.inf
+        self._wraps = 0
+        self._last_us: int | None = None
 
-    def time(self, t_stamp: float, seq: int) -> float:
+    def _device_seconds(self, device_time_us: int) -> float:
+        us = int(device_time_us)
+        if self._last_us is not None and us < self._last_us and self._last_us - us > DEVICE_US_MODULUS // 2:
+            self._wraps += 1
+        self._last_us = us
+        return (self._wraps * DEVICE_US_MODULUS + us) * 1e-6
+
+    def time(self, sample: ImuSample) -> float:
+        t_stamp = float(sample.t)
+        if self.clock is not None:
+            device = self._device_seconds(sample.device_time_us)
+            self._offset = min(self._offset, self.clock.now() - device)
+            t_stamp = device + self._offset
         if self._last_seq is None:
-            self._t = float(t_stamp)
+            self._t = t_stamp
         else:
-            step = (int(seq) - self._last_seq) % SEQUENCE_MODULUS
+            step = (int(sample.seq) - self._last_seq) % SEQUENCE_MODULUS
             step = step - SEQUENCE_MODULUS if step > SEQUENCE_MODULUS // 2 else step
-            self._t = max(float(t_stamp), self._t + (1.0 - MAX_SLEW) * FRAME_PERIOD * max(step, 1))
-        self._last_seq = int(seq)
+            self._t = max(t_stamp, self._t + (1.0 - MAX_SLEW) * FRAME_PERIOD * max(step, 1))
+        self._last_seq = int(sample.seq)
         return self._t
 
 
@@ -106,7 +128,8 @@ class StreamingDetector:
     can release IMU samples that waited for it); `on_event`, if given, is called for each of them too, and
     `on_sample` with a ChannelSample for every IMU sample evaluated once deciding (both under the
     detector's lock: they must not call back into the detector). `last` holds the newest
-    (t, accel, tilt, joint speed).
+    (t, accel, tilt, joint speed). With the host `clock` that the samples arrive on (the recorder's), IMU
+    samples are timed by their device time and the lowest transport latency instead of their stamps.
     A make event is decided at the IMU sample where a threshold is crossed (event.t_decided; event.t is the
     estimated touch, the start of the rising edge) and returned as soon as the joint states one period
     later are in. A break event says with `confirmed` whether the contact was real (tilted, or resting
@@ -123,6 +146,7 @@ class StreamingDetector:
         max_joint_lag: float = MAX_JOINT_LAG,
         on_event: Callable[[ContactEvent], None] | None = None,
         on_sample: Callable[[ChannelSample], None] | None = None,
+        clock: Clock | None = None,
     ) -> None:
         self.arm = arm
         self._thresholds = None if thresholds is None else thresholds.validated(arm.sensor.max_bend)
@@ -131,7 +155,7 @@ class StreamingDetector:
         self.max_joint_lag = max_joint_lag
         self.on_event = on_event
         self.on_sample = on_sample
-        self._clock = FrameClock()
+        self._clock = FrameClock(clock)
         self._lock = threading.Lock()
         # (t, q, qdot, pad velocity) of the last joint states: enough for interpolation and the difference
         self._joints: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=64)
@@ -176,7 +200,7 @@ class StreamingDetector:
         if not valid_samples(sample.orientation, sample.linear_acceleration)[0]:
             return []
         with self._lock:
-            self._pending.append((self._clock.time(sample.t, sample.seq), sample))
+            self._pending.append((self._clock.time(sample), sample))
             return self._drain()
 
     def finish(self) -> list[ContactEvent]:
