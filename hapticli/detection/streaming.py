@@ -8,6 +8,13 @@ time have arrived (the arm's own acceleration is differenced over +- one period;
 joint states as the batch detector; if the joints go quiet for longer than `max_joint_lag`, the last
 joint state is held.
 
+IMU times: a sample's stamp is its device time through the host's fitted clock mapping, which steps at
+every refit (timebase.py). A stamp stepping back by more than break_hold held a contact open until the
+stamps caught up again (live only: a replay sorted by stamps never steps back). So the detector times
+IMU samples on a clock that never goes back (FrameClock): the stamp, or, where the stamps step back,
+FRAME_PERIOD per sequence number less MAX_SLEW of a period, until the stamps catch up. The batch
+detector rebuilds the whole time base instead (timebase.py), which needs the whole session.
+
 Before free-air statistics exist: with `thresholds` and `alignment` given, it decides from the first
 sample; otherwise it first collects `warmup` seconds of samples (the sensor must hang free and, ideally,
 the arm be still), estimates what is missing from them, and only then starts deciding (`ready`).
@@ -18,6 +25,7 @@ from __future__ import annotations
 import threading
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -41,15 +49,70 @@ from hapticli.detection.channels import (
 )
 from hapticli.detection.events import ContactEvent, ContactStateMachine
 from hapticli.detection.thresholds import Thresholds, robust_noise, thresholds_from_noise
+from hapticli.detection.timebase import FRAME_PERIOD, SEQUENCE_MODULUS
 
 if TYPE_CHECKING:
+    from hapticli.hardware.clock import Clock
     from hapticli.hardware.joints import JointSample
     from hapticli.hardware.sensor import ImuSample
 
 # s of still free-air samples before deciding, when thresholds/alignment must be estimated: the BNO055's
 # fusion error wanders with a correlation time of about half a second, a shorter look underestimates it
 DEFAULT_WARMUP = 3.0
-MAX_JOINT_LAG = 0.05  # s: evaluate an IMU sample with held joints if no newer joint sample came by then
+MAX_JOINT_LAG = 0.15  # s: evaluate an IMU sample with held joints if no newer joint sample came by then
+DEVICE_US_MODULUS = 1 << 32  # the frames' device time is a u32 microsecond counter
+MAX_SLEW = 0.2  # of a frame period per sample: after a step back the clock meets the stamps at 0.2 s/s
+
+
+@dataclass(frozen=True)
+class ChannelSample:
+    """One evaluated IMU sample: what the state machine saw and decided (for `record`'s dwell and log)."""
+
+    t: float  # s, on the detector's frame clock
+    accel: float  # m/s^2, contact acceleration
+    tilt: float  # rad
+    joint_speed: float  # rad/s
+    in_contact: bool  # after this sample
+    events: tuple[ContactEvent, ...]  # what this sample caused
+
+
+class FrameClock:
+    """IMU sample times that never step back: the stamp, but at least the previous time plus (1 - MAX_SLEW)
+    frame periods per sequence number since the previous sample.
+
+    With the host `clock` the stamps are not needed at all: device time plus the smallest (arrival -
+    device time) seen so far, the lower envelope of the transport latency (no drift fit, so no refit
+    steps; a device crystal's drift of tens of ppm is a millisecond in a minute)."""
+
+    def __init__(self, clock: Clock | None = None) -> None:
+        self.clock = clock
+        self._last_seq: int | None = None
+        self._t = -np.inf
+        self._offset = np.inf
+        self._wraps = 0
+        self._last_us: int | None = None
+
+    def _device_seconds(self, device_time_us: int) -> float:
+        us = int(device_time_us)
+        if self._last_us is not None and us < self._last_us and self._last_us - us > DEVICE_US_MODULUS // 2:
+            self._wraps += 1
+        self._last_us = us
+        return (self._wraps * DEVICE_US_MODULUS + us) * 1e-6
+
+    def time(self, sample: ImuSample) -> float:
+        t_stamp = float(sample.t)
+        if self.clock is not None:
+            device = self._device_seconds(sample.device_time_us)
+            self._offset = min(self._offset, self.clock.now() - device)
+            t_stamp = device + self._offset
+        if self._last_seq is None:
+            self._t = t_stamp
+        else:
+            step = (int(sample.seq) - self._last_seq) % SEQUENCE_MODULUS
+            step = step - SEQUENCE_MODULUS if step > SEQUENCE_MODULUS // 2 else step
+            self._t = max(t_stamp, self._t + (1.0 - MAX_SLEW) * FRAME_PERIOD * max(step, 1))
+        self._last_seq = int(sample.seq)
+        return self._t
 
 
 class StreamingDetector:
@@ -62,8 +125,11 @@ class StreamingDetector:
                 if event.kind is EventKind.MAKE: stop the arm
 
     Both add_* methods are thread-safe and return the events that the new sample released (a joint sample
-    can release IMU samples that waited for it); `on_event`, if given, is called for each of them too
-    (under the detector's lock: it must not call back into the detector).
+    can release IMU samples that waited for it); `on_event`, if given, is called for each of them too, and
+    `on_sample` with a ChannelSample for every IMU sample evaluated once deciding (both under the
+    detector's lock: they must not call back into the detector). `last` holds the newest
+    (t, accel, tilt, joint speed). With the host `clock` that the samples arrive on (the recorder's), IMU
+    samples are timed by their device time and the lowest transport latency instead of their stamps.
     A make event is decided at the IMU sample where a threshold is crossed (event.t_decided; event.t is the
     estimated touch, the start of the rising edge) and returned as soon as the joint states one period
     later are in. A break event says with `confirmed` whether the contact was real (tilted, or resting
@@ -79,6 +145,8 @@ class StreamingDetector:
         warmup: float = DEFAULT_WARMUP,
         max_joint_lag: float = MAX_JOINT_LAG,
         on_event: Callable[[ContactEvent], None] | None = None,
+        on_sample: Callable[[ChannelSample], None] | None = None,
+        clock: Clock | None = None,
     ) -> None:
         self.arm = arm
         self._thresholds = None if thresholds is None else thresholds.validated(arm.sensor.max_bend)
@@ -86,12 +154,14 @@ class StreamingDetector:
         self.warmup = warmup
         self.max_joint_lag = max_joint_lag
         self.on_event = on_event
+        self.on_sample = on_sample
+        self._clock = FrameClock(clock)
         self._lock = threading.Lock()
         # (t, q, qdot, pad velocity) of the last joint states: enough for interpolation and the difference
         self._joints: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=64)
         self._step = acceleration_step(arm)
         self._delay = (thresholds or Thresholds()).sensor_delay
-        self._pending: deque[ImuSample] = deque()
+        self._pending: deque[tuple[float, ImuSample]] = deque()  # (frame-clock time, sample)
         # warm-up samples: (t, orientation, linear acceleration, arm acceleration, poses)
         self._warm: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, TipPoses]] = []
         self._t_warm: float | None = None
@@ -130,7 +200,7 @@ class StreamingDetector:
         if not valid_samples(sample.orientation, sample.linear_acceleration)[0]:
             return []
         with self._lock:
-            self._pending.append(sample)
+            self._pending.append((self._clock.time(sample), sample))
             return self._drain()
 
     def finish(self) -> list[ContactEvent]:
@@ -145,17 +215,17 @@ class StreamingDetector:
         """Evaluate the waiting IMU samples whose joint states (up to t + one period) have arrived."""
         events: list[ContactEvent] = []
         while self._pending and self._joints:
-            s = self._pending[0]
+            t_s, s = self._pending[0]
             t_last = self._joints[-1][0]
-            newest = self._pending[-1].t
-            if not (t_last >= s.t + self._step or force or newest - t_last > self.max_joint_lag):
+            newest = self._pending[-1][0]
+            if not (t_last >= t_s + self._step or force or newest - t_last > self.max_joint_lag):
                 break
             self._pending.popleft()
-            events += self._evaluate(s)
+            events += self._evaluate(t_s, s)
         return events
 
-    def _evaluate(self, s: ImuSample) -> list[ContactEvent]:
-        t = np.array([float(s.t)])
+    def _evaluate(self, t_s: float, s: ImuSample) -> list[ContactEvent]:
+        t = np.array([t_s])
         tj = np.fromiter((j[0] for j in self._joints), float, len(self._joints))
         q, qdot, v_pad = (np.stack([j[i] for j in self._joints]) for i in (1, 2, 3))
         poses = tip_poses(self.arm, interpolate_joints(tj, q, t))
@@ -171,10 +241,14 @@ class StreamingDetector:
             return []
         R_sensor = sensor_in_base(self._alignment.rotation, s.orientation)
         tilt = float(tilt_angles(self.arm, poses, R_sensor)[0])
-        known = arm_motion_known(tj, t, self._step, self._delay)[0]
+        # held joints (they lag more than max_joint_lag) leave the arm's own acceleration unknown, as a gap does
+        known = arm_motion_known(tj, t, self._step, self._delay)[0] and tj[-1] >= t[0] + self._step
         accel = float(contact_acceleration(s.linear_acceleration, R_sensor, a_arm)[0]) if known else 0.0
         self.last = (t[0], accel, tilt, speed)
-        return self._emit(self._machine.update(t[0], accel, tilt, speed))
+        events = self._emit(self._machine.update(t[0], accel, tilt, speed))
+        if self.on_sample is not None:
+            self.on_sample(ChannelSample(t[0], accel, tilt, speed, self._machine.in_contact, tuple(events)))
+        return events
 
     def _finish_warmup(self) -> None:
         orient = np.stack([w[1] for w in self._warm])
