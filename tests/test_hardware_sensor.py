@@ -122,3 +122,20 @@ def test_device_time_unwraps_u32_microseconds():
     fit = DeviceClockFit()
     assert fit.device_seconds(0xFFFFFF00) == pytest.approx(0xFFFFFF00 * 1e-6)
     assert fit.device_seconds(0x100) == pytest.approx((2**32 + 0x100) * 1e-6)
+
+
+def test_clock_fit_stays_put_on_a_loaded_host():
+    """Under load whole seconds of frames arrive late; the mapping must not follow them (bounded drift)."""
+    rng = np.random.default_rng(9)
+    fit = DeviceClockFit()
+    device_s = np.arange(0, 40, 0.01)
+    host = device_s + 500.0  # same clock (a simulated bench): drift 0
+    late = rng.exponential(0.004, device_s.size)
+    late[(device_s % 10) > 6] += rng.uniform(0.05, 0.4)  # 4 s of every 10: the host is busy, every frame late
+    errors = []
+    for d, h, extra in zip(device_s, host, late, strict=True):
+        fit.observe(d, h + extra)
+        errors.append(fit.to_session(d) - h)
+    errors = np.abs(errors[200:])
+    assert errors.max() < 0.01  # 10 ms, against 50-400 ms of added delay
+    assert abs(fit._drift) <= DeviceClockFit.MAX_DRIFT

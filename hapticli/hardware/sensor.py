@@ -70,10 +70,15 @@ class DeviceClockFit:
 
     USB delivers a frame some latency after the device stamped it, and the latency only ever adds, so
     the smallest (arrival - device time) in each block of `block_s` device seconds is the best evidence of
-    the true offset. A least-squares line through the last `blocks` complete block minima gives offset and
-    drift; until two blocks are complete the running minimum (drift 0) is used. Batches of frames read at once
-    share one arrival time; only the newest of them lies near the envelope, which is all the minimum needs.
+    the true offset. The drift is the slope of the lower envelope of the last `blocks` block minima
+    (least squares, refitted to the points on or below the line), bounded by MAX_DRIFT: a crystal drifts tens
+    of ppm, and an unbounded slope turns a loaded host's late minima into seconds of error. The offset puts
+    that line through the lowest minimum, so no frame is mapped to before it was sent. Until two blocks are
+    complete the running minimum (drift 0) is used. Batches of frames read at once share one arrival time;
+    only the newest of them lies near the envelope, which is all the minimum needs.
     """
+
+    MAX_DRIFT = 2e-4  # 200 ppm: four times a typical crystal's tolerance
 
     def __init__(self, block_s: float = 1.0, blocks: int = 60) -> None:
         self.block_s = block_s
@@ -103,7 +108,8 @@ class DeviceClockFit:
             if len(self._minima) >= 2:  # refit on complete blocks only: a block just begun has a poor minimum
                 d = np.array([p[0] for p in self._minima]) - self._ref
                 o = np.array([p[1] for p in self._minima])
-                self._drift, self._offset = np.polyfit(d, o, 1)
+                self._drift = _envelope_slope(d, o, self.MAX_DRIFT)
+                self._offset = float(np.min(o - self._drift * d))
         if self._block_min is None or delay < self._block_min[1]:
             self._block_min = (device_s, delay)
         if len(self._minima) < 2:
@@ -111,6 +117,21 @@ class DeviceClockFit:
 
     def to_session(self, device_s: float) -> float:
         return float(device_s + self._offset + self._drift * (device_s - self._ref))
+
+
+def _envelope_slope(d: np.ndarray, o: np.ndarray, bound: float) -> float:
+    """Slope of the lower envelope of (d, o): least squares, refitted to the points on or below the line."""
+    keep = np.ones(len(d), dtype=bool)
+    slope = 0.0
+    for _ in range(4):
+        if keep.sum() < 2 or np.ptp(d[keep]) <= 0:
+            break
+        slope, intercept = np.polyfit(d[keep], o[keep], 1)
+        below = o <= slope * d + intercept
+        if below.sum() < 2 or np.array_equal(below, keep):
+            break
+        keep = below
+    return float(np.clip(slope, -bound, bound))
 
 
 def sample_from_frame(frame: Frame, t: float) -> ImuSample:
