@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import time
@@ -93,13 +92,13 @@ def score(session_path: Path) -> dict:
     return out
 
 
-def summarise(results: dict, seeds: list[int]) -> str:
+def summarise(results: dict, seeds: list[int], more: tuple[int, ...]) -> str:
     """The markdown table: mean and standard deviation over seeds of every metric."""
     lines = ["| object | contacts | normals | " + " | ".join(f"{label}" + (f" [{u}]" if u else "")
                                                            for _, label, _, u in METRICS) + " |",
              "|---|---|---|" + "---|" * len(METRICS)]  # fmt: skip
     for obj, default in OBJECTS.items():
-        for n in (default, *MORE_CONTACTS):
+        for n in (default, *more):
             runs = [results[f"{obj}_{n}_{s}"] for s in seeds if f"{obj}_{n}_{s}" in results]
             if not runs:
                 continue
@@ -158,13 +157,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("out/paper"))
     ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="sessions recorded at once")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="sessions recorded at once (a simulated bench needs most of a core to keep its clock)")  # fmt: skip
     ap.add_argument("--readme", type=Path, help="update this README's paper table")
+    ap.add_argument("--more-contacts", default=",".join(map(str, MORE_CONTACTS)),
+                    help="further contact counts besides the paper's (comma-separated; '' for none)")  # fmt: skip
     args = ap.parse_args()
     sessions = args.out / "sessions"
     sessions.mkdir(parents=True, exist_ok=True)
     seeds = list(range(args.seeds))
-    jobs = [(obj, n, s) for obj, default in OBJECTS.items() for n in (default, *MORE_CONTACTS) for s in seeds]
+    more = tuple(int(v) for v in args.more_contacts.split(",") if v.strip())
+    jobs = [(obj, n, s) for obj, default in OBJECTS.items() for n in (default, *more) for s in seeds]
     started = time.perf_counter()
 
     def run(job: tuple[str, int, int]) -> tuple[str, dict]:
@@ -181,7 +184,7 @@ def main() -> None:
     print(f"paper study: {len(jobs)} sessions, {args.jobs} at a time", file=sys.stderr)
     with ThreadPoolExecutor(args.jobs) as pool:
         results = dict(pool.map(run, jobs))
-    table = summarise(results, seeds)
+    table = summarise(results, seeds, more)
     (args.out / "results.md").write_text(table + "\n")
     (args.out / "results.json").write_text(json.dumps({k: {m: v[m] for m in ("contacts", "with", "without")}
                                                         for k, v in results.items()}, indent=1))  # fmt: skip
