@@ -158,7 +158,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("out/paper"))
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--jobs", type=int, default=1,
-                    help="sessions recorded at once (a simulated bench needs most of a core to keep its clock)")  # fmt: skip
+                    help="sessions recorded at once (a simulated bench needs a core to keep time)")  # fmt: skip
     ap.add_argument("--readme", type=Path, help="update this README's paper table")
     ap.add_argument("--more-contacts", default=",".join(map(str, MORE_CONTACTS)),
                     help="further contact counts besides the paper's (comma-separated; '' for none)")  # fmt: skip
