@@ -127,17 +127,22 @@ def main() -> None:
     ap.add_argument("--one", nargs=3, metavar=("SHAPE", "N", "RES"), help=argparse.SUPPRESS)
     ap.add_argument("--method", default="auto")
     ap.add_argument("--sizes", help="comma-separated contact counts (default 15,100,1000,5000,20000)")
+    ap.add_argument("--resolutions", help="comma-separated grid resolutions (default 64,128,256)")
+    ap.add_argument("--shapes", default="sphere,YcbMustardBottle", help="comma-separated shapes")
     args = ap.parse_args()
     if args.one:
         name, n, res = args.one[0], int(args.one[1]), int(args.one[2])
-        reference = n <= 5000
-        print(json.dumps(run_one(name, n, res, args.method, reference, compare_dense=n <= 5000)))
+        # the exact dense solution of thousands of contacts is itself minutes of work: compare at res 128 only
+        print(json.dumps(run_one(name, n, res, args.method, n <= 5000, compare_dense=n <= 5000 and res == 128)))
         return
     sizes = [15, 100, 1000] if args.quick else [15, 100, 1000, 5000, 20000]
     if args.sizes:
         sizes = [int(v) for v in args.sizes.split(",")]
     resolutions = [64, 128] if args.quick else [64, 128, 256]
-    configs = [(s, n, r, "auto") for s in ("sphere", "YcbMustardBottle") for n in sizes for r in resolutions]
+    if args.resolutions:
+        resolutions = [int(v) for v in args.resolutions.split(",")]
+    shapes = args.shapes.split(",")
+    configs = [(s, n, r, "auto") for s in shapes for n in sizes for r in resolutions]
     configs += (
         [] if args.quick else [("YcbMustardBottle", 5000, 128, "local"), ("YcbMustardBottle", 2000, 128, "local")]
     )
