@@ -26,6 +26,10 @@ DIRECTION_WEIGHT = 0.1
 SCREENED_STARTS = 512
 NEWTON_STEPS = 12  # Gauss-Newton steps tried from q0 before the other starts
 LM_STEPS = 40  # clipped Levenberg-Marquardt steps per start
+# Null-space limit avoidance on a warm-started solve (rad of gain per unit of the cost gradient, and the
+# largest such step per call): small against the path's own steps, so successive solutions stay close.
+NULL_GAIN = 0.01
+NULL_STEP = 0.02
 
 
 class Unreachable(HapticliError):
@@ -202,14 +206,34 @@ class _Residual:
         return self.e_pos, self.e_ang
 
 
+def _limit_avoidance(J: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """A step within the Jacobian's null space (the tip does not move, to first order) down the gradient of
+    the joint-limit cost sum((hi-lo)^2 / (4 (hi-q)(q-lo))) (1 per joint at mid-range, infinite at a limit):
+    a redundant arm warm-started along a path otherwise drifts on its minimum-norm steps into a limit,
+    where the solution has to jump to another branch. At most NULL_STEP rad per call."""
+    span2 = (hi - lo) ** 2
+    up, down = np.maximum(hi - q, 1e-6), np.maximum(q - lo, 1e-6)
+    grad = span2 * (down - up) / (4.0 * (up * down) ** 2)
+    _, sv, Vt = np.linalg.svd(J)
+    rank = int(np.sum(sv > 1e-9 * sv[0])) if sv.size else 0
+    N = Vt[rank:].T @ Vt[rank:]  # projector onto the null space
+    step = -N @ grad * NULL_GAIN
+    size = float(np.max(np.abs(step))) if step.size else 0.0
+    return step if size <= NULL_STEP else step * (NULL_STEP / size)
+
+
 def _newton(
     res: _Residual, q0: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol_position: float, tol_angle: float
 ) -> np.ndarray | None:
-    """Minimum-norm Gauss-Newton steps from q0 until the step is negligible; None if a step leaves the
-    joint limits or it does not converge within the tolerances (the bounded solver takes over)."""
+    """Minimum-norm Gauss-Newton steps from q0 until the step is negligible (the first one with a null-space
+    step away from the joint limits); None if a step leaves the joint limits or it does not converge within
+    the tolerances (the bounded solver takes over)."""
     q = np.clip(q0, lo, hi)
-    for _ in range(NEWTON_STEPS):
-        dq = np.linalg.lstsq(res.jac(q), -res.residual(q), rcond=1e-9)[0]
+    for k in range(NEWTON_STEPS):
+        J = res.jac(q)
+        dq = np.linalg.lstsq(J, -res.residual(q), rcond=1e-9)[0]
+        if k == 0:
+            dq = dq + _limit_avoidance(J, q, lo, hi)
         q = q + dq
         if np.any(q < lo) or np.any(q > hi):
             return None

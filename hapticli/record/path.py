@@ -64,6 +64,7 @@ class RayPath(JointPath):
 
 TURN_LENGTH = 0.07  # m of path per radian of finger turn: paces a turn in place like a short move
 MAX_JOINT_STEP = 0.25  # rad between neighbouring samples; more means IK jumped to another branch
+SUBDIVISIONS = 5  # halvings of a travel step before a large joint step counts as a branch change
 
 
 def _direction_at(d_from: np.ndarray, d_to: np.ndarray, u: float) -> np.ndarray:
@@ -77,22 +78,39 @@ def _direction_at(d_from: np.ndarray, d_to: np.ndarray, u: float) -> np.ndarray:
 
 
 def solve_line(arm: ArmConfig, pad_from: np.ndarray, pad_to: np.ndarray, d_from: np.ndarray,
-               d_to: np.ndarray, q0: np.ndarray | None, step: float = TRAVEL_STEP) -> JointPath:
+               d_to: np.ndarray, q0: np.ndarray | None, step: float = TRAVEL_STEP,
+               q0_is_start: bool = False) -> JointPath:
     """The pad on the straight line pad_from -> pad_to while the finger turns from d_from to d_to, by IK
-    every `step` of path, warm-started; raises Unreachable when any sample is out of reach or the
-    solution would jump branches (a joint-space move between the ends could sweep through the object)."""
+    every `step` of path, warm-started from q0 (which is the first sample itself when q0_is_start: the
+    arm is there, e.g. in a singular stretched pose where IK converges too slowly). A step whose joints
+    turn by more than MAX_JOINT_STEP is halved (up to SUBDIVISIONS times): near a singularity the joints
+    move fast but continuously, while a jump to another branch stays a jump however short the step. Raises
+    Unreachable when any sample is out of reach or the solution jumps branches (a joint-space move
+    between the ends could sweep through the object)."""
     pad_from, pad_to = np.asarray(pad_from, dtype=float), np.asarray(pad_to, dtype=float)
-    angle = float(np.arccos(np.clip(np.asarray(d_from) @ np.asarray(d_to), -1.0, 1.0)))
+    d_from, d_to = np.asarray(d_from, dtype=float), np.asarray(d_to, dtype=float)
+    angle = float(np.arccos(np.clip(d_from @ d_to, -1.0, 1.0)))
     length = max(float(np.linalg.norm(pad_to - pad_from)), TURN_LENGTH * angle)
     u = np.linspace(0.0, 1.0, max(1, int(np.ceil(length / step))) + 1)
-    qs: list[np.ndarray] = []
-    for ui in u:
-        d = _direction_at(np.asarray(d_from, dtype=float), np.asarray(d_to, dtype=float), ui)
-        q = pad_pose_ik(arm, pad_from + ui * (pad_to - pad_from), d, qs[-1] if qs else q0)
-        if qs and np.max(np.abs(q - qs[-1])) > MAX_JOINT_STEP:
-            raise Unreachable(f"the line to {np.round(pad_to, 3).tolist()} crosses an IK branch change")
-        qs.append(q)
-    return JointPath(u * length, np.array(qs))
+
+    def solve(ui: float, q_prev: np.ndarray | None) -> np.ndarray:
+        return pad_pose_ik(arm, pad_from + ui * (pad_to - pad_from), _direction_at(d_from, d_to, ui), q_prev)
+
+    us = [0.0]
+    qs = [np.asarray(q0, dtype=float) if q0_is_start and q0 is not None else solve(0.0, q0)]
+    for ui in u[1:]:
+        pending = [float(ui)]  # targets still to reach from us[-1], nearest last
+        while pending:
+            target = pending[-1]
+            q = solve(target, qs[-1])
+            if np.max(np.abs(q - qs[-1])) <= MAX_JOINT_STEP:
+                us.append(pending.pop())
+                qs.append(q)
+            elif len(pending) <= SUBDIVISIONS:
+                pending.append(0.5 * (us[-1] + target))
+            else:
+                raise Unreachable(f"the line to {np.round(pad_to, 3).tolist()} crosses an IK branch change")
+    return JointPath(np.array(us) * length, np.array(qs))
 
 
 def solve_ray(arm: ArmConfig, ray: ApproachRay, q0: np.ndarray | None, step: float = PATH_STEP) -> RayPath:

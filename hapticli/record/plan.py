@@ -5,17 +5,23 @@ along it), how far it may go before the move counts as a miss, and optionally it
 Everything is in the arm's base frame, SI units. A plan file looks like:
 
     approach_speed = 0.02        # m/s, default for every ray
-    clearance_z = 0.20           # optional: travel between rays via this height (m) over the table
+    safe_height = 0.20           # optional: travel between rays at this height (m) over the table
     [[rays]]
     start = [0.30, 0.0, 0.15]
     direction = [0.0, 0.0, -1.0]
     max_travel = 0.06
     speed = 0.01                 # optional, m/s, overrides approach_speed for this ray
+
+Between rays the pad rises vertically from a ray's start to the safe height, crosses at that height and
+descends vertically to the next start (hapticli.record.travel), so the safe height must clear the object
+and every ray start must have nothing above it. Without `safe_height` the recorder uses the object's
+bounding box when it knows the object (simulation, `--object`), else the highest ray start plus
+SAFE_MARGIN: a plan for an object taller than its highest start must say `safe_height`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +32,7 @@ from hapticli.errors import ConfigError
 
 DEFAULT_APPROACH_SPEED = 0.02  # m/s: slow enough for the spring to take the impact, fast enough for a spike
 MAX_APPROACH_SPEED = 0.2  # m/s: beyond this a guarded move is not guarded any more
+SAFE_MARGIN = 0.03  # m above the highest ray start (or the object's top plus a ray's stand-off) for travel
 
 
 @dataclass(frozen=True)
@@ -44,14 +51,27 @@ class ApproachRay:
 class Plan:
     rays: tuple[ApproachRay, ...]
     approach_speed: float
-    clearance_z: float | None  # travel between rays via this height, or straight in joint space
+    safe_height: float | None  # travel between rays at this height (m), None: see travel_height
     origin: str  # where the plan came from: a file name or how it was generated (for metadata)
+
+    def travel_height(self) -> float:
+        """The height of the travel between rays: the plan's safe height, else above its highest start."""
+        if self.safe_height is not None:
+            return self.safe_height
+        return float(max(r.start[2] for r in self.rays) + SAFE_MARGIN)
+
+    def with_object(self, top: float, standoff: float) -> Plan:
+        """The plan with a safe height over an object whose top is at `top` (m) when it has none (rays
+        stand `standoff` off the surface, so the lowest safe height is the top plus that and the margin)."""
+        if self.safe_height is not None:
+            return self
+        return replace(self, safe_height=float(top + standoff + SAFE_MARGIN))
 
     def to_toml(self) -> str:
         """The plan as a plan file (the same text load_plan reads), e.g. for session metadata."""
         lines = [f"# {self.origin}", f"approach_speed = {self.approach_speed!r}"]
-        if self.clearance_z is not None:
-            lines.append(f"clearance_z = {self.clearance_z!r}")
+        if self.safe_height is not None:
+            lines.append(f"safe_height = {self.safe_height!r}")
         for ray in self.rays:
             lines += [
                 "",
@@ -74,9 +94,9 @@ def parse_plan(table: dict[str, Any], where: str) -> Plan:
     """A Plan from a parsed plan table; errors name the file and the ray (`rays[3].direction`)."""
     approach_speed = _speed(get(table, "approach_speed", where, float, DEFAULT_APPROACH_SPEED),
                             f"{where}: approach_speed")
-    clearance_z = get(table, "clearance_z", where, float, None)
-    if clearance_z is not None and not np.isfinite(clearance_z):
-        raise ConfigError(f"{where}: clearance_z must be a finite height in m")
+    safe_height = get(table, "safe_height", where, float, None)
+    if safe_height is not None and not (np.isfinite(safe_height) and safe_height > 0):
+        raise ConfigError(f"{where}: safe_height must be a positive height in m over the table")
     rays_t = get(table, "rays", where, list)
     if not rays_t:
         raise ConfigError(f"{where}: the plan has no rays")
@@ -95,7 +115,7 @@ def parse_plan(table: dict[str, Any], where: str) -> Plan:
             raise ConfigError(f"{w}.max_travel: must be in (0, 1] m, got {max_travel}")
         speed = _speed(get(t, "speed", w, float, approach_speed), f"{w}.speed")
         rays.append(ApproachRay(start, direction / norm, max_travel, speed))
-    return Plan(tuple(rays), approach_speed, clearance_z, where)
+    return Plan(tuple(rays), approach_speed, safe_height, where)
 
 
 def load_plan(path: str | Path) -> Plan:

@@ -2,9 +2,11 @@
 
 The recorder only knows the small hardware interfaces (JointBus, SensorLink, Clock), the session writer
 and the contact detector, so it drives a real arm and the simulated bench through the same code. Per ray:
-inverse kinematics along the whole ray first (an unreachable ray is skipped and logged, not a crash),
-travel to its start in straight legs (via the plan's clearance height), a short still pause in free air,
-then the guarded approach: joint set-points streamed along the straight line at the ray's slow speed
+the travel to its start (straight pad legs via the plan's safe height, hapticli.record.travel) and
+inverse kinematics along the whole ray are solved first (an unreachable ray is skipped and logged, not a
+crash, and the arm does not move), then the travel, a short still pause in free air, then the guarded
+approach (events 'approach' at its start and 'retracted' at its end bracket the time the pad may touch):
+joint set-points streamed along the straight line at the ray's slow speed
 while the StreamingDetector watches the live IMU and joint streams; on a make event the arm brakes to a
 halt, dwells until the sensor has settled, and the contact counts if the pad stayed tilted the way the
 detector confirms contacts (otherwise the approach goes on: an impact without contact); then it retracts
@@ -20,7 +22,6 @@ summary. Either way everything recorded so far is in the session, whose owner th
 from __future__ import annotations
 
 import contextlib
-import itertools
 import threading
 import time
 from collections import deque
@@ -40,9 +41,10 @@ from hapticli.hardware.joints import JointBus, JointSample
 from hapticli.hardware.sensor import ImuSample, SensorLink
 from hapticli.kinematics.chain import Unreachable, forward, link_poses
 from hapticli.kinematics.spring import pad_pose
-from hapticli.record.path import PATH_STEP, JointPath, RayPath, pad_pose_ik, solve_line, solve_ray
+from hapticli.record.path import MAX_JOINT_STEP, PATH_STEP, JointPath, RayPath, solve_ray
 from hapticli.record.plan import ApproachRay, Plan
 from hapticli.record.stopping import StopRequest
+from hapticli.record.travel import plan_travel
 from hapticli.session.schema import BASE_FRAME, IMU_FRAME
 from hapticli.session.writer import SessionWriter
 
@@ -80,7 +82,8 @@ RAMP_TIME = 0.15  # s over which a streamed move reaches its speed: a step to fu
 
 
 def _ramped_distance(speed: float, elapsed: float) -> float:
-    """Distance covered after `elapsed` s when the speed rises linearly over RAMP_TIME, then stays."""
+    """Distance covered after `elapsed` s when the speed rises linearly over RAMP_TIME, then stays (with
+    speed 1: how far along its own timing a streamed move should be)."""
     if elapsed < RAMP_TIME:
         return 0.5 * speed * elapsed * elapsed / RAMP_TIME
     return speed * (elapsed - 0.5 * RAMP_TIME)
@@ -183,7 +186,6 @@ class Recorder:
         self._on_ray: tuple[RayPath, int] | None = None  # the ray the pad is on, and the last set-point index
         self._imu_count = 0
         self._joint_count = 0
-        self._parking = np.zeros(arm.dof)  # the pose at enable(): assumed clear of everything
 
     # -- the plan ------------------------------------------------------------------------------------
 
@@ -205,7 +207,6 @@ class Recorder:
         self._event("start", f"plan {plan.origin}: {len(plan.rays)} rays")
         try:
             self.joints.enable()
-            self._parking = self._position()
             self._warm_up()
             for i, ray in enumerate(plan.rays):
                 outcome = self._explore(i, ray, plan)
@@ -253,16 +254,25 @@ class Recorder:
     def _explore(self, i: int, ray: ApproachRay, plan: Plan) -> str:
         """One ray: 'contact', 'miss' or 'unreachable'."""
         q_now = self._position()
-        try:
-            path = solve_ray(self.arm, ray, q_now)
+        R, p = forward(self.arm, q_now)
+        try:  # everything solved before the arm moves: a ray that cannot be reached safely is not tried
+            legs = plan_travel(self.arm, q_now, pad_pose(self.arm.sensor, R, p)[1], R[:, 2], ray,
+                               plan.travel_height())
+            q_start = legs[-1].q[-1] if legs else q_now
+            path = solve_ray(self.arm, ray, q_start)
+            if np.max(np.abs(path.q[0] - q_start)) > MAX_JOINT_STEP:
+                raise Unreachable("the ray's start is reached in another IK branch than the travel's end")
         except Unreachable as exc:
             self._event("unreachable", f"ray {i}: {exc}")
             return "unreachable"
         if not path.complete:
             self._event("unreachable", f"ray {i}: reachable for {path.length * 1000:.0f} of "
                                        f"{ray.max_travel * 1000:.0f} mm only")
-        self._travel_to(i, ray, path, plan.clearance_z)
+        for leg in legs:
+            self._stream(leg, 0, len(leg.s) - 1, self.settings.travel_speed_pad, guarded=False)
+        self._travel(path.q[0])  # the same pose to within IK tolerance: only closes the residual
         self._on_ray = (path, 0)
+        self._event("approach", f"ray {i}: at its start {np.round(ray.start, 4).tolist()} m")
         self._pause(self.settings.free_air_pause)
         self._wait_free(i)
         index, outcome = 0, "miss"
@@ -295,37 +305,6 @@ class Recorder:
     def _position(self) -> np.ndarray:
         return np.clip(np.asarray(self.joints.latest().position, dtype=float), self.arm.lower, self.arm.upper)
 
-    def _travel_to(self, i: int, ray: ApproachRay, path: RayPath, clearance_z: float | None) -> None:
-        """To the ray's start in straight legs: up to the clearance height where the pad is, across at that
-        height, turn the finger to the ray's direction above the start, down to it (without a clearance
-        height: one straight leg). Each leg is streamed like an approach, so the pad stays on its line; a leg
-        that cannot be followed (out of reach, IK branch change) becomes a joint-space move to its end."""
-        R, p = forward(self.arm, self._position())
-        pad, d_now = pad_pose(self.arm.sensor, R, p)[1], R[:, 2]
-        points = [(pad, d_now)]
-        if clearance_z is not None:
-            lift = np.array([pad[0], pad[1], max(pad[2], clearance_z)])
-            over = np.array([ray.start[0], ray.start[1], max(ray.start[2], clearance_z)])
-            points += [(lift, d_now), (over, d_now), (over, ray.direction)]
-        points.append((ray.start, ray.direction))
-        for (a, d_a), (b, d_b) in itertools.pairwise(points):
-            if np.linalg.norm(b - a) < 1e-4 and d_a @ d_b > np.cos(1e-3):
-                continue
-            try:
-                leg = solve_line(self.arm, a, b, d_a, d_b, self._position())
-            except Unreachable as exc:
-                self._event("warning", f"ray {i}: travel leg to {np.round(b, 3).tolist()}: {exc}; "
-                                       "through the parking pose in joint space")
-                # via the pose the session started in (parked clear of the object): a joint-space move
-                # between two configurations near the object could sweep the pad through it
-                self._travel(self._parking)
-                with contextlib.suppress(Unreachable):  # seeded from the configuration the descent needs
-                    self._travel(pad_pose_ik(self.arm, b, d_b, path.q[0]))
-                continue
-            self._travel(leg.q[0])
-            self._stream(leg, 0, len(leg.s) - 1, self.settings.travel_speed_pad, guarded=False)
-        self._travel(path.q[0])
-
     def _travel(self, q: np.ndarray) -> None:
         """A synchronous joint move (every joint arrives together) at the travel speed; waits for it."""
         q_now = self._position()
@@ -351,37 +330,42 @@ class Recorder:
             self.clock.sleep(self.settings.tick)
 
     def _stream(self, path: JointPath, i_from: int, i_to: int, speed: float, guarded: bool) -> int:
-        """Move the pad along the path from index i_from to i_to at `speed` (m/s), by time: every tick the
-        set-point is the path sample SET_POINT_LEAD ahead of where the pad should be by now (the profile
-        velocity sets the speed), so a slow bus (a
-        set-point is several SDO transfers per drive) only makes the set-points coarser, never the move
-        slower or the guard blind. A guarded move halts as soon as the detector reports contact. Returns
-        the index of the last set-point sent."""
+        """Move the pad along the path from index i_from to i_to at `speed` (m/s), by time. Each segment
+        between samples gets the time the pad needs at `speed` or, where the joints turn fast (near a
+        singularity), the time the fastest joint needs at the travel fraction of its max velocity; every
+        tick the set-point is the sample SET_POINT_LEAD (TRAVEL_LEAD unguarded) ahead of where the pad
+        should be by now, with joint velocities that bring every joint there together, so the pad stays on
+        its line and a slow bus (a set-point is several SDO transfers per drive) only makes the set-points
+        coarser, never the move slower or the guard blind. A guarded move halts as soon as the detector
+        reports contact. Returns the index of the last set-point sent."""
         if guarded:
             self._guard_from = self.clock.now()
             self._contact.clear()
-        forward_ = i_to >= i_from
-        s_from, s_to = path.s[i_from], path.s[i_to]
-        index = i_from
+        order = np.arange(i_from, i_to + 1) if i_to >= i_from else np.arange(i_from, i_to - 1, -1)
+        q_path = path.q[order]
+        pace = np.maximum(np.abs(np.diff(path.s[order])) / speed,
+                          np.max(np.abs(np.diff(q_path, axis=0)) / (self.settings.travel_speed * self._vmax),
+                                 axis=1, initial=0.0))
+        T = np.concatenate([[0.0], np.cumsum(pace)])  # s from the first sample to each one
+        lead = max(PATH_STEP / speed, SET_POINT_LEAD if guarded else TRAVEL_LEAD)
+        j = 0
         t_start = self.clock.now()
-        while True:
+        while j < len(order) - 1:
             self._check(allow_stop=guarded)
             if guarded and self._contact.is_set():
                 self._halt()
-                return index
-            lead = max(PATH_STEP, speed * (SET_POINT_LEAD if guarded else TRAVEL_LEAD))
-            done = min(_ramped_distance(speed, self.clock.now() - t_start) + lead, abs(s_to - s_from))
-            k = path.index_at(s_from + done) if forward_ else int(np.searchsorted(path.s, s_from - done))
-            k = max(k, index) if forward_ else min(k, index)
-            if k != index:
-                dq = np.abs(path.q[k] - path.q[index])
-                velocity = dq / max(abs(path.s[k] - path.s[index]), 1e-9) * speed
-                self.joints.move_to(path.q[k], np.clip(velocity, MIN_JOINT_SPEED, self._vmax))
-                index = k
-                self._on_ray = (path, index)
-            if index == i_to:
-                break
-            self.clock.sleep(self.settings.tick)
+                return int(order[j])
+            due = min(_ramped_distance(1.0, self.clock.now() - t_start) + lead, T[-1])
+            k = max(int(np.searchsorted(T, due, side="right")) - 1, j)
+            if k != j:
+                velocity = np.abs(q_path[k] - q_path[j]) / max(T[k] - T[j], 1e-9)
+                self.joints.move_to(q_path[k], np.clip(velocity, MIN_JOINT_SPEED, self._vmax))
+                j = k
+                if isinstance(path, RayPath):  # a stop retracts along a ray; travel legs are in free air
+                    self._on_ray = (path, int(order[j]))
+            if j < len(order) - 1:
+                self.clock.sleep(self.settings.tick)
+        index = int(order[j])
         # the last set-point: wait for the arm to get there (still guarded)
         deadline = self.clock.now() + self.settings.move_margin
         while not self._arrived(path.q[index]):
@@ -440,6 +424,7 @@ class Recorder:
         index = int(np.argmin(np.linalg.norm(path.q - self._position(), axis=1)))
         self._stream(path, index, 0, self.settings.retract_speed, guarded=False)
         self._on_ray = None
+        self._event("retracted", "back at the ray's start")
 
     def _pause(self, seconds: float) -> None:
         t_end = self.clock.now() + seconds

@@ -12,6 +12,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from hapticli.config.arm import ArmConfig
 from hapticli.detection.streaming import StreamingDetector
@@ -21,6 +22,7 @@ from hapticli.hardware.joints import JointBus
 from hapticli.hardware.sensor import SensorLink
 from hapticli.record.plan import Plan
 from hapticli.record.recorder import Recorder, RecordSettings, RecordSummary, TruthSource
+from hapticli.record.spread import STANDOFF
 from hapticli.record.stopping import StopRequest
 from hapticli.session.writer import SessionWriter
 
@@ -63,8 +65,13 @@ def record_session(
     stop: StopRequest | None = None,
     report: Callable[[str], None] | None = None,
 ) -> RecordSummary:
-    """Record `plan` into the session file at `path`; the summary says how it went (and carries a fault)."""
+    """Record `plan` into the session file at `path`; the summary says how it went (and carries a fault).
+    With a reference mesh (the simulated object) a plan without its own safe height travels over the
+    object's bounding box."""
     settings = settings or RecordSettings()
+    if reference_stl is not None:
+        reference = trimesh.load(trimesh.util.wrap_as_stream(reference_stl), file_type="stl")
+        plan = plan.with_object(float(reference.bounds[1, 2]), STANDOFF)
     metadata = session_metadata(arm, plan, settings, sim_metadata)
     with SessionWriter(path, metadata) as writer:
         if reference_stl is not None:

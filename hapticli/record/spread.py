@@ -5,7 +5,10 @@ in-plane normals), each approached from a stand-off outside the object along a d
 off minus its normal (the pad must tilt to lie flat: that tilt is the measurement, and the detector's
 clearest sign of contact).
 Candidates facing the table, too close to the table, near a crease (the pad would land on an edge), or
-whose stand-off line is blocked by another part of the object are dropped. Farthest-point sampling in a
+whose stand-off line is blocked by another part of the object are dropped, and so are rays whose start
+leaves the finger (the spring and the last link, behind the pad) in or too near the object, or has the
+object above it: the recorder travels between rays vertically through the ray starts
+(hapticli.record.travel). Farthest-point sampling in a
 metric of position plus normal angle then picks N of them one at a time, keeping the first candidates it
 finds reachable (inverse kinematics at start, expected contact and end of travel), so that every distinct
 face gets rays before any face gets a second, as the paper's experimenter placed them by hand.
@@ -28,13 +31,13 @@ from hapticli.record.plan import DEFAULT_APPROACH_SPEED, ApproachRay, Plan
 
 STANDOFF = 0.03  # m from the start of a ray to the surface it aims at
 OVERSHOOT = 0.02  # m of travel beyond the expected surface before the move counts as a miss
-CLEARANCE = 0.03  # m above the object's top (plus the stand-off) for travel between rays
 TABLE_MARGIN = 0.012  # m: lowest contact height, so that the finger stays clear of the table
 CREASE_RADIUS = 0.008  # m: no rays this close to an edge (normals turning by more than CREASE_ANGLE)
 CREASE_ANGLE = np.radians(25.0)
 NORMAL_WEIGHT = 0.03  # m per rad of normal difference in the spreading metric
 MAX_DOWNWARD = -0.2  # smallest normal z: faces that look down (undersides) cannot be approached from above
 UNREACHABLE_RADIUS = 0.015  # m (in the spreading metric) around an unreachable candidate not tried
+FINGER_RADIUS = 0.012  # m around the finger's axis (pad board, spring) that must be clear at a ray start
 APPROACH_TILT = np.radians(18.0)  # rays meet the surface this far off its normal (max bend is 40 deg)
 PLANNING_RESTARTS = 1  # IK restarts per reachability test: most candidates that fail are far out of reach
 AZIMUTHS = 6  # tilt directions around a 3-D normal, of which the TRIED most downward ones are tried
@@ -106,6 +109,35 @@ def _reachable(arm: ArmConfig, ray: ApproachRay, target: np.ndarray, q_home: np.
     return True
 
 
+def _clear_at_start(mesh: trimesh.Trimesh, arm: ArmConfig, ray: ApproachRay) -> bool:
+    """Whether the finger at the ray's start is clear of the object: lines along its axis and FINGER_RADIUS
+    off it, from the pad back over the spring and the last link, meet nothing; nor do vertical lines up
+    from the pad and the fingertip (the travel rises and descends there)."""
+    d = ray.direction
+    u = np.cross(d, arm.plane_normal if arm.plane_normal is not None else [0.0, 0.0, 1.0])
+    if np.linalg.norm(u) < 1e-6:
+        u = np.cross(d, [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    w = np.cross(d, u)
+    offsets = [np.zeros(3), FINGER_RADIUS * u, -FINGER_RADIUS * u]
+    if arm.plane_normal is None:
+        offsets += [FINGER_RADIUS * w, -FINGER_RADIUS * w]
+    back = arm.sensor.spring_length + float(np.linalg.norm(arm.tip_xyz))
+    origins = [ray.start + o for o in offsets]
+    directions = [-d] * len(offsets)
+    lengths = [back] * len(offsets)
+    for point in (ray.start, ray.start - arm.sensor.spring_length * d):
+        origins.append(point)
+        directions.append(np.array([0.0, 0.0, 1.0]))
+        lengths.append(np.inf)
+    _, index_ray, hits = mesh.ray.intersects_id(np.array(origins), np.array(directions), multiple_hits=False,
+                                                return_locations=True)
+    if len(index_ray) == 0:
+        return True
+    distance = np.linalg.norm(np.reshape(hits, (-1, 3)) - np.array(origins)[index_ray], axis=1)
+    return not np.any(distance <= np.array(lengths)[index_ray])
+
+
 def _approach_directions(n: np.ndarray, plane_normal: np.ndarray | None) -> list[np.ndarray]:
     """Directions APPROACH_TILT off minus the normal (in the arm's plane for a planar arm), the most
     downward first: a pad meeting the surface at an angle has to tilt to lie flat, which is both what the
@@ -132,7 +164,7 @@ def _first_usable_ray(mesh: trimesh.Trimesh, arm: ArmConfig, p: np.ndarray, n: n
         if len(hit) == 0 or abs(np.linalg.norm(hit[0] - start) - STANDOFF) > 0.002:
             continue
         ray = ApproachRay(start, d, STANDOFF + OVERSHOOT, speed)
-        if _reachable(arm, ray, p, q_home, reach, shoulder):
+        if _clear_at_start(mesh, arm, ray) and _reachable(arm, ray, p, q_home, reach, shoulder):
             return ray
     return None
 
@@ -188,6 +220,6 @@ def spread_rays(mesh: trimesh.Trimesh, arm: ArmConfig, count: int, seed: int = 0
     if not chosen:
         raise InputError(f"no point of the object is within reach of arm '{arm.name}' "
                          f"(object bounds {np.round(mesh.bounds, 3).tolist()} m)")
-    clearance_z = float(mesh.bounds[1, 2] + STANDOFF + CLEARANCE)
     origin = f"{len(chosen)} rays spread over the reachable surface (asked for {count}, seed {seed})"
-    return Plan(tuple(_order_for_travel(chosen)), approach_speed, clearance_z, origin)
+    plan = Plan(tuple(_order_for_travel(chosen)), approach_speed, None, origin)
+    return plan.with_object(float(mesh.bounds[1, 2]), STANDOFF)
