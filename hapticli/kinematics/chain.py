@@ -286,7 +286,8 @@ def inverse(
     `z_target` (the finger direction). Tries q0 first by Gauss-Newton steps (so that successive targets
     give nearby solutions), then limit-clipped Levenberg-Marquardt from q0, the middle of the joint ranges
     and the `restarts` best of SCREENED_STARTS uniformly random joint vectors drawn from `seed`, then a
-    bounded least-squares solve from the best of those.
+    bounded least-squares solve from the best of those. With q0 and restarts=0 only q0 is tried (a local
+    solve: following a path, a solution from elsewhere would be another branch).
     Raises Unreachable when none reaches the tolerances (m, rad)."""
     p_t = np.asarray(p_target, dtype=float)
     z_t = np.asarray(z_target, dtype=float)
@@ -311,13 +312,15 @@ def inverse(
             return q
     rng = np.random.default_rng(seed)
     starts = [] if q0 is None else [np.clip(np.asarray(q0, dtype=float), lo, hi)]
-    starts.append(0.5 * (lo + hi))
+    if q0 is None or restarts > 0:  # restarts=0 with a q0: a local solve near q0 only (path following)
+        starts.append(0.5 * (lo + hi))
     # seeded random starts, the `restarts` closest to the target first (one vectorised FK screens many)
-    pool = rng.uniform(lo, hi, size=(max(SCREENED_STARTS, restarts), arm.dof))
-    R_pool, p_pool = forward(arm, pool)
-    cost = np.linalg.norm(p_pool - p_t, axis=1)
-    cost += DIRECTION_WEIGHT * np.linalg.norm(R_pool[:, :, 2] - z_t, axis=1)
-    starts.extend(pool[np.argsort(cost)[:restarts]])
+    if restarts > 0:
+        pool = rng.uniform(lo, hi, size=(max(SCREENED_STARTS, restarts), arm.dof))
+        R_pool, p_pool = forward(arm, pool)
+        cost = np.linalg.norm(p_pool - p_t, axis=1)
+        cost += DIRECTION_WEIGHT * np.linalg.norm(R_pool[:, :, 2] - z_t, axis=1)
+        starts.extend(pool[np.argsort(cost)[:restarts]])
     best: tuple[float, np.ndarray] | None = None
     for start in starts:
         q = _projected_lm(res, start, lo, hi)

@@ -94,7 +94,9 @@ def solve_line(arm: ArmConfig, pad_from: np.ndarray, pad_to: np.ndarray, d_from:
     u = np.linspace(0.0, 1.0, max(1, int(np.ceil(length / step))) + 1)
 
     def solve(ui: float, q_prev: np.ndarray | None) -> np.ndarray:
-        return pad_pose_ik(arm, pad_from + ui * (pad_to - pad_from), _direction_at(d_from, d_to, ui), q_prev)
+        # no random restarts once on the line: a solution far from the last one is a branch change anyway
+        return pad_pose_ik(arm, pad_from + ui * (pad_to - pad_from), _direction_at(d_from, d_to, ui), q_prev,
+                           restarts=8 if q_prev is None else 0)
 
     us = [0.0]
     qs = [np.asarray(q0, dtype=float) if q0_is_start and q0 is not None else solve(0.0, q0)]

@@ -358,7 +358,12 @@ class Recorder:
             due = min(_ramped_distance(1.0, self.clock.now() - t_start) + lead, T[-1])
             k = max(int(np.searchsorted(T, due, side="right")) - 1, j)
             if k != j:
-                velocity = np.abs(q_path[k] - q_path[j]) / max(T[k] - T[j], 1e-9)
+                if guarded:  # the path's own rate: steady joint speeds, no jerks the detector could take
+                    velocity = np.abs(q_path[k] - q_path[j]) / max(T[k] - T[j], 1e-9)
+                else:  # every joint from where it is to the set-point by the time it is due: no joint
+                    # lags (set-points come only as fast as the bus carries them), the pad stays on its line
+                    due_k = T[k] - (due - lead)
+                    velocity = np.abs(q_path[k] - self._position()) / max(due_k, self.settings.tick)
                 self.joints.move_to(q_path[k], np.clip(velocity, MIN_JOINT_SPEED, self._vmax))
                 j = k
                 if isinstance(path, RayPath):  # a stop retracts along a ray; travel legs are in free air

@@ -30,15 +30,16 @@ Waypoint = tuple[np.ndarray, np.ndarray]  # pad centre (3,), finger direction (3
 
 
 def _routes(pad: np.ndarray, d_now: np.ndarray, ray: ApproachRay, safe_height: float) -> list[list[Waypoint]]:
-    """Candidate waypoint sequences from (pad, d_now) to the ray's start, the most conservative first."""
+    """Candidate waypoint sequences from (pad, d_now) to the ray's start, the one that most often works
+    first (for the planar arm pointing down high over the table keeps every joint well within its range)."""
     lift = np.array([pad[0], pad[1], max(pad[2], safe_height)])
     over = np.array([ray.start[0], ray.start[1], max(ray.start[2], safe_height)])
     d_ray = ray.direction
     here, there = (pad, d_now), (ray.start, d_ray)
     return [
+        [here, (lift, DOWN), (over, DOWN), there],
         [here, (lift, d_now), (over, d_now), (over, d_ray), there],
         [here, (lift, d_now), (lift, DOWN), (over, DOWN), (over, d_ray), there],
-        [here, (lift, DOWN), (over, DOWN), there],
         [here, (lift, d_now), (lift, d_ray), (over, d_ray), there],
         [here, (lift, d_ray), (over, d_ray), there],
     ]
