@@ -29,7 +29,7 @@ from hapticli.sim.config import load_sim_config
 from hapticli.sim.world import object_in_base
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = Path(__file__).resolve().parents[2] / "shared"
+SHARED = Path(os.environ.get("HAPTICLI_SHARED", Path(__file__).resolve().parents[2] / "shared"))
 TIME_SCALE = 2.0  # below the ~2.5 this 2-core machine sustains, for margin when other tests run too
 TILT = np.radians(18.0)
 
@@ -55,8 +55,12 @@ def _ray(start, direction, travel=0.05) -> ApproachRay:
     return ApproachRay(np.asarray(start, dtype=float), d / np.linalg.norm(d), travel, 0.02)
 
 
-# onto the stairs' top (z = 0.10 at x = 0.275..0.325 with the default placement), 18 degrees off vertical
-TOP = _ray([0.30 - 0.03 * np.sin(TILT), 0.0, 0.10 + 0.03 * np.cos(TILT)], [np.sin(TILT), 0.0, -np.cos(TILT)])
+# onto the stairs' top (z = 0.10 at x = 0.225..0.275 with the default placement), 18 degrees off vertical
+TOP = _ray([0.25 - 0.03 * np.sin(TILT), 0.0, 0.10 + 0.03 * np.cos(TILT)], [np.sin(TILT), 0.0, -np.cos(TILT)])
+# onto the third riser (x = 0.225, z = 0.05..0.10, facing the arm) and the first tread (z = 0.03 at
+# x = 0.175..0.20), as the default plan's rays: between these the finger turns by 90 degrees and dives low
+RISER = _ray([0.225 - 0.03 * np.cos(TILT), 0.0, 0.075 + 0.03 * np.sin(TILT)], [np.cos(TILT), 0.0, -np.sin(TILT)])
+TREAD = _ray([0.19 - 0.03 * np.sin(TILT), 0.0, 0.03 + 0.03 * np.cos(TILT)], [np.sin(TILT), 0.0, -np.cos(TILT)])
 MISS = _ray([0.15, 0.0, 0.20], [np.sin(TILT), 0.0, -np.cos(TILT)], travel=0.04)  # free air before the object
 FAR = _ray([0.90, 0.0, 0.10], [0.0, 0.0, -1.0])  # out of the planar arm's reach
 
@@ -90,7 +94,7 @@ def test_contact_miss_and_unreachable_recorded_and_read_back(tmp_path: Path) -> 
     assert any(kind == "detector_make" for kind in kinds)
     # the recorder stopped on a true contact on the top, where the ray aims, with the top's normal
     (point, normal), = _true_contacts_of_recorded(s)
-    np.testing.assert_allclose(point, [0.30, 0.0, 0.10], atol=0.006)
+    np.testing.assert_allclose(point, [0.25, 0.0, 0.10], atol=0.006)
     np.testing.assert_allclose(normal, [0.0, 0.0, 1.0], atol=1e-6)
     # streams, frames and metadata
     # every IMU sample the link delivered is in the file; the sequence numbers miss exactly the lost ones
@@ -104,6 +108,33 @@ def test_contact_miss_and_unreachable_recorded_and_read_back(tmp_path: Path) -> 
     assert s.metadata["plan"]["rays"] == "3"
     reference = trimesh.load(trimesh.util.wrap_as_stream(s.reference_mesh), file_type="stl")
     np.testing.assert_allclose(reference.bounds, object_in_base(sim).bounds, atol=1e-6)
+
+
+def _travel_touches(s) -> list[np.ndarray]:
+    """True touches that began outside every ray's approach (from its 'approach' event to its 'retracted'
+    event): the pad hitting the object or the table in travel."""
+    windows, start = [], None
+    for t, kind, _ in s.events:
+        if kind == "approach":
+            start = t
+        elif kind == "retracted" and start is not None:
+            windows.append((start, t))
+            start = None
+    gt = s.ground_truth
+    assert gt is not None
+    return [p for t, p in zip(gt.t_make, gt.point, strict=True)
+            if not any(a <= t <= b for a, b in windows)]
+
+
+def test_travel_between_rays_never_touches_the_object_or_the_table(tmp_path: Path) -> None:
+    plan = Plan((TOP, RISER, TREAD), 0.02, None, "test plan")  # the safe height from the object's box
+    path, summary = _record(tmp_path, "planar4", _sim(), plan)
+    assert summary.unreachable == 0 and summary.fault is None
+    s = load_session(path)
+    assert [k for _, k, _ in s.events].count("approach") == 3
+    assert _travel_touches(s) == []
+    assert summary.contacts == 3
+    assert float(s.metadata["plan"]["toml"].split("safe_height = ")[1].split()[0]) > 0.10 + 0.03
 
 
 @pytest.mark.xfail(strict=False, reason="known defect: on the 6-joint bench the live detector can miss a "

@@ -10,11 +10,11 @@ would see on a real bench: joint states over CAN and IMU frames over serial, not
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import itertools
 import math
 import os
-from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -35,7 +35,11 @@ from hapticli.sim.sensor_model import Bno055Model
 from hapticli.sim.world import World
 
 _channels = itertools.count()
-_HISTORY_STEPS = 512  # physics steps (2 ms each) of drive history: 1 s of session time
+# physics steps (2 ms each) of drive history kept at least: 10 s of session time, so that an emulated
+# Arduino that a starved host lets fall seconds behind still simulates each frame with the arm's pose at
+# the frame's own time (its IMU stream is then late, as a real one behind a congested USB link would be,
+# but not wrong)
+_HISTORY_STEPS = 5000
 
 TrueContact = tuple[float, float, np.ndarray, np.ndarray]
 
@@ -107,22 +111,30 @@ class _TimedDrive(EmulatedDrive):
 
     def start(self, position: float = 0.0) -> EmulatedDrive:
         self.state_time = self.clock.now()
-        self._history: deque[tuple[float, float]] = deque([(self.state_time, float(position))],
-                                                          maxlen=_HISTORY_STEPS)
+        self._times: list[float] = [self.state_time]
+        self._angles: list[float] = [float(position)]
         return super().start(position)
 
     def _step(self, dt: float) -> None:  # _run integrates exactly the clock's elapsed time in these steps
         super()._step(dt)
         self.state_time += dt
-        self._history.append((self.state_time, self.position))
+        self._times.append(self.state_time)
+        self._angles.append(self.position)
+        if len(self._times) > 2 * _HISTORY_STEPS:  # trim in blocks: amortised O(1) per step
+            del self._times[:_HISTORY_STEPS]
+            del self._angles[:_HISTORY_STEPS]
 
     def angle_at(self, t: float) -> float:
         """The true joint angle at session time t: interpolated in the history, extrapolated past its end."""
         with self._lock:
             if t >= self.state_time:
                 return self.position + self.velocity * (t - self.state_time)
-            times, angles = zip(*self._history, strict=True)
-        return float(np.interp(t, times, angles))
+            k = bisect.bisect_right(self._times, t)
+            if k == 0:
+                return self._angles[0]
+            t0, t1 = self._times[k - 1], self._times[k]
+            a0, a1 = self._angles[k - 1], self._angles[k]
+        return a0 + (a1 - a0) * (t - t0) / (t1 - t0) if t1 > t0 else a1
 
 
 def _start_drives(arm: ArmConfig, channel: str, clock: ScaledClock, q0: np.ndarray | None
