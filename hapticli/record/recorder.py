@@ -77,6 +77,9 @@ MAX_UNCONFIRMED = 3  # makes without tilt (impacts, the arm's own jerks) after w
 SET_POINT_LEAD = 0.3  # s of travel that the set-point is ahead of the pad: the drives never reach it and
 # brake before the next one comes (a stop-and-go is an acceleration the detector could take for an impact)
 TRAVEL_LEAD = 0.1  # s: unguarded moves keep their set-points closer, so the pad stays near its line
+TRAVEL_SET_POINT_PERIOD = 0.05  # s between an unguarded move's set-points at most: each is several SDO
+# transfers per drive, and a host busy with them starves the sensor stream (the catch-up velocities keep
+# the joints together between them)
 RAMP_TIME = 0.15  # s over which a streamed move reaches its speed: a step to full speed would be an
 # acceleration spike of its own, which the detector could take for an impact
 
@@ -349,15 +352,17 @@ class Recorder:
         T = np.concatenate([[0.0], np.cumsum(pace)])  # s from the first sample to each one
         lead = max(PATH_STEP / speed, SET_POINT_LEAD if guarded else TRAVEL_LEAD)
         j = 0
-        t_start = self.clock.now()
+        t_start = last_sent = self.clock.now()
         while j < len(order) - 1:
             self._check(allow_stop=guarded)
             if guarded and self._contact.is_set():
                 self._halt()
                 return int(order[j])
-            due = min(_ramped_distance(1.0, self.clock.now() - t_start) + lead, T[-1])
+            now = self.clock.now()
+            due = min(_ramped_distance(1.0, now - t_start) + lead, T[-1])
             k = max(int(np.searchsorted(T, due, side="right")) - 1, j)
-            if k != j:
+            if k != j and (guarded or k == len(order) - 1 or now - last_sent >= TRAVEL_SET_POINT_PERIOD):
+                last_sent = now
                 if guarded:  # the path's own rate: steady joint speeds, no jerks the detector could take
                     velocity = np.abs(q_path[k] - q_path[j]) / max(T[k] - T[j], 1e-9)
                 else:  # every joint from where it is to the set-point by the time it is due: no joint
