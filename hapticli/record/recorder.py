@@ -77,6 +77,8 @@ MAX_UNCONFIRMED = 3  # makes without tilt (impacts, the arm's own jerks) after w
 SET_POINT_LEAD = 0.3  # s of travel that the set-point is ahead of the pad: the drives never reach it and
 # brake before the next one comes (a stop-and-go is an acceleration the detector could take for an impact)
 TRAVEL_LEAD = 0.1  # s: unguarded moves keep their set-points closer, so the pad stays near its line
+MAX_CHORD = 0.1  # rad any joint may be from an unguarded move's next set-point: a host too busy to send
+# set-points in time slows the move down instead of cutting a long joint-space chord off the pad's line
 TRAVEL_SET_POINT_PERIOD = 0.05  # s between an unguarded move's set-points at most: each is several SDO
 # transfers per drive, and a host busy with them starves the sensor stream (the catch-up velocities keep
 # the joints together between them)
@@ -361,6 +363,11 @@ class Recorder:
             now = self.clock.now()
             due = min(_ramped_distance(1.0, now - t_start) + lead, T[-1])
             k = max(int(np.searchsorted(T, due, side="right")) - 1, j)
+            if k != j and not guarded:  # never a long chord: the drives interpolate in joint space
+                q_now = self._position()
+                far = np.max(np.abs(q_path[j + 1:k + 1] - q_now), axis=1) > MAX_CHORD
+                if far.any():
+                    k = j + max(1, int(np.argmax(far)))
             if k != j and (guarded or k == len(order) - 1 or now - last_sent >= TRAVEL_SET_POINT_PERIOD):
                 last_sent = now
                 if guarded:  # the path's own rate: steady joint speeds, no jerks the detector could take
@@ -368,7 +375,9 @@ class Recorder:
                 else:  # every joint from where it is to the set-point by the time it is due: no joint
                     # lags (set-points come only as fast as the bus carries them), the pad stays on its line
                     due_k = T[k] - (due - lead)
-                    velocity = np.abs(q_path[k] - self._position()) / max(due_k, self.settings.tick)
+                    velocity = np.abs(q_path[k] - q_now) / max(due_k, self.settings.tick)
+                    # behind its time (a slow host): as fast as the drives go, all joints still together
+                    velocity *= min(1.0, float(np.min(self._vmax / np.maximum(velocity, 1e-12))))
                 self.joints.move_to(q_path[k], np.clip(velocity, MIN_JOINT_SPEED, self._vmax))
                 j = k
                 if isinstance(path, RayPath):  # a stop retracts along a ray; travel legs are in free air
