@@ -77,7 +77,7 @@ MAX_UNCONFIRMED = 3  # makes without tilt (impacts, the arm's own jerks) after w
 SET_POINT_LEAD = 0.3  # s of travel that the set-point is ahead of the pad: the drives never reach it and
 # brake before the next one comes (a stop-and-go is an acceleration the detector could take for an impact)
 TRAVEL_LEAD = 0.1  # s: unguarded moves keep their set-points closer, so the pad stays near its line
-MAX_CHORD = 0.1  # rad any joint may be from an unguarded move's next set-point: a host too busy to send
+MAX_CHORD = 0.2  # rad any joint may be from an unguarded move's next set-point: a host too busy to send
 # set-points in time slows the move down instead of cutting a long joint-space chord off the pad's line
 TRAVEL_SET_POINT_PERIOD = 0.05  # s between an unguarded move's set-points at most: each is several SDO
 # transfers per drive, and a host busy with them starves the sensor stream (the catch-up velocities keep
