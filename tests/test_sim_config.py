@@ -13,7 +13,7 @@ from hapticli.sim.config import load_sim_config
 
 def test_defaults_are_the_documented_ones():
     c = load_sim_config(None, 0)
-    assert c.object.name == "stairs" and c.object.position.tolist() == [0.30, 0.0]
+    assert c.object.name == "stairs" and c.object.position.tolist() == [0.25, 0.0]
     assert c.sensor.yaw_offset == pytest.approx(np.radians(37.0))
     assert c.sensor.orientation_noise == pytest.approx(np.radians(1.0))
     assert c.sensor.rate_hz == 100.0 and c.link_length_error_std == 0.001

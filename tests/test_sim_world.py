@@ -147,7 +147,7 @@ def test_true_arm_has_seeded_link_errors(arm):
     np.testing.assert_array_equal(p1, p2)
     assert 1e-5 < np.linalg.norm(p1 - p_nom) < 0.01
     assert np.linalg.norm(p3 - p1) > 1e-6
-    assert w1.mesh.is_watertight and w1.mesh.bounds[0][0] == pytest.approx(0.30 - 0.075)
+    assert w1.mesh.is_watertight and w1.mesh.bounds[0][0] == pytest.approx(0.25 - 0.075)
 
 
 def test_a_pad_settling_beyond_a_faces_edge_does_not_touch(arm, exact_sim):
@@ -172,7 +172,7 @@ def test_the_halfpipe_dent_gives_the_circle_normal_and_a_point_on_it(arm, angle_
     sim = load_sim_config(None, 0, {"arm": {"link_length_error_std": 0.0}, "object": {"name": "halfpipe"}})
     world = World(arm, sim, sim.rng())
     a = np.radians(angle_deg)
-    centre = np.array([0.30, 0.0, 0.08])  # the dent's axis: radius 0.05 below the top at the object's x
+    centre = np.array([0.25, 0.0, 0.08])  # the dent's axis: radius 0.05 below the top at the object's x
     n = np.array([-np.sin(a), 0.0, np.cos(a)])  # pointing at the axis, out of the material
     surface = centre - 0.05 * n
     q = None

@@ -165,7 +165,9 @@ def _ray_path(arm: ArmConfig, target: np.ndarray, d: np.ndarray, q0: np.ndarray)
 class _Bench:
     def __init__(self, arm: ArmConfig, seed: int, yaw_deg: float, object_name: str) -> None:
         sim = load_sim_config(
-            seed=seed, overrides={"object": {"name": object_name}, "sensor": {"yaw_offset_deg": yaw_deg}}
+            seed=seed,
+            # pinned at x = 0.30: this bench's joint-space travel (not the recorder's) clears the object there
+            overrides={"object": {"name": object_name, "position": [0.30, 0.0]}, "sensor": {"yaw_offset_deg": yaw_deg}},
         )
         rng = sim.rng()
         world_rng, sensor_rng = rng.spawn(2)
