@@ -23,7 +23,10 @@ def _plan(plan_path: str | None, contacts: int | None, mesh_for_spread, arm: Arm
     if plan_path is not None and contacts is not None:
         raise InputError("give either --plan or --contacts, not both")
     if plan_path is not None:
-        return load_plan(plan_path)
+        plan = load_plan(plan_path)
+        if mesh_for_spread is not None:  # an object model gives travel a safe height over it
+            plan = plan.with_object(float(mesh_for_spread().bounds[1, 2]), STANDOFF)
+        return plan
     if mesh_for_spread is None:
         raise InputError("a real arm needs --plan PLAN.toml, or --contacts N with --object STL (a rough "
                          "model of the object in the arm's base frame)")
