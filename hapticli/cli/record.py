@@ -14,7 +14,7 @@ from hapticli.errors import InputError
 from hapticli.record.plan import DEFAULT_APPROACH_SPEED, Plan, load_plan
 from hapticli.record.recorder import RecordSettings, RecordSummary
 from hapticli.record.session import record_session
-from hapticli.record.spread import DEFAULT_CONTACTS, spread_rays
+from hapticli.record.spread import DEFAULT_CONTACTS, STANDOFF, spread_rays
 from hapticli.record.stopping import StopRequest, stop_on_signals
 
 
