@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 import click
+import numpy as np
 
 from hapticli.cli.common import handle_errors, log, progress
 from hapticli.cli.inputs import load_contacts
@@ -96,6 +97,7 @@ def reconstruct(input_path: str, output: str, contour_path: str | None, **kw) ->
             contour_path, result.contours, result.points2d, result.normals2d,
             (axis_name(result.plane.e1), axis_name(result.plane.e2)),
             f"GPIS {'with' if opts.normals else 'without'} normals, {len(contacts)} contacts",
+            np.array([result.plane.origin @ result.plane.e1, result.plane.origin @ result.plane.e2]),
         )  # fmt: skip
     log.info("%d grid nodes evaluated, %.2f s", result.evaluated, time.perf_counter() - started)
     click.echo(f"{output}: {len(result.mesh.vertices)} vertices, {len(result.mesh.faces)} faces, "

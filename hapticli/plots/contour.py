@@ -20,8 +20,14 @@ def plot_contour(
     normals: np.ndarray,
     axes: tuple[str, str] = ("u", "v"),
     title: str = "",
+    origin: np.ndarray | None = None,
 ) -> None:
-    """Write a PNG or SVG (by suffix) of the contour with the contacts and their normals (mm)."""
+    """Write a PNG or SVG (by suffix) of the contour with the contacts and their normals (mm).
+
+    `origin` (2,) is added to every in-plane coordinate, so that axes read as base-frame positions."""
+    shift = np.zeros(2) if origin is None else np.asarray(origin)
+    contours = [c + shift for c in contours]
+    points = points + shift
     fmt = Path(path).suffix.lower().lstrip(".")
     fig, ax = plt.subplots(figsize=(6, 5), dpi=150)
     for i, c in enumerate(contours):
