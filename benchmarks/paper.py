@@ -62,7 +62,7 @@ def record(path: Path, obj: str, seed: int, contacts: int | None) -> None:
     cmd = [sys.executable, "-m", "hapticli", "-q", "record", "--sim", obj, "--seed", str(seed), "-o", str(path)]
     if contacts is not None:
         cmd += ["--contacts", str(contacts)]
-    subprocess.run(cmd, check=True)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)  # its summary line would mix into the table
 
 
 def score(session_path: Path) -> dict:
