@@ -32,6 +32,9 @@ MIN_SAFE_MARGIN = 1.25  # below this the thin-plate covariance was indefinite in
 CHUNK_ELEMENTS = 1 << 20  # test points x observations per evaluation block (8 MiB of float64)
 MIN_RCOND = 1e-14  # a reciprocal condition number below this makes the solve meaningless
 PRIORS = ("sphere", "none")
+# Above this order the bundled OpenBLAS's multi-threaded SkylakeX kernels segfaulted here (a 20000 x 20000
+# potrf, and even a GEMM with that output); one BLAS thread, or OPENBLAS_CORETYPE=Haswell, ran it fine.
+THREADED_BLAS_LIMIT = 16000
 
 
 def diameter(points: np.ndarray) -> float:
@@ -277,7 +280,9 @@ def fit_in_frame(
     K = covariance.joint(kernel, Xv, Xg)
     K[np.diag_indices_from(K)] += noise
     anorm = float(np.abs(K).sum(axis=0).max())
-    factor, info = scipy.linalg.lapack.dpotrf(K, lower=1, overwrite_a=1, clean=1)
+    # K is symmetric, so its transpose is the same matrix in Fortran order: LAPACK factorises it in place
+    with threadpool_limits(1 if len(K) > THREADED_BLAS_LIMIT else None):
+        factor, info = scipy.linalg.lapack.dpotrf(K.T, lower=1, overwrite_a=1, clean=1)
     if info != 0:
         hint = (
             f" (R = {hyper.margin:g} x the largest distance): raise --margin or" if hyper.kernel == "thin-plate" else ""
