@@ -40,7 +40,6 @@ _channels = itertools.count()
 # the frame's own time (its IMU stream is then late, as a real one behind a congested USB link would be,
 # but not wrong)
 _HISTORY_STEPS = 5000
-MAX_LATE_FRAMES = 10  # frames (0.1 s at 100 Hz) the emulated Arduino may run late before it skips
 
 TrueContact = tuple[float, float, np.ndarray, np.ndarray]
 
@@ -138,38 +137,6 @@ class _TimedDrive(EmulatedDrive):
         return a0 + (a1 - a0) * (t - t0) / (t1 - t0) if t1 > t0 else a1
 
 
-class _RealTimeArduino(EmulatedArduino):
-    """An EmulatedArduino that never falls behind the clock.
-
-    A real BNO055 board makes its frames in real time; only their delivery is late. The emulated one
-    runs on a thread of a busy interpreter and, starved, would send a backlog of frames stamped seconds
-    in the past, which the host's device-clock fit (the lower envelope of arrival delays) reads as a
-    growing USB latency: the IMU stream's session times drift off the joint states' and every tilt the
-    detector computes compares the sensor with the wrong arm pose. Frames more than MAX_LATE_FRAMES
-    overdue are skipped instead, their sequence numbers used up, so the host counts them as lost.
-    """
-
-    skipped = 0  # frames skipped because the thread ran late
-
-    def _run(self) -> None:
-        next_t = self.clock.now()
-        while not self._stop.is_set():
-            late = int((self.clock.now() - next_t) / self.period)
-            if late > MAX_LATE_FRAMES:
-                self._seq = (self._seq + late) & 0xFFFF
-                self.skipped += late
-                next_t += late * self.period
-            data = self.frame_bytes(next_t)
-            try:
-                os.write(self._master, data)
-            except BlockingIOError:
-                self.overruns += 1
-            except OSError:
-                return  # unplugged
-            next_t += self.period
-            self.clock.sleep(next_t - self.clock.now())
-
-
 def _start_drives(arm: ArmConfig, channel: str, clock: ScaledClock, q0: np.ndarray | None
                   ) -> tuple[canopen.Network, list[_TimedDrive]]:
     """One emulated drive per joint on the virtual channel (as EmulatedArm, with timed drives)."""
@@ -216,7 +183,7 @@ def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None
         stack.callback(joints.close)
         # the Arduino last, right before its reader: frames queued in the pty before anyone reads them are
         # a backlog that arrives all at once
-        arduino = _RealTimeArduino(_source_at(world, model, drives), clock, rate_hz=sim.sensor.rate_hz)
+        arduino = EmulatedArduino(_source_at(world, model, drives), clock, rate_hz=sim.sensor.rate_hz)
         stack.callback(arduino.close)
         arduino.start()
         sensor = SerialSensorLink(arduino.port, arm.sensor.baudrate, clock)

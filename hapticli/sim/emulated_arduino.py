@@ -16,6 +16,7 @@ from collections.abc import Callable
 from hapticli.hardware.bno055_frame import DELIMITER, RawRegisters, cobs_decode, cobs_encode, encode_frame
 from hapticli.hardware.clock import Clock
 
+MAX_LATE_FRAMES = 10  # frames (0.1 s at 100 Hz) the emulator may run late before it skips
 
 class EmulatedArduino:
     """Writes COBS frames from `source(t)` into a pty; start() launches the 100 Hz thread."""
@@ -30,6 +31,7 @@ class EmulatedArduino:
         self.port = os.ttyname(self._slave)
         self.sent = 0  # frames put on the line (not counting deliberately dropped ones)
         self.overruns = 0  # frames the pty could not take (nobody reading)
+        self.skipped = 0  # frames skipped because the thread ran late (see _run)
         self._seq = 0
         self._lock = threading.Lock()
         self._garbage = b""
@@ -78,8 +80,17 @@ class EmulatedArduino:
         return prefix + wire
 
     def _run(self) -> None:
+        """Send a frame every period. A real board makes its frames in real time; only their delivery is
+        late. Starved of the interpreter, this thread would instead send a backlog stamped seconds in the
+        past, which the host's clock fit reads as latency: frames more than MAX_LATE_FRAMES overdue are
+        skipped, their sequence numbers used up, so the host counts them as lost."""
         next_t = self.clock.now()
         while not self._stop.is_set():
+            late = int((self.clock.now() - next_t) / self.period)
+            if late > MAX_LATE_FRAMES:
+                self._seq = (self._seq + late) & 0xFFFF
+                self.skipped += late
+                next_t += late * self.period
             data = self.frame_bytes(next_t)
             try:
                 os.write(self._master, data)
