@@ -12,8 +12,8 @@ from hapticli.detection.timebase import (
     predicted_body_rate,
     rebuild_imu_times,
     regular_grid,
-    unwrap_sequence,
 )
+from hapticli.hardware.bno055_frame import unwrap_sequence
 
 
 def stepped(t: np.ndarray, rng: np.random.Generator, size: float = 0.08) -> np.ndarray:

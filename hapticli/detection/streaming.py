@@ -49,7 +49,8 @@ from hapticli.detection.channels import (
 )
 from hapticli.detection.events import ContactEvent, ContactStateMachine
 from hapticli.detection.thresholds import Thresholds, robust_noise, thresholds_from_noise
-from hapticli.detection.timebase import FRAME_PERIOD, SEQUENCE_MODULUS
+from hapticli.detection.timebase import FRAME_PERIOD
+from hapticli.hardware.bno055_frame import SEQUENCE_MODULUS
 
 if TYPE_CHECKING:
     from hapticli.hardware.clock import Clock

@@ -22,12 +22,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from hapticli.config.arm import ArmConfig
+from hapticli.hardware.bno055_frame import unwrap_sequence
 from hapticli.kinematics.chain import forward
 from hapticli.kinematics.spring import mount_rotation
 
 FRAME_PERIOD = 0.01  # s: the BNO055's NDOF fusion output rate is 100 Hz (hardware.bno055_frame)
 STEP_TOLERANCE = 0.25  # of a period: a spacing further off than this is a step of the stamps' mapping
-SEQUENCE_MODULUS = 1 << 16  # the frames' sequence numbers are u16
 MAX_SHIFT = 2.0  # s searched either side of the first stamp's offset (a loaded host maps seconds off)
 COARSE_STEP = 0.01  # s
 FINE_STEP = 0.0005  # s
@@ -56,14 +56,6 @@ class Timebase:
             f"the joint clock from {self.informative} moving sample(s); stamps were off by "
             f"{1e3 * self.deviation_median:.1f} ms median, {1e3 * self.deviation_max:.1f} ms max"
         )
-
-
-def unwrap_sequence(seq: np.ndarray) -> np.ndarray:
-    """u16 sequence numbers as a running frame index: each step is taken as the nearest one modulo 2^16
-    (a small step back is a reordered frame, not 65535 lost ones), as session.reader counts losses."""
-    step = np.diff(np.asarray(seq, np.int64)) % SEQUENCE_MODULUS
-    step[step > SEQUENCE_MODULUS // 2] -= SEQUENCE_MODULUS
-    return np.concatenate([[0], np.cumsum(step)])
 
 
 def regular_grid(t: np.ndarray, seq: np.ndarray | None = None, period: float = FRAME_PERIOD) -> tuple[np.ndarray, int]:

@@ -112,6 +112,17 @@ class Frame:
     registers: RawRegisters
 
 
+SEQUENCE_MODULUS = 1 << 16  # the sequence number is a u16
+
+
+def unwrap_sequence(seq: np.ndarray) -> np.ndarray:
+    """u16 sequence numbers as a running frame index: each step is taken as the nearest one modulo 2^16
+    (a small step back is a reordered frame, not 65535 lost ones)."""
+    step = np.diff(np.asarray(seq, np.int64)) % SEQUENCE_MODULUS
+    step[step > SEQUENCE_MODULUS // 2] -= SEQUENCE_MODULUS
+    return np.concatenate([[0], np.cumsum(step)])
+
+
 def encode_frame(seq: int, device_time_us: int, regs: RawRegisters) -> bytes:
     """The wire bytes of one frame: COBS(payload + CRC) + 0x00."""
     payload = PAYLOAD.pack(

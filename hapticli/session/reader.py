@@ -22,11 +22,11 @@ from mcap_ros2.decoder import DecoderFactory
 
 from hapticli.config.arm import ArmConfig, arm_from_text
 from hapticli.errors import InputError
+from hapticli.hardware.bno055_frame import unwrap_sequence
 from hapticli.session import schema
 from hapticli.session.schema import Topic, stamp_ns
 
 MAGIC = b"\x89MCAP0\r\n"
-SEQUENCE_MODULUS = 1 << 16  # the BNO055 frames' sequence number is a u16
 # What a torn or corrupt record raises while being read, decompressed or decoded (lz4: RuntimeError).
 UNREADABLE = (McapError, struct.error, ValueError, RuntimeError, EOFError, zstandard.ZstdError)
 
@@ -83,9 +83,7 @@ def lost_frames(seq: np.ndarray) -> int:
     sort slightly out of order count zero (each step is taken as the nearest one modulo 2^16)."""
     if len(seq) < 2:
         return 0
-    step = np.diff(np.asarray(seq, np.int64)) % SEQUENCE_MODULUS
-    step[step > SEQUENCE_MODULUS // 2] -= SEQUENCE_MODULUS  # a step back: reordered, not 65535 lost
-    unwrapped = np.concatenate([[0], np.cumsum(step)])
+    unwrapped = unwrap_sequence(seq)
     return int(unwrapped.max() - unwrapped.min() + 1 - len(np.unique(unwrapped)))
 
 
