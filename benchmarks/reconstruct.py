@@ -20,24 +20,12 @@ import resource
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import trimesh
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-LONGEST = 0.15  # m
+LONGEST = 0.15  # m, the shapes' longest side (hapticli.evaluation.shapes)
 REFERENCE_NODES = 4000  # grid nodes timed for the plain dense reference
-
-
-def shape(name: str) -> trimesh.Trimesh:
-    if name == "sphere":
-        mesh = trimesh.creation.icosphere(subdivisions=5, radius=LONGEST / 2)
-    else:
-        mesh = trimesh.load(SHARED / "meshes" / f"{name}.stl", force="mesh")
-        mesh.apply_translation(-mesh.bounds.mean(axis=0))
-        mesh.apply_scale(LONGEST / mesh.extents.max())
-    return mesh
 
 
 def chamfer_to_truth(mesh: trimesh.Trimesh, truth: trimesh.Trimesh) -> float:
@@ -48,22 +36,15 @@ def chamfer_to_truth(mesh: trimesh.Trimesh, truth: trimesh.Trimesh) -> float:
     return surface_metrics(Directed.between(a, b), Directed.between(b, a)).chamfer_l1
 
 
-def mesh_gap(a: trimesh.Trimesh, b: trimesh.Trimesh, samples: int = 4000) -> float:
-    """Symmetric mean distance from samples of one mesh to the other's exact surface."""
-    pa = trimesh.sample.sample_surface(a, samples, seed=3)[0]
-    pb = trimesh.sample.sample_surface(b, samples, seed=4)[0]
-    da = trimesh.proximity.closest_point(b, pa)[1].mean()
-    db = trimesh.proximity.closest_point(a, pb)[1].mean()
-    return 0.5 * (da + db)
-
-
 def run_one(name: str, n: int, res: int, method: str, reference: bool, compare_dense: bool) -> dict:
+    from hapticli.evaluation.metrics import mean_surface_gap
+    from hapticli.evaluation.shapes import load_shape, shared_dir
     from hapticli.gpis import covariance
     from hapticli.meshing.grid import Grid, sample_dense
     from hapticli.meshing.surface import box_around, mesh_field, surface_from_values
     from hapticli.reconstruction import ReconstructOptions, choose_method, fit_model
 
-    truth = shape(name)
+    truth = load_shape(name, shared_dir(__file__)).mesh
     points, faces = trimesh.sample.sample_surface(truth, n, seed=7)
     normals = truth.face_normals[faces]
     opts = ReconstructOptions(resolution=res, method=method)
@@ -91,11 +72,11 @@ def run_one(name: str, n: int, res: int, method: str, reference: bool, compare_d
             lo, hi = box_around(points)
             full = Grid.around(lo, hi, res)
             dense_mesh = surface_from_values(sample_dense(model, full), full)
-            row["reference_gap_cells"] = mesh_gap(mesh, dense_mesh) / grid.h
+            row["reference_gap_cells"] = mean_surface_gap(mesh, dense_mesh) / grid.h
     if compare_dense and path == "local":
         exact = fit_model(points, normals, ReconstructOptions(resolution=res, method="dense"), None)
         exact_mesh, _, _ = mesh_field(exact, points, res)
-        row["local_vs_exact_cells"] = mesh_gap(mesh, exact_mesh) / grid.h
+        row["local_vs_exact_cells"] = mean_surface_gap(mesh, exact_mesh) / grid.h
     row["peak_rss_gib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     return row
 
@@ -128,7 +109,7 @@ def main() -> None:
     ap.add_argument("--method", default="auto")
     ap.add_argument("--sizes", help="comma-separated contact counts (default 15,100,1000,5000,20000)")
     ap.add_argument("--resolutions", help="comma-separated grid resolutions (default 64,128,256)")
-    ap.add_argument("--shapes", default="sphere,YcbMustardBottle", help="comma-separated shapes")
+    ap.add_argument("--shapes", default="sphere,mustard bottle", help="comma-separated shapes")
     args = ap.parse_args()
     if args.one:
         name, n, res = args.one[0], int(args.one[1]), int(args.one[2])
@@ -144,7 +125,7 @@ def main() -> None:
     shapes = args.shapes.split(",")
     configs = [(s, n, r, "auto") for s in shapes for n in sizes for r in resolutions]
     configs += (
-        [] if args.quick else [("YcbMustardBottle", 5000, 128, "local"), ("YcbMustardBottle", 2000, 128, "local")]
+        [] if args.quick else [("mustard bottle", 5000, 128, "local"), ("mustard bottle", 2000, 128, "local")]
     )
     print(HEADER)
     for name, n, res, method in configs:

@@ -7,6 +7,7 @@ import pytest
 import trimesh
 
 from hapticli.errors import NumericalError
+from hapticli.evaluation.metrics import mean_surface_gap
 from hapticli.gpis import covariance, local, model
 from hapticli.gpis.local import fit_local, split_leaves
 from hapticli.gpis.model import Hyper, dense_bytes, fit
@@ -18,12 +19,6 @@ def _bottle(n, seed=1):
     mesh = trimesh.creation.capsule(height=0.1, radius=0.03)
     points, faces = trimesh.sample.sample_surface(mesh, n, seed=seed)
     return mesh, points, mesh.face_normals[faces]
-
-
-def _gap(a, b):
-    pa = trimesh.sample.sample_surface(a, 2000, seed=3)[0]
-    pb = trimesh.sample.sample_surface(b, 2000, seed=4)[0]
-    return 0.5 * (trimesh.proximity.closest_point(b, pa)[1].mean() + trimesh.proximity.closest_point(a, pb)[1].mean())
 
 
 def test_thin_plate_fast_mean_equals_the_plain_posterior_mean():
@@ -43,7 +38,7 @@ def test_local_experts_match_the_exact_solution():
     exact_mesh, grid, _ = mesh_field(exact, p, 64)
     local_mesh, _, _ = mesh_field(experts, p, 64)
     assert local_mesh.is_watertight
-    assert _gap(exact_mesh, local_mesh) < 0.1 * grid.h
+    assert mean_surface_gap(exact_mesh, local_mesh, 2000) < 0.1 * grid.h
     x = p[:300] + 0.002 * np.random.default_rng(0).normal(size=(300, 3))
     assert np.abs(experts(x) - exact(x)).max() < 0.1 * grid.h
 

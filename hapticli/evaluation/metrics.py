@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import trimesh
 from scipy.spatial import cKDTree
 
 from hapticli.evaluation.sampling import SurfaceSamples
@@ -84,3 +85,15 @@ def fscore(accuracy: Directed, completeness: Directed, tau: float) -> FScore:
     recall = float(np.mean(completeness.distance < tau))
     total = precision + recall
     return FScore(tau=tau, precision=precision, recall=recall, fscore=2 * precision * recall / total if total else 0.0)
+
+
+def mean_surface_gap(a: trimesh.Trimesh, b: trimesh.Trimesh, samples: int = 4000, seed: int = 3) -> float:
+    """Symmetric mean distance from seeded samples of each mesh to the other's exact surface.
+
+    Unlike Chamfer between two sample sets it has no sampling floor: identical meshes give 0, which is
+    what comparing two meshing paths (fast vs reference) needs."""
+    pa = trimesh.sample.sample_surface(a, samples, seed=seed)[0]
+    pb = trimesh.sample.sample_surface(b, samples, seed=seed + 1)[0]
+    return 0.5 * float(
+        trimesh.proximity.closest_point(b, pa)[1].mean() + trimesh.proximity.closest_point(a, pb)[1].mean()
+    )
