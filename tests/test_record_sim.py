@@ -2,6 +2,8 @@
 
 Each test runs a short simulated session (a few rays, ~10 s wall): a contact, a miss and an unreachable ray
 in one plan; the 6-DOF arm on a shared mesh; a drive fault; Ctrl-C during a move; the same seed twice.
+The plan tests run on both benches: the emulated one (threads on a scaled clock, CAN and a pty) and the
+lock-step one (sim/lockstep.py), which must record the same kind of session.
 """
 
 from __future__ import annotations
@@ -34,8 +36,12 @@ TIME_SCALE = 2.0  # below the ~2.5 this 2-core machine sustains, for margin when
 TILT = np.radians(18.0)
 
 
-def _sim(obj: str = "stairs", seed: int = 0):
-    return load_sim_config(None, seed=seed, overrides={"object": {"name": obj}, "time_scale": TIME_SCALE})
+BENCHES = ["emulated", "lockstep"]
+
+
+def _sim(obj: str = "stairs", seed: int = 0, bench: str = "emulated"):
+    return load_sim_config(None, seed=seed, overrides={"object": {"name": obj}, "time_scale": TIME_SCALE,
+                                                       "lockstep": bench == "lockstep"})
 
 
 def _record(tmp_path: Path, arm_name: str, sim, plan: Plan, name: str = "s.mcap", during=None):
@@ -80,8 +86,9 @@ def _true_contacts_of_recorded(s) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def test_contact_miss_and_unreachable_recorded_and_read_back(tmp_path: Path) -> None:
-    sim = _sim()
+@pytest.mark.parametrize("bench", BENCHES)
+def test_contact_miss_and_unreachable_recorded_and_read_back(tmp_path: Path, bench: str) -> None:
+    sim = _sim(bench=bench)
     plan = Plan((TOP, MISS, FAR), 0.02, 0.18, "test plan")
     path, summary = _record(tmp_path, "planar4", sim, plan)
     assert (summary.contacts, summary.misses, summary.unreachable) == (1, 1, 1)
@@ -126,9 +133,10 @@ def _travel_touches(s) -> list[np.ndarray]:
             if not any(a <= t <= b for a, b in windows)]
 
 
-def test_travel_between_rays_never_touches_the_object_or_the_table(tmp_path: Path) -> None:
+@pytest.mark.parametrize("bench", BENCHES)
+def test_travel_between_rays_never_touches_the_object_or_the_table(tmp_path: Path, bench: str) -> None:
     plan = Plan((TOP, RISER, TREAD), 0.02, None, "test plan")  # the safe height from the object's box
-    path, summary = _record(tmp_path, "planar4", _sim(), plan)
+    path, summary = _record(tmp_path, "planar4", _sim(bench=bench), plan)
     assert summary.unreachable == 0 and summary.fault is None
     s = load_session(path)
     assert [k for _, k, _ in s.events].count("approach") == 3
@@ -207,3 +215,33 @@ def test_sigint_during_a_move_leaves_a_complete_session(tmp_path: Path) -> None:
     kinds = [kind for _, kind, _ in s.events]
     assert "stopped" in kinds and "end" in kinds
     assert kinds.count("contact") >= 1
+
+
+def test_lockstep_same_seed_gives_the_same_session_sample_for_sample(tmp_path: Path) -> None:
+    plan = Plan((TOP, MISS), 0.02, 0.18, "test plan")
+    sessions = [load_session(_record(tmp_path, "planar4", _sim(seed=7, bench="lockstep"), plan, f"s{k}.mcap")[0])
+                for k in range(2)]
+    a, b = sessions
+    assert len(a.imu.t) == len(b.imu.t) > 500 and len(a.joints.t) == len(b.joints.t) > 500
+    np.testing.assert_array_equal(a.imu.t, b.imu.t)
+    np.testing.assert_array_equal(a.imu.orientation, b.imu.orientation)
+    np.testing.assert_array_equal(a.imu.linear_acceleration, b.imu.linear_acceleration)
+    np.testing.assert_array_equal(a.joints.t, b.joints.t)
+    np.testing.assert_array_equal(a.joints.position, b.joints.position)
+    events = [[(kind, text) for _, kind, text in s.events if kind != "end"] for s in sessions]  # 'end': wall time
+    assert events[0] == events[1]
+
+
+def test_lockstep_sensor_unplugged_stops_the_arm_and_keeps_the_session(tmp_path: Path) -> None:
+    """A pulled cable at a known simulated instant: the fault is reported and everything before it kept."""
+    def unplug_at_5s(bench) -> None:
+        bench.clock.every(5.0, lambda _t: bench.sensor.unplug(), first=bench.clock.now() + 5.0)
+
+    plan = Plan((TOP, TOP, TOP), 0.02, 0.18, "test plan")
+    path, summary = _record(tmp_path, "planar4", _sim(bench="lockstep"), plan, during=unplug_at_5s)
+    assert isinstance(summary.fault, HardwareError)
+    assert "connection lost" in str(summary.fault)
+    s = load_session(path)
+    assert any(kind == "fault" for _, kind, _ in s.events)
+    assert 400 < len(s.imu.t) <= 501  # 100 Hz for 5 simulated seconds, nothing after the cable was pulled
+    assert s.imu.t[-1] - s.imu.t[0] <= 5.0 + 1e-6

@@ -58,12 +58,14 @@ def _finish(output: str, summary: RecordSummary) -> None:
 @click.option("--sim-config", type=click.Path(dir_okay=False), help="Simulation parameters (TOML).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of every simulated noise source.")
 @click.option("--time-scale", type=float, help="Simulated seconds per wall second (default: the sim file's).")
+@click.option("--lockstep", is_flag=True, help="Simulation: the lock-step bench (the clock moves only while "
+              "the recorder waits): as fast as the CPU allows, the same seed gives the same session.")
 @click.option("--can-interface", help="python-can interface, instead of the arm file's.")
 @click.option("--can-channel", help="CAN channel, instead of the arm file's.")
 @click.option("--port", help="Serial port (any pyserial URL) of the sensor, instead of the arm file's.")
 @handle_errors
 def cmd(output: str, sim_object: str | None, arm_name: str, plan_path: str | None, contacts: int | None,
-        object_stl: str | None, sim_config: str | None, seed: int, time_scale: float | None,
+        object_stl: str | None, sim_config: str | None, seed: int, time_scale: float | None, lockstep: bool,
         can_interface: str | None, can_channel: str | None, port: str | None) -> None:
     """Drive the arm along approach rays, stop on contact, record everything to OUTPUT.
 
@@ -75,23 +77,28 @@ def cmd(output: str, sim_object: str | None, arm_name: str, plan_path: str | Non
     arm = load_arm(arm_name)
     stop = StopRequest()
     if sim_object is not None:
-        _record_sim(output, arm, sim_object, plan_path, contacts, sim_config, seed, time_scale, stop)
+        _record_sim(output, arm, sim_object, plan_path, contacts, sim_config, seed, time_scale, lockstep, stop)
     else:
-        if sim_config is not None or time_scale is not None:
-            raise InputError("--sim-config and --time-scale need --sim OBJECT")
+        if sim_config is not None or time_scale is not None or lockstep:
+            raise InputError("--sim-config, --time-scale and --lockstep need --sim OBJECT")
         _record_real(output, arm, plan_path, contacts, object_stl, seed, can_interface, can_channel, port,
                      stop)
 
 
 def _record_sim(output: str, arm: ArmConfig, sim_object: str, plan_path: str | None, contacts: int | None,
-                sim_config: str | None, seed: int, time_scale: float | None, stop: StopRequest) -> None:
+                sim_config: str | None, seed: int, time_scale: float | None, lockstep: bool,
+                stop: StopRequest) -> None:
     from hapticli.sim.bench import simulated_bench
     from hapticli.sim.config import load_sim_config
     from hapticli.sim.world import object_in_base
 
     overrides: dict = {"object": {"name": sim_object}}
+    if time_scale is not None and lockstep:
+        raise InputError("--time-scale and --lockstep exclude each other: lock-step time has no scale")
     if time_scale is not None:
         overrides["time_scale"] = time_scale
+    if lockstep:
+        overrides["lockstep"] = True
     sim = load_sim_config(sim_config, seed=seed, overrides=overrides)
     count = DEFAULT_CONTACTS.get(sim_object, 15)
     # plan before the bench is up: once the emulated Arduino sends, nothing may keep the reader waiting
@@ -99,7 +106,7 @@ def _record_sim(output: str, arm: ArmConfig, sim_object: str, plan_path: str | N
     plan = _plan(plan_path, contacts, lambda: mesh, arm, count, seed, sim.approach_speed)
     settings = RecordSettings(retract_speed=sim.retract_speed)
     progress(f"record: {len(plan.rays)} rays on the simulated {sim_object} with arm {arm.name} "
-             f"(time scale {sim.time_scale:g}, seed {seed})")
+             f"({'lock-step' if sim.lockstep else f'time scale {sim.time_scale:g}'}, seed {seed})")
     with simulated_bench(arm, sim, mesh=mesh) as bench, stop_on_signals(stop):
         summary = record_session(output, arm, bench.joints, bench.sensor, bench.clock, plan,
                                  settings=settings, sim_metadata=bench.metadata(), truth=bench.truth,

@@ -159,7 +159,7 @@ class CanOpenJointBus(JointBus):
                     cia402.decode_state(node.sdo[cia402.STATUSWORD].raw) is State.QUICK_STOP_ACTIVE
                     and time.monotonic() < deadline
                 ):
-                    time.sleep(0.005)
+                    self.clock.sleep(0.005)  # session time: the drive brakes on the clock
                 node.sdo[cia402.CONTROLWORD].raw = Command.DISABLE_VOLTAGE.value
             except (canopen.SdoCommunicationError, canopen.SdoAbortedError, can.CanError) as exc:
                 log.warning("halting node %d: %s", node.id, one_line(exc))

@@ -28,7 +28,8 @@ from hapticli.hardware.bno055_frame import (
 )
 from hapticli.hardware.clock import Clock
 
-__all__ = ["DeviceClockFit", "ImuSample", "RawRegisters", "SensorLink", "SensorStats", "SerialSensorLink"]
+__all__ = ["DeviceClockFit", "FrameStream", "ImuSample", "RawRegisters", "SensorLink", "SensorStats",
+           "SerialSensorLink"]
 
 
 @dataclass(frozen=True)
@@ -149,6 +150,29 @@ def sample_from_frame(frame: Frame, t: float) -> ImuSample:
     )
 
 
+class FrameStream:
+    """Bytes off the line -> timed samples: frame decoding, lost-frame counting and device-time mapping,
+    for every link that carries the Arduino's frames (a serial port, the lock-step simulator)."""
+
+    def __init__(self) -> None:
+        self._decoder = FrameDecoder()
+        self._fit = DeviceClockFit()
+
+    def feed(self, data: bytes, arrival: float) -> list[ImuSample]:
+        """The samples completed by `data`, which arrived at session time `arrival`."""
+        samples = []
+        for frame in self._decoder.feed(data):
+            device_s = self._fit.device_seconds(frame.device_time_us)
+            self._fit.observe(device_s, arrival)
+            samples.append(sample_from_frame(frame, self._fit.to_session(device_s)))
+        return samples
+
+    @property
+    def stats(self) -> SensorStats:
+        d = self._decoder
+        return SensorStats(frames=d.frames, lost=d.lost, crc_errors=d.crc_errors)
+
+
 # Longest single blocking read: read(timeout) loops over these rather than changing the port's timeout,
 # which pyserial applies by reconfiguring the port on every change.
 _POLL_S = 0.01
@@ -160,8 +184,7 @@ class SerialSensorLink(SensorLink):
     def __init__(self, port_url: str, baudrate: int, clock: Clock) -> None:
         self.port_url = port_url
         self.clock = clock
-        self._decoder = FrameDecoder()
-        self._fit = DeviceClockFit()
+        self._stream = FrameStream()
         try:
             self._port = serial.serial_for_url(port_url, baudrate=baudrate, timeout=_POLL_S, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as exc:
@@ -178,18 +201,13 @@ class SerialSensorLink(SensorLink):
                     data += self._port.read(waiting)
             except (serial.SerialException, OSError) as exc:
                 raise HardwareError(f"sensor port {self.port_url}: connection lost ({one_line(exc)})") from None
-            arrival = self.clock.now()
-            for frame in self._decoder.feed(data):
-                device_s = self._fit.device_seconds(frame.device_time_us)
-                self._fit.observe(device_s, arrival)
-                samples.append(sample_from_frame(frame, self._fit.to_session(device_s)))
+            samples += self._stream.feed(data, self.clock.now())
             if samples or time.monotonic() >= deadline:
                 return samples
 
     @property
     def stats(self) -> SensorStats:
-        d = self._decoder
-        return SensorStats(frames=d.frames, lost=d.lost, crc_errors=d.crc_errors)
+        return self._stream.stats
 
     def close(self) -> None:
         self._port.close()

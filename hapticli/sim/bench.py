@@ -6,6 +6,11 @@ emulated Arduino writes BNO055 frames into a pty that the same SerialSensorLink 
 frame's registers come from the world simulation, stepped with the drives' TRUE joint angles (the world's
 arm has link-length errors, the drives report whole encoder counts), so the recorder sees exactly what it
 would see on a real bench: joint states over CAN and IMU frames over serial, nothing else.
+
+lockstep_bench is the same bench with the transport threads taken out (sim/lockstep.py): the same drives
+on a synchronous loopback CAN link (sim/loopback_can.py) under the same CanOpenJointBus, the same sketch's
+frames through the same decoder, all on a LockstepClock. simulated_bench tests the real-time code paths;
+lockstep_bench makes studies fast and repeatable.
 """
 
 from __future__ import annotations
@@ -26,11 +31,14 @@ import trimesh
 from hapticli.config.arm import ArmConfig
 from hapticli.hardware.bno055_frame import RawRegisters
 from hapticli.hardware.canopen_bus import CanOpenJointBus
-from hapticli.hardware.clock import ScaledClock
-from hapticli.hardware.sensor import SerialSensorLink
+from hapticli.hardware.clock import Clock, ScaledClock
+from hapticli.hardware.joints import JointBus
+from hapticli.hardware.sensor import SensorLink, SerialSensorLink
+from hapticli.sim import loopback_can
 from hapticli.sim.config import SimConfig
-from hapticli.sim.emulated_arduino import EmulatedArduino
-from hapticli.sim.emulated_drive import EmulatedDrive
+from hapticli.sim.emulated_arduino import ArduinoSketch, EmulatedArduino
+from hapticli.sim.emulated_drive import SUBSTEP_S, EmulatedDrive
+from hapticli.sim.lockstep import LockstepClock, LockstepSensorLink
 from hapticli.sim.sensor_model import Bno055Model
 from hapticli.sim.world import World
 
@@ -47,7 +55,7 @@ TrueContact = tuple[float, float, np.ndarray, np.ndarray]
 class WorldTruth:
     """The world's true contacts handed out once each (a recorder's TruthSource)."""
 
-    def __init__(self, world: World, clock: ScaledClock) -> None:
+    def __init__(self, world: World, clock: Clock) -> None:
         self.world = world
         self.clock = clock
         self._given = 0
@@ -75,12 +83,12 @@ class SimulatedBench:
 
     arm: ArmConfig
     sim: SimConfig
-    clock: ScaledClock
-    joints: CanOpenJointBus
-    sensor: SerialSensorLink
+    clock: Clock
+    joints: JointBus
+    sensor: SensorLink
     world: World
     drives: list[_TimedDrive]  # the emulated drives (fault injection, true angles)
-    arduino: EmulatedArduino
+    arduino: ArduinoSketch  # an EmulatedArduino on the emulated bench (its pty: fault injection)
     truth: WorldTruth
 
     def reference_stl(self) -> bytes:
@@ -94,7 +102,7 @@ class SimulatedBench:
             "toml": self.sim.source,
             "seed": str(self.sim.seed),
             "object": self.sim.object.name,
-            "time_scale": repr(self.sim.time_scale),
+            "time_scale": "lockstep" if isinstance(self.clock, LockstepClock) else repr(self.sim.time_scale),
             "true_joint_origins": repr(true_links),
             "true_tip_xyz": repr(np.round(self.world.true_arm.tip_xyz, 6).tolist()),
         }
@@ -109,11 +117,11 @@ class _TimedDrive(EmulatedDrive):
     With a short history of timed states the source takes the angle at the frame's own time.
     """
 
-    def start(self, position: float = 0.0) -> EmulatedDrive:
+    def power_up(self, position: float = 0.0) -> EmulatedDrive:
         self.state_time = self.clock.now()
         self._times: list[float] = [self.state_time]
         self._angles: list[float] = [float(position)]
-        return super().start(position)
+        return super().power_up(position)
 
     def _step(self, dt: float) -> None:  # _run integrates exactly the clock's elapsed time in these steps
         super()._step(dt)
@@ -137,15 +145,14 @@ class _TimedDrive(EmulatedDrive):
         return a0 + (a1 - a0) * (t - t0) / (t1 - t0) if t1 > t0 else a1
 
 
-def _start_drives(arm: ArmConfig, channel: str, clock: ScaledClock, q0: np.ndarray | None
-                  ) -> tuple[canopen.Network, list[_TimedDrive]]:
-    """One emulated drive per joint on the virtual channel (as EmulatedArm, with timed drives)."""
-    network = canopen.Network(can.Bus(interface="virtual", channel=channel, receive_own_messages=False))
-    network.connect()
-    drives = [_TimedDrive(j.node_id, j, network, clock) for j in arm.joints]
-    for drive, q in zip(drives, np.zeros(arm.dof) if q0 is None else q0, strict=True):
-        drive.start(float(q))
-    return network, drives
+def _drives(arm: ArmConfig, bus: can.BusABC, clock: Clock) -> tuple[canopen.Network, list[_TimedDrive]]:
+    """One emulated drive per joint, on its own network over `bus` (as EmulatedArm, with timed drives)."""
+    network = canopen.Network(bus)
+    return network, [_TimedDrive(j.node_id, j, network, clock) for j in arm.joints]
+
+
+def _initial(arm: ArmConfig, q0: np.ndarray | None) -> list[float]:
+    return [0.0] * arm.dof if q0 is None else [float(q) for q in q0]
 
 
 def _source_at(world: World, model: Bno055Model, drives: list[_TimedDrive]
@@ -164,18 +171,30 @@ def _stop_drives(network: canopen.Network, drives: list[_TimedDrive]) -> None:
     network.disconnect()
 
 
+def _world(arm: ArmConfig, sim: SimConfig, mesh: trimesh.Trimesh | None) -> tuple[World, Bno055Model]:
+    rng_world, rng_sensor = sim.rng().spawn(2)  # fixed order: the same seed gives the same world and noise
+    return World(arm, sim, rng_world, mesh), Bno055Model(sim.sensor, rng_sensor)
+
+
 @contextlib.contextmanager
 def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None,
                     mesh: trimesh.Trimesh | None = None) -> Iterator[SimulatedBench]:
     """Bring up drives (at joint angles q0, default all zero), Arduino and world (with `mesh` in the base
-    frame instead of the sim file's object, e.g. the one a plan was made for); tear all down on exit."""
+    frame instead of the sim file's object, e.g. the one a plan was made for); tear all down on exit.
+    The sim file's `lockstep` key chooses lockstep_bench instead."""
+    if sim.lockstep:
+        with lockstep_bench(arm, sim, q0, mesh) as bench:
+            yield bench
+        return
     clock = ScaledClock(sim.time_scale)
-    rng_world, rng_sensor = sim.rng().spawn(2)  # fixed order: the same seed gives the same world and noise
-    world = World(arm, sim, rng_world, mesh)
-    model = Bno055Model(sim.sensor, rng_sensor)
+    world, model = _world(arm, sim, mesh)
     channel = f"hapticli-sim-{os.getpid()}-{next(_channels)}"
     with contextlib.ExitStack() as stack:
-        network, drives = _start_drives(arm, channel, clock, q0)
+        network, drives = _drives(arm, can.Bus(interface="virtual", channel=channel, receive_own_messages=False),
+                                  clock)
+        network.connect()
+        for drive, q in zip(drives, _initial(arm, q0), strict=True):
+            drive.start(q)
         stack.callback(_stop_drives, network, drives)
         host_bus = can.Bus(interface="virtual", channel=channel)
         stack.callback(host_bus.shutdown)
@@ -188,5 +207,34 @@ def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None
         arduino.start()
         sensor = SerialSensorLink(arduino.port, arm.sensor.baudrate, clock)
         stack.callback(sensor.close)
-        truth = WorldTruth(world, clock)
-        yield SimulatedBench(arm, sim, clock, joints, sensor, world, drives, arduino, truth)
+        yield SimulatedBench(arm, sim, clock, joints, sensor, world, drives, arduino, WorldTruth(world, clock))
+
+
+@contextlib.contextmanager
+def lockstep_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None,
+                   mesh: trimesh.Trimesh | None = None) -> Iterator[SimulatedBench]:
+    """The bench of simulated_bench on a LockstepClock: drives stepped by the clock on a loopback CAN
+    link, the sketch's frames decoded at their own instants. Session time starts at 0 (the Unix epoch in
+    a viewer): every run then does the same float arithmetic, so the same seed gives the same file."""
+    clock = LockstepClock(start=0.0)
+    world, model = _world(arm, sim, mesh)
+    channel = f"hapticli-lockstep-{os.getpid()}-{next(_channels)}"
+    with contextlib.ExitStack() as stack:
+        network, drives = _drives(arm, loopback_can.LoopbackBus(f"{channel}-drives"), clock)
+        stack.callback(network.disconnect)
+        for drive, q in zip(drives, _initial(arm, q0), strict=True):
+            drive.power_up(q)
+        joints = CanOpenJointBus(arm, loopback_can.LoopbackBus(f"{channel}-host"), clock)
+        stack.callback(joints.network.disconnect)
+        stack.callback(joints.close)
+        loopback_can.connect(network, joints.network)
+
+        def step_drives(t: float) -> None:
+            for drive in drives:
+                drive.advance(t)
+
+        clock.every(SUBSTEP_S, step_drives)
+        sketch = ArduinoSketch(_source_at(world, model, drives), clock, rate_hz=sim.sensor.rate_hz)
+        sensor = LockstepSensorLink(sketch, clock, name=f"{channel}-sensor")
+        stack.callback(sensor.close)
+        yield SimulatedBench(arm, sim, clock, joints, sensor, world, drives, sketch, WorldTruth(world, clock))

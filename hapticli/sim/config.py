@@ -53,6 +53,7 @@ class SensorNoiseConfig:
 class SimConfig:
     seed: int
     time_scale: float
+    lockstep: bool  # the lock-step bench (sim/lockstep.py) instead of the emulated one; time_scale unused
     object: ObjectConfig
     link_length_error_std: float  # m
     spring: SpringConfig
@@ -167,6 +168,7 @@ def load_sim_config(
     return SimConfig(
         seed=seed,
         time_scale=pos(table, "time_scale", where),
+        lockstep=get(table, "lockstep", where, bool),
         object=obj,
         link_length_error_std=pos(arm_t, "link_length_error_std", "arm", allow_zero=True),
         spring=spring,

@@ -18,33 +18,22 @@ from hapticli.hardware.clock import Clock
 
 MAX_LATE_FRAMES = 10  # frames (0.1 s at 100 Hz) the emulator may run late before it skips
 
-class EmulatedArduino:
-    """Writes COBS frames from `source(t)` into a pty; start() launches the 100 Hz thread."""
+class ArduinoSketch:
+    """The sketch's side of the line: sequence numbers, the device's microsecond clock, the frame bytes for
+    session time t from `source(t)`, and injected faults. EmulatedArduino puts them into a pty on its own
+    thread; the lock-step bench (sim/lockstep.py) hands them to the host's decoder directly."""
 
     def __init__(self, source: Callable[[float], RawRegisters], clock: Clock, rate_hz: float = 100.0) -> None:
         self.source = source
         self.clock = clock
         self.period = 1.0 / rate_hz
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)  # bytes pass untouched until (and after) the reader sets its own mode
-        os.set_blocking(self._master, False)
-        self.port = os.ttyname(self._slave)
         self.sent = 0  # frames put on the line (not counting deliberately dropped ones)
-        self.overruns = 0  # frames the pty could not take (nobody reading)
-        self.skipped = 0  # frames skipped because the thread ran late (see _run)
         self._seq = 0
         self._lock = threading.Lock()
         self._garbage = b""
         self._corrupt = 0
         self._drop = 0
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self._t0 = clock.now()
-
-    def start(self) -> EmulatedArduino:
-        self._thread = threading.Thread(target=self._run, name="emulated-arduino", daemon=True)
-        self._thread.start()
-        return self
 
     def inject_garbage(self, data: bytes) -> None:
         """Write `data` onto the line before the next frame."""
@@ -78,6 +67,26 @@ class EmulatedArduino:
                 wire = cobs_encode(bytes(raw)) + DELIMITER
         self.sent += 1
         return prefix + wire
+
+
+class EmulatedArduino(ArduinoSketch):
+    """Writes the sketch's COBS frames into a pty; start() launches the 100 Hz thread."""
+
+    def __init__(self, source: Callable[[float], RawRegisters], clock: Clock, rate_hz: float = 100.0) -> None:
+        super().__init__(source, clock, rate_hz)
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # bytes pass untouched until (and after) the reader sets its own mode
+        os.set_blocking(self._master, False)
+        self.port = os.ttyname(self._slave)
+        self.overruns = 0  # frames the pty could not take (nobody reading)
+        self.skipped = 0  # frames skipped because the thread ran late (see _run)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> EmulatedArduino:
+        self._thread = threading.Thread(target=self._run, name="emulated-arduino", daemon=True)
+        self._thread.start()
+        return self
 
     def _run(self) -> None:
         """Send a frame every period. A real board makes its frames in real time; only their delivery is

@@ -23,7 +23,7 @@ from hapticli.hardware import cia402
 from hapticli.hardware.cia402 import Command, State
 from hapticli.hardware.clock import Clock
 
-_SUBSTEP_S = 0.002  # physics integration step (session seconds)
+SUBSTEP_S = 0.002  # physics integration step (session seconds)
 _COB_ID_INVALID = 1 << 31
 _NOTIFIER_CYCLE_S = 0.05  # how long close() may wait for the bus thread
 
@@ -67,6 +67,7 @@ class EmulatedDrive:
         self.tpdo_sent: dict[int, int] = {}  # COB-ID -> TPDOs sent
         self.tpdo_skipped = 0  # event-timer slots missed because the thread woke too late
         self._tpdos: list[_Tpdo] = []
+        self._last = clock.now()  # session time the motion has been integrated to
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -233,30 +234,39 @@ class EmulatedDrive:
         self.velocity = v_new
         self._moving = False
 
+    def advance(self, now: float) -> None:
+        """Integrate the motion up to session time `now` (in physics substeps), then send the TPDOs due."""
+        with self._lock:
+            remaining = now - self._last
+            while remaining > 1e-12:
+                dt = min(SUBSTEP_S, remaining)
+                self._step(dt)
+                remaining -= dt
+        self._last = now
+        if not self._unplugged:
+            with contextlib.suppress(can.CanError):  # bus gone while shutting down
+                self._send_tpdos(now)
+
     def _run(self) -> None:
-        last = self.clock.now()
         while not self._stop.is_set():
             now = self.clock.now()
-            with self._lock:
-                remaining = now - last
-                while remaining > 1e-12:
-                    dt = min(_SUBSTEP_S, remaining)
-                    self._step(dt)
-                    remaining -= dt
-            last = now
-            if not self._unplugged:
-                with contextlib.suppress(can.CanError):  # bus gone while shutting down
-                    self._send_tpdos(now)
+            self.advance(now)
             due = min((t.due for t in self._tpdos), default=now + self.tick_s)
             self.clock.sleep(min(self.tick_s, due - self.clock.now()))
 
     # --- life cycle and test hooks ---------------------------------------------------------------------
-    def start(self, position: float = 0.0) -> EmulatedDrive:
-        """Power up at `position` (rad): boot-up message, pre-operational, motion thread running."""
+    def power_up(self, position: float = 0.0) -> EmulatedDrive:
+        """Power up at `position` (rad): boot-up message, pre-operational; advance() moves it from here."""
         self.position = self._target = float(position)
+        self._last = self.clock.now()
         self._load_tpdos()
         self.node.nmt.send_command(0x81)  # reset node: sends the boot-up message
         self.node.nmt.send_command(0x80)  # -> pre-operational
+        return self
+
+    def start(self, position: float = 0.0) -> EmulatedDrive:
+        """Power up at `position` (rad) with its own motion and TPDO thread on the clock."""
+        self.power_up(position)
         self._thread = threading.Thread(target=self._run, name=f"drive-{self.node.id}", daemon=True)
         self._thread.start()
         return self
