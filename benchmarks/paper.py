@@ -1,14 +1,16 @@
 """The paper's experiments with numbers: 'Stairs' and 'Halfpipe', GPIS with and without normals (issue 6).
 
-For each object and seed a simulated session is recorded with the real recorder (`hapticli record --sim`,
-the paper's default plans: 15 contacts on the stairs, 13 on the halfpipe; then 30 and 100 contacts),
+For each object and seed a simulated session is recorded with the real recorder on the lock-step bench
+(`hapticli record --sim OBJ --lockstep`: the same recorder, CANopen and frame decoding as on the emulated
+bench, as fast as the CPU allows and the same session for the same seed) with the paper's default plans
+(15 contacts on the stairs, 13 on the halfpipe; then 30 and 100 contacts, over fewer seeds),
 contacts are detected, the object is reconstructed with and without normals on the planar arm's path
 (2-D profile in its plane, extruded by the object's true depth, which a planar arm cannot observe), and
 scored against the session's reference mesh: the 2-D profile in the arm's plane (the metric that matters
 for a planar arm) and the 3-D surface (table excluded). Sessions are cached in OUT/sessions, so a re-run
 only recomputes what is missing.
 
-    python benchmarks/paper.py --out out/paper [--seeds 10] [--jobs 2] [--readme README.md]
+    python benchmarks/paper.py --out out/paper [--seeds 10] [--more-seeds 3] [--jobs 2] [--readme README.md]
 
 Writes OUT/results.md (the table; with --readme also the README's block between its paper markers),
 OUT/results.json, OUT/fig4_stairs.png and OUT/fig5_halfpipe.png (like the paper's Figs. 4 and 5).
@@ -18,10 +20,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib
@@ -59,7 +62,8 @@ def record(path: Path, obj: str, seed: int, contacts: int | None) -> None:
     """One simulated session through the real recorder (skipped when the file exists)."""
     if path.exists():
         return
-    cmd = [sys.executable, "-m", "hapticli", "-q", "record", "--sim", obj, "--seed", str(seed), "-o", str(path)]
+    cmd = [sys.executable, "-m", "hapticli", "-q", "record", "--sim", obj, "--lockstep", "--seed", str(seed),
+           "-o", str(path)]
     if contacts is not None:
         cmd += ["--contacts", str(contacts)]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)  # its summary line would mix into the table
@@ -92,23 +96,30 @@ def score(session_path: Path) -> dict:
     return out
 
 
-def summarise(results: dict, seeds: list[int], more: tuple[int, ...]) -> str:
+def study(seeds: int, more_seeds: int, more: tuple[int, ...]) -> list[tuple[str, int, int]]:
+    """(object, planned contacts, seed) of every session: the paper's counts over `seeds` seeds, the larger
+    counts over `more_seeds` (a 100-contact session is seven times as long as the paper's)."""
+    return [(obj, n, s) for obj, default in OBJECTS.items()
+            for n in (default, *more) for s in range(seeds if n == default else more_seeds)]  # fmt: skip
+
+
+def summarise(results: dict) -> str:
     """The markdown table: mean and standard deviation over seeds of every metric."""
-    lines = ["| object | contacts | normals | " + " | ".join(f"{label}" + (f" [{u}]" if u else "")
-                                                           for _, label, _, u in METRICS) + " |",
-             "|---|---|---|" + "---|" * len(METRICS)]  # fmt: skip
-    for obj, default in OBJECTS.items():
-        for n in (default, *more):
-            runs = [results[f"{obj}_{n}_{s}"] for s in seeds if f"{obj}_{n}_{s}" in results]
-            if not runs:
-                continue
-            detected = np.mean([r["contacts"] for r in runs])
-            for method in ("without", "with"):
-                cells = []
-                for key, _, scale, _ in METRICS:
-                    v = np.array([r[method][key] for r in runs if r[method][key] is not None], float) * scale
-                    cells.append(f"{v.mean():.3g} +- {v.std():.2g}" if len(v) else "n/a")
-                lines.append(f"| {obj} | {n} ({detected:.1f} detected) | {method} | " + " | ".join(cells) + " |")
+    lines = ["| object | contacts | seeds | normals | " + " | ".join(f"{label}" + (f" [{u}]" if u else "")
+                                                                   for _, label, _, u in METRICS) + " |",
+             "|---|---|---|---|" + "---|" * len(METRICS)]  # fmt: skip
+    counts = sorted({(obj, n) for obj, n, _ in (k.rsplit("_", 2) for k in results)},
+                    key=lambda c: (list(OBJECTS).index(c[0]), int(c[1])))  # fmt: skip
+    for obj, n in counts:
+        runs = [r for k, r in results.items() if k.rsplit("_", 1)[0] == f"{obj}_{n}"]
+        detected = np.mean([r["contacts"] for r in runs])
+        for method in ("without", "with"):
+            cells = []
+            for key, _, scale, _ in METRICS:
+                v = np.array([r[method][key] for r in runs if r[method][key] is not None], float) * scale
+                cells.append(f"{v.mean():.3g} +- {v.std():.2g}" if len(v) else "n/a")
+            lines.append(f"| {obj} | {n} ({detected:.1f} detected) | {len(runs)} | {method} | "
+                         + " | ".join(cells) + " |")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -153,38 +164,40 @@ def update_readme(readme: Path, table: str) -> None:
     readme.write_text(f"{head}{begin}\n{table}\n{end}{tail}")
 
 
+def run(job: tuple[str, int, int], sessions: Path, started: float) -> tuple[str, dict]:
+    """Record (unless cached) and score one session; a line on stderr when done."""
+    obj, n, s = job
+    path = sessions / f"{obj}_{n}_s{s}.mcap"
+    record(path, obj, s, None if n == OBJECTS[obj] else n)
+    result = score(path)
+    print(f"  {path.name}: {result['contacts']} contacts, profile Chamfer-L1 "
+          f"{result['without']['profile_chamfer'] * 1e3:.2f} mm without / "
+          f"{result['with']['profile_chamfer'] * 1e3:.2f} mm with normals "
+          f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
+    return f"{obj}_{n}_{s}", result
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("out/paper"))
-    ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--jobs", type=int, default=1,
-                    help="sessions recorded at once (a simulated bench needs a core to keep time)")  # fmt: skip
+    ap.add_argument("--seeds", type=int, default=10, help="seeds of the paper's plans")
+    ap.add_argument("--more-seeds", type=int, default=3, help="seeds of the larger contact counts")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                    help="sessions recorded and scored at once (one process each)")  # fmt: skip
     ap.add_argument("--readme", type=Path, help="update this README's paper table")
     ap.add_argument("--more-contacts", default=",".join(map(str, MORE_CONTACTS)),
                     help="further contact counts besides the paper's (comma-separated; '' for none)")  # fmt: skip
     args = ap.parse_args()
     sessions = args.out / "sessions"
     sessions.mkdir(parents=True, exist_ok=True)
-    seeds = list(range(args.seeds))
     more = tuple(int(v) for v in args.more_contacts.split(",") if v.strip())
-    jobs = [(obj, n, s) for obj, default in OBJECTS.items() for n in (default, *more) for s in seeds]
+    jobs = study(args.seeds, args.more_seeds, more)
+    jobs.sort(key=lambda j: -j[1])  # the longest sessions first: the pool's last minutes are not one long job
     started = time.perf_counter()
-
-    def run(job: tuple[str, int, int]) -> tuple[str, dict]:
-        obj, n, s = job
-        path = sessions / f"{obj}_{n}_s{s}.mcap"
-        record(path, obj, s, None if n == OBJECTS[obj] else n)
-        result = score(path)
-        print(f"  {path.name}: {result['contacts']} contacts, profile Chamfer-L1 "
-              f"{result['without']['profile_chamfer'] * 1e3:.2f} mm without / "
-              f"{result['with']['profile_chamfer'] * 1e3:.2f} mm with normals "
-              f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
-        return f"{obj}_{n}_{s}", result
-
     print(f"paper study: {len(jobs)} sessions, {args.jobs} at a time", file=sys.stderr)
-    with ThreadPoolExecutor(args.jobs) as pool:
-        results = dict(pool.map(run, jobs))
-    table = summarise(results, seeds, more)
+    with ProcessPoolExecutor(args.jobs) as pool:
+        results = dict(pool.map(run, jobs, [sessions] * len(jobs), [started] * len(jobs)))
+    table = summarise(results)
     (args.out / "results.md").write_text(table + "\n")
     (args.out / "results.json").write_text(json.dumps({k: {m: v[m] for m in ("contacts", "with", "without")}
                                                         for k, v in results.items()}, indent=1))  # fmt: skip

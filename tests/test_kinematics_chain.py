@@ -136,3 +136,19 @@ def test_planar_arm_rejects_targets_off_its_plane(planar4):
 def test_wrong_joint_count_is_an_error(planar4):
     with pytest.raises(ValueError, match="4 joints"):
         forward(planar4, np.zeros(3))
+
+
+def test_home_pose_is_read_checked_and_away_from_the_stretched_singularity(arm6):
+    from hapticli.config.arm import arm_from_text
+    from hapticli.errors import ConfigError
+    from hapticli.kinematics.chain import jacobian
+
+    assert np.array_equal(load_arm("planar4").home, np.zeros(4))  # no key: all zero
+    # arm6's home: finger down, well inside its reach (full rank, unlike the stretched zero pose)
+    R, _ = forward(arm6, arm6.home)
+    np.testing.assert_allclose(R[:, 2], [0.0, 0.0, -1.0], atol=1e-3)
+    assert np.linalg.matrix_rank(jacobian(arm6, arm6.home), tol=1e-3) == 6
+    assert np.linalg.matrix_rank(jacobian(arm6, np.zeros(6)), tol=1e-3) < 6
+    bad = arm6.source.replace("home = [0.0, -1.0,", "home = [0.0, -2.0,")
+    with pytest.raises(ConfigError, match=r"home angle -2\.0 of joint shoulder"):
+        arm_from_text(bad)

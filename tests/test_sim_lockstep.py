@@ -97,3 +97,37 @@ def test_sdo_over_the_loopback_bus_is_answered_before_send_returns():
             loopback_can.connect(canopen.Network(virtual), host_net)
     finally:
         virtual.shutdown()
+
+
+def test_a_wait_shorter_than_a_nanosecond_still_moves_time():
+    """Loops like `while now < t_end: sleep(t_end - now)` must end even when t_end - now rounds to 0 ns."""
+    clock = LockstepClock()
+    t_end = clock.now() + 0.0100000000001
+    steps = 0
+    while clock.now() < t_end and steps < 100:
+        clock.sleep(t_end - clock.now())
+        steps += 1
+    assert clock.now() >= t_end and steps <= 3
+
+
+def test_every_arm_sample_pairs_each_drives_position_with_its_velocity_of_the_same_cycle():
+    """A drive sends its state TPDO before its velocity TPDO: an arm sample completed on the last state
+    TPDO would carry that drive's velocity from the cycle before (10 ms stale while accelerating)."""
+    from hapticli.sim.bench import lockstep_bench
+    from hapticli.sim.config import load_sim_config
+
+    arm = load_arm("planar4")
+    with lockstep_bench(arm, load_sim_config(None, overrides={"lockstep": True})) as bench:
+        errors: list[np.ndarray] = []
+
+        def compare(sample) -> None:
+            true = np.array([d.velocity for d in bench.drives])
+            errors.append(np.abs(np.asarray(sample.velocity) - true))
+
+        bench.joints.subscribe(compare)
+        bench.joints.enable()
+        bench.joints.move_to(np.full(arm.dof, 0.3))
+        assert bench.joints.wait_reached(5.0)
+    errors_arr = np.array(errors)
+    resolution = max(1.0 / j.counts_per_radian for j in arm.joints)  # the velocity object's LSB
+    assert len(errors_arr) > 20 and errors_arr.max() <= resolution

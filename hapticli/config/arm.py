@@ -77,6 +77,9 @@ class ArmConfig:
     sensor: SensorConfig
     plane_normal: np.ndarray | None  # planar arms: every tip position lies in the plane through the base
     source: str  # the file's text, for session metadata
+    home: np.ndarray  # (J,) rad: the parking pose, where the simulated drives power up (a real arm is
+    # parked there before a session: the recorder's first travel leg starts wherever the arm is, and a
+    # stretched-out zero pose is singular for inverse kinematics)
 
     @property
     def dof(self) -> int:
@@ -157,6 +160,11 @@ def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
         face_axis=_unit(get_vector(sensor_t, "face_axis", "sensor", 3, [0.0, 0.0, 1.0]), "sensor.face_axis"),
     )
     plane = get(table, "plane_normal", where, list, None)
+    home = get_vector(table, "home", where, len(joints), [0.0] * len(joints))
+    for joint, angle in zip(joints, home, strict=True):
+        if not joint.lower <= angle <= joint.upper:
+            raise ConfigError(f"{where}: home angle {angle} of joint {joint.name} is outside its limits "
+                              f"[{joint.lower}, {joint.upper}]")
     return ArmConfig(
         name=get(table, "name", where, str),
         bus=bus,
@@ -166,6 +174,7 @@ def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
         sensor=sensor,
         plane_normal=None if plane is None else _unit(get_vector(table, "plane_normal", where, 3), "plane_normal"),
         source=source,
+        home=home,
     )
 
 

@@ -106,7 +106,7 @@ class CanOpenJointBus(JointBus):
         self._tpdo_wall = np.full(j, np.nan)  # and its wall (monotonic) time
         self._tpdo_n = np.zeros(j, dtype=np.int64)
         self._ack_n = np.zeros(j, dtype=np.int64)  # TPDO1 count when the last set-point was acknowledged
-        self._fresh: set[int] = set()
+        self._fresh: set[tuple[int, int]] = set()  # (drive, TPDO number) in since the last arm sample
         self._sample: JointSample | None = None
         self._sample_counts = self._counts.copy()  # encoder counts and TPDO counts behind self._sample
         self._sample_tpdo_n = self._tpdo_n.copy()
@@ -185,29 +185,40 @@ class CanOpenJointBus(JointBus):
     # --- TPDO and EMCY (bus thread) ------------------------------------------------------------------
     def _on_tpdo_state(self, i: int, pdo: PdoMap) -> None:
         sw = int(pdo[cia402.STATUSWORD].raw)
-        sample = None
         with self._lock:
             self._statusword[i] = sw
             self._counts[i] = int(pdo[cia402.POSITION_ACTUAL].raw)
             self._tpdo_t[i] = self.clock.now()
             self._tpdo_wall[i] = time.monotonic()
             self._tpdo_n[i] += 1
-            self._fresh.add(i)
-            if len(self._fresh) == len(self.nodes):  # every drive reported: one coherent arm sample
-                self._fresh.clear()
-                sample = self._make_sample()
-                self._sample = sample
-                self._sample_counts = self._counts.copy()
-                self._sample_tpdo_n = self._tpdo_n.copy()
+            sample = self._fresh_sample((i, 1))
         if sw & cia402.SW_FAULT:
             self._raise_fault(i, f"drive reports fault (statusword 0x{sw:04X})")
-        if sample is not None:
-            for callback in self._subscribers:
-                callback(sample)
+        self._publish(sample)
 
     def _on_tpdo_velocity(self, i: int, pdo: PdoMap) -> None:
         with self._lock:
             self._velocity[i] = int(pdo[cia402.VELOCITY_ACTUAL].raw) / self.arm.joints[i].counts_per_radian
+            sample = self._fresh_sample((i, 2))
+        self._publish(sample)
+
+    def _fresh_sample(self, tpdo: tuple[int, int]) -> JointSample | None:
+        """Under the lock: one coherent arm sample once every drive's state AND velocity TPDO of this cycle
+        are in (a drive sends TPDO1 before TPDO2: completing on the last TPDO1 alone would pair that drive's
+        position with its previous cycle's velocity, one period stale)."""
+        self._fresh.add(tpdo)
+        if len(self._fresh) < 2 * len(self.nodes):
+            return None
+        self._fresh.clear()
+        self._sample = self._make_sample()
+        self._sample_counts = self._counts.copy()
+        self._sample_tpdo_n = self._tpdo_n.copy()
+        return self._sample
+
+    def _publish(self, sample: JointSample | None) -> None:
+        if sample is not None:
+            for callback in self._subscribers:
+                callback(sample)
 
     def _on_emcy(self, i: int, emcy: EmcyError) -> None:
         if emcy.code & 0xFF00:  # 0x00xx is "error reset / no error"

@@ -37,7 +37,7 @@ from hapticli.hardware.sensor import SensorLink, SerialSensorLink
 from hapticli.sim import loopback_can
 from hapticli.sim.config import SimConfig
 from hapticli.sim.emulated_arduino import ArduinoSketch, EmulatedArduino
-from hapticli.sim.emulated_drive import SUBSTEP_S, EmulatedDrive
+from hapticli.sim.emulated_drive import EmulatedDrive
 from hapticli.sim.lockstep import LockstepClock, LockstepSensorLink
 from hapticli.sim.sensor_model import Bno055Model
 from hapticli.sim.world import World
@@ -152,7 +152,7 @@ def _drives(arm: ArmConfig, bus: can.BusABC, clock: Clock) -> tuple[canopen.Netw
 
 
 def _initial(arm: ArmConfig, q0: np.ndarray | None) -> list[float]:
-    return [0.0] * arm.dof if q0 is None else [float(q) for q in q0]
+    return [float(q) for q in (arm.home if q0 is None else q0)]
 
 
 def _source_at(world: World, model: Bno055Model, drives: list[_TimedDrive]
@@ -179,7 +179,7 @@ def _world(arm: ArmConfig, sim: SimConfig, mesh: trimesh.Trimesh | None) -> tupl
 @contextlib.contextmanager
 def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None,
                     mesh: trimesh.Trimesh | None = None) -> Iterator[SimulatedBench]:
-    """Bring up drives (at joint angles q0, default all zero), Arduino and world (with `mesh` in the base
+    """Bring up drives (at joint angles q0, default the arm's home pose), Arduino and world (with `mesh` in the base
     frame instead of the sim file's object, e.g. the one a plan was made for); tear all down on exit.
     The sim file's `lockstep` key chooses lockstep_bench instead."""
     if sim.lockstep:
@@ -233,7 +233,7 @@ def lockstep_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None,
             for drive in drives:
                 drive.advance(t)
 
-        clock.every(SUBSTEP_S, step_drives)
+        clock.every(drives[0].tick_s, step_drives)  # each drive thread's own tick on the emulated bench
         sketch = ArduinoSketch(_source_at(world, model, drives), clock, rate_hz=sim.sensor.rate_hz)
         sensor = LockstepSensorLink(sketch, clock, name=f"{channel}-sensor")
         stack.callback(sensor.close)

@@ -23,7 +23,7 @@ from hapticli.hardware import cia402
 from hapticli.hardware.cia402 import Command, State
 from hapticli.hardware.clock import Clock
 
-SUBSTEP_S = 0.002  # physics integration step (session seconds)
+_SUBSTEP_S = 0.002  # physics integration step (session seconds)
 _COB_ID_INVALID = 1 << 31
 _NOTIFIER_CYCLE_S = 0.05  # how long close() may wait for the bus thread
 
@@ -239,7 +239,7 @@ class EmulatedDrive:
         with self._lock:
             remaining = now - self._last
             while remaining > 1e-12:
-                dt = min(SUBSTEP_S, remaining)
+                dt = min(_SUBSTEP_S, remaining)
                 self._step(dt)
                 remaining -= dt
         self._last = now

@@ -80,11 +80,11 @@ class LockstepClock(Clock):
 
     # -- the plan thread -------------------------------------------------------------------------------
     def sleep(self, seconds: float) -> None:
-        if not _ns(seconds) > 0:
+        if not seconds > 0:
             return
         me = threading.current_thread()
         with self._cv:
-            until = self._t + _ns(seconds)
+            until = self._t + max(_ns(seconds), 1)  # a positive wait always moves time: loops "until t_end" end
             if self._reader is None and not self._alone:
                 self._cv.wait_for(lambda: self._reader is not None, _READER_GRACE_S)
                 self._alone = self._reader is None
