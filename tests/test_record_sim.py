@@ -145,17 +145,18 @@ def test_travel_between_rays_never_touches_the_object_or_the_table(tmp_path: Pat
     assert float(s.metadata["plan"]["toml"].split("safe_height = ")[1].split()[0]) > 0.10 + 0.03
 
 
-@pytest.mark.xfail(strict=False, reason="known defect: on the 6-joint bench the live detector can miss a "
-                   "true contact that the recorded IMU shows tilted 15 deg (see the record notes)")
 def test_arm6_explores_a_shared_mesh(tmp_path: Path) -> None:
+    """On the lock-step bench: six drive threads and the Arduino on two cores cannot keep a scaled clock."""
     mesh_path = SHARED / "meshes" / "YcbMustardBottle.stl"
     if not mesh_path.exists():
         pytest.skip(f"{mesh_path} not present")
-    sim = _sim(str(mesh_path))
+    sim = _sim(str(mesh_path), bench="lockstep")
     arm = load_arm("arm6")
-    plan = spread_rays(object_in_base(sim), arm, 1)
+    plan = spread_rays(object_in_base(sim), arm, 3)
     path, summary = _record(tmp_path, "arm6", sim, plan)
-    assert summary.contacts == 1 and summary.fault is None
+    # every ray the travel planner could reach ends in a contact (one of these three it cannot: see the
+    # 100-contact numbers in the README)
+    assert summary.contacts == 3 - summary.unreachable >= 2 and summary.misses == 0 and summary.fault is None
     s = load_session(path)
     assert len(s.joints.names) == 6
     reference = trimesh.load(trimesh.util.wrap_as_stream(s.reference_mesh), file_type="stl")
