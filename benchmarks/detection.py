@@ -2,13 +2,16 @@
 
     python benchmarks/detection.py SESSION.mcap ...       score recorded simulated sessions
     python benchmarks/detection.py --record OUT_DIR       record the default plans first through
-        [--seeds 0,1,2] [--arm6-contacts 100]             `hapticli record --sim` (stairs and halfpipe on
-                                                          planar4, and a 6-DOF session on arm6), then score
+        [--seeds 0,1,2] [--arm6-contacts 100]             `hapticli record --sim --lockstep` (stairs and
+        [--emulated]                                      halfpipe on planar4, and a 6-DOF session on
+                                                          arm6; --emulated: the threaded real-time bench)
     python benchmarks/detection.py --bench [--seeds ...]  the scripted bench of hapticli.detection.bench
         [--arm6-contacts N]                               (the simulator's world and BNO055 model driven
                                                           along guarded moves without the threaded recorder)
 
-One row per session: true and detected contacts, precision, recall, make-time error (median/max), normal
+One row per session: true and detected contacts (touches shorter than two frames, which no 100 Hz sensor
+can resolve, are listed as 'brief' and not counted: detection.scoring.resolvable), precision, recall,
+make-time error (median/max), normal
 error (median/90th percentile over all matched contacts, and the median over confident ones, >= 0.5:
 a pad resting on its rim reports the rim's normal by design) against twice the simulated orientation
 noise, position error (median/90th percentile, median along the true normal), and the estimated yaw of
@@ -28,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from hapticli.detection.batch import Detection, detect, detect_session
-from hapticli.detection.scoring import score
+from hapticli.detection.scoring import resolvable, score
 from hapticli.errors import HapticliError
 from hapticli.session.reader import load_session
 
@@ -36,7 +39,8 @@ PLANAR_OBJECTS = ("stairs", "halfpipe")
 ARM6_OBJECT = "stairs"
 
 HEADER = (
-    f"{'session':24s} {'object':8s} {'arm':7s} {'seed':>4s} {'true':>4s} {'det':>4s} {'prec':>5s} {'recall':>6s} "
+    f"{'session':24s} {'object':8s} {'arm':7s} {'seed':>4s} {'true':>4s} {'brief':>5s} {'det':>4s} {'prec':>5s} "
+    f"{'recall':>6s} "
     f"{'make ms':>11s} {'normal deg':>11s} {'conf':>9s} {'2x noise':>8s} {'pos mm':>11s} {'conf':>5s} "
     f"{'along n':>7s} {'yaw deg':>7s}"
 )
@@ -48,11 +52,13 @@ FOOTER = (
 
 
 def format_row(name: str, obj: str, arm: str, seed: str, det: Detection, truth, noise_deg: float) -> str:
-    t_make, point, normal = truth
-    s = score(det.contacts, t_make, point, normal).summary()
+    t_make, t_break, point, normal = truth
+    keep = resolvable(t_make, t_break)
+    s = score(det.contacts, t_make[keep], point[keep], normal[keep]).summary()
     yaw = math.degrees(det.alignment.rotation.as_euler("ZYX")[0])
     return (
-        f"{name[:24]:24s} {obj[:8]:8s} {arm[:7]:7s} {seed:>4s} {len(t_make):4d} {len(det.contacts):4d} "
+        f"{name[:24]:24s} {obj[:8]:8s} {arm[:7]:7s} {seed:>4s} {int(keep.sum()):4d} {int((~keep).sum()):5d} "
+        f"{len(det.contacts):4d} "
         f"{s['precision']:5.3f} {s['recall']:6.3f} {s['make_err_median_ms']:5.1f}/{s['make_err_max_ms']:5.1f} "
         f"{s['normal_err_median_deg']:5.2f}/{s['normal_err_p90_deg']:5.1f} {int(s['confident']):3d} "
         f"{s['normal_err_confident_median_deg']:5.2f} {2 * noise_deg:8.2f} "
@@ -76,11 +82,11 @@ def session_row(path: Path) -> str:
         print(f"  {path.name}: {det.timebase.describe()}", file=sys.stderr)
     return format_row(
         path.name, sim.get("object", "?"), session.metadata.get("arm", {}).get("name", "?"), sim.get("seed", "?"),
-        det, (gt.t_make, gt.point, gt.normal), _orientation_noise_deg(sim.get("toml")),
+        det, (gt.t_make, gt.t_break, gt.point, gt.normal), _orientation_noise_deg(sim.get("toml")),
     )  # fmt: skip
 
 
-def record(out_dir: Path, seeds: list[int], arm6_contacts: int) -> list[Path]:
+def record(out_dir: Path, seeds: list[int], arm6_contacts: int, emulated: bool) -> list[Path]:
     """Sessions of the default plans (and one 6-DOF session per seed) via the record command."""
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = [(obj, "planar4", None, seed) for seed in seeds for obj in PLANAR_OBJECTS]
@@ -88,8 +94,9 @@ def record(out_dir: Path, seeds: list[int], arm6_contacts: int) -> list[Path]:
         jobs += [(ARM6_OBJECT, "arm6", arm6_contacts, seed) for seed in seeds]
     paths = []
     for obj, arm, n, seed in jobs:
-        path = out_dir / f"{obj}_{arm}_seed{seed}.mcap"
+        path = out_dir / f"{obj}_{arm}_seed{seed}{'_emulated' if emulated else ''}.mcap"
         cmd = [sys.executable, "-m", "hapticli", "-q", "record", "--sim", obj, "--seed", str(seed), "-o", str(path)]
+        cmd += [] if emulated else ["--lockstep"]
         cmd += [] if arm == "planar4" else ["--arm", arm]
         cmd += [] if n is None else ["--contacts", str(n)]
         t0 = time.monotonic()
@@ -115,7 +122,8 @@ def bench_rows(seeds: list[int], arm6_contacts: int) -> None:
             rec = bench.record_bench(seed=seed, rays=rays, object_name=obj, arm_name=arm)
             wall = time.monotonic() - t0
             det = detect(arm=rec.arm, **rec.arrays())
-            truth = tuple(np.array([getattr(c, k) for c in rec.truth]) for k in ("t_make", "point", "normal"))
+            truth = tuple(np.array([getattr(c, k) for c in rec.truth])
+                          for k in ("t_make", "t_break", "point", "normal"))  # fmt: skip
             name = f"bench, {len(rays) - rec.skipped} of {len(rays)} rays"
             print(format_row(name, obj, arm, str(seed), det, truth, noise), flush=True)
             print(f"  {rec.imu[-1].t:.0f} s session, {sum(c.clamped for c in rec.truth)} contact(s) on the pad's rim, "
@@ -129,11 +137,12 @@ def main() -> None:
     ap.add_argument("--bench", action="store_true", help="score the scripted bench instead of recorded sessions")
     ap.add_argument("--seeds", default="0,1,2", help="seeds (comma-separated)")
     ap.add_argument("--arm6-contacts", type=int, default=100, help="rays of the 6-DOF session (0: none)")
+    ap.add_argument("--emulated", action="store_true", help="--record on the emulated (threaded) bench")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     paths = list(args.sessions)
     if args.record is not None:
-        paths += record(args.record, seeds, args.arm6_contacts)
+        paths += record(args.record, seeds, args.arm6_contacts, args.emulated)
     if not paths and not args.bench:
         ap.error("give session files, --record OUT_DIR or --bench")
     print(HEADER)

@@ -314,3 +314,11 @@ def test_samples_before_the_fusion_starts_are_left_out(rec, detection):
     assert len(started.contacts) == len(detection.contacts)
     cos = np.einsum("ij,ij->i", started.contacts.normals, detection.contacts.normals)
     assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.2
+
+
+def test_touches_shorter_than_two_frames_are_not_resolvable():
+    from hapticli.detection.scoring import resolvable
+
+    t_make = np.array([1.0, 2.0, 3.0, 4.0])
+    t_break = t_make + np.array([0.008, 0.0199, 0.02, 0.3])
+    np.testing.assert_array_equal(resolvable(t_make, t_break), [False, False, True, True])

@@ -2,6 +2,10 @@
 
 A detection matches a true contact when their make times are within `tolerance`; pairs are taken
 greedily by the smallest time difference, one to one. The errors are those of the matched pairs.
+
+A true touch shorter than two sensor frames (`resolvable`) cannot be a detected contact: one sample or
+none falls inside it, and the detector requires a minimum contact duration against chatter by design.
+Such brushes (the pad grazing the surface as the arm halts or retracts) are counted, and reported, apart.
 """
 
 from __future__ import annotations
@@ -15,6 +19,12 @@ from hapticli.io.contacts import Contacts
 
 MATCH_TOLERANCE = 0.1  # s between detected and true make times for a match
 CONFIDENT = 0.5  # the errors are also given over contacts at least this confident (pad not on its rim)
+MIN_RESOLVABLE = 0.02  # s: two frames at the BNO055's 100 Hz
+
+
+def resolvable(t_make: np.ndarray, t_break: np.ndarray, min_duration: float = MIN_RESOLVABLE) -> np.ndarray:
+    """Mask of the true touches long enough to be detected as contacts at all."""
+    return (np.asarray(t_break, float) - np.asarray(t_make, float)) >= min_duration
 
 
 @dataclass(frozen=True)
