@@ -39,9 +39,10 @@ TILT = np.radians(18.0)
 BENCHES = ["emulated", "lockstep"]
 
 
-def _sim(obj: str = "stairs", seed: int = 0, bench: str = "emulated"):
+def _sim(obj: str = "stairs", seed: int = 0, bench: str = "emulated", arm: str = "planar4"):
     return load_sim_config(None, seed=seed, overrides={"object": {"name": obj}, "time_scale": TIME_SCALE,
-                                                       "lockstep": bench == "lockstep"})
+                                                       "lockstep": bench == "lockstep"},
+                           arm_defaults=load_arm(arm).sim_defaults)
 
 
 def _record(tmp_path: Path, arm_name: str, sim, plan: Plan, name: str = "s.mcap", during=None):
@@ -150,14 +151,18 @@ def test_arm6_explores_a_shared_mesh(tmp_path: Path) -> None:
     mesh_path = SHARED / "meshes" / "YcbMustardBottle.stl"
     if not mesh_path.exists():
         pytest.skip(f"{mesh_path} not present")
-    sim = _sim(str(mesh_path), bench="lockstep")
+    sim = _sim(str(mesh_path), bench="lockstep", arm="arm6")
+    assert sim.object.position[0] == 0.32  # arm6's own [sim] table
     arm = load_arm("arm6")
     plan = spread_rays(object_in_base(sim), arm, 3)
     path, summary = _record(tmp_path, "arm6", sim, plan)
-    # every ray the travel planner could reach ends in a contact (one of these three it cannot: see the
-    # 100-contact numbers in the README)
+    # every ray the travel planner can reach ends in a contact (for one of these three it finds no straight
+    # travel: see the 100-contact numbers in the README)
     assert summary.contacts == 3 - summary.unreachable >= 2 and summary.misses == 0 and summary.fault is None
     s = load_session(path)
+    # the halt never pulls the pad back off a shallow contact: no make without a lasting tilt, no brief touch
+    assert not [text for _, kind, text in s.events if kind == "unconfirmed"]
+    assert np.all(s.ground_truth.t_break - s.ground_truth.t_make > 0.08)
     assert len(s.joints.names) == 6
     reference = trimesh.load(trimesh.util.wrap_as_stream(s.reference_mesh), file_type="stl")
     points = np.array([p for p, _ in _true_contacts_of_recorded(s)])

@@ -73,3 +73,13 @@ def test_the_same_seed_gives_the_same_noise_streams():
     a, b = load_sim_config(None, 9).rng(), load_sim_config(None, 9).rng()
     assert a.normal(size=5).tolist() == b.normal(size=5).tolist()
     assert load_sim_config(None, 10).rng().normal() != load_sim_config(None, 9).rng().normal()
+
+
+def test_an_arm_files_sim_table_sits_between_the_defaults_and_the_sim_file(tmp_path):
+    arm_defaults = {"object": {"position": [0.32, 0.0]}}
+    assert load_sim_config(None, arm_defaults=arm_defaults).object.position[0] == 0.32
+    p = tmp_path / "s.toml"
+    p.write_text("[object]\nposition = [0.28, 0.01]\n")
+    assert load_sim_config(p, arm_defaults=arm_defaults).object.position.tolist() == [0.28, 0.01]
+    with pytest.raises(ConfigError, match=r"arm file's \[sim\] table: unknown key 'colour'"):
+        load_sim_config(None, arm_defaults={"colour": "red"})

@@ -187,3 +187,4 @@ def test_the_halfpipe_dent_gives_the_circle_normal_and_a_point_on_it(arm, angle_
     truth = world.completed_contacts()[0]
     assert np.linalg.norm(truth.point[[0, 2]] - centre[[0, 2]]) == pytest.approx(0.05, abs=5e-5)
     assert np.linalg.norm(truth.point - surface) < 1e-3
+

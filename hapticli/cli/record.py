@@ -99,7 +99,7 @@ def _record_sim(output: str, arm: ArmConfig, sim_object: str, plan_path: str | N
         overrides["time_scale"] = time_scale
     if lockstep:
         overrides["lockstep"] = True
-    sim = load_sim_config(sim_config, seed=seed, overrides=overrides)
+    sim = load_sim_config(sim_config, seed=seed, overrides=overrides, arm_defaults=arm.sim_defaults)
     count = DEFAULT_CONTACTS.get(sim_object, 15)
     # plan before the bench is up: once the emulated Arduino sends, nothing may keep the reader waiting
     mesh = object_in_base(sim)

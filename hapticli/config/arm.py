@@ -80,6 +80,8 @@ class ArmConfig:
     home: np.ndarray  # (J,) rad: the parking pose, where the simulated drives power up (a real arm is
     # parked there before a session: the recorder's first travel leg starts wherever the arm is, and a
     # stretched-out zero pose is singular for inverse kinematics)
+    sim_defaults: dict  # the arm file's [sim] table: sim-file keys for this arm's simulated bench (e.g.
+    # where the object stands), applied before a sim file's own
 
     @property
     def dof(self) -> int:
@@ -175,6 +177,7 @@ def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
         plane_normal=None if plane is None else _unit(get_vector(table, "plane_normal", where, 3), "plane_normal"),
         source=source,
         home=home,
+        sim_defaults=get(table, "sim", where, dict, {}),
     )
 
 

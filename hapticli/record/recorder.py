@@ -174,6 +174,7 @@ class Recorder:
         self._tolerance = np.array([self.settings.position_tolerance_counts / j.counts_per_radian
                                     for j in arm.joints])
         self._vmax = np.array([j.max_velocity for j in arm.joints])
+        self._count = np.array([1.0 / j.counts_per_radian for j in arm.joints])  # rad per encoder count
         self._amax = np.array([j.max_acceleration for j in arm.joints])
         self._joint_queue: deque[JointSample] = deque()
         self._quit = threading.Event()
@@ -406,10 +407,15 @@ class Recorder:
     def _halt(self) -> None:
         """Stop as soon as the drives can: the set-point is where each joint comes to rest braking at its
         maximum deceleration from its current velocity (a set-point at the current position would be
-        passed and then returned to: the pad would lift off and touch again)."""
+        passed and then returned to: the pad would lift off and touch again). The reported state is up to
+        a TPDO period old and in whole encoder counts, so the set-point also leads by the way travelled
+        since and by one count in the direction of motion: a set-point behind the true position would
+        pull the pad back off a contact only a fraction of a millimetre deep."""
         s = self.joints.latest()
         v = np.asarray(s.velocity, dtype=float)
-        q_stop = np.asarray(s.position, dtype=float) + v * np.abs(v) / (2.0 * self._amax)
+        lag = max(self.clock.now() - s.t, 0.0)
+        lead = v * lag + v * np.abs(v) / (2.0 * self._amax) + np.sign(v) * self._count
+        q_stop = np.asarray(s.position, dtype=float) + lead
         self.joints.move_to(np.clip(q_stop, self.arm.lower, self.arm.upper), self._vmax)
 
     def _dwell(self) -> bool:

@@ -112,13 +112,16 @@ def _value(v: Any) -> str:
 
 
 def load_sim_config(
-    path: str | Path | None = None, seed: int = 0, overrides: dict[str, Any] | None = None
+    path: str | Path | None = None, seed: int = 0, overrides: dict[str, Any] | None = None,
+    arm_defaults: dict[str, Any] | None = None,
 ) -> SimConfig:
-    """The default sim parameters, overridden by the file at `path` if given, then by `overrides` (same
-    shape as the file, e.g. {"object": {"name": "halfpipe"}} for `record --sim halfpipe`); `seed` seeds
-    every noise source."""
+    """The default sim parameters, overridden by the arm file's [sim] table (`arm_defaults`), then by
+    the file at `path` if given, then by `overrides` (same shape as the file, e.g.
+    {"object": {"name": "halfpipe"}} for `record --sim halfpipe`); `seed` seeds every noise source."""
     table = tomllib.loads(_default_text())
     where = DEFAULT_SIM
+    if arm_defaults:
+        table = _merge(table, arm_defaults, "the arm file's [sim] table")
     if path is not None:
         user, _ = read_toml(path)
         where = str(path)
@@ -175,5 +178,5 @@ def load_sim_config(
         sensor=sensor,
         approach_speed=pos(mot_t, "approach_speed", "motion"),
         retract_speed=pos(mot_t, "retract_speed", "motion"),
-        source=_default_text() if path is None and not overrides else _dump(table),
+        source=_default_text() if path is None and not overrides and not arm_defaults else _dump(table),
     )
