@@ -3,8 +3,8 @@
     python benchmarks/detection.py SESSION.mcap ...       score recorded simulated sessions
     python benchmarks/detection.py --record OUT_DIR       record the default plans first through
         [--seeds 0,1,2] [--arm6-contacts 100]             `hapticli record --sim --lockstep` (stairs and
-        [--emulated]                                      halfpipe on planar4, and a 6-DOF session on
-                                                          arm6; --emulated: the threaded real-time bench)
+        [--realtime]                                      halfpipe on planar4, and a 6-DOF session on
+                                                          arm6; --realtime: the threaded real-time bench)
     python benchmarks/detection.py --bench [--seeds ...]  the scripted bench of hapticli.detection.bench
         [--arm6-contacts N]                               (the simulator's world and BNO055 model driven
                                                           along guarded moves without the threaded recorder)
@@ -86,7 +86,7 @@ def session_row(path: Path) -> str:
     )  # fmt: skip
 
 
-def record(out_dir: Path, seeds: list[int], arm6_contacts: int, emulated: bool) -> list[Path]:
+def record(out_dir: Path, seeds: list[int], arm6_contacts: int, realtime: bool) -> list[Path]:
     """Sessions of the default plans (and one 6-DOF session per seed) via the record command."""
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = [(obj, "planar4", None, seed) for seed in seeds for obj in PLANAR_OBJECTS]
@@ -94,9 +94,9 @@ def record(out_dir: Path, seeds: list[int], arm6_contacts: int, emulated: bool) 
         jobs += [(ARM6_OBJECT, "arm6", arm6_contacts, seed) for seed in seeds]
     paths = []
     for obj, arm, n, seed in jobs:
-        path = out_dir / f"{obj}_{arm}_seed{seed}{'_emulated' if emulated else ''}.mcap"
+        path = out_dir / f"{obj}_{arm}_seed{seed}{'_realtime' if realtime else ''}.mcap"
         cmd = [sys.executable, "-m", "hapticli", "-q", "record", "--sim", obj, "--seed", str(seed), "-o", str(path)]
-        cmd += [] if emulated else ["--lockstep"]
+        cmd += ["--realtime"] if realtime else ["--lockstep"]
         cmd += [] if arm == "planar4" else ["--arm", arm]
         cmd += [] if n is None else ["--contacts", str(n)]
         t0 = time.monotonic()
@@ -137,12 +137,12 @@ def main() -> None:
     ap.add_argument("--bench", action="store_true", help="score the scripted bench instead of recorded sessions")
     ap.add_argument("--seeds", default="0,1,2", help="seeds (comma-separated)")
     ap.add_argument("--arm6-contacts", type=int, default=100, help="rays of the 6-DOF session (0: none)")
-    ap.add_argument("--emulated", action="store_true", help="--record on the emulated (threaded) bench")
+    ap.add_argument("--realtime", action="store_true", help="--record on the real-time (threaded) bench")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     paths = list(args.sessions)
     if args.record is not None:
-        paths += record(args.record, seeds, args.arm6_contacts, args.emulated)
+        paths += record(args.record, seeds, args.arm6_contacts, args.realtime)
     if not paths and not args.bench:
         ap.error("give session files, --record OUT_DIR or --bench")
     print(HEADER)

@@ -239,4 +239,7 @@ def test_cli_refuses_conflicting_or_missing_plan_options(tmp_path: Path) -> None
     broken = runner.invoke(cli, ["record", "--sim", "stairs", "--plan", str(plan), "-o", str(out)])
     assert broken.exit_code == 2 and "line 2" in broken.output
     assert not out.exists()
+    scaled = runner.invoke(cli, ["record", "--sim", "stairs", "--lockstep", "--time-scale", "3", "-o", str(out)])
+    assert scaled.exit_code == 2 and "--time-scale is for the real-time bench" in scaled.output
+    assert not out.exists()
     assert DEFAULT_APPROACH_SPEED > 0

@@ -197,12 +197,12 @@ def test_same_seed_gives_the_same_contacts(tmp_path: Path) -> None:
     assert contacts[0] == contacts[1] == ["ray 0"]
 
 
-def test_sigint_during_a_move_leaves_a_complete_session(tmp_path: Path) -> None:
+@pytest.mark.parametrize("bench", [["--time-scale", str(TIME_SCALE)], ["--lockstep"]], ids=BENCHES)
+def test_sigint_during_a_move_leaves_a_complete_session(tmp_path: Path, bench: list[str]) -> None:
     out = tmp_path / "s.mcap"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hapticli", "record", "--sim", "stairs", "--contacts", "4",
-         "--time-scale", str(TIME_SCALE), "-o", str(out)],
+        [sys.executable, "-m", "hapticli", "record", "--sim", "stairs", "--contacts", "4", *bench, "-o", str(out)],
         stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
     )
     try:

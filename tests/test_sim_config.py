@@ -17,7 +17,7 @@ def test_defaults_are_the_documented_ones():
     assert c.sensor.yaw_offset == pytest.approx(np.radians(37.0))
     assert c.sensor.orientation_noise == pytest.approx(np.radians(1.0))
     assert c.sensor.rate_hz == 100.0 and c.link_length_error_std == 0.001
-    assert c.time_scale == 2.5 and c.approach_speed == 0.02
+    assert c.lockstep and c.time_scale == 2.5 and c.approach_speed == 0.02
     assert "yaw_offset_deg = 37.0" in c.source
 
 

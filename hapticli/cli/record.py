@@ -57,16 +57,19 @@ def _finish(output: str, summary: RecordSummary) -> None:
               help="Real arm with --contacts: the object's rough model (STL, metres, in the base frame).")
 @click.option("--sim-config", type=click.Path(dir_okay=False), help="Simulation parameters (TOML).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of every simulated noise source.")
-@click.option("--time-scale", type=float, help="Simulated seconds per wall second (default: the sim file's).")
-@click.option("--lockstep", is_flag=True, help="Simulation: the lock-step bench (the clock moves only while "
-              "the recorder waits): as fast as the CPU allows, the same seed gives the same session.")
+@click.option("--lockstep/--realtime", "lockstep", default=None,
+              help="Simulated bench: lock-step (the default: the clock moves only while the recorder waits; as "
+              "fast as the CPU allows, the same seed gives the same session) or real-time (every device a "
+              "thread on a scaled clock).")
+@click.option("--time-scale", type=float, help="Real-time bench: simulated seconds per wall second (implies "
+              "--realtime; default: the sim file's).")
 @click.option("--can-interface", help="python-can interface, instead of the arm file's.")
 @click.option("--can-channel", help="CAN channel, instead of the arm file's.")
 @click.option("--port", help="Serial port (any pyserial URL) of the sensor, instead of the arm file's.")
 @handle_errors
 def cmd(output: str, sim_object: str | None, arm_name: str, plan_path: str | None, contacts: int | None,
-        object_stl: str | None, sim_config: str | None, seed: int, time_scale: float | None, lockstep: bool,
-        can_interface: str | None, can_channel: str | None, port: str | None) -> None:
+        object_stl: str | None, sim_config: str | None, seed: int, lockstep: bool | None,
+        time_scale: float | None, can_interface: str | None, can_channel: str | None, port: str | None) -> None:
     """Drive the arm along approach rays, stop on contact, record everything to OUTPUT.
 
     \b
@@ -79,14 +82,14 @@ def cmd(output: str, sim_object: str | None, arm_name: str, plan_path: str | Non
     if sim_object is not None:
         _record_sim(output, arm, sim_object, plan_path, contacts, sim_config, seed, time_scale, lockstep, stop)
     else:
-        if sim_config is not None or time_scale is not None or lockstep:
-            raise InputError("--sim-config, --time-scale and --lockstep need --sim OBJECT")
+        if sim_config is not None or time_scale is not None or lockstep is not None:
+            raise InputError("--sim-config, --time-scale and --lockstep/--realtime need --sim OBJECT")
         _record_real(output, arm, plan_path, contacts, object_stl, seed, can_interface, can_channel, port,
                      stop)
 
 
 def _record_sim(output: str, arm: ArmConfig, sim_object: str, plan_path: str | None, contacts: int | None,
-                sim_config: str | None, seed: int, time_scale: float | None, lockstep: bool,
+                sim_config: str | None, seed: int, time_scale: float | None, lockstep: bool | None,
                 stop: StopRequest) -> None:
     from hapticli.sim.bench import simulated_bench
     from hapticli.sim.config import load_sim_config
@@ -94,11 +97,12 @@ def _record_sim(output: str, arm: ArmConfig, sim_object: str, plan_path: str | N
 
     overrides: dict = {"object": {"name": sim_object}}
     if time_scale is not None and lockstep:
-        raise InputError("--time-scale and --lockstep exclude each other: lock-step time has no scale")
+        raise InputError("--time-scale is for the real-time bench: lock-step time has no scale")
     if time_scale is not None:
         overrides["time_scale"] = time_scale
-    if lockstep:
-        overrides["lockstep"] = True
+        lockstep = False
+    if lockstep is not None:
+        overrides["lockstep"] = lockstep
     sim = load_sim_config(sim_config, seed=seed, overrides=overrides, arm_defaults=arm.sim_defaults)
     count = DEFAULT_CONTACTS.get(sim_object, 15)
     # plan before the bench is up: once the emulated Arduino sends, nothing may keep the reader waiting

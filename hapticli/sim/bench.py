@@ -181,7 +181,7 @@ def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None
                     mesh: trimesh.Trimesh | None = None) -> Iterator[SimulatedBench]:
     """Bring up drives (at joint angles q0, default the arm's home pose), Arduino and world (with `mesh` in the base
     frame instead of the sim file's object, e.g. the one a plan was made for); tear all down on exit.
-    The sim file's `lockstep` key chooses lockstep_bench instead."""
+    The sim file's `lockstep` key (true by default) chooses lockstep_bench instead."""
     if sim.lockstep:
         with lockstep_bench(arm, sim, q0, mesh) as bench:
             yield bench
