@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,7 +11,7 @@ import numpy as np
 import trimesh
 
 from hapticli.cli.common import handle_errors, log, progress
-from hapticli.cli.options import Plane
+from hapticli.cli.options import Plane, parse_fraction, parse_length
 from hapticli.config.arm import arm_from_text
 from hapticli.errors import InputError
 from hapticli.evaluation.error_mesh import COLORMAP, coloured_error_mesh, vertex_distances
@@ -26,32 +25,6 @@ from hapticli.io.meshes import load_mesh, mesh_from_bytes
 from hapticli.meshing.surface import HalfSpace
 
 FIGURE_FORMATS = (".png", ".svg", ".pdf")
-_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6, "µm": 1e-6}
-_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
-_LENGTH = re.compile(rf"^\s*({_NUMBER})\s*(m|cm|mm|um|µm)?\s*$")
-
-
-def parse_length(text: str, what: str) -> float:
-    """'2mm', '0.2 cm', '0.002' (metres) -> metres."""
-    match = _LENGTH.match(text)
-    if not match:
-        raise InputError(f"{what}: {text!r} is not a length (e.g. '2mm', '0.5cm', '0.002')")
-    return float(match.group(1)) * _UNITS[match.group(2) or "m"]
-
-
-def parse_fraction(text: str, what: str) -> float:
-    """'1%' or '0.01' -> 0.01, in (0, 1]."""
-    body = text.strip()
-    scale = 0.01 if body.endswith("%") else 1.0
-    try:
-        value = float(body.rstrip("%")) * scale
-    except ValueError:
-        raise InputError(f"{what}: {text!r} is not a fraction (e.g. '1%' or '0.01')") from None
-    if not 0.0 < value <= 1.0:
-        raise InputError(f"{what}: {text!r} must lie in (0, 100%]")
-    return value
-
-
 def parse_transform(text: str) -> np.ndarray:
     """A 4x4 from a .npy or whitespace text file, or from 16 comma-separated numbers (row-major)."""
     path = Path(text)
