@@ -170,12 +170,16 @@ def test_arm6_explores_a_shared_mesh(tmp_path: Path) -> None:
     assert np.all(distance < 0.002)  # the recorder stopped on the object, not in free air
 
 
-def test_drive_fault_stops_the_arm_and_keeps_the_session(tmp_path: Path) -> None:
-    def fault_soon(bench) -> None:
-        threading.Timer(4.0, bench.drives[1].inject_fault).start()
+@pytest.mark.parametrize("bench", BENCHES)
+def test_drive_fault_stops_the_arm_and_keeps_the_session(tmp_path: Path, bench: str) -> None:
+    def fault_soon(b) -> None:  # 4 s in: wall time on the real-time bench, simulated time in lock-step
+        if bench == "lockstep":
+            b.clock.every(1e3, lambda _t: b.drives[1].inject_fault(), first=b.clock.now() + 4.0)
+        else:
+            threading.Timer(4.0, b.drives[1].inject_fault).start()
 
     plan = Plan((TOP, TOP, TOP), 0.02, 0.18, "test plan")
-    path, summary = _record(tmp_path, "planar4", _sim(), plan, during=fault_soon)
+    path, summary = _record(tmp_path, "planar4", _sim(bench=bench), plan, during=fault_soon)
     assert isinstance(summary.fault, HardwareError)
     assert "node 2" in str(summary.fault)
     s = load_session(path)
