@@ -1,16 +1,18 @@
-"""The simulated bench: emulated drives, emulated Arduino and the world, opened like real hardware.
+"""The simulated benches: emulated drives, emulated Arduino and the world, opened like real hardware.
 
-One ScaledClock drives everything. The arm's CiA 402 drives are emulated on a private python-can
-`virtual` channel and the host talks to them through the same CanOpenJointBus as to a real arm; the
-emulated Arduino writes BNO055 frames into a pty that the same SerialSensorLink opens by its path. Every
+simulated_bench opens the bench the sim file asks for: lock-step (the default, lockstep_bench below) or
+real-time. On the real-time bench one ScaledClock drives everything. The arm's CiA 402 drives are
+emulated on a private python-can `virtual` channel and the host talks to them through the same
+CanOpenJointBus as to a real arm; the emulated Arduino writes BNO055 frames into a pty that the same
+SerialSensorLink opens by its path. Every
 frame's registers come from the world simulation, stepped with the drives' TRUE joint angles (the world's
 arm has link-length errors, the drives report whole encoder counts), so the recorder sees exactly what it
 would see on a real bench: joint states over CAN and IMU frames over serial, nothing else.
 
 lockstep_bench is the same bench with the transport threads taken out (sim/lockstep.py): the same drives
 on a synchronous loopback CAN link (sim/loopback_can.py) under the same CanOpenJointBus, the same sketch's
-frames through the same decoder, all on a LockstepClock. simulated_bench tests the real-time code paths;
-lockstep_bench makes studies fast and repeatable.
+frames through the same decoder, all on a LockstepClock. The real-time bench tests the real-time code
+paths; the lock-step one makes sessions fast and repeatable.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The lock-step bench's clock and sensor link: simulated time passes only while the host waits for it.
 
-On the emulated bench (sim/bench.py simulated_bench) the drives and the Arduino are threads pacing a
+On the real-time bench (sim/bench.py, lockstep = false) the drives and the Arduino are threads pacing a
 ScaledClock, so a session can run only as fast as two cores keep all of them on time, and the host's
 thread scheduling shows in the data. Here the devices are periodic tasks of a LockstepClock instead: the
 recorder's plan thread sleeps on the clock, its stream thread waits in LockstepSensorLink.read, and the
