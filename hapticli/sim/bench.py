@@ -4,10 +4,10 @@ simulated_bench opens the bench the sim file asks for: lock-step (the default, l
 real-time. On the real-time bench one ScaledClock drives everything. The arm's CiA 402 drives are
 emulated on a private python-can `virtual` channel and the host talks to them through the same
 CanOpenJointBus as to a real arm; the emulated Arduino writes BNO055 frames into a pty that the same
-SerialSensorLink opens by its path. Every
-frame's registers come from the world simulation, stepped with the drives' TRUE joint angles (the world's
-arm has link-length errors, the drives report whole encoder counts), so the recorder sees exactly what it
-would see on a real bench: joint states over CAN and IMU frames over serial, nothing else.
+SerialSensorLink opens by its path. Every frame's registers come from the world simulation, stepped with
+the drives' TRUE joint angles (the world's arm has link-length errors, the drives report whole encoder
+counts), so the recorder sees exactly what it would see on a real bench: joint states over CAN and IMU
+frames over serial, nothing else.
 
 lockstep_bench is the same bench with the transport threads taken out (sim/lockstep.py): the same drives
 on a synchronous loopback CAN link (sim/loopback_can.py) under the same CanOpenJointBus, the same sketch's
