@@ -137,8 +137,9 @@ def _channels_text(last: tuple[float, float, float] | None) -> str:
 def tf_transforms(arm: ArmConfig, q: np.ndarray) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
     """The arm's links and fingertip in the base frame, as /tf transforms (each a child of the base)."""
     names = [f"{j.name}_link" for j in arm.joints] + ["fingertip"]
-    return [(BASE_FRAME, name, T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat())
-            for name, T in zip(names, link_poses(arm, q), strict=True)]
+    poses = link_poses(arm, q)
+    quats = Rotation.from_matrix(np.stack([T[:3, :3] for T in poses])).as_quat()  # one call: /tf is 50 Hz
+    return [(BASE_FRAME, name, T[:3, 3], quat) for name, T, quat in zip(names, poses, quats, strict=True)]
 
 
 def sensor_mount_transform(arm: ArmConfig) -> tuple[str, str, np.ndarray, np.ndarray]:
