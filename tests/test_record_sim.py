@@ -8,6 +8,7 @@ lock-step one (sim/lockstep.py), which must record the same kind of session.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -255,3 +256,20 @@ def test_lockstep_sensor_unplugged_stops_the_arm_and_keeps_the_session(tmp_path:
     assert any(kind == "fault" for _, kind, _ in s.events)
     assert 400 < len(s.imu.t) <= 501  # 100 Hz for 5 simulated seconds, nothing after the cable was pulled
     assert s.imu.t[-1] - s.imu.t[0] <= 5.0 + 1e-6
+
+
+def test_a_halt_keeps_the_pad_on_a_shallow_contact(tmp_path: Path) -> None:
+    """A ray onto the bottle's shoulder (arm6, object at 0.25): halting at the reported position plus the
+    braking distance put the set-point behind the pad, which the drives then pulled back off the surface
+    after 43 ms. The halt leads by the state's age and a count, so the pad stays pressed until the retract."""
+    mesh_path = SHARED / "meshes" / "YcbMustardBottle.stl"
+    if not mesh_path.exists():
+        pytest.skip(f"{mesh_path} not present")
+    sim = load_sim_config(None, seed=0, overrides={"object": {"name": str(mesh_path), "position": [0.25, 0.0]}})
+    arm = load_arm("arm6")
+    spread = spread_rays(object_in_base(sim), arm, 100, 0)
+    plan = dataclasses.replace(spread, rays=(spread.rays[12],))
+    path, summary = _record(tmp_path, "arm6", sim, plan)
+    assert summary.contacts == 1
+    gt = load_session(path).ground_truth
+    assert len(gt.t_make) == 1 and gt.t_break[0] - gt.t_make[0] > 0.2
