@@ -10,12 +10,8 @@ ever replaced by a joint-space move, which could sweep the pad through the objec
 
 Where the finger turns matters for reach: a few routes differ only in that (keep the finger's direction
 and turn at the safe height; turn to pointing down at the safe height; turn while rising and descending;
-travel with the next ray's direction; last, turn in place at the ends: pointing down over the whole
-crossing and turning at the ray's start, and also at the previous one). A finger held sideways high up
-folds a 6-DOF arm past its joint limits, so rays that approach low and sideways need the turns at the
-ends. A turn in place keeps the pad where it is, a standoff away from the surface, and swings the finger
-behind it. The first route whose every leg can be followed is taken; when none can, the ray is unreachable
-and the arm does not move.
+travel with the next ray's direction). The first whose every leg can be followed is taken; when none can,
+the ray is unreachable and the arm does not move.
 """
 
 from __future__ import annotations
@@ -46,8 +42,6 @@ def _routes(pad: np.ndarray, d_now: np.ndarray, ray: ApproachRay, safe_height: f
         [here, (lift, d_now), (lift, DOWN), (over, DOWN), (over, d_ray), there],
         [here, (lift, d_now), (lift, d_ray), (over, d_ray), there],
         [here, (lift, d_ray), (over, d_ray), there],
-        [here, (lift, DOWN), (over, DOWN), (ray.start, DOWN), there],
-        [here, (pad, DOWN), (lift, DOWN), (over, DOWN), (ray.start, DOWN), there],
     ]
 
 
