@@ -100,8 +100,9 @@ def pad_velocity(arm: ArmConfig, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
     q, qdot = np.atleast_2d(q), np.atleast_2d(qdot)
     h = VELOCITY_STEP
     offset = arc_offset(np.zeros(3), arm.sensor.spring_length)  # unbent pad centre in the fingertip frame
-    (R1, p1), (R0, p0) = forward(arm, q + h * qdot), forward(arm, q - h * qdot)
-    return (p1 - p0 + (R1 - R0) @ offset) / (2.0 * h)
+    R, p = forward(arm, np.concatenate([q + h * qdot, q - h * qdot]))  # one walk for both sides
+    n = len(q)
+    return (p[:n] - p[n:] + (R[:n] - R[n:]) @ offset) / (2.0 * h)
 
 
 def acceleration_step(arm: ArmConfig) -> float:

@@ -22,6 +22,7 @@ the arm be still), estimates what is missing from them, and only then starts dec
 
 from __future__ import annotations
 
+import itertools
 import threading
 from collections import deque
 from collections.abc import Callable
@@ -228,7 +229,12 @@ class StreamingDetector:
     def _evaluate(self, t_s: float, s: ImuSample) -> list[ContactEvent]:
         t = np.array([t_s])
         tj = np.fromiter((j[0] for j in self._joints), float, len(self._joints))
-        q, qdot, v_pad = (np.stack([j[i] for j in self._joints]) for i in (1, 2, 3))
+        # only the joint states from the last one at or before the earliest time the channels look at
+        # (t - delay - step) on: the same interpolation brackets as the whole history, a tenth of the copying
+        first = max(0, int(np.searchsorted(tj, t_s - self._delay - self._step)) - 1)
+        window = list(itertools.islice(self._joints, first, None))
+        tj = tj[first:]
+        q, qdot, v_pad = (np.stack([j[i] for j in window]) for i in (1, 2, 3))
         poses = tip_poses(self.arm, interpolate_joints(tj, q, t))
         speed = float(joint_speed(interpolate_joints(tj, qdot, t))[0])
         a_arm = arm_acceleration(tj, v_pad, t, self._step, self._delay)

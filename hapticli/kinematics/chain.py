@@ -30,6 +30,7 @@ LM_STEPS = 40  # clipped Levenberg-Marquardt steps per start
 # largest such step per call): small against the path's own steps, so successive solutions stay close.
 NULL_GAIN = 0.01
 NULL_STEP = 0.02
+_EYE = np.eye(3)
 
 
 class Unreachable(HapticliError):
@@ -73,14 +74,6 @@ def _chain(arm: ArmConfig) -> _Chain:
     return chain
 
 
-def _axis_rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula for many angles about one unit axis: (N,) -> (N,3,3)."""
-    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s = np.sin(angles)[:, None, None]
-    c = np.cos(angles)[:, None, None]
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
-
-
 def _as_batch(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, bool]:
     q = np.asarray(q, dtype=float)
     single = q.ndim == 1
@@ -99,10 +92,11 @@ def _walk(arm: ArmConfig, qb: np.ndarray) -> Frames:
     n = qb.shape[0]
     R = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
     p = np.zeros((n, 3))
+    s, c = np.sin(qb)[:, :, None, None], 1.0 - np.cos(qb)[:, :, None, None]
     Rs, ps = [], []
     for i in range(arm.dof):
         p = p + R @ ch.origin_p[i]
-        R = R @ ch.origin_R[i] @ _axis_rotations(ch.axes[i], qb[:, i])
+        R = R @ ch.origin_R[i] @ (_EYE + s[:, i] * ch.K[i] + c[:, i] * ch.K2[i])  # Rodrigues about the axis
         Rs.append(R)
         ps.append(p)
     p_tip = p + R @ ch.tip_p
@@ -114,7 +108,7 @@ def forward(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Fingertip frame in the base: (R (3,3), p (3,)) for q (J,), or (R (N,3,3), p (N,3)) for q (N,J)."""
     qb, single = _as_batch(arm, q)
     if single:
-        R, p, _ = _pose_and_jacobian(arm, qb[0])
+        R, p, _ = _pose_and_jacobian(arm, qb[0], with_jacobian=False)
         return R, p
     _, _, R_tip, p_tip = _walk(arm, qb)
     return R_tip, p_tip
@@ -143,23 +137,26 @@ def jacobian(arm: ArmConfig, q: np.ndarray) -> np.ndarray:
     return _pose_and_jacobian(arm, q)[2]
 
 
-def _pose_and_jacobian(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Tip rotation, position and geometric Jacobian for one joint vector (plain 3x3 arithmetic: this is
-    the inner loop of inverse kinematics)."""
+def _pose_and_jacobian(
+    arm: ArmConfig, q: np.ndarray, with_jacobian: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Tip rotation, position and (unless with_jacobian is False: None) the geometric Jacobian for one
+    joint vector (plain 3x3 arithmetic: this is the inner loop of inverse kinematics and the simulator)."""
     ch = _chain(arm)
-    R = np.eye(3)
+    R = _EYE
     p = np.zeros(3)
     a = np.empty((arm.dof, 3))
     o = np.empty((arm.dof, 3))
-    s, c = np.sin(q), np.cos(q)
+    s, c = np.sin(q), 1.0 - np.cos(q)
     for i in range(arm.dof):
         p = p + R @ ch.origin_p[i]
         R = R @ ch.origin_R[i]
-        a[i] = R @ ch.axes[i]  # the axis is the same before and after the joint's own rotation
-        o[i] = p
-        R = R @ (np.eye(3) + s[i] * ch.K[i] + (1.0 - c[i]) * ch.K2[i])
+        if with_jacobian:
+            a[i] = R @ ch.axes[i]  # the axis is the same before and after the joint's own rotation
+            o[i] = p
+        R = R @ (_EYE + s[i] * ch.K[i] + c[i] * ch.K2[i])
     p_tip = p + R @ ch.tip_p
-    J = np.vstack([_cross(a, p_tip - o).T, a.T])
+    J = np.vstack([_cross(a, p_tip - o).T, a.T]) if with_jacobian else None
     return R @ ch.tip_R, p_tip, J
 
 

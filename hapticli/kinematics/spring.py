@@ -17,6 +17,8 @@ Every function broadcasts over leading dimensions: rotations (...,3,3), vectors 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from hapticli.config.arm import SensorConfig
@@ -26,8 +28,16 @@ _EPS = 1e-9
 
 
 def mount_rotation(sensor: SensorConfig) -> np.ndarray:
-    """The sensor body frame in the fingertip frame in the neutral (unbent) pose, (3,3)."""
-    return rpy_matrix(sensor.mount_rpy)
+    """The sensor body frame in the fingertip frame in the neutral (unbent) pose, (3,3), read-only."""
+    return _rpy_matrix_cached(tuple(float(a) for a in sensor.mount_rpy))
+
+
+@functools.lru_cache(maxsize=16)
+def _rpy_matrix_cached(rpy: tuple[float, float, float]) -> np.ndarray:
+    """rpy_matrix of a fixed mount, computed once (the per-sample paths ask for it at 100 Hz)."""
+    R = rpy_matrix(np.array(rpy))
+    R.setflags(write=False)
+    return R
 
 
 def arc_offset(bend: np.ndarray, length: float | np.ndarray) -> np.ndarray:
