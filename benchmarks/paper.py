@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -33,6 +32,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from hapticli.config.arm import load_arm
 from hapticli.detection.batch import detect_contacts
 from hapticli.evaluation.evaluate import evaluate_meshes
 from hapticli.evaluation.profile import section_polylines
@@ -42,9 +42,13 @@ from hapticli.io.contacts import clean_contacts
 from hapticli.io.meshes import mesh_from_bytes
 from hapticli.meshing.surface import HalfSpace
 from hapticli.reconstruction import ReconstructOptions, reconstruct
+from hapticli.record.spread import DEFAULT_CONTACTS, spread_rays
 from hapticli.session.reader import load_session
+from hapticli.sim.config import load_sim_config
+from hapticli.sim.session import record_simulated
+from hapticli.sim.world import object_in_base
 
-OBJECTS = {"stairs": 15, "halfpipe": 13}  # the paper's contact counts
+OBJECTS = {obj: DEFAULT_CONTACTS[obj] for obj in ("stairs", "halfpipe")}  # the paper's contact counts
 MORE_CONTACTS = (30, 100)
 ARM_PLANE = AxisPlane(1, 0.0)  # planar4 works in y = 0
 TABLE = SupportPlane(HalfSpace(np.array([0.0, 0.0, 1.0]), 0.0), band=1e-3)
@@ -58,15 +62,22 @@ METRICS = [  # (key, label, scale, unit)
 ]
 
 
-def record(path: Path, obj: str, seed: int, contacts: int | None) -> None:
-    """One simulated session through the real recorder (skipped when the file exists)."""
+def record(path: Path, obj: str, seed: int, contacts: int) -> None:
+    """One simulated session through the real recorder, as `hapticli record --sim OBJ --lockstep --seed S
+    --contacts N` writes it, but in this process (no interpreter start per session). Written to a
+    temporary name and renamed, so an interrupted study never leaves a half session for a re-run to reuse."""
     if path.exists():
         return
-    cmd = [sys.executable, "-m", "hapticli", "-q", "record", "--sim", obj, "--lockstep", "--seed", str(seed),
-           "-o", str(path)]
-    if contacts is not None:
-        cmd += ["--contacts", str(contacts)]
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)  # its summary line would mix into the table
+    arm = load_arm("planar4")
+    sim = load_sim_config(None, seed=seed, overrides={"object": {"name": obj}, "lockstep": True},
+                          arm_defaults=arm.sim_defaults)
+    mesh = object_in_base(sim)
+    plan = spread_rays(mesh, arm, contacts, seed, sim.approach_speed)
+    partial = path.with_suffix(".partial")
+    summary = record_simulated(partial, arm, sim, mesh, plan)
+    if summary.fault is not None:
+        raise summary.fault
+    partial.replace(path)
 
 
 def score(session_path: Path) -> dict:
@@ -168,7 +179,7 @@ def run(job: tuple[str, int, int], sessions: Path, started: float) -> tuple[str,
     """Record (unless cached) and score one session; a line on stderr when done."""
     obj, n, s = job
     path = sessions / f"{obj}_{n}_s{s}.mcap"
-    record(path, obj, s, None if n == OBJECTS[obj] else n)
+    record(path, obj, s, n)
     result = score(path)
     print(f"  {path.name}: {result['contacts']} contacts, profile Chamfer-L1 "
           f"{result['without']['profile_chamfer'] * 1e3:.2f} mm without / "

@@ -12,7 +12,7 @@ from hapticli.cli.common import handle_errors, progress
 from hapticli.config.arm import ArmConfig, load_arm
 from hapticli.errors import InputError
 from hapticli.record.plan import DEFAULT_APPROACH_SPEED, Plan, load_plan
-from hapticli.record.recorder import RecordSettings, RecordSummary
+from hapticli.record.recorder import RecordSummary
 from hapticli.record.session import record_session
 from hapticli.record.spread import DEFAULT_CONTACTS, STANDOFF, spread_rays
 from hapticli.record.stopping import StopRequest, stop_on_signals
@@ -91,8 +91,8 @@ def cmd(output: str, sim_object: str | None, arm_name: str, plan_path: str | Non
 def _record_sim(output: str, arm: ArmConfig, sim_object: str, plan_path: str | None, contacts: int | None,
                 sim_config: str | None, seed: int, time_scale: float | None, lockstep: bool | None,
                 stop: StopRequest) -> None:
-    from hapticli.sim.bench import simulated_bench
     from hapticli.sim.config import load_sim_config
+    from hapticli.sim.session import record_simulated
     from hapticli.sim.world import object_in_base
 
     overrides: dict = {"object": {"name": sim_object}}
@@ -108,13 +108,10 @@ def _record_sim(output: str, arm: ArmConfig, sim_object: str, plan_path: str | N
     # plan before the bench is up: once the emulated Arduino sends, nothing may keep the reader waiting
     mesh = object_in_base(sim)
     plan = _plan(plan_path, contacts, lambda: mesh, arm, count, seed, sim.approach_speed)
-    settings = RecordSettings(retract_speed=sim.retract_speed)
     progress(f"record: {len(plan.rays)} rays on the simulated {sim_object} with arm {arm.name} "
              f"({'lock-step' if sim.lockstep else f'time scale {sim.time_scale:g}'}, seed {seed})")
-    with simulated_bench(arm, sim, mesh=mesh) as bench, stop_on_signals(stop):
-        summary = record_session(output, arm, bench.joints, bench.sensor, bench.clock, plan,
-                                 settings=settings, sim_metadata=bench.metadata(), truth=bench.truth,
-                                 reference_stl=bench.reference_stl(), stop=stop, report=progress)
+    with stop_on_signals(stop):
+        summary = record_simulated(output, arm, sim, mesh, plan, stop=stop, report=progress)
     _finish(output, summary)
 
 

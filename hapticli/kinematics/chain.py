@@ -17,7 +17,7 @@ from scipy.optimize import least_squares
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import HapticliError
-from hapticli.kinematics.rotations import rpy_matrix, skew
+from hapticli.kinematics.rotations import cross, rpy_matrix, skew
 
 # Length that turns the finger-direction error (unitless) into metres in the IK residual: 1 rad of
 # direction error weighs like 0.1 m of position error, about the size of the arms' last links.
@@ -156,19 +156,8 @@ def _pose_and_jacobian(
             o[i] = p
         R = R @ (_EYE + s[i] * ch.K[i] + c[i] * ch.K2[i])
     p_tip = p + R @ ch.tip_p
-    J = np.vstack([_cross(a, p_tip - o).T, a.T]) if with_jacobian else None
+    J = np.vstack([cross(a, p_tip - o).T, a.T]) if with_jacobian else None
     return R @ ch.tip_R, p_tip, J
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of (N,3) arrays (np.cross's axis handling costs more than the arithmetic)."""
-    return np.column_stack(
-        [
-            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
-        ]
-    )
 
 
 class _Residual:
@@ -184,7 +173,7 @@ class _Residual:
         R, p, J = _pose_and_jacobian(self.arm, q)
         z = R[:, 2]
         self.r = np.concatenate([p - self.p_t, DIRECTION_WEIGHT * (z - self.z_t)])
-        dz = _cross(J[3:].T, np.broadcast_to(z, (J.shape[1], 3))).T  # dz/dq_i = w_i x z
+        dz = cross(J[3:].T, z).T  # dz/dq_i = w_i x z
         self.J = np.vstack([J[:3], DIRECTION_WEIGHT * dz])
         self.e_pos = float(np.linalg.norm(p - self.p_t))
         self.e_ang = float(np.arccos(np.clip(z @ self.z_t, -1.0, 1.0)))

@@ -20,6 +20,20 @@ def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
     )
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products over the last axis, broadcasting (np.cross's axis handling costs more than the
+    arithmetic of one or a few vectors; the same products and differences, so the same result)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices (...,3,3) of vectors (...,3)."""
     v = np.asarray(v, dtype=float)

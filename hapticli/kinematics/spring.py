@@ -43,16 +43,16 @@ def _rpy_matrix_cached(rpy: tuple[float, float, float]) -> np.ndarray:
 def arc_offset(bend: np.ndarray, length: float | np.ndarray) -> np.ndarray:
     """Pad centre in the fingertip frame for bend rotation(s) `bend` (...,3) and spring (arc) length(s)."""
     b = np.asarray(bend, dtype=float)
-    b = b - b[..., 2:3] * np.array([0.0, 0.0, 1.0])  # no twist about the finger
-    theta = np.linalg.norm(b, axis=-1)
+    bx, by = b[..., 0], b[..., 1]  # no twist about the finger: the z component is dropped
+    theta = np.sqrt(bx * bx + by * by)
     small = theta < 1e-4
     safe = np.where(small, 1.0, theta)
-    # bending about u tips +z towards u x z: b x z has length theta and points along the arc's side
-    lateral = np.stack([b[..., 1], -b[..., 0], np.zeros(b.shape[:-1])], axis=-1)
+    # bending about u tips +z towards u x z: b x z = (by, -bx, 0) has length theta, along the arc's side
     side = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(theta)) / safe**2)
     along = np.where(small, 1.0 - theta**2 / 6.0, np.sin(theta) / safe)
-    L = np.asarray(length, dtype=float)[..., None]
-    return L * (side[..., None] * lateral + along[..., None] * np.array([0.0, 0.0, 1.0]))
+    out = np.empty(b.shape)
+    out[..., 0], out[..., 1], out[..., 2] = side * by, -side * bx, along
+    return np.asarray(length, dtype=float)[..., None] * out
 
 
 def pad_pose(

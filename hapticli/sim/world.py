@@ -35,6 +35,7 @@ import trimesh
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import ConfigError
 from hapticli.kinematics.chain import forward
+from hapticli.kinematics.rotations import cross
 from hapticli.kinematics.spring import arc_offset, face_direction, mount_rotation, pad_pose
 from hapticli.sim.config import SimConfig
 from hapticli.sim.objects import object_mesh, place_on_table
@@ -47,6 +48,7 @@ _BACKOFF = 0.02
 # would rest on the plane's extension beyond the face's edge (no contact). The slack admits the facets of
 # curved faces, whose tangent planes pass a little off the neighbouring facets.
 EDGE_TOLERANCE = 0.002
+_NEAR_MARGIN = 0.01  # m the cached box of a surface query reaches beyond the query (see _Surface)
 
 
 def object_in_base(sim: SimConfig) -> trimesh.Trimesh:
@@ -111,6 +113,19 @@ class _Surface:
         self.lo = tri.min(axis=1)
         self.hi = tri.max(axis=1)
         self.bounds = (self.lo.min(axis=0), self.hi.max(axis=0))
+        # per query kind: a box grown by _NEAR_MARGIN and the triangles overlapping it (the pad moves a few
+        # mm per frame, so the next query's box is usually inside and only these are tested again)
+        self._near: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def _overlapping(self, kind: str, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Indices (ascending) of the triangles whose bounding boxes overlap the box [lo, hi]."""
+        near = self._near.get(kind)
+        if near is None or (lo < near[0]).any() or (hi > near[1]).any():
+            grown_lo, grown_hi = lo - _NEAR_MARGIN, hi + _NEAR_MARGIN
+            near = (grown_lo, grown_hi, np.flatnonzero(((self.lo <= grown_hi) & (self.hi >= grown_lo)).all(axis=1)))
+            self._near[kind] = near
+        c = near[2]
+        return c[((self.lo[c] <= hi) & (self.hi[c] >= lo)).all(axis=1)]
 
     def first_hit(self, origin: np.ndarray, direction: np.ndarray, length: float):
         """Nearest front-facing hit (distance, point, normal) of the segment, or None."""
@@ -118,18 +133,18 @@ class _Surface:
         seg_lo, seg_hi = np.minimum(origin, end), np.maximum(origin, end)
         if (seg_hi < self.bounds[0]).any() or (seg_lo > self.bounds[1]).any():
             return None
-        cand = np.flatnonzero(((self.lo <= seg_hi) & (self.hi >= seg_lo)).all(axis=1))
+        cand = self._overlapping("segment", seg_lo, seg_hi)
         cand = cand[self.normals[cand] @ direction < 0.0]  # front faces only
         if cand.size == 0:
             return None
         e1, e2 = self.e1[cand], self.e2[cand]
-        pvec = np.cross(direction, e2)
+        pvec = cross(direction, e2)
         det = np.einsum("ij,ij->i", e1, pvec)
         ok = np.abs(det) > 1e-15
         inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
         tvec = origin - self.v0[cand]
         u = np.einsum("ij,ij->i", tvec, pvec) * inv
-        qvec = np.cross(tvec, e1)
+        qvec = cross(tvec, e1)
         v = (qvec @ direction) * inv
         s = np.einsum("ij,ij->i", e2, qvec) * inv
         hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (s >= 0) & (s <= length)
@@ -141,8 +156,7 @@ class _Surface:
     def on_surface(self, point: np.ndarray, tol: float) -> bool:
         """Whether the point lies on a triangle, give or take `tol` in and across its plane: a pad settled
         on a face's plane beyond the face's edge is not touching it."""
-        near = ((self.lo - tol <= point) & (self.hi + tol >= point)).all(axis=1)
-        cand = np.flatnonzero(near)
+        cand = self._overlapping("point", point - tol, point + tol)
         if cand.size == 0:
             return False
         d = point - self.v0[cand]
@@ -214,7 +228,7 @@ class World:
         """Bend, clamping, arc length and contact point of the pad pressed onto the plane (point, n)."""
         z = R_tip[:, 2]
         theta = float(np.arccos(np.clip(-n @ z, -1.0, 1.0)))
-        axis = np.cross(z, -n)
+        axis = cross(z, -n)
         na = float(np.linalg.norm(axis))
         axis_tip = R_tip.T @ axis / na if na > 1e-12 else np.zeros(3)
         clamped = theta > self.sensor.max_bend
