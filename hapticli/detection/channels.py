@@ -17,6 +17,7 @@ tilt:         the bend angle of the spring: the angle between the sensor's measu
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -118,10 +119,18 @@ def arm_acceleration(
     samples up to t + step. The sensor's output may lag the joint states (fusion filtering, frame
     transport); the residual takes the best-matching delay, and a sensor cannot lead the motion."""
     t = np.atleast_1d(np.asarray(t, dtype=float))
-    delays = np.linspace(0.0, max_delay, max(1, int(np.ceil(max_delay / DELAY_GRID))) + 1)
+    delays = _delays(max_delay)
     tt = (t[:, None] - delays[None, :]).ravel()
     a = (interpolate_joints(t_joints, v_pad, tt + step) - interpolate_joints(t_joints, v_pad, tt - step)) / (2 * step)
     return a.reshape(len(t), len(delays), 3)
+
+
+@functools.lru_cache(maxsize=8)
+def _delays(max_delay: float) -> np.ndarray:
+    """The candidate sensor delays 0..max_delay on DELAY_GRID (made once: the stream asks at 100 Hz)."""
+    delays = np.linspace(0.0, max_delay, max(1, int(np.ceil(max_delay / DELAY_GRID))) + 1)
+    delays.setflags(write=False)
+    return delays
 
 
 def arm_motion_known(t_joints: np.ndarray, t: np.ndarray, step: float, max_delay: float) -> np.ndarray:
@@ -131,8 +140,9 @@ def arm_motion_known(t_joints: np.ndarray, t: np.ndarray, step: float, max_delay
     t_joints = np.asarray(t_joints, dtype=float)
     t = np.atleast_1d(np.asarray(t, dtype=float))
     bad = np.concatenate([[0], np.cumsum(np.diff(t_joints) > MAX_JOINT_GAP * step)])
-    lo = np.clip(np.searchsorted(t_joints, t - max_delay - step) - 1, 0, len(t_joints) - 1)
-    hi = np.clip(np.searchsorted(t_joints, t + step), 0, len(t_joints) - 1)
+    last = len(t_joints) - 1
+    lo = np.minimum(np.maximum(np.searchsorted(t_joints, t - max_delay - step) - 1, 0), last)
+    hi = np.minimum(np.searchsorted(t_joints, t + step), last)
     return bad[hi] - bad[lo] == 0
 
 

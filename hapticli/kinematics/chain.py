@@ -176,7 +176,7 @@ class _Residual:
         dz = cross(J[3:].T, z).T  # dz/dq_i = w_i x z
         self.J = np.vstack([J[:3], DIRECTION_WEIGHT * dz])
         self.e_pos = float(np.linalg.norm(p - self.p_t))
-        self.e_ang = float(np.arccos(np.clip(z @ self.z_t, -1.0, 1.0)))
+        self.e_ang = float(np.arccos(min(1.0, max(-1.0, float(z @ self.z_t)))))
         self._q = q.copy()
 
     def residual(self, q: np.ndarray) -> np.ndarray:

@@ -62,13 +62,13 @@ def matrix_rotvec(R: np.ndarray) -> np.ndarray:
     vee = 0.5 * np.stack(
         [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1
     )
-    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    theta = np.arccos(cos)
+    trace = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
+    theta = np.arccos(np.minimum(np.maximum((trace - 1.0) / 2.0, -1.0), 1.0))  # np.clip costs more here
     s = np.sin(theta)
     small = theta < 1e-6
     out = vee * np.where(small, 1.0 + theta**2 / 6.0, theta / np.where(small, 1.0, s))[..., None]
     near_pi = theta > 3.0
-    if np.any(near_pi):
+    if near_pi.any():
         out[near_pi] = Rotation.from_matrix(R[near_pi]).as_rotvec()
     return out
 

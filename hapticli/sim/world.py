@@ -227,7 +227,7 @@ class World:
     def _settle(self, R_tip: np.ndarray, p_tip: np.ndarray, point: np.ndarray, n: np.ndarray):
         """Bend, clamping, arc length and contact point of the pad pressed onto the plane (point, n)."""
         z = R_tip[:, 2]
-        theta = float(np.arccos(np.clip(-n @ z, -1.0, 1.0)))
+        theta = float(np.arccos(min(1.0, max(-1.0, float(-n @ z)))))
         axis = cross(z, -n)
         na = float(np.linalg.norm(axis))
         axis_tip = R_tip.T @ axis / na if na > 1e-12 else np.zeros(3)
