@@ -19,6 +19,7 @@ OUT/results.json, OUT/fig4_stairs.png and OUT/fig5_halfpipe.png (like the paper'
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import sys
@@ -31,20 +32,22 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+import trimesh
 
-from hapticli.config.arm import load_arm
+from hapticli.config.arm import ArmConfig, load_arm
 from hapticli.detection.batch import detect_contacts
 from hapticli.evaluation.evaluate import evaluate_meshes
 from hapticli.evaluation.profile import section_polylines
 from hapticli.evaluation.result import EvaluationSettings
 from hapticli.evaluation.support import AxisPlane, SupportPlane
-from hapticli.io.contacts import clean_contacts
+from hapticli.io.contacts import Contacts, clean_contacts
 from hapticli.io.meshes import mesh_from_bytes
 from hapticli.meshing.surface import HalfSpace
 from hapticli.reconstruction import ReconstructOptions, reconstruct
+from hapticli.record.plan import Plan
 from hapticli.record.spread import DEFAULT_CONTACTS, spread_rays
 from hapticli.session.reader import load_session
-from hapticli.sim.config import load_sim_config
+from hapticli.sim.config import SimConfig, load_sim_config
 from hapticli.sim.session import record_simulated
 from hapticli.sim.world import object_in_base
 
@@ -62,17 +65,20 @@ METRICS = [  # (key, label, scale, unit)
 ]
 
 
-def record(path: Path, obj: str, seed: int, contacts: int) -> None:
+def bench_inputs(obj: str, seed: int) -> tuple[ArmConfig, SimConfig, trimesh.Trimesh]:
+    """The arm, sim file and object mesh of `hapticli record --sim OBJ --lockstep --seed S`."""
+    arm = load_arm("planar4")
+    sim = load_sim_config(None, seed=seed, overrides={"object": {"name": obj}, "lockstep": True},
+                          arm_defaults=arm.sim_defaults)
+    return arm, sim, object_in_base(sim)
+
+
+def record(path: Path, arm: ArmConfig, sim: SimConfig, mesh: trimesh.Trimesh, plan: Plan) -> None:
     """One simulated session through the real recorder, as `hapticli record --sim OBJ --lockstep --seed S
     --contacts N` writes it, but in this process (no interpreter start per session). Written to a
     temporary name and renamed, so an interrupted study never leaves a half session for a re-run to reuse."""
     if path.exists():
         return
-    arm = load_arm("planar4")
-    sim = load_sim_config(None, seed=seed, overrides={"object": {"name": obj}, "lockstep": True},
-                          arm_defaults=arm.sim_defaults)
-    mesh = object_in_base(sim)
-    plan = spread_rays(mesh, arm, contacts, seed, sim.approach_speed)
     partial = path.with_suffix(".partial")
     summary = record_simulated(partial, arm, sim, mesh, plan)
     if summary.fault is not None:
@@ -80,14 +86,29 @@ def record(path: Path, obj: str, seed: int, contacts: int) -> None:
     partial.replace(path)
 
 
-def score(session_path: Path) -> dict:
-    """Detect, reconstruct with and without normals, evaluate; metrics per method."""
-    session = load_session(session_path, require=("imu", "joints"))
-    reference = mesh_from_bytes(session.reference_mesh, "stl", f"{session_path} (reference.stl)")
-    contacts = clean_contacts(detect_contacts(session), str(session_path))
+def nested_rays(session_plan: Plan, smaller: Plan) -> np.ndarray:
+    """Numbers (in the session's plan, which is in travel order) of the rays of a smaller spread plan.
+    spread_rays picks rays one at a time and only then orders them for travel, so the rays of an n-ray
+    plan are the first n it picks for any larger count: a smaller study nested in the larger sessions."""
+    starts = np.array([r.start for r in session_plan.rays])
+    index = [int(np.flatnonzero((starts == r.start).all(axis=1))[0]) for r in smaller.rays]
+    return np.array(sorted(index))
+
+
+def contact_rays(events: list[tuple[float, str, str]], t: np.ndarray) -> np.ndarray:
+    """The ray each contact time belongs to: the one whose 'approach' event ("ray i: ...") came last
+    before it (-1 before the first)."""
+    approaches = [(t_e, int(text.split()[1].rstrip(":"))) for t_e, kind, text in events if kind == "approach"]
+    times = np.array([a[0] for a in approaches])
+    rays = np.array([a[1] for a in approaches] + [-1])
+    return rays[np.searchsorted(times, t, side="right") - 1]
+
+
+def evaluate(contacts: Contacts, reference: trimesh.Trimesh) -> dict:
+    """Reconstruct with and without normals, evaluate; metrics per method."""
     depth = float(np.ptp(reference.vertices[:, 1]))
     settings = EvaluationSettings(samples=50_000, seed=0, tau=2e-3, support=TABLE, plane=ARM_PLANE)
-    out = {"contacts": len(contacts)}
+    out: dict = {"contacts": len(contacts)}
     for normals in (True, False):
         rec = reconstruct(contacts.points, contacts.normals, ReconstructOptions(normals=normals, depth=depth,
                                                                                 planar=True))  # fmt: skip
@@ -107,15 +128,22 @@ def score(session_path: Path) -> dict:
     return out
 
 
-def study(seeds: int, more_seeds: int, more: tuple[int, ...]) -> list[tuple[str, int, int]]:
-    """(object, planned contacts, seed) of every session: the paper's counts over `seeds` seeds, the larger
-    counts over `more_seeds` (a 100-contact session is seven times as long as the paper's)."""
-    return [(obj, n, s) for obj, default in OBJECTS.items()
-            for n in (default, *more) for s in range(seeds if n == default else more_seeds)]  # fmt: skip
+Job = tuple[str, int, int, tuple[int, ...]]  # object, rays planned, seed, contact counts scored
 
 
-def summarise(results: dict) -> str:
-    """The markdown table: mean and standard deviation over seeds of every metric."""
+def study(seeds: int, more_seeds: int, more: tuple[int, ...]) -> list[Job]:
+    """Every session: the paper's plans over `seeds` seeds; the largest further count over `more_seeds`
+    (a 100-contact session is seven times as long as the paper's), scored at every further count, the
+    smaller ones on their nested rays (nested_rays)."""
+    jobs = [(obj, n, s, (n,)) for obj, n in OBJECTS.items() for s in range(seeds)]
+    if more:
+        jobs += [(obj, max(more), s, tuple(sorted(more))) for obj in OBJECTS for s in range(more_seeds)]
+    return jobs
+
+
+def summarise(results: dict, more: tuple[int, ...]) -> str:
+    """The markdown table: mean and standard deviation over seeds of every metric; rows scored on the
+    nested rays of the larger sessions are starred, with a note below the table."""
     lines = ["| object | contacts | seeds | normals | " + " | ".join(f"{label}" + (f" [{u}]" if u else "")
                                                                    for _, label, _, u in METRICS) + " |",
              "|---|---|---|---|" + "---|" * len(METRICS)]  # fmt: skip
@@ -129,8 +157,13 @@ def summarise(results: dict) -> str:
             for key, _, scale, _ in METRICS:
                 v = np.array([r[method][key] for r in runs if r[method][key] is not None], float) * scale
                 cells.append(f"{v.mean():.3g} +- {v.std():.2g}" if len(v) else "n/a")
-            lines.append(f"| {obj} | {n} ({detected:.1f} detected) | {len(runs)} | {method} | "
+            star = "*" if more and int(n) in more and int(n) < max(more) else ""
+            lines.append(f"| {obj} | {n}{star} ({detected:.1f} detected) | {len(runs)} | {method} | "
                          + " | ".join(cells) + " |")  # fmt: skip
+    if any(n < max(more) for n in more):
+        lines += ["", f"\\* the contacts made on the rays of the smaller plan within the {max(more)}-ray "
+                      "sessions: spread_rays picks rays one at a time, so an n-ray plan's rays are the first n "
+                      f"of the {max(more)}-ray plan's (recorded there in another travel order)."]
     return "\n".join(lines)
 
 
@@ -175,17 +208,30 @@ def update_readme(readme: Path, table: str) -> None:
     readme.write_text(f"{head}{begin}\n{table}\n{end}{tail}")
 
 
-def run(job: tuple[str, int, int], sessions: Path, started: float) -> tuple[str, dict]:
-    """Record (unless cached) and score one session; a line on stderr when done."""
-    obj, n, s = job
+def run(job: Job, sessions: Path, started: float) -> list[tuple[str, dict]]:
+    """Record (unless cached) one session, detect its contacts, score them at each of the job's counts;
+    a line on stderr per count."""
+    obj, n, s, counts = job
     path = sessions / f"{obj}_{n}_s{s}.mcap"
-    record(path, obj, s, n)
-    result = score(path)
-    print(f"  {path.name}: {result['contacts']} contacts, profile Chamfer-L1 "
-          f"{result['without']['profile_chamfer'] * 1e3:.2f} mm without / "
-          f"{result['with']['profile_chamfer'] * 1e3:.2f} mm with normals "
-          f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
-    return f"{obj}_{n}_{s}", result
+    arm, sim, mesh = bench_inputs(obj, s)
+    plan = spread_rays(mesh, arm, n, s, sim.approach_speed)
+    record(path, arm, sim, mesh, plan)
+    session = load_session(path, require=("imu", "joints"))
+    reference = mesh_from_bytes(session.reference_mesh, "stl", f"{path} (reference.stl)")
+    contacts = clean_contacts(detect_contacts(session), str(path))
+    out = []
+    for count in counts:
+        subset = contacts
+        if count < n:
+            rays = nested_rays(plan, spread_rays(mesh, arm, count, s, sim.approach_speed))
+            subset = contacts.subset(np.isin(contact_rays(session.events, contacts.t), rays))
+        result = evaluate(subset, reference)
+        print(f"  {path.name} ({count} rays): {result['contacts']} contacts, profile Chamfer-L1 "
+              f"{result['without']['profile_chamfer'] * 1e3:.2f} mm without / "
+              f"{result['with']['profile_chamfer'] * 1e3:.2f} mm with normals "
+              f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
+        out.append((f"{obj}_{count}_{s}", result))
+    return out
 
 
 def main() -> None:
@@ -207,8 +253,9 @@ def main() -> None:
     started = time.perf_counter()
     print(f"paper study: {len(jobs)} sessions, {args.jobs} at a time", file=sys.stderr)
     with ProcessPoolExecutor(args.jobs) as pool:
-        results = dict(pool.map(run, jobs, [sessions] * len(jobs), [started] * len(jobs)))
-    table = summarise(results)
+        results = dict(itertools.chain.from_iterable(pool.map(run, jobs, [sessions] * len(jobs),
+                                                              [started] * len(jobs))))  # fmt: skip
+    table = summarise(results, more)
     (args.out / "results.md").write_text(table + "\n")
     (args.out / "results.json").write_text(json.dumps({k: {m: v[m] for m in ("contacts", "with", "without")}
                                                         for k, v in results.items()}, indent=1))  # fmt: skip

@@ -136,6 +136,17 @@ def _default_plan(name: str):
     return arm, mesh, spread_rays(mesh, arm, DEFAULT_CONTACTS[name])
 
 
+@pytest.mark.parametrize("name", ["stairs", "halfpipe"])
+def test_a_smaller_spread_plan_is_nested_in_a_larger_one(name: str) -> None:
+    """The paper study scores its 30-contact rows on the 100-ray sessions' first 30 rays: that needs the
+    rays of an n-ray plan to be exactly rays of any larger plan (same seed), only in another travel order."""
+    arm, mesh, small = _default_plan(name)
+    large = spread_rays(mesh, arm, 40)
+    assert len(large.rays) == 40
+    rays = {(tuple(r.start), tuple(r.direction)) for r in large.rays}
+    assert all((tuple(r.start), tuple(r.direction)) in rays for r in small.rays)
+
+
 def test_default_stairs_plan_touches_steps_top_and_angled_face() -> None:
     _, stairs, plan = _default_plan("stairs")
     assert len(plan.rays) == 15
