@@ -71,12 +71,23 @@ def valid_samples(orientation: np.ndarray, linear_acceleration: np.ndarray) -> n
 
 
 def interpolate_joints(t_joints: np.ndarray, position: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Joint angles (N,J) at times t, linear between joint samples, held at the first/last sample outside
-    them (so that the streaming detector, which only has the past, computes the same as the batch)."""
-    t_joints = np.asarray(t_joints, dtype=float)
-    position = np.asarray(position, dtype=float)
-    t = np.atleast_1d(np.asarray(t, dtype=float))
-    return np.column_stack([np.interp(t, t_joints, position[:, j]) for j in range(position.shape[1])])
+    """Joint angles (N,J) (or any per-sample columns) at times t, linear between joint samples, held at the
+    first/last sample outside them (so that the streaming detector, which only has the past, computes the
+    same as the batch). np.interp's arithmetic, for all columns at once: the stream calls this at 100 Hz
+    with a few samples, where a call per column costs more than the interpolation."""
+    xp = np.asarray(t_joints, dtype=float)
+    fp = np.asarray(position, dtype=float)
+    x = np.atleast_1d(np.asarray(t, dtype=float))
+    if len(xp) == 1:
+        return np.repeat(fp, len(x), axis=0)
+    j = np.minimum(np.maximum(np.searchsorted(xp, x, side="right") - 1, 0), len(xp) - 2)
+    x0, f0, f1 = xp[j], fp[j], fp[j + 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = (f1 - f0) / (xp[j + 1] - x0)[:, None] * (x - x0)[:, None] + f0
+    at_sample = (x == x0) | (x <= xp[0])
+    out[at_sample] = f0[at_sample]
+    out[x >= xp[-1]] = fp[-1]
+    return out
 
 
 def tip_poses(arm: ArmConfig, q: np.ndarray) -> TipPoses:
@@ -121,7 +132,8 @@ def arm_acceleration(
     t = np.atleast_1d(np.asarray(t, dtype=float))
     delays = _delays(max_delay)
     tt = (t[:, None] - delays[None, :]).ravel()
-    a = (interpolate_joints(t_joints, v_pad, tt + step) - interpolate_joints(t_joints, v_pad, tt - step)) / (2 * step)
+    v = interpolate_joints(t_joints, v_pad, np.concatenate([tt + step, tt - step]))
+    a = (v[: len(tt)] - v[len(tt) :]) / (2 * step)
     return a.reshape(len(t), len(delays), 3)
 
 

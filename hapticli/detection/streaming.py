@@ -235,8 +235,9 @@ class StreamingDetector:
         window = list(itertools.islice(self._joints, first, None))
         tj = tj[first:]
         q, qdot, v_pad = (np.stack([j[i] for j in window]) for i in (1, 2, 3))
-        poses = tip_poses(self.arm, interpolate_joints(tj, q, t))
-        speed = float(joint_speed(interpolate_joints(tj, qdot, t))[0])
+        q_t, qdot_t = np.split(interpolate_joints(tj, np.hstack([q, qdot]), t), 2, axis=1)
+        poses = tip_poses(self.arm, q_t)
+        speed = float(joint_speed(qdot_t)[0])
         a_arm = arm_acceleration(tj, v_pad, t, self._step, self._delay)
         if self._machine is None:
             self._t_warm = t[0] if self._t_warm is None else self._t_warm

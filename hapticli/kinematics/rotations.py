@@ -6,6 +6,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+_EYE = np.eye(3)
+_EYE.setflags(write=False)
+
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
     """URDF fixed-axis roll (x), pitch (y), yaw (z): Rz(yaw) Ry(pitch) Rx(roll), (3,3)."""
@@ -47,13 +50,14 @@ def skew(v: np.ndarray) -> np.ndarray:
 def rotvec_matrix(rotvec: np.ndarray) -> np.ndarray:
     """Rotation matrices (...,3,3) from rotation vectors (...,3) (Rodrigues, series near zero)."""
     v = np.asarray(rotvec, dtype=float)
-    theta = np.linalg.norm(v, axis=-1)
+    theta2 = np.add.reduce(v * v, axis=-1)
+    theta = np.sqrt(theta2)  # np.linalg.norm's arithmetic without its checks (this runs at 100 Hz)
     small = theta < 1e-6
     safe = np.where(small, 1.0, theta)
-    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(theta) / safe)  # sin(t)/t
-    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(theta)) / safe**2)  # (1-cos t)/t^2
+    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(theta) / safe)  # sin(t)/t
+    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(theta)) / (safe * safe))  # (1-cos t)/t^2
     K = skew(v)
-    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+    return _EYE + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
 def matrix_rotvec(R: np.ndarray) -> np.ndarray:

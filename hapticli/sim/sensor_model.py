@@ -46,7 +46,8 @@ def earth_from_base(yaw_offset: float) -> np.ndarray:
 
 
 def _int16(values: np.ndarray) -> tuple[int, ...]:
-    return tuple(min(32767, max(-32768, round(float(v)))) for v in values)
+    """Nearest int16 of each value (halves to even, as round() does), saturating."""
+    return tuple(np.minimum(np.maximum(np.rint(values), -32768), 32767).astype(int).tolist())
 
 
 def quantise(out: Bno055Output) -> RawRegisters:
