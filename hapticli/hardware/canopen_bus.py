@@ -68,6 +68,13 @@ def open_can_bus(cfg: BusConfig) -> can.BusABC:
         raise HardwareError(f"CAN bus {bus_name(cfg)}: cannot open ({one_line(exc)})") from None
 
 
+def _tpdo_value(pdo: PdoMap, index: int) -> int:
+    """A mapped object's value in a received TPDO. (`.raw` decodes the same but also formats a debug-log
+    line, at 800 TPDO values a second on a 4-joint arm.)"""
+    var = pdo[index]
+    return int(var.od.decode_raw(var.data))
+
+
 class CanOpenJointBus(JointBus):
     """JointBus over CANopen CiA 402 profile position mode."""
 
@@ -184,10 +191,10 @@ class CanOpenJointBus(JointBus):
 
     # --- TPDO and EMCY (bus thread) ------------------------------------------------------------------
     def _on_tpdo_state(self, i: int, pdo: PdoMap) -> None:
-        sw = int(pdo[cia402.STATUSWORD].raw)
+        sw = _tpdo_value(pdo, cia402.STATUSWORD)
         with self._lock:
             self._statusword[i] = sw
-            self._counts[i] = int(pdo[cia402.POSITION_ACTUAL].raw)
+            self._counts[i] = _tpdo_value(pdo, cia402.POSITION_ACTUAL)
             self._tpdo_t[i] = self.clock.now()
             self._tpdo_wall[i] = time.monotonic()
             self._tpdo_n[i] += 1
@@ -198,7 +205,7 @@ class CanOpenJointBus(JointBus):
 
     def _on_tpdo_velocity(self, i: int, pdo: PdoMap) -> None:
         with self._lock:
-            self._velocity[i] = int(pdo[cia402.VELOCITY_ACTUAL].raw) / self.arm.joints[i].counts_per_radian
+            self._velocity[i] = _tpdo_value(pdo, cia402.VELOCITY_ACTUAL) / self.arm.joints[i].counts_per_radian
             sample = self._fresh_sample((i, 2))
         self._publish(sample)
 
@@ -227,7 +234,7 @@ class CanOpenJointBus(JointBus):
     def _make_sample(self) -> JointSample:
         position = np.array([j.to_angle(int(c)) for j, c in zip(self.arm.joints, self._counts, strict=True)])
         return JointSample(
-            t=float(np.nanmax(self._tpdo_t)),
+            t=float(np.fmax.reduce(self._tpdo_t)),  # np.nanmax's result (NaN: no TPDO yet), without its overhead
             position=position,
             velocity=self._velocity.copy(),
             statusword=self._statusword.copy(),

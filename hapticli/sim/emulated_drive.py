@@ -32,7 +32,7 @@ _NOTIFIER_CYCLE_S = 0.05  # how long close() may wait for the bus thread
 class _Tpdo:
     cob_id: int
     period: float
-    entries: list[tuple[int, int, int]]  # index, subindex, bits
+    entries: list[tuple[canopen.objectdictionary.ODVariable, int]]  # mapped object, bytes
     due: float
 
 
@@ -181,7 +181,10 @@ class EmulatedDrive:
             entries = []
             for sub in range(1, count + 1):
                 m = self._param(cia402.TPDO_MAPPING + n, sub)
-                entries.append((m >> 16, (m >> 8) & 0xFF, m & 0xFF))
+                obj = self.node.object_dictionary[m >> 16]
+                if not isinstance(obj, canopen.objectdictionary.ODVariable):
+                    obj = obj[(m >> 8) & 0xFF]
+                entries.append((obj, (m & 0xFF) // 8))
             tpdos.append(_Tpdo(cob_id & 0x7FF, timer_ms / 1000.0, entries, self.clock.now()))
         with self._lock:
             self._tpdos = tpdos
@@ -192,13 +195,19 @@ class EmulatedDrive:
         for tpdo in self._tpdos:
             if now + 1e-9 < tpdo.due:
                 continue
-            data = b"".join(self.node.get_data(i, s)[: bits // 8] for i, s, bits in tpdo.entries)
+            data = b"".join(self._tpdo_bytes(obj)[:size] for obj, size in tpdo.entries)
             self.network.send_message(tpdo.cob_id, data)
             self.tpdo_sent[tpdo.cob_id] = self.tpdo_sent.get(tpdo.cob_id, 0) + 1
             tpdo.due += tpdo.period
             while tpdo.due <= now:  # fell behind (a starved thread): skip slots on the grid, never burst
                 tpdo.due += tpdo.period
                 self.tpdo_skipped += 1
+
+    def _tpdo_bytes(self, obj: canopen.objectdictionary.ODVariable) -> bytes:
+        """What node.get_data returns for a mapped object (our read callback's value, else the stored
+        data), without looking the object up again at every TPDO."""
+        value = self._on_read(obj.index, obj.subindex, obj)
+        return self.node.get_data(obj.index, obj.subindex) if value is None else obj.encode_raw(value)
 
     # --- motion --------------------------------------------------------------------------------------
     def _step(self, dt: float) -> None:
