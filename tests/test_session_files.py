@@ -213,6 +213,19 @@ def test_mcap_ros2_decoder_reads_every_message(written: Written) -> None:
     assert metadata == {"hapticli", "arm", "sensor", "plan", "sim"}
 
 
+def test_reader_decodes_as_mcap_ros2_does(written: Written, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Our schemas are decoded by the rosbags typestore; a file with other definitions of the same types
+    goes to mcap_ros2's decoder, which follows the file's own. Both give the same session."""
+    fast = load_session(written.path)
+    monkeypatch.setattr("hapticli.session.reader._OUR_TYPES", set())  # as if every definition were foreign
+    dynamic = load_session(written.path)
+    for part in ("joints", "imu", "ground_truth"):
+        a, b = getattr(fast, part), getattr(dynamic, part)
+        for name, value in vars(a).items():
+            np.testing.assert_array_equal(np.asarray(value), np.asarray(getattr(b, name)), err_msg=f"{part}.{name}")
+    assert fast.events == dynamic.events
+
+
 def test_lost_frames_counts_gaps_across_the_wrap() -> None:
     assert lost_frames(np.array([65534, 65535, 0, 1])) == 0
     assert lost_frames(np.array([65534, 1, 2, 5])) == 4

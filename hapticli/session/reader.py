@@ -16,9 +16,12 @@ from typing import Any, BinaryIO
 
 import numpy as np
 import zstandard
+from mcap.decoder import DecoderFactory as McapDecoderFactory
 from mcap.exceptions import McapError
 from mcap.reader import McapReader, make_reader
+from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
+from rosbags.typesys import get_typestore
 
 from hapticli.config.arm import ArmConfig, arm_from_text
 from hapticli.errors import InputError
@@ -110,7 +113,7 @@ def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
                 f"repair it with `hapticli recover {p} -o FIXED.mcap`"
             )
         f.seek(0)
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        reader = make_reader(f, decoder_factories=[_TypestoreDecoderFactory(), DecoderFactory()])
         reader.get_summary()  # reads and checks the footer and summary now, not half-way through
     except (*UNREADABLE, OSError) as exc:
         f.close()
@@ -119,6 +122,25 @@ def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
         f.close()
         raise
     return f, reader
+
+
+class _TypestoreDecoderFactory(McapDecoderFactory):
+    """CDR messages of the types our writer uses, through the rosbags typestore's generated deserialisers
+    (a quarter of mcap_ros2's dynamic decoder's time: loading a 100-contact session took 5 s). Only for a
+    schema whose definition is exactly the one we write; anything else goes on to mcap_ros2's decoder,
+    which follows the file's own definitions."""
+
+    def decoder_for(self, message_encoding: str, schema_record: Schema | None):
+        if message_encoding != "cdr" or schema_record is None or schema_record.encoding != "ros2msg":
+            return None
+        name = schema_record.name
+        if name not in _OUR_TYPES or schema_record.data != schema.msgdef(name).encode():
+            return None
+        store = get_typestore(schema.STORE)
+        return lambda data: store.deserialize_cdr(data, name)
+
+
+_OUR_TYPES = {t.msgtype for t in schema.TOPICS}
 
 
 def _decoded(reader: McapReader, path: Path, topics: Iterable[Topic]) -> Iterator[tuple[str, Any, int]]:
