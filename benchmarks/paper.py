@@ -3,7 +3,8 @@
 For each object and seed a simulated session is recorded with the real recorder on the lock-step bench
 (`hapticli record --sim OBJ --lockstep`: the same recorder, CANopen and frame decoding as on the emulated
 bench, as fast as the CPU allows and the same session for the same seed) with the paper's default plans
-(15 contacts on the stairs, 13 on the halfpipe; then 30 and 100 contacts, over fewer seeds),
+(15 contacts on the stairs, 13 on the halfpipe) and with 100-ray plans over fewer seeds, whose first 30
+rays in spread order are exactly the 30-ray plan's (nested_rays), so the 30-contact rows come from them;
 contacts are detected, the object is reconstructed with and without normals on the planar arm's path
 (2-D profile in its plane, extruded by the object's true depth, which a planar arm cannot observe), and
 scored against the session's reference mesh: the 2-D profile in the arm's plane (the metric that matters
@@ -238,7 +239,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("out/paper"))
     ap.add_argument("--seeds", type=int, default=10, help="seeds of the paper's plans")
-    ap.add_argument("--more-seeds", type=int, default=3, help="seeds of the larger contact counts")
+    ap.add_argument("--more-seeds", type=int, default=3,
+                    help="seeds of the larger counts (sessions of the largest; the others nested in them)")  # fmt: skip
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                     help="sessions recorded and scored at once (one process each)")  # fmt: skip
     ap.add_argument("--readme", type=Path, help="update this README's paper table")
