@@ -17,7 +17,7 @@ from scipy.optimize import least_squares
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import HapticliError
-from hapticli.kinematics.rotations import cross, rpy_matrix, skew
+from hapticli.kinematics.rotations import IDENTITY, cross, rpy_matrix, skew
 
 # Length that turns the finger-direction error (unitless) into metres in the IK residual: 1 rad of
 # direction error weighs like 0.1 m of position error, about the size of the arms' last links.
@@ -30,7 +30,6 @@ LM_STEPS = 40  # clipped Levenberg-Marquardt steps per start
 # largest such step per call): small against the path's own steps, so successive solutions stay close.
 NULL_GAIN = 0.01
 NULL_STEP = 0.02
-_EYE = np.eye(3)
 
 
 class Unreachable(HapticliError):
@@ -90,13 +89,13 @@ def _walk(arm: ArmConfig, qb: np.ndarray) -> Frames:
     """Joint frames (after each joint's rotation) and the tip, all in the base frame, for (N,J) angles."""
     ch = _chain(arm)
     n = qb.shape[0]
-    R = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    R = np.broadcast_to(IDENTITY, (n, 3, 3)).copy()
     p = np.zeros((n, 3))
     s, c = np.sin(qb)[:, :, None, None], 1.0 - np.cos(qb)[:, :, None, None]
     Rs, ps = [], []
     for i in range(arm.dof):
         p = p + R @ ch.origin_p[i]
-        R = R @ ch.origin_R[i] @ (_EYE + s[:, i] * ch.K[i] + c[:, i] * ch.K2[i])  # Rodrigues about the axis
+        R = R @ ch.origin_R[i] @ (IDENTITY + s[:, i] * ch.K[i] + c[:, i] * ch.K2[i])  # Rodrigues about the axis
         Rs.append(R)
         ps.append(p)
     p_tip = p + R @ ch.tip_p
@@ -143,7 +142,7 @@ def _pose_and_jacobian(
     """Tip rotation, position and (unless with_jacobian is False: None) the geometric Jacobian for one
     joint vector (plain 3x3 arithmetic: this is the inner loop of inverse kinematics and the simulator)."""
     ch = _chain(arm)
-    R = _EYE
+    R = IDENTITY
     p = np.zeros(3)
     a = np.empty((arm.dof, 3))
     o = np.empty((arm.dof, 3))
@@ -154,7 +153,7 @@ def _pose_and_jacobian(
         if with_jacobian:
             a[i] = R @ ch.axes[i]  # the axis is the same before and after the joint's own rotation
             o[i] = p
-        R = R @ (_EYE + s[i] * ch.K[i] + c[i] * ch.K2[i])
+        R = R @ (IDENTITY + s[i] * ch.K[i] + c[i] * ch.K2[i])
     p_tip = p + R @ ch.tip_p
     J = np.vstack([cross(a, p_tip - o).T, a.T]) if with_jacobian else None
     return R @ ch.tip_R, p_tip, J

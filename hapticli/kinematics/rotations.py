@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-_EYE = np.eye(3)
-_EYE.setflags(write=False)
+IDENTITY = np.eye(3)  # read-only: the per-sample paths add to it instead of building one per call
+IDENTITY.setflags(write=False)
 
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
@@ -57,7 +57,7 @@ def rotvec_matrix(rotvec: np.ndarray) -> np.ndarray:
     a = np.where(small, 1.0 - theta2 / 6.0, np.sin(theta) / safe)  # sin(t)/t
     b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(theta)) / (safe * safe))  # (1-cos t)/t^2
     K = skew(v)
-    return _EYE + a[..., None, None] * K + b[..., None, None] * (K @ K)
+    return IDENTITY + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
 def matrix_rotvec(R: np.ndarray) -> np.ndarray:
