@@ -15,7 +15,7 @@ from hapticli.hardware.bno055_frame import (
     quaternion_xyzw,
 )
 from hapticli.sim.config import load_sim_config
-from hapticli.sim.sensor_model import GRAVITY, Bno055Model
+from hapticli.sim.sensor_model import GRAVITY, Bno055Model, _int16
 from hapticli.sim.world import PadState, World
 
 QUIET = {"orientation_noise_deg": 0.0, "accel_noise": 0.0, "gyro_noise_dps": 0.0, "warmup_s": 0.0}
@@ -131,3 +131,10 @@ def test_a_seeded_bench_repeats_itself_exactly():
 
     assert run(3) == run(3)
     assert run(3) != run(4)
+
+
+def test_register_rounding_is_round_half_even_saturating_and_refuses_nan():
+    values = np.array([0.5, 1.5, -0.5, -1.5, 2.4999, 32767.6, -40000.0, 1e9, 3.5])
+    assert _int16(values) == tuple(min(32767, max(-32768, round(float(v)))) for v in values)
+    with pytest.raises(ValueError, match="non-finite"):
+        _int16(np.array([1.0, np.nan, 2.0]))

@@ -46,7 +46,11 @@ def earth_from_base(yaw_offset: float) -> np.ndarray:
 
 
 def _int16(values: np.ndarray) -> tuple[int, ...]:
-    """Nearest int16 of each value (halves to even, as round() does), saturating."""
+    """Nearest int16 of each value (halves to even, as round() does), saturating; a NaN or infinite value is
+    a simulator bug, not a reading."""
+    values = np.asarray(values, dtype=float)
+    if not np.isfinite(values).all():
+        raise ValueError(f"BNO055 model: non-finite register value in {values.tolist()}")
     return tuple(np.minimum(np.maximum(np.rint(values), -32768), 32767).astype(int).tolist())
 
 
