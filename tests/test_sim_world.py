@@ -188,3 +188,24 @@ def test_the_halfpipe_dent_gives_the_circle_normal_and_a_point_on_it(arm, angle_
     assert np.linalg.norm(truth.point[[0, 2]] - centre[[0, 2]]) == pytest.approx(0.05, abs=5e-5)
     assert np.linalg.norm(truth.point - surface) < 1e-3
 
+
+
+def test_cached_surface_queries_find_what_a_search_of_every_triangle_finds() -> None:
+    """_Surface keeps the triangles near the last query box; along a wandering path of segment and point
+    queries (boxes inside, across and outside the cached one) it must return exactly the brute-force sets."""
+    from hapticli.sim.objects import object_mesh
+    from hapticli.sim.world import _Surface
+
+    mesh = object_mesh("halfpipe")
+    surface = _Surface(mesh)
+    rng = np.random.default_rng(3)
+    lo_all, hi_all = mesh.bounds
+    p = rng.uniform(lo_all, hi_all)
+    for _ in range(400):
+        p = np.clip(p + rng.normal(0.0, 0.004, 3), lo_all - 0.02, hi_all + 0.02)  # mm steps, now and then beyond
+        d = rng.normal(size=3)
+        lo, hi = np.minimum(p, p + 0.05 * d), np.maximum(p, p + 0.05 * d)
+        brute = np.flatnonzero(((surface.lo <= hi) & (surface.hi >= lo)).all(axis=1))
+        np.testing.assert_array_equal(surface._overlapping("segment", lo, hi), brute)
+        near = np.flatnonzero(((surface.lo <= p + 0.002) & (surface.hi >= p - 0.002)).all(axis=1))
+        np.testing.assert_array_equal(surface._overlapping("point", p - 0.002, p + 0.002), near)
