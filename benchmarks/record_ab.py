@@ -35,7 +35,9 @@ def record(tree: Path, out: Path, obj: str, seed: int, contacts: int | None) -> 
     cmd += [] if contacts is None else ["--contacts", str(contacts)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    subprocess.run(cmd, cwd=tree, env=env, check=True, stdout=subprocess.DEVNULL)
+    done = subprocess.run(cmd, cwd=tree, env=env, stdout=subprocess.DEVNULL)
+    if done.returncode != 0:
+        raise SystemExit(f"error: recording with {tree} failed (exit {done.returncode}; its error is above)")
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
 
@@ -61,6 +63,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--reps", type=int, default=3)
     args = ap.parse_args()
+    known = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", "--quiet", f"{args.against}^{{commit}}"],
+                           capture_output=True)  # fmt: skip
+    if known.returncode != 0:
+        raise SystemExit(f"error: --against {args.against!r}: not a commit of {REPO}")
     with tempfile.TemporaryDirectory(prefix="hapticli-ab-") as tmp:
         other = Path(tmp) / "other"
         subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(other), args.against],
