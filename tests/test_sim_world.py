@@ -209,3 +209,46 @@ def test_cached_surface_queries_find_what_a_search_of_every_triangle_finds() -> 
         np.testing.assert_array_equal(surface._overlapping("segment", lo, hi), brute)
         near = np.flatnonzero(((surface.lo <= p + 0.002) & (surface.hi >= p - 0.002)).all(axis=1))
         np.testing.assert_array_equal(surface._overlapping("point", p - 0.002, p + 0.002), near)
+
+
+def test_segment_queries_agree_with_trimesh_and_never_slip_through_a_shared_edge() -> None:
+    """The compiled segment test against trimesh's ray intersector (nearest hit from outside the object),
+    and straight down through the diagonal two top triangles of a box share: rounding must not put the
+    hit just outside both (it did once: a pad descending there fell through the box)."""
+    from trimesh.ray.ray_triangle import RayMeshIntersector
+
+    from hapticli.sim.objects import object_mesh
+    from hapticli.sim.world import _Surface
+
+    mesh = object_mesh("halfpipe")
+    surface = _Surface(mesh)
+    rng = np.random.default_rng(5)
+    lo, hi = mesh.bounds
+    origins = np.column_stack([rng.uniform(lo[0], hi[0], 300), rng.uniform(lo[1], hi[1], 300),
+                               np.full(300, hi[2] + 0.03)])  # fmt: skip
+    dirs = np.column_stack([rng.normal(0.0, 0.3, (300, 2)), -np.ones(300)])
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    points, index_ray, _ = RayMeshIntersector(mesh).intersects_location(origins, dirs, multiple_hits=True)
+    hits = 0
+    for i, (o, d) in enumerate(zip(origins, dirs, strict=True)):
+        dist = np.linalg.norm(points[index_ray == i] - o, axis=1)
+        expected = dist.min() if len(dist) and dist.min() <= 0.1 else None
+        got = surface.first_hit(o, d, 0.1)
+        assert (got is None) == (expected is None)
+        if got is not None:
+            hits += 1
+            assert got[0] == pytest.approx(expected, abs=1e-9)
+    assert hits > 100
+
+    box, _ = wedge(0.0)
+    top = box.faces[box.face_normals[:, 2] > 0.99]
+    shared = np.intersect1d(top[0], top[1])  # the diagonal's two vertices
+    assert len(shared) == 2
+    box_surface = _Surface(box)
+    a, b = box.vertices[shared]
+    for f in np.linspace(0.0, 1.0, 201)[1:-1]:
+        for tilt in (-2e-16, 0.0, 1.7225464241988333e-16):  # what IK leaves of a vertical finger
+            for z in (-1.0, -0.9999999999999998):
+                origin = a + f * (b - a) + np.array([0.0, 0.0, 0.0344])
+                hit = box_surface.first_hit(origin, np.array([tilt, 0.0, z]), 0.066)
+                assert hit is not None and hit[0] == pytest.approx(0.0344, abs=1e-12)

@@ -18,13 +18,16 @@ tilt:         the bend angle of the spring: the angle between the sensor's measu
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
+from numba import njit
 from scipy.spatial.transform import Rotation
 
 from hapticli.config.arm import ArmConfig
 from hapticli.kinematics.chain import forward
+from hapticli.kinematics.rotations import quat_xyzw_matrix
 from hapticli.kinematics.spring import arc_offset, bend_angle, bend_from_orientation, mount_rotation
 
 VELOCITY_STEP = 1e-3  # s: the finite step of the pad velocity's directional derivative along qdot
@@ -73,20 +76,27 @@ def valid_samples(orientation: np.ndarray, linear_acceleration: np.ndarray) -> n
 def interpolate_joints(t_joints: np.ndarray, position: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Joint angles (N,J) (or any per-sample columns) at times t, linear between joint samples, held at the
     first/last sample outside them (so that the streaming detector, which only has the past, computes the
-    same as the batch). np.interp's arithmetic, for all columns at once: the stream calls this at 100 Hz
-    with a few samples, where a call per column costs more than the interpolation."""
-    xp = np.asarray(t_joints, dtype=float)
-    fp = np.asarray(position, dtype=float)
+    same as the batch). np.interp's arithmetic, for all columns at once, as a compiled loop: the stream
+    calls this at 100 Hz with a few samples, where numpy's per-call cost is most of the work."""
     x = np.atleast_1d(np.asarray(t, dtype=float))
-    if len(xp) == 1:
-        return np.repeat(fp, len(x), axis=0)
-    j = np.minimum(np.maximum(np.searchsorted(xp, x, side="right") - 1, 0), len(xp) - 2)
-    x0, f0, f1 = xp[j], fp[j], fp[j + 1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = (f1 - f0) / (xp[j + 1] - x0)[:, None] * (x - x0)[:, None] + f0
-    at_sample = (x == x0) | (x <= xp[0])
-    out[at_sample] = f0[at_sample]
-    out[x >= xp[-1]] = fp[-1]
+    return _interpolate_kernel(np.asarray(t_joints, dtype=float), np.asarray(position, dtype=float), x)
+
+
+@njit(cache=True)
+def _interpolate_kernel(xp: np.ndarray, fp: np.ndarray, x: np.ndarray) -> np.ndarray:
+    m = len(xp)
+    out = np.empty((len(x), fp.shape[1]))
+    for k in range(len(x)):
+        if m == 1 or x[k] >= xp[m - 1]:
+            out[k] = fp[m - 1]
+            continue
+        j = min(max(np.searchsorted(xp, x[k], side="right") - 1, 0), m - 2)
+        x0 = xp[j]
+        if x[k] == x0 or x[k] <= xp[0]:
+            out[k] = fp[j]
+            continue
+        for c in range(fp.shape[1]):
+            out[k, c] = (fp[j + 1, c] - fp[j, c]) / (xp[j + 1] - x0) * (x[k] - x0) + fp[j, c]
     return out
 
 
@@ -98,7 +108,7 @@ def tip_poses(arm: ArmConfig, q: np.ndarray) -> TipPoses:
 
 def sensor_in_base(alignment: Rotation, orientation_xyzw: np.ndarray) -> np.ndarray:
     """Measured sensor orientations (N,4 xyzw, sensor earth frame) as base-frame matrices (N,3,3)."""
-    return (alignment * Rotation.from_quat(np.atleast_2d(orientation_xyzw))).as_matrix()
+    return alignment.as_matrix() @ quat_xyzw_matrix(np.atleast_2d(orientation_xyzw))
 
 
 def tilt_angles(arm: ArmConfig, poses: TipPoses, R_sensor_base: np.ndarray) -> np.ndarray:
@@ -130,9 +140,16 @@ def arm_acceleration(
     samples up to t + step. The sensor's output may lag the joint states (fusion filtering, frame
     transport); the residual takes the best-matching delay, and a sensor cannot lead the motion."""
     t = np.atleast_1d(np.asarray(t, dtype=float))
-    delays = _delays(max_delay)
-    tt = (t[:, None] - delays[None, :]).ravel()
-    v = interpolate_joints(t_joints, v_pad, np.concatenate([tt + step, tt - step]))
+    return _arm_acceleration_kernel(np.asarray(t_joints, dtype=float), np.asarray(v_pad, dtype=float), t,
+                                    _delays(max_delay), step)  # fmt: skip
+
+
+@njit(cache=True)
+def _arm_acceleration_kernel(
+    t_joints: np.ndarray, v_pad: np.ndarray, t: np.ndarray, delays: np.ndarray, step: float
+) -> np.ndarray:
+    tt = (t.reshape(-1, 1) - delays.reshape(1, -1)).ravel()
+    v = _interpolate_kernel(t_joints, v_pad, np.concatenate((tt + step, tt - step)))
     a = (v[: len(tt)] - v[len(tt) :]) / (2 * step)
     return a.reshape(len(t), len(delays), 3)
 
@@ -149,13 +166,22 @@ def arm_motion_known(t_joints: np.ndarray, t: np.ndarray, step: float, max_delay
     """(N,) bool: the joint states around each time (the span arm_acceleration differences over) have no
     gap longer than MAX_JOINT_GAP periods. Across a gap (late or lost TPDOs on a busy bus or host) the
     arm's own acceleration is unknown, so no acceleration there can be called a contact's."""
-    t_joints = np.asarray(t_joints, dtype=float)
     t = np.atleast_1d(np.asarray(t, dtype=float))
-    bad = np.concatenate([[0], np.cumsum(np.diff(t_joints) > MAX_JOINT_GAP * step)])
+    return _motion_known_kernel(np.asarray(t_joints, dtype=float), t, step, max_delay)
+
+
+@njit(cache=True)
+def _motion_known_kernel(t_joints: np.ndarray, t: np.ndarray, step: float, max_delay: float) -> np.ndarray:
     last = len(t_joints) - 1
-    lo = np.minimum(np.maximum(np.searchsorted(t_joints, t - max_delay - step) - 1, 0), last)
-    hi = np.minimum(np.searchsorted(t_joints, t + step), last)
-    return bad[hi] - bad[lo] == 0
+    out = np.ones(len(t), dtype=np.bool_)
+    for k in range(len(t)):
+        lo = min(max(np.searchsorted(t_joints, t[k] - max_delay - step) - 1, 0), last)
+        hi = min(np.searchsorted(t_joints, t[k] + step), last)
+        for i in range(lo, hi):
+            if t_joints[i + 1] - t_joints[i] > MAX_JOINT_GAP * step:
+                out[k] = False
+                break
+    return out
 
 
 def contact_acceleration(linear_acceleration: np.ndarray, R_sensor_base: np.ndarray, a_arm: np.ndarray) -> np.ndarray:
@@ -163,12 +189,26 @@ def contact_acceleration(linear_acceleration: np.ndarray, R_sensor_base: np.ndar
     for the best of the candidate delays of `a_arm` (N,K,3), less what the subtraction itself may be off
     by: MODEL_ERROR of the arm's acceleration (joint states and IMU frames are sampled at different
     instants and smoothed differently, so a drive's step in acceleration leaves a residual of its size)."""
-    a_arm_body = np.einsum(
-        "nji,nkj->nki", np.reshape(R_sensor_base, (-1, 3, 3)), np.reshape(a_arm, (-1, a_arm.shape[-2], 3))
-    )
-    diff = np.atleast_2d(linear_acceleration)[:, None, :] - a_arm_body
-    residual = np.linalg.norm(diff, axis=-1).min(axis=1)
-    return np.maximum(residual - MODEL_ERROR * np.linalg.norm(a_arm_body, axis=-1).max(axis=1), 0.0)
+    lin = np.ascontiguousarray(np.atleast_2d(np.asarray(linear_acceleration, dtype=float)))
+    R = np.ascontiguousarray(np.reshape(R_sensor_base, (-1, 3, 3)), dtype=float)
+    a = np.ascontiguousarray(np.reshape(a_arm, (-1, a_arm.shape[-2], 3)), dtype=float)
+    return _contact_acceleration_kernel(lin, R, a)
+
+
+@njit(cache=True)
+def _contact_acceleration_kernel(lin: np.ndarray, R: np.ndarray, a_arm: np.ndarray) -> np.ndarray:
+    out = np.empty(len(lin))
+    for n in range(len(lin)):
+        residual, largest = np.inf, 0.0
+        for k in range(a_arm.shape[1]):
+            d2 = b2 = 0.0
+            for i in range(3):  # the arm's acceleration in the sensor frame: R^T a
+                b = R[n, 0, i] * a_arm[n, k, 0] + R[n, 1, i] * a_arm[n, k, 1] + R[n, 2, i] * a_arm[n, k, 2]
+                d2 += (lin[n, i] - b) ** 2
+                b2 += b * b
+            residual, largest = min(residual, math.sqrt(d2)), max(largest, math.sqrt(b2))
+        out[n] = max(residual - MODEL_ERROR * largest, 0.0)
+    return out
 
 
 def joint_speed(velocity: np.ndarray) -> np.ndarray:

@@ -10,14 +10,16 @@ Marquardt clipped to the joint limits from seeded starts, then a bounded least-s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.optimize import least_squares
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import HapticliError
-from hapticli.kinematics.rotations import IDENTITY, cross, rpy_matrix, skew
+from hapticli.kinematics.rotations import cross, rpy_matrix, skew
 
 # Length that turns the finger-direction error (unitless) into metres in the IK residual: 1 rad of
 # direction error weighs like 0.1 m of position error, about the size of the arms' last links.
@@ -82,35 +84,62 @@ def _as_batch(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, bool]:
     return qb, single
 
 
-Frames = tuple[list[np.ndarray], list[np.ndarray], np.ndarray, np.ndarray]
-
-
-def _walk(arm: ArmConfig, qb: np.ndarray) -> Frames:
-    """Joint frames (after each joint's rotation) and the tip, all in the base frame, for (N,J) angles."""
+def _walk(arm: ArmConfig, qb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Joint frames (after each joint's rotation) and the tip, all in the base frame, for (N,J) angles:
+    R (N,J,3,3), p (N,J,3), R_tip (N,3,3), p_tip (N,3)."""
     ch = _chain(arm)
-    n = qb.shape[0]
-    R = np.broadcast_to(IDENTITY, (n, 3, 3)).copy()
-    p = np.zeros((n, 3))
-    s, c = np.sin(qb)[:, :, None, None], 1.0 - np.cos(qb)[:, :, None, None]
-    Rs, ps = [], []
-    for i in range(arm.dof):
-        p = p + R @ ch.origin_p[i]
-        R = R @ ch.origin_R[i] @ (IDENTITY + s[:, i] * ch.K[i] + c[:, i] * ch.K2[i])  # Rodrigues about the axis
-        Rs.append(R)
-        ps.append(p)
-    p_tip = p + R @ ch.tip_p
-    R_tip = R @ ch.tip_R
+    return _walk_kernel(np.ascontiguousarray(qb), ch.origin_R, ch.origin_p, ch.K, ch.K2, ch.tip_R, ch.tip_p)
+
+
+@njit(cache=True)
+def _walk_kernel(
+    q: np.ndarray,
+    Ro: np.ndarray,
+    origin_p: np.ndarray,
+    K: np.ndarray,
+    K2: np.ndarray,
+    tip_R: np.ndarray,
+    tip_p: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The chain's product of transforms as compiled loops: one pose is the inner loop of inverse
+    kinematics, the simulator and the streaming detector, where numpy's per-call cost on 3x3 matrices is
+    ten times the arithmetic; a batch is a session's worth of IMU samples. Ro: the origins' rotations."""
+    n, dof = q.shape
+    Rs, ps = np.empty((n, dof, 3, 3)), np.empty((n, dof, 3))
+    R_tip, p_tip = np.empty((n, 3, 3)), np.empty((n, 3))
+    R, T = np.empty((3, 3)), np.empty((3, 3))
+    p = np.empty(3)
+    for k in range(n):
+        R[:] = 0.0
+        R[0, 0] = R[1, 1] = R[2, 2] = 1.0
+        p[:] = 0.0
+        for i in range(dof):
+            s, c = math.sin(q[k, i]), 1.0 - math.cos(q[k, i])
+            for r in range(3):
+                p[r] += R[r, 0] * origin_p[i, 0] + R[r, 1] * origin_p[i, 1] + R[r, 2] * origin_p[i, 2]
+            for r in range(3):
+                for col in range(3):
+                    T[r, col] = R[r, 0] * Ro[i, 0, col] + R[r, 1] * Ro[i, 1, col] + R[r, 2] * Ro[i, 2, col]
+            for r in range(3):  # R = T (I + s K + c K^2): Rodrigues about the joint's axis
+                for col in range(3):
+                    M0 = s * K[i, 0, col] + c * K2[i, 0, col]
+                    M1 = s * K[i, 1, col] + c * K2[i, 1, col]
+                    M2 = s * K[i, 2, col] + c * K2[i, 2, col]
+                    R[r, col] = T[r, col] + T[r, 0] * M0 + T[r, 1] * M1 + T[r, 2] * M2
+            Rs[k, i] = R
+            ps[k, i] = p
+        for r in range(3):
+            p_tip[k, r] = p[r] + R[r, 0] * tip_p[0] + R[r, 1] * tip_p[1] + R[r, 2] * tip_p[2]
+            for col in range(3):
+                R_tip[k, r, col] = R[r, 0] * tip_R[0, col] + R[r, 1] * tip_R[1, col] + R[r, 2] * tip_R[2, col]
     return Rs, ps, R_tip, p_tip
 
 
 def forward(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Fingertip frame in the base: (R (3,3), p (3,)) for q (J,), or (R (N,3,3), p (N,3)) for q (N,J)."""
     qb, single = _as_batch(arm, q)
-    if single:
-        R, p, _ = _pose_and_jacobian(arm, qb[0], with_jacobian=False)
-        return R, p
     _, _, R_tip, p_tip = _walk(arm, qb)
-    return R_tip, p_tip
+    return (R_tip[0], p_tip[0]) if single else (R_tip, p_tip)
 
 
 def link_poses(arm: ArmConfig, q: np.ndarray) -> list[np.ndarray]:
@@ -120,10 +149,10 @@ def link_poses(arm: ArmConfig, q: np.ndarray) -> list[np.ndarray]:
         raise ValueError("link_poses takes one joint vector")
     Rs, ps, R_tip, p_tip = _walk(arm, qb)
     out = []
-    for R, p in [*zip(Rs, ps, strict=True), (R_tip, p_tip)]:
+    for R, p in [*zip(Rs[0], ps[0], strict=True), (R_tip[0], p_tip[0])]:
         T = np.eye(4)
-        T[:3, :3] = R[0]
-        T[:3, 3] = p[0]
+        T[:3, :3] = R
+        T[:3, 3] = p
         out.append(T)
     return out
 
@@ -136,27 +165,14 @@ def jacobian(arm: ArmConfig, q: np.ndarray) -> np.ndarray:
     return _pose_and_jacobian(arm, q)[2]
 
 
-def _pose_and_jacobian(
-    arm: ArmConfig, q: np.ndarray, with_jacobian: bool = True
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Tip rotation, position and (unless with_jacobian is False: None) the geometric Jacobian for one
-    joint vector (plain 3x3 arithmetic: this is the inner loop of inverse kinematics and the simulator)."""
+def _pose_and_jacobian(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tip rotation, position and the geometric Jacobian for one joint vector (the inner loop of inverse
+    kinematics): column i is (a_i x (p_tip - o_i), a_i) for joint i's axis a_i and origin o_i in the base
+    (its own rotation leaves the axis where it is, so the frame after the joint serves)."""
     ch = _chain(arm)
-    R = IDENTITY
-    p = np.zeros(3)
-    a = np.empty((arm.dof, 3))
-    o = np.empty((arm.dof, 3))
-    s, c = np.sin(q), 1.0 - np.cos(q)
-    for i in range(arm.dof):
-        p = p + R @ ch.origin_p[i]
-        R = R @ ch.origin_R[i]
-        if with_jacobian:
-            a[i] = R @ ch.axes[i]  # the axis is the same before and after the joint's own rotation
-            o[i] = p
-        R = R @ (IDENTITY + s[i] * ch.K[i] + c[i] * ch.K2[i])
-    p_tip = p + R @ ch.tip_p
-    J = np.vstack([cross(a, p_tip - o).T, a.T]) if with_jacobian else None
-    return R @ ch.tip_R, p_tip, J
+    Rs, ps, R_tip, p_tip = _walk(arm, q[None, :])
+    a = np.einsum("jrc,jc->jr", Rs[0], ch.axes)
+    return R_tip[0], p_tip[0], np.vstack([cross(a, p_tip[0] - ps[0]).T, a.T])
 
 
 class _Residual:

@@ -1,9 +1,16 @@
-"""Small rotation helpers in plain numpy, for the per-sample paths (simulator at 100 Hz, FK in IK loops)
-where scipy's Rotation objects cost ten times more than the arithmetic. Results agree with scipy's."""
+"""Small rotation helpers for the per-sample paths (simulator at 100 Hz, FK in IK loops), where scipy's
+Rotation objects cost ten times more than the arithmetic. Results agree with scipy's.
+
+The conversions between rotation vectors and matrices run as compiled loops (numba, `_kernel`
+functions): a single 3-vector costs numpy a dozen calls of a microsecond each, the loop one call; the
+wrappers keep numpy's broadcasting over leading dimensions, so a batch and one sample share the code."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 from scipy.spatial.transform import Rotation
 
 IDENTITY = np.eye(3)  # read-only: the per-sample paths add to it instead of building one per call
@@ -50,30 +57,69 @@ def skew(v: np.ndarray) -> np.ndarray:
 def rotvec_matrix(rotvec: np.ndarray) -> np.ndarray:
     """Rotation matrices (...,3,3) from rotation vectors (...,3) (Rodrigues, series near zero)."""
     v = np.asarray(rotvec, dtype=float)
-    theta2 = np.add.reduce(v * v, axis=-1)
-    theta = np.sqrt(theta2)  # np.linalg.norm's arithmetic without its checks (this runs at 100 Hz)
-    small = theta < 1e-6
-    safe = np.where(small, 1.0, theta)
-    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(theta) / safe)  # sin(t)/t
-    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(theta)) / (safe * safe))  # (1-cos t)/t^2
-    K = skew(v)
-    return IDENTITY + a[..., None, None] * K + b[..., None, None] * (K @ K)
+    return _rotvec_matrix_kernel(np.ascontiguousarray(v).reshape(-1, 3)).reshape(*v.shape[:-1], 3, 3)
+
+
+@njit(cache=True)
+def _rotvec_matrix_kernel(v: np.ndarray) -> np.ndarray:
+    """(N,3) -> (N,3,3): R = I + a K + b K^2 with K = [v]x, a = sin(t)/t, b = (1 - cos t)/t^2."""
+    out = np.empty((v.shape[0], 3, 3))
+    for k in range(v.shape[0]):
+        x, y, z = v[k, 0], v[k, 1], v[k, 2]
+        theta2 = x * x + y * y + z * z
+        theta = math.sqrt(theta2)
+        if theta < 1e-6:
+            a, b = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0
+        else:
+            a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta2
+        out[k, 0, 0], out[k, 0, 1], out[k, 0, 2] = 1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y
+        out[k, 1, 0], out[k, 1, 1], out[k, 1, 2] = b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x
+        out[k, 2, 0], out[k, 2, 1], out[k, 2, 2] = b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)
+    return out
 
 
 def matrix_rotvec(R: np.ndarray) -> np.ndarray:
     """Rotation vectors (...,3) of rotation matrices (...,3,3); angles near pi go through scipy."""
     R = np.asarray(R, dtype=float)
-    vee = 0.5 * np.stack(
-        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1
-    )
-    trace = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
-    theta = np.arccos(np.minimum(np.maximum((trace - 1.0) / 2.0, -1.0), 1.0))  # np.clip costs more here
-    s = np.sin(theta)
-    small = theta < 1e-6
-    out = vee * np.where(small, 1.0 + theta**2 / 6.0, theta / np.where(small, 1.0, s))[..., None]
-    near_pi = theta > 3.0
-    if near_pi.any():
-        out[near_pi] = Rotation.from_matrix(R[near_pi]).as_rotvec()
+    flat = np.ascontiguousarray(R).reshape(-1, 3, 3)
+    out, near_pi = _matrix_rotvec_kernel(flat)
+    if near_pi.any():  # the antisymmetric part vanishes at pi: the axis must come from the symmetric part
+        out[near_pi] = Rotation.from_matrix(flat[near_pi]).as_rotvec()
+    return out.reshape(*R.shape[:-2], 3)
+
+
+@njit(cache=True)
+def _matrix_rotvec_kernel(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N,3,3) -> (N,3) rotation vectors from the antisymmetric part, and (N,) the angles above 3 rad,
+    where that part is too small to trust."""
+    out = np.empty((R.shape[0], 3))
+    near_pi = np.zeros(R.shape[0], dtype=np.bool_)
+    for k in range(R.shape[0]):
+        theta = math.acos(min(max((R[k, 0, 0] + R[k, 1, 1] + R[k, 2, 2] - 1.0) / 2.0, -1.0), 1.0))
+        scale = 1.0 + theta * theta / 6.0 if theta < 1e-6 else theta / math.sin(theta)
+        out[k, 0] = 0.5 * (R[k, 2, 1] - R[k, 1, 2]) * scale
+        out[k, 1] = 0.5 * (R[k, 0, 2] - R[k, 2, 0]) * scale
+        out[k, 2] = 0.5 * (R[k, 1, 0] - R[k, 0, 1]) * scale
+        near_pi[k] = theta > 3.0
+    return out, near_pi
+
+
+def quat_xyzw_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (...,3,3) of quaternions (...,4, x y z w), normalised first (as scipy's from_quat)."""
+    q = np.asarray(q, dtype=float)
+    return _quat_matrix_kernel(np.ascontiguousarray(q).reshape(-1, 4)).reshape(*q.shape[:-1], 3, 3)
+
+
+@njit(cache=True)
+def _quat_matrix_kernel(q: np.ndarray) -> np.ndarray:
+    out = np.empty((q.shape[0], 3, 3))
+    for k in range(q.shape[0]):
+        n = math.sqrt(q[k, 0] ** 2 + q[k, 1] ** 2 + q[k, 2] ** 2 + q[k, 3] ** 2)
+        x, y, z, w = q[k, 0] / n, q[k, 1] / n, q[k, 2] / n, q[k, 3] / n
+        r = out[k]
+        r[0, 0], r[0, 1], r[0, 2] = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)
+        r[1, 0], r[1, 1], r[1, 2] = 2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)
+        r[2, 0], r[2, 1], r[2, 2] = 2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)
     return out
 
 

@@ -18,8 +18,10 @@ Every function broadcasts over leading dimensions: rotations (...,3,3), vectors 
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
+from numba import njit
 
 from hapticli.config.arm import SensorConfig
 from hapticli.kinematics.rotations import matrix_rotvec, rotvec_matrix, rpy_matrix
@@ -43,16 +45,24 @@ def _rpy_matrix_cached(rpy: tuple[float, float, float]) -> np.ndarray:
 def arc_offset(bend: np.ndarray, length: float | np.ndarray) -> np.ndarray:
     """Pad centre in the fingertip frame for bend rotation(s) `bend` (...,3) and spring (arc) length(s)."""
     b = np.asarray(bend, dtype=float)
-    bx, by = b[..., 0], b[..., 1]  # no twist about the finger: the z component is dropped
-    theta = np.sqrt(bx * bx + by * by)
-    small = theta < 1e-4
-    safe = np.where(small, 1.0, theta)
-    # bending about u tips +z towards u x z: b x z = (by, -bx, 0) has length theta, along the arc's side
-    side = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(theta)) / safe**2)
-    along = np.where(small, 1.0 - theta**2 / 6.0, np.sin(theta) / safe)
-    out = np.empty(b.shape)
-    out[..., 0], out[..., 1], out[..., 2] = side * by, -side * bx, along
-    return np.asarray(length, dtype=float)[..., None] * out
+    unit = _unit_arc_kernel(np.ascontiguousarray(b).reshape(-1, 3)).reshape(b.shape)
+    return np.asarray(length, dtype=float)[..., None] * unit
+
+
+@njit(cache=True)
+def _unit_arc_kernel(b: np.ndarray) -> np.ndarray:
+    """(N,3) bends -> (N,3) pad centres on an arc of unit length (compiled: the simulator asks at 100 Hz)."""
+    out = np.empty((b.shape[0], 3))
+    for k in range(b.shape[0]):
+        bx, by = b[k, 0], b[k, 1]  # no twist about the finger: the z component is dropped
+        theta = math.sqrt(bx * bx + by * by)
+        # bending about u tips +z towards u x z: b x z = (by, -bx, 0) has length theta, along the arc's side
+        if theta < 1e-4:
+            side, along = 0.5 - theta * theta / 24.0, 1.0 - theta * theta / 6.0
+        else:
+            side, along = (1.0 - math.cos(theta)) / (theta * theta), math.sin(theta) / theta
+        out[k, 0], out[k, 1], out[k, 2] = side * by, -side * bx, along
+    return out
 
 
 def pad_pose(

@@ -26,11 +26,13 @@ is kept per contact for the session.
 
 from __future__ import annotations
 
+import math
 import threading
 from dataclasses import dataclass, replace
 
 import numpy as np
 import trimesh
+from numba import njit
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import ConfigError
@@ -49,6 +51,7 @@ _BACKOFF = 0.02
 # curved faces, whose tangent planes pass a little off the neighbouring facets.
 EDGE_TOLERANCE = 0.002
 _NEAR_MARGIN = 0.01  # m the cached box of a surface query reaches beyond the query (see _Surface)
+_EDGE_EPS = 1e-9  # barycentric slack of the segment-triangle test: a segment through a shared edge hits
 
 
 def object_in_base(sim: SimConfig) -> trimesh.Trimesh:
@@ -134,24 +137,10 @@ class _Surface:
         if (seg_hi < self.bounds[0]).any() or (seg_lo > self.bounds[1]).any():
             return None
         cand = self._overlapping("segment", seg_lo, seg_hi)
-        cand = cand[self.normals[cand] @ direction < 0.0]  # front faces only
-        if cand.size == 0:
+        k, dist = _first_hit_kernel(self.v0, self.e1, self.e2, self.normals, cand, origin, direction, length)
+        if k < 0:
             return None
-        e1, e2 = self.e1[cand], self.e2[cand]
-        pvec = cross(direction, e2)
-        det = np.einsum("ij,ij->i", e1, pvec)
-        ok = np.abs(det) > 1e-15
-        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        tvec = origin - self.v0[cand]
-        u = np.einsum("ij,ij->i", tvec, pvec) * inv
-        qvec = cross(tvec, e1)
-        v = (qvec @ direction) * inv
-        s = np.einsum("ij,ij->i", e2, qvec) * inv
-        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (s >= 0) & (s <= length)
-        if not hit.any():
-            return None
-        k = np.flatnonzero(hit)[np.argmin(s[hit])]
-        return float(s[k]), origin + s[k] * direction, self.normals[cand[k]]
+        return dist, origin + dist * direction, self.normals[k]
 
     def on_surface(self, point: np.ndarray, tol: float) -> bool:
         """Whether the point lies on a triangle, give or take `tol` in and across its plane: a pad settled
@@ -159,21 +148,79 @@ class _Surface:
         cand = self._overlapping("point", point - tol, point + tol)
         if cand.size == 0:
             return False
-        d = point - self.v0[cand]
-        dist = np.einsum("ij,ij->i", d, self.normals[cand])
-        e1, e2 = self.e1[cand], self.e2[cand]
-        p = d - dist[:, None] * self.normals[cand]  # projection into each triangle's plane
-        d11 = np.einsum("ij,ij->i", e1, e1)
-        d12 = np.einsum("ij,ij->i", e1, e2)
-        d22 = np.einsum("ij,ij->i", e2, e2)
-        p1 = np.einsum("ij,ij->i", p, e1)
-        p2 = np.einsum("ij,ij->i", p, e2)
+        return _on_surface_kernel(self.v0, self.e1, self.e2, self.normals, cand, point, tol)
+
+
+@njit(cache=True)
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True)
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+@njit(cache=True)
+def _first_hit_kernel(
+    v0: np.ndarray,
+    e1: np.ndarray,
+    e2: np.ndarray,
+    normals: np.ndarray,
+    cand: np.ndarray,
+    origin: np.ndarray,
+    d: np.ndarray,
+    length: float,
+) -> tuple[int, float]:
+    """Moller-Trumbore over the candidate triangles: (index, distance) of the nearest front-facing hit of
+    the segment, (-1, inf) if none (compiled: the simulator asks every frame, over a few triangles). A
+    segment through the edge two triangles share must hit one of them: the barycentric test allows
+    _EDGE_EPS, else rounding can put the hit just outside both (a pad descending onto a diagonal fell
+    through the top of a box)."""
+    best, best_s = -1, np.inf
+    for c in cand:
+        if _dot(normals[c], d) >= 0.0:
+            continue  # front faces only
+        pvec = _cross(d, e2[c])
+        det = _dot(e1[c], pvec)
+        if abs(det) <= 1e-15:
+            continue
+        tvec = origin - v0[c]
+        qvec = _cross(tvec, e1[c])
+        inv = 1.0 / det
+        u, v, s = _dot(tvec, pvec) * inv, _dot(qvec, d) * inv, _dot(e2[c], qvec) * inv
+        if u >= -_EDGE_EPS and v >= -_EDGE_EPS and u + v <= 1 + _EDGE_EPS and 0 <= s <= length and s < best_s:
+            best, best_s = c, s
+    return best, best_s
+
+
+@njit(cache=True)
+def _on_surface_kernel(
+    v0: np.ndarray,
+    e1: np.ndarray,
+    e2: np.ndarray,
+    normals: np.ndarray,
+    cand: np.ndarray,
+    point: np.ndarray,
+    tol: float,
+) -> bool:
+    """Whether the point projects into one of the candidate triangles (barycentric u, v, give or take
+    `tol`) and lies within `tol` of its plane."""
+    for c in cand:
+        a, b, n = e1[c], e2[c], normals[c]
+        dv = point - v0[c]
+        dist = _dot(dv, n)
+        if abs(dist) > tol:
+            continue
+        p = dv - dist * n  # projection into the triangle's plane
+        d11, d12, d22 = _dot(a, a), _dot(a, b), _dot(b, b)
+        p1, p2 = _dot(p, a), _dot(p, b)
         den = d11 * d22 - d12 * d12
-        u = (d22 * p1 - d12 * p2) / den
-        v = (d11 * p2 - d12 * p1) / den
-        eps = tol / np.sqrt(np.maximum(d11, d22))
-        inside = (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps) & (np.abs(dist) <= tol)
-        return bool(inside.any())
+        u, v = (d22 * p1 - d12 * p2) / den, (d11 * p2 - d12 * p1) / den
+        eps = tol / math.sqrt(max(d11, d22))
+        if u >= -eps and v >= -eps and u + v <= 1 + eps:
+            return True
+    return False
 
 
 class World:
