@@ -69,14 +69,14 @@ def test_vectorised_forward_equals_one_by_one(arm_name):
 
 def test_link_poses_end_at_the_tip(arm6):
     q = np.array([0.3, 0.5, -0.7, 0.4, 0.2, -0.3])
-    poses = link_poses(arm6, q)
-    assert len(poses) == arm6.dof + 1
+    R_links, p_links = link_poses(arm6, q)
+    assert R_links.shape == (arm6.dof + 1, 3, 3) and p_links.shape == (arm6.dof + 1, 3)
     R, p = forward(arm6, q)
-    np.testing.assert_allclose(poses[-1][:3, :3], R, atol=1e-14)
-    np.testing.assert_allclose(poses[-1][:3, 3], p, atol=1e-14)
+    np.testing.assert_allclose(R_links[-1], R, atol=1e-14)
+    np.testing.assert_allclose(p_links[-1], p, atol=1e-14)
     # the base joint's frame sits 0.20 m above the table, turned by q0 about z
-    np.testing.assert_allclose(poses[0][:3, 3], [0.0, 0.0, 0.20], atol=1e-14)
-    np.testing.assert_allclose(poses[0][:3, 0], [np.cos(0.3), np.sin(0.3), 0.0], atol=1e-14)
+    np.testing.assert_allclose(p_links[0], [0.0, 0.0, 0.20], atol=1e-14)
+    np.testing.assert_allclose(R_links[0][:, 0], [np.cos(0.3), np.sin(0.3), 0.0], atol=1e-14)
 
 
 @pytest.mark.parametrize("arm_name", ["planar4", "arm6"])

@@ -26,9 +26,17 @@ def test_rotvec_round_trips_including_tiny_and_near_pi_angles():
 
 
 def test_quaternion_matches_scipy_with_w_non_negative():
-    for R in Rotation.random(50, random_state=2).as_matrix():
+    # random rotations, and turns by pi about each axis and a diagonal (Shepperd's other three branches)
+    Rs = np.concatenate([Rotation.random(50, random_state=2).as_matrix(),
+                         Rotation.from_rotvec(np.pi * np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1],
+                                                                [0.6, 0.0, 0.8]])).as_matrix()])  # fmt: skip
+    ref = Rotation.from_matrix(Rs).as_quat()
+    ref[ref[:, 3] < 0] *= -1.0
+    for R, r in zip(Rs, ref, strict=True):  # one matrix, as the sensor model asks
         q = matrix_quat_xyzw(R)
-        ref = Rotation.from_matrix(R).as_quat()
-        ref = -ref if ref[3] < 0 else ref
-        np.testing.assert_allclose(q, ref, atol=1e-12)
-        assert q[3] >= 0
+        assert q.shape == (4,) and q[3] >= 0
+        # at w = 0 the sign is free: q and -q are the same rotation
+        assert np.allclose(q, r, atol=1e-12) or (abs(r[3]) < 1e-12 and np.allclose(q, -r, atol=1e-12))
+    batch = matrix_quat_xyzw(Rs.reshape(3, 18, 3, 3))  # and a batch, as /tf asks
+    assert batch.shape == (3, 18, 4)
+    np.testing.assert_allclose(batch.reshape(-1, 4)[:50], ref[:50], atol=1e-12)

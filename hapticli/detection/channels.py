@@ -64,13 +64,19 @@ class Channels:
 def valid_samples(orientation: np.ndarray, linear_acceleration: np.ndarray) -> np.ndarray:
     """IMU samples that carry a fusion output: a BNO055 reports an all-zero quaternion until its fusion
     has started, and a corrupted value must not reach the rotation maths."""
-    q = np.atleast_2d(orientation)
-    norm = np.linalg.norm(q, axis=-1)
-    return (
-        np.isfinite(q).all(axis=-1)
-        & np.isfinite(np.atleast_2d(linear_acceleration)).all(axis=-1)
-        & (np.abs(norm - 1.0) < 0.05)
-    )
+    q = np.ascontiguousarray(np.atleast_2d(np.asarray(orientation, dtype=float)))
+    lin = np.ascontiguousarray(np.atleast_2d(np.asarray(linear_acceleration, dtype=float)))
+    return _valid_kernel(q, lin)
+
+
+@njit(cache=True)
+def _valid_kernel(q: np.ndarray, lin: np.ndarray) -> np.ndarray:
+    """Finite, and a quaternion of unit norm within 5 % (a NaN fails every comparison)."""
+    out = np.empty(len(q), dtype=np.bool_)
+    for k in range(len(q)):
+        finite = np.isfinite(q[k]).all() and np.isfinite(lin[k]).all()
+        out[k] = finite and abs(math.sqrt(np.sum(q[k] ** 2)) - 1.0) < 0.05
+    return out
 
 
 def interpolate_joints(t_joints: np.ndarray, position: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -121,10 +127,18 @@ def pad_velocity(arm: ArmConfig, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
     a central difference of forward kinematics along qdot (exact to O(step^2), vectorised)."""
     q, qdot = np.atleast_2d(q), np.atleast_2d(qdot)
     h = VELOCITY_STEP
-    offset = arc_offset(np.zeros(3), arm.sensor.spring_length)  # unbent pad centre in the fingertip frame
+    offset = _unbent_pad(arm.sensor.spring_length)
     R, p = forward(arm, np.concatenate([q + h * qdot, q - h * qdot]))  # one walk for both sides
     n = len(q)
     return (p[:n] - p[n:] + (R[:n] - R[n:]) @ offset) / (2.0 * h)
+
+
+@functools.lru_cache(maxsize=8)
+def _unbent_pad(spring_length: float) -> np.ndarray:
+    """The unbent pad centre in the fingertip frame (made once: the stream asks at every joint state)."""
+    offset = arc_offset(np.zeros(3), spring_length)
+    offset.setflags(write=False)
+    return offset
 
 
 def acceleration_step(arm: ArmConfig) -> float:

@@ -22,7 +22,6 @@ the arm be still), estimates what is missing from them, and only then starts dec
 
 from __future__ import annotations
 
-import itertools
 import threading
 from collections import deque
 from collections.abc import Callable
@@ -117,6 +116,41 @@ class FrameClock:
         return self._t
 
 
+class JointHistory:
+    """The last `size` joint states (t, q, qdot, pad velocity) as contiguous arrays: the detector reads a
+    window of them at every IMU sample, which from a deque of tuples meant copying them into arrays each
+    time. Appends fill a buffer of twice the size; when it is full the newest `size` move to its front."""
+
+    def __init__(self, dof: int, size: int = 64) -> None:
+        self.size = size
+        self._t = np.empty(2 * size)
+        self._q = np.empty((2 * size, dof))
+        self._qdot = np.empty((2 * size, dof))
+        self._v = np.empty((2 * size, 3))
+        self._n = 0
+
+    def __len__(self) -> int:
+        return min(self._n, self.size)
+
+    def append(self, t: float, q: np.ndarray, qdot: np.ndarray, v_pad: np.ndarray) -> None:
+        if self._n == len(self._t):
+            for a in (self._t, self._q, self._qdot, self._v):
+                a[: self.size] = a[self._n - self.size : self._n]
+            self._n = self.size
+        self._t[self._n], self._q[self._n], self._qdot[self._n], self._v[self._n] = t, q, qdot, v_pad
+        self._n += 1
+
+    @property
+    def newest_time(self) -> float:
+        return float(self._t[self._n - 1])
+
+    def since(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Views (t, q, qdot, v_pad) of the states from the last one at or before t on (all if none is)."""
+        lo = self._n - len(self)
+        first = lo + max(0, int(np.searchsorted(self._t[lo : self._n], t)) - 1)
+        return self._t[first : self._n], self._q[first : self._n], self._qdot[first : self._n], self._v[first : self._n]
+
+
 class StreamingDetector:
     """Make/break events from a live stream.
 
@@ -160,7 +194,7 @@ class StreamingDetector:
         self._clock = FrameClock(clock)
         self._lock = threading.Lock()
         # (t, q, qdot, pad velocity) of the last joint states: enough for interpolation and the difference
-        self._joints: deque[tuple[float, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=64)
+        self._joints = JointHistory(arm.dof)
         self._step = acceleration_step(arm)
         self._delay = (thresholds or Thresholds()).sensor_delay
         self._pending: deque[tuple[float, ImuSample]] = deque()  # (frame-clock time, sample)
@@ -194,7 +228,7 @@ class StreamingDetector:
         with self._lock:
             q = np.array(sample.position, dtype=float)
             qdot = np.array(sample.velocity, dtype=float)
-            self._joints.append((float(sample.t), q, qdot, pad_velocity(self.arm, q, qdot)[0]))
+            self._joints.append(float(sample.t), q, qdot, pad_velocity(self.arm, q, qdot)[0])
             return self._drain()
 
     def add_imu(self, sample: ImuSample) -> list[ContactEvent]:
@@ -218,7 +252,7 @@ class StreamingDetector:
         events: list[ContactEvent] = []
         while self._pending and self._joints:
             t_s, s = self._pending[0]
-            t_last = self._joints[-1][0]
+            t_last = self._joints.newest_time
             newest = self._pending[-1][0]
             if not (t_last >= t_s + self._step or force or newest - t_last > self.max_joint_lag):
                 break
@@ -228,14 +262,10 @@ class StreamingDetector:
 
     def _evaluate(self, t_s: float, s: ImuSample) -> list[ContactEvent]:
         t = np.array([t_s])
-        tj = np.fromiter((j[0] for j in self._joints), float, len(self._joints))
         # only the joint states from the last one at or before the earliest time the channels look at
-        # (t - delay - step) on: the same interpolation brackets as the whole history, a tenth of the copying
-        first = max(0, int(np.searchsorted(tj, t_s - self._delay - self._step)) - 1)
-        window = list(itertools.islice(self._joints, first, None))
-        tj = tj[first:]
-        q, qdot, v_pad = (np.stack([j[i] for j in window]) for i in (1, 2, 3))
-        q_t, qdot_t = np.split(interpolate_joints(tj, np.hstack([q, qdot]), t), 2, axis=1)
+        # (t - delay - step) on: the same interpolation brackets as the whole history
+        tj, q, qdot, v_pad = self._joints.since(t_s - self._delay - self._step)
+        q_t, qdot_t = interpolate_joints(tj, q, t), interpolate_joints(tj, qdot, t)
         poses = tip_poses(self.arm, q_t)
         speed = float(joint_speed(qdot_t)[0])
         a_arm = arm_acceleration(tj, v_pad, t, self._step, self._delay)

@@ -142,19 +142,14 @@ def forward(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (R_tip[0], p_tip[0]) if single else (R_tip, p_tip)
 
 
-def link_poses(arm: ArmConfig, q: np.ndarray) -> list[np.ndarray]:
-    """4x4 poses in the base frame of each joint's child link (J of them), then the fingertip: for /tf."""
+def link_poses(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Frames in the base of each joint's child link (J of them), then the fingertip: R (J+1,3,3) and
+    p (J+1,3), for /tf."""
     qb, single = _as_batch(arm, np.asarray(q, dtype=float))
     if not single:
         raise ValueError("link_poses takes one joint vector")
     Rs, ps, R_tip, p_tip = _walk(arm, qb)
-    out = []
-    for R, p in [*zip(Rs[0], ps[0], strict=True), (R_tip[0], p_tip[0])]:
-        T = np.eye(4)
-        T[:3, :3] = R
-        T[:3, 3] = p
-        out.append(T)
-    return out
+    return np.concatenate([Rs[0], R_tip]), np.concatenate([ps[0], p_tip])
 
 
 def jacobian(arm: ArmConfig, q: np.ndarray) -> np.ndarray:

@@ -124,21 +124,30 @@ def _quat_matrix_kernel(q: np.ndarray) -> np.ndarray:
 
 
 def matrix_quat_xyzw(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of one rotation matrix, with w >= 0 (Shepperd's method)."""
-    m = np.asarray(R, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    k = int(np.argmax([tr, m[0, 0], m[1, 1], m[2, 2]]))
-    if k == 0:
-        s = 2.0 * np.sqrt(1.0 + tr)
-        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4])
-    elif k == 1:
-        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = np.array([s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s])
-    elif k == 2:
-        s = 2.0 * np.sqrt(1.0 - m[0, 0] + m[1, 1] - m[2, 2])
-        q = np.array([(m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s])
-    else:
-        s = 2.0 * np.sqrt(1.0 - m[0, 0] - m[1, 1] + m[2, 2])
-        q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s])
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0 else q
+    """Unit quaternions (...,4, x y z w) of rotation matrices (...,3,3), with w >= 0 (Shepperd's method)."""
+    R = np.asarray(R, dtype=float)
+    return _matrix_quat_kernel(np.ascontiguousarray(R).reshape(-1, 3, 3)).reshape(*R.shape[:-2], 4)
+
+
+@njit(cache=True)
+def _matrix_quat_kernel(R: np.ndarray) -> np.ndarray:
+    """Shepperd: from the largest of the trace and the diagonal, so the divisor is never small."""
+    out = np.empty((R.shape[0], 4))
+    for k in range(R.shape[0]):
+        m = R[k]
+        tr = m[0, 0] + m[1, 1] + m[2, 2]
+        if tr >= m[0, 0] and tr >= m[1, 1] and tr >= m[2, 2]:
+            s = 2.0 * math.sqrt(1.0 + tr)
+            x, y, z, w = (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4
+        elif m[0, 0] >= m[1, 1] and m[0, 0] >= m[2, 2]:
+            s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+            x, y, z, w = s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s
+        elif m[1, 1] >= m[2, 2]:
+            s = 2.0 * math.sqrt(1.0 - m[0, 0] + m[1, 1] - m[2, 2])
+            x, y, z, w = (m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s
+        else:
+            s = 2.0 * math.sqrt(1.0 - m[0, 0] - m[1, 1] + m[2, 2])
+            x, y, z, w = (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s
+        n = math.sqrt(x * x + y * y + z * z + w * w) * (-1.0 if w < 0 else 1.0)
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = x / n, y / n, z / n, w / n
+    return out

@@ -17,7 +17,6 @@ Every function broadcasts over leading dimensions: rotations (...,3,3), vectors 
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
@@ -30,16 +29,19 @@ _EPS = 1e-9
 
 
 def mount_rotation(sensor: SensorConfig) -> np.ndarray:
-    """The sensor body frame in the fingertip frame in the neutral (unbent) pose, (3,3), read-only."""
-    return _rpy_matrix_cached(tuple(float(a) for a in sensor.mount_rpy))
-
-
-@functools.lru_cache(maxsize=16)
-def _rpy_matrix_cached(rpy: tuple[float, float, float]) -> np.ndarray:
-    """rpy_matrix of a fixed mount, computed once (the per-sample paths ask for it at 100 Hz)."""
-    R = rpy_matrix(np.array(rpy))
+    """The sensor body frame in the fingertip frame in the neutral (unbent) pose, (3,3), read-only; made
+    once per SensorConfig object (the per-sample paths ask at 100 Hz; the cache keeps the sensor alive,
+    so an id is never reused for another one)."""
+    hit = _MOUNTS.get(id(sensor))
+    if hit is not None and hit[0] is sensor:
+        return hit[1]
+    R = rpy_matrix(np.asarray(sensor.mount_rpy, dtype=float))
     R.setflags(write=False)
+    _MOUNTS[id(sensor)] = (sensor, R)
     return R
+
+
+_MOUNTS: dict[int, tuple[SensorConfig, np.ndarray]] = {}
 
 
 def arc_offset(bend: np.ndarray, length: float | np.ndarray) -> np.ndarray:
@@ -89,9 +91,29 @@ def face_direction(sensor: SensorConfig, R_sensor: np.ndarray) -> np.ndarray:
 def bend_from_orientation(sensor: SensorConfig, R_tip: np.ndarray, R_sensor: np.ndarray) -> np.ndarray:
     """The bend rotation (fingertip frame, twist about the finger removed) that explains a measured sensor
     orientation R_sensor (base frame) at the fingertip pose R_tip: the inverse of pad_pose's rotation."""
-    R_bend = np.swapaxes(R_tip, -1, -2) @ np.asarray(R_sensor, dtype=float) @ mount_rotation(sensor).T
+    R_tip, R_sensor = np.broadcast_arrays(np.asarray(R_tip, dtype=float), np.asarray(R_sensor, dtype=float))
+    shape = R_tip.shape
+    R_bend = _bend_matrix_kernel(np.ascontiguousarray(R_tip).reshape(-1, 3, 3),
+                                 np.ascontiguousarray(R_sensor).reshape(-1, 3, 3), mount_rotation(sensor))  # fmt: skip
     b = matrix_rotvec(R_bend)
-    return b - b[..., 2:3] * np.array([0.0, 0.0, 1.0])
+    b[:, 2] = 0.0
+    return b.reshape(shape[:-1])
+
+
+@njit(cache=True)
+def _bend_matrix_kernel(R_tip: np.ndarray, R_sensor: np.ndarray, mount: np.ndarray) -> np.ndarray:
+    """R_tip^T R_sensor mount^T for (N,3,3) pairs: the bend rotation as a matrix, in the fingertip frame."""
+    out = np.empty((R_tip.shape[0], 3, 3))
+    T = np.empty((3, 3))
+    for k in range(R_tip.shape[0]):
+        A, B = R_tip[k], R_sensor[k]
+        for i in range(3):
+            for j in range(3):
+                T[i, j] = A[0, i] * B[0, j] + A[1, i] * B[1, j] + A[2, i] * B[2, j]
+        for i in range(3):
+            for j in range(3):
+                out[k, i, j] = T[i, 0] * mount[j, 0] + T[i, 1] * mount[j, 1] + T[i, 2] * mount[j, 2]
+    return out
 
 
 def bend_angle(bend: np.ndarray) -> np.ndarray:

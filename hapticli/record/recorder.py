@@ -30,7 +30,6 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from hapticli.config.arm import ArmConfig
 from hapticli.detection.events import EventKind
@@ -40,6 +39,7 @@ from hapticli.hardware.clock import Clock
 from hapticli.hardware.joints import JointBus, JointSample
 from hapticli.hardware.sensor import ImuSample, SensorLink
 from hapticli.kinematics.chain import Unreachable, forward, link_poses
+from hapticli.kinematics.rotations import matrix_quat_xyzw
 from hapticli.kinematics.spring import pad_pose
 from hapticli.record.path import MAX_JOINT_STEP, PATH_STEP, JointPath, RayPath, solve_ray
 from hapticli.record.plan import ApproachRay, Plan
@@ -137,15 +137,14 @@ def _channels_text(last: tuple[float, float, float] | None) -> str:
 def tf_transforms(arm: ArmConfig, q: np.ndarray) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
     """The arm's links and fingertip in the base frame, as /tf transforms (each a child of the base)."""
     names = [f"{j.name}_link" for j in arm.joints] + ["fingertip"]
-    poses = link_poses(arm, q)
-    quats = Rotation.from_matrix(np.stack([T[:3, :3] for T in poses])).as_quat()  # one call: /tf is 50 Hz
-    return [(BASE_FRAME, name, T[:3, 3], quat) for name, T, quat in zip(names, poses, quats, strict=True)]
+    R, p = link_poses(arm, q)
+    return [(BASE_FRAME, name, pos, quat) for name, pos, quat in zip(names, p, matrix_quat_xyzw(R), strict=True)]
 
 
 def sensor_mount_transform(arm: ArmConfig) -> tuple[str, str, np.ndarray, np.ndarray]:
     """The unbent sensor body in the fingertip frame, for /tf_static."""
     R, p = pad_pose(arm.sensor, np.eye(3), np.zeros(3))
-    return ("fingertip", IMU_FRAME, p, Rotation.from_matrix(R).as_quat())
+    return ("fingertip", IMU_FRAME, p, matrix_quat_xyzw(R))
 
 
 class Recorder:

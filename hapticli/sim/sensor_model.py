@@ -57,13 +57,20 @@ def _int16(values: np.ndarray) -> tuple[int, ...]:
 def quantise(out: Bno055Output) -> RawRegisters:
     """Datasheet register scalings of the outputs (quaternion as w, x, y, z with w >= 0)."""
     x, y, z, w = out.orientation
-    quat = np.array([w, x, y, z]) * (1.0 if w >= 0 else -1.0)
+    sign = 1.0 if w >= 0 else -1.0
+    scaled = np.concatenate([
+        np.array([w, x, y, z]) * (sign * QUAT_LSB),
+        out.linear_acceleration * ACCEL_LSB_PER_MS2,
+        out.gravity * ACCEL_LSB_PER_MS2,
+        np.degrees(out.angular_velocity) * GYRO_LSB_PER_DPS,
+    ])  # fmt: skip
+    raw = _int16(scaled)  # one rounding call for the frame's 13 registers
     s, g, a, m = out.calibration
     return RawRegisters(
-        quaternion=_int16(quat * QUAT_LSB),  # type: ignore[arg-type]
-        linear_acceleration=_int16(out.linear_acceleration * ACCEL_LSB_PER_MS2),  # type: ignore[arg-type]
-        gravity=_int16(out.gravity * ACCEL_LSB_PER_MS2),  # type: ignore[arg-type]
-        gyro=_int16(np.degrees(out.angular_velocity) * GYRO_LSB_PER_DPS),  # type: ignore[arg-type]
+        quaternion=raw[0:4],  # type: ignore[arg-type]
+        linear_acceleration=raw[4:7],  # type: ignore[arg-type]
+        gravity=raw[7:10],  # type: ignore[arg-type]
+        gyro=raw[10:13],  # type: ignore[arg-type]
         calibration=(s << 6) | (g << 4) | (a << 2) | m,
     )
 

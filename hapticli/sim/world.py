@@ -127,8 +127,7 @@ class _Surface:
             grown_lo, grown_hi = lo - _NEAR_MARGIN, hi + _NEAR_MARGIN
             near = (grown_lo, grown_hi, np.flatnonzero(((self.lo <= grown_hi) & (self.hi >= grown_lo)).all(axis=1)))
             self._near[kind] = near
-        c = near[2]
-        return c[((self.lo[c] <= hi) & (self.hi[c] >= lo)).all(axis=1)]
+        return _box_filter_kernel(self.lo, self.hi, near[2], lo, hi)
 
     def first_hit(self, origin: np.ndarray, direction: np.ndarray, length: float):
         """Nearest front-facing hit (distance, point, normal) of the segment, or None."""
@@ -149,6 +148,16 @@ class _Surface:
         if cand.size == 0:
             return False
         return _on_surface_kernel(self.v0, self.e1, self.e2, self.normals, cand, point, tol)
+
+
+@njit(cache=True)
+def _box_filter_kernel(lo: np.ndarray, hi: np.ndarray, cand: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray):
+    """The candidates (ascending, kept so) whose bounding boxes [lo, hi] overlap the box."""
+    keep = np.empty(len(cand), dtype=np.bool_)
+    for i, c in enumerate(cand):
+        keep[i] = (lo[c, 0] <= box_hi[0] and lo[c, 1] <= box_hi[1] and lo[c, 2] <= box_hi[2]
+                   and hi[c, 0] >= box_lo[0] and hi[c, 1] >= box_lo[1] and hi[c, 2] >= box_lo[2])  # fmt: skip
+    return cand[keep]
 
 
 @njit(cache=True)
