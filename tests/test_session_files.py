@@ -335,3 +335,39 @@ def test_writes_from_several_threads_all_land(tmp_path: Path) -> None:
     np.testing.assert_array_equal(s.imu.gravity, [f.gravity for f in frames])
     np.testing.assert_array_equal(s.joints.position[:, 0], np.arange(N))
     assert [text for _, _, text in s.events] == [f"probe {i}" for i in range(50)]
+
+
+def test_fixed_layout_encoders_write_what_mcap_ros2_writes() -> None:
+    """session/cdr.py against mcap_ros2's encoder from the message definitions: the same bytes for every
+    frame_id and name length (each shifts the alignment of what follows by one to seven bytes)."""
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from hapticli.session import cdr
+
+    def reference(msgtype: str):
+        return serialize_dynamic(msgtype, schema.msgdef(msgtype))[msgtype]
+
+    imu, vec, joints, tf = (reference(t) for t in (schema.IMU.msgtype, schema.LINEAR_ACCELERATION.msgtype,
+                                                   schema.JOINT_STATES.msgtype, schema.TF.msgtype))  # fmt: skip
+    rng = np.random.default_rng(11)
+    xyz = lambda v: dict(zip("xyz", map(float, v), strict=True))  # noqa: E731
+    for n in range(9):
+        ns = int(rng.integers(0, 2**60))  # builtin_interfaces/Time: i32 seconds
+        frame = "f" * n
+        header = {"stamp": schema.stamp(ns), "frame_id": frame}
+        q, w, a = rng.normal(size=4), rng.normal(size=3), rng.normal(size=3)
+        assert cdr.imu(ns, frame, q, w, a) == imu({
+            "header": header, "orientation": dict(zip("xyzw", map(float, q), strict=True)),
+            "orientation_covariance": [0.0] * 9, "angular_velocity": xyz(w), "angular_velocity_covariance": [0.0] * 9,
+            "linear_acceleration": xyz(a), "linear_acceleration_covariance": [0.0] * 9})  # fmt: skip
+        assert cdr.vector3_stamped(ns, frame, a) == vec({"header": header, "vector": xyz(a)})
+        names = ["j" * (k + n) for k in range(1, 5)]
+        pos, vel = rng.normal(size=4), rng.normal(size=4)
+        assert cdr.joint_state(ns, names, pos, vel) == joints({
+            "header": {"stamp": schema.stamp(ns), "frame_id": ""}, "name": names, "position": pos.tolist(),
+            "velocity": vel.tolist(), "effort": []})  # fmt: skip
+        transforms = [("b" * n, "c" * k, rng.normal(size=3), rng.normal(size=4)) for k in range(1, 4)]
+        assert cdr.tf_message(ns, transforms) == tf({"transforms": [
+            {"header": {"stamp": schema.stamp(ns), "frame_id": parent}, "child_frame_id": child,
+             "transform": {"translation": xyz(p), "rotation": dict(zip("xyzw", map(float, r), strict=True))}}
+            for parent, child, p, r in transforms]})  # fmt: skip

@@ -27,7 +27,7 @@ from mcap_ros2.writer import Writer as Ros2Writer
 
 from hapticli import __version__
 from hapticli.errors import HapticliError, InputError
-from hapticli.session import schema
+from hapticli.session import cdr, schema
 from hapticli.session.schema import Topic, stamp, to_ns
 
 FLUSH_PERIOD = 0.5  # s of wall-clock time between flushes: the most a killed recorder loses (plus a flush)
@@ -52,11 +52,6 @@ Transform = tuple[str, str, Sequence[float], Sequence[float]]  # parent, child, 
 def _xyz(v: Sequence[float]) -> dict[str, float]:
     x, y, z = (float(c) for c in v)
     return {"x": x, "y": y, "z": z}
-
-
-def _xyzw(q: Sequence[float]) -> dict[str, float]:
-    x, y, z, w = (float(c) for c in q)
-    return {"x": x, "y": y, "z": z, "w": w}
 
 
 def _header(ns: int, frame_id: str = "") -> dict[str, Any]:
@@ -86,6 +81,7 @@ class SessionWriter:
         self._ros = Ros2Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         # mcap_ros2's Writer has no flush(); the mcap Writer it wraps has (closes the chunk, flushes the file)
         self._mcap = self._ros._writer
+        self._channels: dict[str, int] = {}  # topics written pre-encoded (_write_encoded)
         self._lock = threading.Lock()
         self._counts: Counter[str] = Counter()
         self._dirty = False
@@ -118,54 +114,31 @@ class SessionWriter:
         if not len(names) == len(position) == len(velocity):
             raise ValueError(f"{len(names)} names, {len(position)} positions, {len(velocity)} velocities")
         ns = to_ns(t)
-        msg = {
-            "header": _header(ns),
-            "name": list(names),
-            "position": np.asarray(position, float).tolist(),
-            "velocity": np.asarray(velocity, float).tolist(),
-            "effort": [],
-        }
+        data = cdr.joint_state(ns, names, position, velocity)
         with self._lock:
-            self._write(schema.JOINT_STATES, msg, ns)
+            self._write_encoded(schema.JOINT_STATES, data, ns)
 
     def write_imu(self, sample: ImuSampleLike) -> None:
         ns = to_ns(sample.t)
         lin = np.asarray(sample.linear_acceleration, float)
         grav = np.asarray(sample.gravity, float)
-        header = _header(ns, schema.IMU_FRAME)
-        imu = {
-            "header": header,
-            "orientation": _xyzw(sample.orientation),
-            "orientation_covariance": [0.0] * 9,  # all zero: covariance unknown (sensor_msgs/Imu)
-            "angular_velocity": _xyz(sample.angular_velocity),
-            "angular_velocity_covariance": [0.0] * 9,
-            "linear_acceleration": _xyz(lin + grav),
-            "linear_acceleration_covariance": [0.0] * 9,
-        }
+        frame = schema.IMU_FRAME
+        imu = cdr.imu(ns, frame, sample.orientation, sample.angular_velocity, lin + grav)
         calibration = tuple(int(c) for c in sample.calibration)
         seq = int(sample.seq)
         with self._lock:
-            self._write(schema.IMU, imu, ns, seq)
-            self._write(schema.LINEAR_ACCELERATION, {"header": header, "vector": _xyz(lin)}, ns, seq)
-            self._write(schema.GRAVITY, {"header": header, "vector": _xyz(grav)}, ns, seq)
+            self._write_encoded(schema.IMU, imu, ns, seq)
+            self._write_encoded(schema.LINEAR_ACCELERATION, cdr.vector3_stamped(ns, frame, lin), ns, seq)
+            self._write_encoded(schema.GRAVITY, cdr.vector3_stamped(ns, frame, grav), ns, seq)
             if calibration != self._calibration:
                 self._calibration = calibration
                 self._write(schema.CALIBRATION, _calibration_msg(ns, calibration), ns, seq)
 
     def write_tf(self, t: float, transforms: Sequence[Transform], static: bool = False) -> None:
         ns = to_ns(t)
-        msg = {
-            "transforms": [
-                {
-                    "header": _header(ns, parent),
-                    "child_frame_id": child,
-                    "transform": {"translation": _xyz(xyz), "rotation": _xyzw(quat)},
-                }
-                for parent, child, xyz, quat in transforms
-            ]
-        }
+        data = cdr.tf_message(ns, transforms)
         with self._lock:
-            self._write(schema.TF_STATIC if static else schema.TF, msg, ns)
+            self._write_encoded(schema.TF_STATIC if static else schema.TF, data, ns)
 
     def write_ground_truth(
         self, t_make: float, t_break: float, point: Sequence[float], normal: Sequence[float]
@@ -265,12 +238,27 @@ class SessionWriter:
             raise self._disk_error(self._failure)
 
     def _write(self, topic: Topic, msg: dict[str, Any], ns: int, sequence: int = 0) -> None:
-        """Caller holds the lock."""
+        """A message mcap_ros2 encodes from its definition. Caller holds the lock."""
         self._check_open()
         try:
             self._ros.write_message(
                 topic.name, self._schemas[topic.msgtype], msg, log_time=ns, publish_time=ns, sequence=sequence
             )
+        except OSError as exc:  # disk full, file system gone: the caller stops the arm and reports it
+            raise self._disk_error(exc) from None
+        self._counts[topic.name] += 1
+        self._dirty = True
+
+    def _write_encoded(self, topic: Topic, data: bytes, ns: int, sequence: int = 0) -> None:
+        """A message already CDR-encoded (session/cdr.py), on a channel of its own registration (mcap_ros2
+        registers the channels of the topics it encodes; no topic goes both ways). Caller holds the lock."""
+        self._check_open()
+        try:
+            channel = self._channels.get(topic.name)
+            if channel is None:
+                channel = self._mcap.register_channel(topic.name, "cdr", self._schemas[topic.msgtype].id)
+                self._channels[topic.name] = channel
+            self._mcap.add_message(channel, log_time=ns, data=data, publish_time=ns, sequence=sequence)
         except OSError as exc:  # disk full, file system gone: the caller stops the arm and reports it
             raise self._disk_error(exc) from None
         self._counts[topic.name] += 1
