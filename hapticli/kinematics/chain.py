@@ -202,7 +202,89 @@ class _Residual:
         return self.e_pos, self.e_ang
 
 
-def _limit_avoidance(J: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def _newton(
+    arm: ArmConfig, p_t: np.ndarray, z_t: np.ndarray, q0: np.ndarray, tol_position: float, tol_angle: float
+) -> np.ndarray | None:
+    """Minimum-norm Gauss-Newton steps from q0 until the step is negligible (the first one with a null-space
+    step away from the joint limits); None if a step leaves the joint limits or it does not converge within
+    the tolerances (the bounded solver takes over). Compiled: this is every sample of every planned path."""
+    ch = _chain(arm)
+    q, ok = _newton_kernel(np.asarray(q0, dtype=float), arm.lower, arm.upper, p_t, z_t, ch.origin_R, ch.origin_p,
+                           ch.K, ch.K2, ch.tip_R, ch.tip_p, ch.axes, tol_position, tol_angle)  # fmt: skip
+    return q if ok else None
+
+
+@njit(cache=True)
+def _newton_kernel(
+    q0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    p_t: np.ndarray,
+    z_t: np.ndarray,
+    Ro: np.ndarray,
+    origin_p: np.ndarray,
+    K: np.ndarray,
+    K2: np.ndarray,
+    tip_R: np.ndarray,
+    tip_p: np.ndarray,
+    axes: np.ndarray,
+    tol_position: float,
+    tol_angle: float,
+) -> tuple[np.ndarray, bool]:
+    dof = len(q0)
+    q = np.minimum(np.maximum(q0, lo), hi)
+    for k in range(NEWTON_STEPS):
+        r, J, _ = _residual_kernel(q, p_t, z_t, Ro, origin_p, K, K2, tip_R, tip_p, axes)
+        dq = np.linalg.lstsq(J, -r, rcond=1e-9)[0]
+        if k == 0:  # the limit-avoidance step (see _limit_avoidance_kernel)
+            dq = dq + _limit_avoidance_kernel(J, q, lo, hi)
+        q = q + dq
+        for i in range(dof):
+            if q[i] < lo[i] or q[i] > hi[i]:
+                return q, False
+        if np.max(np.abs(dq)) < 1e-11:
+            break
+    r, _, z = _residual_kernel(q, p_t, z_t, Ro, origin_p, K, K2, tip_R, tip_p, axes)
+    e_pos = math.sqrt(r[0] ** 2 + r[1] ** 2 + r[2] ** 2)
+    e_ang = math.acos(min(1.0, max(-1.0, z[0] * z_t[0] + z[1] * z_t[1] + z[2] * z_t[2])))
+    return q, e_pos <= tol_position and e_ang <= tol_angle
+
+
+@njit(cache=True)
+def _residual_kernel(
+    q: np.ndarray,
+    p_t: np.ndarray,
+    z_t: np.ndarray,
+    Ro: np.ndarray,
+    origin_p: np.ndarray,
+    K: np.ndarray,
+    K2: np.ndarray,
+    tip_R: np.ndarray,
+    tip_p: np.ndarray,
+    axes: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """_Residual's r and J (position error, weighted direction error, their Jacobian: dz/dq_i = w_i x z) and
+    the finger direction z."""
+    Rs, ps, R_tip, p_tip = _walk_kernel(q.reshape(1, -1), Ro, origin_p, K, K2, tip_R, tip_p)
+    dof = len(q)
+    z = R_tip[0, :, 2].copy()
+    r = np.empty(6)
+    r[:3] = p_tip[0] - p_t
+    r[3:] = DIRECTION_WEIGHT * (z - z_t)
+    J = np.empty((6, dof))
+    for i in range(dof):
+        R, w = Rs[0, i], axes[i]  # the axis is the same before and after the joint's own rotation
+        a = np.array([R[m, 0] * w[0] + R[m, 1] * w[1] + R[m, 2] * w[2] for m in range(3)])
+        d = p_tip[0] - ps[0, i]
+        J[0, i], J[1, i], J[2, i] = a[1] * d[2] - a[2] * d[1], a[2] * d[0] - a[0] * d[2], a[0] * d[1] - a[1] * d[0]
+        J[3, i] = DIRECTION_WEIGHT * (a[1] * z[2] - a[2] * z[1])
+        J[4, i] = DIRECTION_WEIGHT * (a[2] * z[0] - a[0] * z[2])
+        J[5, i] = DIRECTION_WEIGHT * (a[0] * z[1] - a[1] * z[0])
+    return r, J, z
+
+
+@njit(cache=True)
+def _limit_avoidance_kernel(J: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """A step within the Jacobian's null space (the tip does not move, to first order) down the gradient of
     the joint-limit cost sum((hi-lo)^2 / (4 (hi-q)(q-lo))) (1 per joint at mid-range, infinite at a limit):
     a redundant arm warm-started along a path otherwise drifts on its minimum-norm steps into a limit,
@@ -211,32 +293,15 @@ def _limit_avoidance(J: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarra
     up, down = np.maximum(hi - q, 1e-6), np.maximum(q - lo, 1e-6)
     grad = span2 * (down - up) / (4.0 * (up * down) ** 2)
     _, sv, Vt = np.linalg.svd(J)
-    rank = int(np.sum(sv > 1e-9 * sv[0])) if sv.size else 0
-    N = Vt[rank:].T @ Vt[rank:]  # projector onto the null space
-    step = -N @ grad * NULL_GAIN
-    size = float(np.max(np.abs(step))) if step.size else 0.0
+    rank = 0
+    for v in sv:
+        if v > 1e-9 * sv[0]:
+            rank += 1
+    step = np.zeros(len(q))
+    for k in range(rank, Vt.shape[0]):  # minus the gradient's projection onto the null space
+        step -= NULL_GAIN * (Vt[k] * grad).sum() * Vt[k]
+    size = np.max(np.abs(step)) if step.size else 0.0
     return step if size <= NULL_STEP else step * (NULL_STEP / size)
-
-
-def _newton(
-    res: _Residual, q0: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol_position: float, tol_angle: float
-) -> np.ndarray | None:
-    """Minimum-norm Gauss-Newton steps from q0 until the step is negligible (the first one with a null-space
-    step away from the joint limits); None if a step leaves the joint limits or it does not converge within
-    the tolerances (the bounded solver takes over)."""
-    q = np.clip(q0, lo, hi)
-    for k in range(NEWTON_STEPS):
-        J = res.jac(q)
-        dq = np.linalg.lstsq(J, -res.residual(q), rcond=1e-9)[0]
-        if k == 0:
-            dq = dq + _limit_avoidance(J, q, lo, hi)
-        q = q + dq
-        if np.any(q < lo) or np.any(q > hi):
-            return None
-        if np.max(np.abs(dq)) < 1e-11:
-            break
-    e_pos, e_ang = res.errors(q)
-    return q if e_pos <= tol_position and e_ang <= tol_angle else None
 
 
 def _projected_lm(res: _Residual, q0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -303,7 +368,7 @@ def inverse(
     lo, hi = arm.lower, arm.upper
     res = _Residual(arm, p_t, z_t)
     if q0 is not None:  # the usual case along a path: a few Gauss-Newton steps from the last solution
-        q = _newton(res, np.asarray(q0, dtype=float), lo, hi, tol_position, tol_angle)
+        q = _newton(arm, p_t, z_t, q0, tol_position, tol_angle)
         if q is not None:
             return q
     rng = np.random.default_rng(seed)
