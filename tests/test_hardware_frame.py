@@ -31,6 +31,19 @@ REGS = RawRegisters(
 def test_crc_is_ccitt_false():
     assert crc16_ccitt_false(b"123456789") == 0x29B1  # the catalogue check value of CRC-16/CCITT-FALSE
 
+    def bitwise(data: bytes) -> int:  # the sketch's loop (firmware/hapticli_bno055.ino), bit by bit
+        crc = 0xFFFF
+        for byte in data:
+            crc ^= byte << 8
+            for _ in range(8):
+                crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+        return crc
+
+    rng = np.random.default_rng(4)
+    for n in (0, 1, 2, 31, 32, 33, 200):
+        data = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+        assert crc16_ccitt_false(data) == bitwise(data)
+
 
 @pytest.mark.parametrize(
     "data",

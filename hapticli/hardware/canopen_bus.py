@@ -68,10 +68,15 @@ def open_can_bus(cfg: BusConfig) -> can.BusABC:
         raise HardwareError(f"CAN bus {bus_name(cfg)}: cannot open ({one_line(exc)})") from None
 
 
-def _tpdo_value(pdo: PdoMap, index: int) -> int:
-    """A mapped object's value in a received TPDO. (`.raw` decodes the same but also formats a debug-log
-    line, at 800 TPDO values a second on a 4-joint arm.)"""
-    var = pdo[index]
+# What the host maps into each drive's TPDOs (_configure_tpdos), in mapping order
+TPDO_LAYOUT = {1: (cia402.STATUSWORD, cia402.POSITION_ACTUAL), 2: (cia402.VELOCITY_ACTUAL,)}
+
+
+def _tpdo_value(pdo: PdoMap, n: int, index: int) -> int:
+    """The value of object `index` in a received TPDO n, found by its slot in TPDO_LAYOUT (PdoMap's lookup
+    by object index searches the map). `.raw` decodes the same but also formats a debug-log line, at 800
+    TPDO values a second on a 4-joint arm."""
+    var = pdo[TPDO_LAYOUT[n].index(index)]
     return int(var.od.decode_raw(var.data))
 
 
@@ -107,6 +112,8 @@ class CanOpenJointBus(JointBus):
         j = arm.dof
         self._lock = threading.Lock()
         self._counts = np.zeros(j, dtype=np.int64)
+        self._zero_offsets = np.array([joint.zero_offset for joint in arm.joints])
+        self._counts_per_radian = np.array([joint.counts_per_radian for joint in arm.joints], dtype=float)
         self._velocity = np.zeros(j)
         self._statusword = np.zeros(j, dtype=np.int64)
         self._tpdo_t = np.full(j, np.nan)  # session time of each drive's last TPDO1
@@ -191,10 +198,10 @@ class CanOpenJointBus(JointBus):
 
     # --- TPDO and EMCY (bus thread) ------------------------------------------------------------------
     def _on_tpdo_state(self, i: int, pdo: PdoMap) -> None:
-        sw = _tpdo_value(pdo, cia402.STATUSWORD)
+        sw = _tpdo_value(pdo, 1, cia402.STATUSWORD)
         with self._lock:
             self._statusword[i] = sw
-            self._counts[i] = _tpdo_value(pdo, cia402.POSITION_ACTUAL)
+            self._counts[i] = _tpdo_value(pdo, 1, cia402.POSITION_ACTUAL)
             self._tpdo_t[i] = self.clock.now()
             self._tpdo_wall[i] = time.monotonic()
             self._tpdo_n[i] += 1
@@ -205,7 +212,7 @@ class CanOpenJointBus(JointBus):
 
     def _on_tpdo_velocity(self, i: int, pdo: PdoMap) -> None:
         with self._lock:
-            self._velocity[i] = _tpdo_value(pdo, cia402.VELOCITY_ACTUAL) / self.arm.joints[i].counts_per_radian
+            self._velocity[i] = _tpdo_value(pdo, 2, cia402.VELOCITY_ACTUAL) / self.arm.joints[i].counts_per_radian
             sample = self._fresh_sample((i, 2))
         self._publish(sample)
 
@@ -232,7 +239,7 @@ class CanOpenJointBus(JointBus):
             self._raise_fault(i, f"EMCY {emcy}")
 
     def _make_sample(self) -> JointSample:
-        position = np.array([j.to_angle(int(c)) for j, c in zip(self.arm.joints, self._counts, strict=True)])
+        position = (self._counts - self._zero_offsets) / self._counts_per_radian  # JointConfig.to_angle, per joint
         return JointSample(
             t=float(np.fmax.reduce(self._tpdo_t)),  # np.nanmax's result (NaN: no TPDO yet), without its overhead
             position=position,
@@ -243,14 +250,13 @@ class CanOpenJointBus(JointBus):
     # --- set-up --------------------------------------------------------------------------------------
     def _configure_tpdos(self, node: canopen.RemoteNode) -> None:
         period_ms = self.arm.bus.tpdo_period_ms
-        layout = {1: (cia402.STATUSWORD, cia402.POSITION_ACTUAL), 2: (cia402.VELOCITY_ACTUAL,)}
         for n in range(1, cia402.TPDO_COUNT + 1):
             pdo = node.tpdo[n]
             pdo.clear()
             pdo.cob_id = pdo.predefined_cob_id
-            for index in layout.get(n, ()):
+            for index in TPDO_LAYOUT.get(n, ()):
                 pdo.add_variable(index)
-            pdo.enabled = n in layout
+            pdo.enabled = n in TPDO_LAYOUT
             pdo.trans_type = 255
             pdo.event_timer = period_ms
             pdo.save()

@@ -48,6 +48,7 @@ class EmulatedDrive:
         self.node = canopen.LocalNode(node_id, cia402.object_dictionary(node_id))
         network.add_node(self.node)
         self.network = network
+        self._params: dict[tuple[int, int], int] = {}  # _param's decoded values
         self.node.add_read_callback(self._on_read)
         self.node.add_write_callback(self._on_write)
         self._lock = threading.RLock()
@@ -104,20 +105,32 @@ class EmulatedDrive:
         return None
 
     def _param(self, index: int, subindex: int = 0) -> int:
-        """A value the host wrote (or the dictionary default), without going through our read callback."""
-        obj = self.node.object_dictionary[index]
-        if not isinstance(obj, canopen.objectdictionary.ODVariable):
-            obj = obj[subindex]
-        raw = self.node.data_store.get(index, {}).get(subindex)
-        return obj.default if raw is None else obj.decode_raw(raw)
+        """A value the host wrote (or the dictionary default), without going through our read callback.
+        Decoded once: _on_write keeps the cache current (every write to a LocalNode passes it)."""
+        key = (index, subindex)
+        value = self._params.get(key)
+        if value is None:
+            obj = self.node.object_dictionary[index]
+            if not isinstance(obj, canopen.objectdictionary.ODVariable):
+                obj = obj[subindex]
+            raw = self.node.data_store.get(index, {}).get(subindex)
+            value = self._params[key] = obj.default if raw is None else obj.decode_raw(raw)
+        return value
 
     def _on_write(self, index: int, subindex: int, od: canopen.objectdictionary.ODVariable, data: bytes) -> None:
-        if index == cia402.CONTROLWORD:
-            self._controlword_written(od.decode_raw(data))
-        elif cia402.TPDO_COMMUNICATION <= index < cia402.TPDO_MAPPING + cia402.TPDO_COUNT:
-            # set_data stores the value after the callbacks; store it now so the reload sees it
-            self.node.data_store.setdefault(index, {})[subindex] = bytes(data)
-            self._load_tpdos()
+        # the value _param reads once set_data has stored it (after the callbacks; not if one fails)
+        key = (index, subindex)
+        self._params[key] = od.decode_raw(data)
+        try:
+            if index == cia402.CONTROLWORD:
+                self._controlword_written(self._params[key])
+            elif cia402.TPDO_COMMUNICATION <= index < cia402.TPDO_MAPPING + cia402.TPDO_COUNT:
+                # set_data stores the value after the callbacks; store it now so the reload sees it
+                self.node.data_store.setdefault(index, {})[subindex] = bytes(data)
+                self._load_tpdos()
+        except BaseException:
+            del self._params[key]
+            raise
 
     def _controlword_written(self, cw: int) -> None:
         with self._lock:
