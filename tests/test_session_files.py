@@ -214,8 +214,9 @@ def test_mcap_ros2_decoder_reads_every_message(written: Written) -> None:
 
 
 def test_reader_decodes_as_mcap_ros2_does(written: Written, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Our schemas are decoded by the rosbags typestore; a file with other definitions of the same types
-    goes to mcap_ros2's decoder, which follows the file's own. Both give the same session."""
+    """Our schemas are decoded by session/cdr.py's fixed-layout readers (IMU, joint states) and the rosbags
+    typestore (the rest); a file with other definitions of the same types goes to mcap_ros2's decoder,
+    which follows the file's own. Both give the same session."""
     fast = load_session(written.path)
     monkeypatch.setattr("hapticli.session.reader._OUR_TYPES", set())  # as if every definition were foreign
     dynamic = load_session(written.path)
@@ -361,11 +362,19 @@ def test_fixed_layout_encoders_write_what_mcap_ros2_writes() -> None:
             "orientation_covariance": [0.0] * 9, "angular_velocity": xyz(w), "angular_velocity_covariance": [0.0] * 9,
             "linear_acceleration": xyz(a), "linear_acceleration_covariance": [0.0] * 9})  # fmt: skip
         assert cdr.vector3_stamped(ns, frame, a) == vec({"header": header, "vector": xyz(a)})
+        # and read back: the readers invert the encoders at every alignment
+        stamp = cdr.Time(*schema.stamp(ns).values())
+        back = cdr.read_imu(cdr.imu(ns, frame, q, w, a))
+        assert back.header == (stamp, frame) and back.orientation == tuple(q)
+        assert back.angular_velocity == tuple(w) and back.linear_acceleration == tuple(a)
+        assert cdr.read_vector3_stamped(cdr.vector3_stamped(ns, frame, a)) == ((stamp, frame), tuple(a))
         names = ["j" * (k + n) for k in range(1, 5)]
         pos, vel = rng.normal(size=4), rng.normal(size=4)
         assert cdr.joint_state(ns, names, pos, vel) == joints({
             "header": {"stamp": schema.stamp(ns), "frame_id": ""}, "name": names, "position": pos.tolist(),
             "velocity": vel.tolist(), "effort": []})  # fmt: skip
+        assert cdr.read_joint_state(cdr.joint_state(ns, names, pos, vel)) == ((stamp, ""), tuple(names), tuple(pos),
+                                                                              tuple(vel))  # fmt: skip
         transforms = [("b" * n, "c" * k, rng.normal(size=3), rng.normal(size=4)) for k in range(1, 4)]
         assert cdr.tf_message(ns, transforms) == tf({"transforms": [
             {"header": {"stamp": schema.stamp(ns), "frame_id": parent}, "child_frame_id": child,

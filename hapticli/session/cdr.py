@@ -1,8 +1,9 @@
-"""CDR encoders for the messages a recording writes at the sensor and joint rates.
+"""CDR encoders (and readers) for the messages a recording writes at the sensor and joint rates.
 
 mcap_ros2 encodes a message by walking its parsed definition field by field in Python, about 40 us for
 a sensor_msgs/Imu; a session writes five such messages per 10 ms, so on the lock-step bench that was a
-tenth of a recording's CPU. These messages have a fixed layout, so each is a few struct.pack calls here.
+tenth of a recording's CPU, and loading them back through rosbags' deserialisers took two thirds of
+load_session's time. These messages have a fixed layout, so each is a few struct calls here.
 The bytes are exactly what mcap_ros2 writes (tests/test_session_files.py checks it field for field), so
 every ROS 2 reader decodes them the same way.
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Sequence
+from typing import NamedTuple
 
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE
 _ZEROS9 = (0.0,) * 9  # a covariance left unknown (sensor_msgs/Imu: all zero)
@@ -111,3 +113,114 @@ def tf_message(ns: int, transforms: Sequence[tuple[str, str, Sequence[float], Se
         b.string(child)
         b.doubles((*map(float, xyz), *map(float, quat)))
     return b.getvalue()
+
+
+# -- reading: the same layouts back, as light attribute views (what load_session reads of a message) -----
+
+
+class Time(NamedTuple):
+    sec: int
+    nanosec: int
+
+
+class Header(NamedTuple):
+    stamp: Time
+    frame_id: str
+
+
+class Vector3(NamedTuple):
+    x: float
+    y: float
+    z: float
+
+
+class Quaternion(NamedTuple):
+    x: float
+    y: float
+    z: float
+    w: float
+
+
+class Imu(NamedTuple):
+    header: Header
+    orientation: Quaternion
+    angular_velocity: Vector3
+    linear_acceleration: Vector3
+
+
+class Vector3Stamped(NamedTuple):
+    header: Header
+    vector: Vector3
+
+
+class JointState(NamedTuple):
+    header: Header
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+
+
+_HEAD = struct.Struct("<iII")  # a header's stamp and the length of its frame_id
+_IMU_BODY = struct.Struct("<4d9d3d9d3d9d")
+_VECTOR = struct.Struct("<3d")
+
+
+def _payload(data: bytes) -> memoryview:
+    if data[:4] != ENCAPSULATION:
+        raise ValueError(f"not little-endian CDR (encapsulation {bytes(data[:4]).hex()})")
+    return memoryview(data)[4:]
+
+
+def _header(m: memoryview) -> tuple[Header, int]:
+    """The std_msgs/Header at the payload's start, and the offset after it."""
+    sec, nanosec, n = _HEAD.unpack_from(m, 0)
+    return Header(Time(sec, nanosec), bytes(m[12 : 11 + n]).decode()), 12 + n
+
+
+def _aligned(pos: int, n: int) -> int:
+    return pos + -pos % n
+
+
+def read_imu(data: bytes) -> Imu:
+    """sensor_msgs/msg/Imu (covariances are not kept: ours are all zero)."""
+    m = _payload(data)
+    header, pos = _header(m)
+    v = _IMU_BODY.unpack_from(m, _aligned(pos, 8))
+    return Imu(header, Quaternion(*v[0:4]), Vector3(*v[13:16]), Vector3(*v[25:28]))
+
+
+def read_vector3_stamped(data: bytes) -> Vector3Stamped:
+    """geometry_msgs/msg/Vector3Stamped."""
+    m = _payload(data)
+    header, pos = _header(m)
+    return Vector3Stamped(header, Vector3(*_VECTOR.unpack_from(m, _aligned(pos, 8))))
+
+
+def read_joint_state(data: bytes) -> JointState:
+    """sensor_msgs/msg/JointState (efforts are not kept: ours are empty)."""
+    m = _payload(data)
+    header, pos = _header(m)
+    pos = _aligned(pos, 4)
+    (count,) = _U32.unpack_from(m, pos)
+    pos += 4
+    names = []
+    for _ in range(count):
+        pos = _aligned(pos, 4)
+        (n,) = _U32.unpack_from(m, pos)
+        names.append(bytes(m[pos + 4 : pos + 3 + n]).decode())
+        pos += 4 + n
+    arrays = []
+    for _ in range(2):  # position, velocity
+        pos = _aligned(pos, 4)
+        (n,) = _U32.unpack_from(m, pos)
+        pos = _aligned(pos + 4, 8) if n else pos + 4
+        arrays.append(struct.unpack_from(f"<{n}d", m, pos))
+        pos += 8 * n
+    return JointState(header, tuple(names), arrays[0], arrays[1])
+
+
+READERS = {  # ROS 2 type -> reader of our layout
+    "sensor_msgs/msg/Imu": read_imu,
+    "geometry_msgs/msg/Vector3Stamped": read_vector3_stamped,
+    "sensor_msgs/msg/JointState": read_joint_state,
+}

@@ -26,7 +26,7 @@ from rosbags.typesys import get_typestore
 from hapticli.config.arm import ArmConfig, arm_from_text
 from hapticli.errors import InputError
 from hapticli.hardware.bno055_frame import unwrap_sequence
-from hapticli.session import schema
+from hapticli.session import cdr, schema
 from hapticli.session.schema import Topic, stamp_ns
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -125,10 +125,11 @@ def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
 
 
 class _TypestoreDecoderFactory(McapDecoderFactory):
-    """CDR messages of the types our writer uses, through the rosbags typestore's generated deserialisers
-    (a quarter of mcap_ros2's dynamic decoder's time: loading a 100-contact session took 5 s). Only for a
+    """CDR messages of the types our writer uses: the per-frame ones (IMU, joint states) by session/cdr.py's
+    fixed-layout readers (light views of the fields the loader reads), the rest through the rosbags
+    typestore's generated deserialisers (a quarter of mcap_ros2's dynamic decoder's time). Only for a
     schema whose definition is exactly the one we write; anything else goes on to mcap_ros2's decoder,
-    which follows the file's own definitions."""
+    which follows the file's own definitions. A message that is not little-endian CDR goes to rosbags."""
 
     def decoder_for(self, message_encoding: str, schema_record: Schema | None):
         if message_encoding != "cdr" or schema_record is None or schema_record.encoding != "ros2msg":
@@ -137,7 +138,10 @@ class _TypestoreDecoderFactory(McapDecoderFactory):
         if name not in _OUR_TYPES or schema_record.data != schema.msgdef(name).encode():
             return None
         store = get_typestore(schema.STORE)
-        return lambda data: store.deserialize_cdr(data, name)
+        fixed = cdr.READERS.get(name)
+        if fixed is None:
+            return lambda data: store.deserialize_cdr(data, name)
+        return lambda data: fixed(data) if data[:4] == cdr.ENCAPSULATION else store.deserialize_cdr(data, name)
 
 
 _OUR_TYPES = {t.msgtype for t in schema.TOPICS}
