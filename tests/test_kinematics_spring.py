@@ -84,3 +84,22 @@ def test_contact_estimate_for_a_pad_flat_on_a_tilted_floor(sensor):
     # the pad centre slid downhill (towards -x here, where the face turned) by L(1-cos)/theta
     th = np.radians(30)
     assert point[0] == pytest.approx(-L * (1 - np.cos(th)) / th, abs=1e-12)
+
+
+def test_pad_pose_matches_scipy_and_broadcasts(sensor):
+    """The compiled pad pose against scipy's rotations, with a turned mount, over mixed leading shapes."""
+    from dataclasses import replace
+
+    mounted = replace(sensor, mount_rpy=np.array([0.3, -0.2, 1.1]))
+    rng = np.random.default_rng(8)
+    R_tip = Rotation.random((4 * 5), random_state=9).as_matrix().reshape(4, 5, 3, 3)
+    p_tip = rng.normal(size=3)  # one tip position for all
+    bends = np.column_stack([rng.uniform(-0.6, 0.6, (5, 2)), rng.normal(size=5)])  # twist to be dropped
+    R_s, p_pad = pad_pose(mounted, R_tip, p_tip, bends)
+    assert R_s.shape == (4, 5, 3, 3) and p_pad.shape == (4, 5, 3)
+    mount = Rotation.from_euler("xyz", mounted.mount_rpy).as_matrix()
+    untwisted = bends * [1.0, 1.0, 0.0]
+    expected_R = R_tip @ Rotation.from_rotvec(untwisted).as_matrix() @ mount
+    expected_p = p_tip + np.einsum("...ij,...j->...i", R_tip, arc_offset(untwisted, L))
+    np.testing.assert_allclose(R_s, expected_R, atol=1e-14)
+    np.testing.assert_allclose(p_pad, expected_p, atol=1e-15)

@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from hapticli.config.arm import SensorConfig
-from hapticli.kinematics.rotations import matrix_rotvec, rotvec_matrix, rpy_matrix
+from hapticli.kinematics.rotations import _rotvec_matrix_kernel, matrix_rotvec, rpy_matrix
 
 _EPS = 1e-9
 
@@ -74,12 +74,41 @@ def pad_pose(
     (R_tip, p_tip) in the base and a bend rotation in the fingertip frame (None or zeros: unbent)."""
     R_tip = np.asarray(R_tip, dtype=float)
     p_tip = np.asarray(p_tip, dtype=float)
-    if bend is None:
-        bend = np.zeros(p_tip.shape)
-    b = np.asarray(bend, dtype=float)
-    b = b - b[..., 2:3] * np.array([0.0, 0.0, 1.0])
-    R_sensor = R_tip @ rotvec_matrix(b) @ mount_rotation(sensor)
-    p_pad = p_tip + np.einsum("...ij,...j->...i", R_tip, arc_offset(b, sensor.spring_length))
+    b = np.zeros(p_tip.shape) if bend is None else np.asarray(bend, dtype=float)
+    lead = R_tip.shape[:-2]
+    if not lead == p_tip.shape[:-1] == b.shape[:-1]:
+        lead = np.broadcast_shapes(lead, p_tip.shape[:-1], b.shape[:-1])
+        R_tip, p_tip, b = (np.broadcast_to(a, (*lead, *a.shape[-k:])) for a, k in ((R_tip, 2), (p_tip, 1), (b, 1)))
+    R_sensor, p_pad = _pad_pose_kernel(np.ascontiguousarray(R_tip).reshape(-1, 3, 3),
+                                       np.ascontiguousarray(p_tip).reshape(-1, 3),
+                                       np.ascontiguousarray(b).reshape(-1, 3), mount_rotation(sensor),
+                                       float(sensor.spring_length))  # fmt: skip
+    return R_sensor.reshape(*lead, 3, 3), p_pad.reshape(*lead, 3)
+
+
+@njit(cache=True)
+def _pad_pose_kernel(
+    R_tip: np.ndarray, p_tip: np.ndarray, bend: np.ndarray, mount: np.ndarray, length: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """R_tip R(b) mount and p_tip + R_tip arc(b) for (N,...) poses, the bend's twist about the finger
+    dropped (compiled: the simulator asks at every frame)."""
+    b = bend.copy()
+    b[:, 2] = 0.0
+    Rb = _rotvec_matrix_kernel(b)
+    arc = _unit_arc_kernel(b)
+    R_sensor, p_pad = np.empty((len(b), 3, 3)), np.empty((len(b), 3))
+    T = np.empty((3, 3))
+    for k in range(len(b)):
+        R = R_tip[k]
+        for i in range(3):
+            for j in range(3):
+                T[i, j] = R[i, 0] * Rb[k, 0, j] + R[i, 1] * Rb[k, 1, j] + R[i, 2] * Rb[k, 2, j]
+        for i in range(3):
+            for j in range(3):
+                R_sensor[k, i, j] = T[i, 0] * mount[0, j] + T[i, 1] * mount[1, j] + T[i, 2] * mount[2, j]
+        a = length * arc[k]
+        for i in range(3):
+            p_pad[k, i] = p_tip[k, i] + (R[i, 0] * a[0] + R[i, 1] * a[1] + R[i, 2] * a[2])
     return R_sensor, p_pad
 
 

@@ -37,8 +37,7 @@ from numba import njit
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import ConfigError
 from hapticli.kinematics.chain import forward
-from hapticli.kinematics.rotations import cross
-from hapticli.kinematics.spring import arc_offset, face_direction, mount_rotation, pad_pose
+from hapticli.kinematics.spring import _pad_pose_kernel, _unit_arc_kernel, mount_rotation, pad_pose
 from hapticli.sim.config import SimConfig
 from hapticli.sim.objects import object_mesh, place_on_table
 
@@ -171,6 +170,11 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def _matvec(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.array([_dot(R[0], v), _dot(R[1], v), _dot(R[2], v)])
+
+
+@njit(cache=True)
 def _first_hit_kernel(
     v0: np.ndarray,
     e1: np.ndarray,
@@ -232,6 +236,41 @@ def _on_surface_kernel(
     return False
 
 
+@njit(cache=True)
+def _settle_kernel(
+    R_tip: np.ndarray,
+    p_tip: np.ndarray,
+    point: np.ndarray,
+    n: np.ndarray,
+    max_bend: float,
+    pad_radius: float,
+    mount: np.ndarray,
+    face_axis: np.ndarray,
+    length: float,
+) -> tuple[np.ndarray, bool, float, np.ndarray, np.ndarray]:
+    """World._settle's geometry: the bend that lays the pad on the plane (clamped to max_bend: then it rests
+    on its rim, pad_radius from the centre towards the plane), the pad-centre offset per metre of arc G, and
+    the arc length that reaches the plane (inf if the pad cannot)."""
+    z = R_tip[:, 2].copy()
+    theta = math.acos(min(1.0, max(-1.0, _dot(-n, z))))
+    axis = _cross(z, -n)
+    na = math.sqrt(_dot(axis, axis))
+    axis_tip = _matvec(R_tip.T, axis) / na if na > 1e-12 else np.zeros(3)
+    clamped = theta > max_bend
+    bend = axis_tip * min(theta, max_bend)
+    G = _matvec(R_tip, _unit_arc_kernel(bend.reshape(1, 3))[0])
+    rim = np.zeros(3)
+    if clamped:
+        R_s, _ = _pad_pose_kernel(R_tip.reshape(1, 3, 3).copy(), p_tip.reshape(1, 3).copy(), bend.reshape(1, 3),
+                                  mount, length)  # fmt: skip
+        f = _matvec(R_s[0], face_axis)
+        e = -n - _dot(-n, f) * f
+        rim = pad_radius * e / math.sqrt(_dot(e, e))
+    denom = _dot(n, G)
+    arc = _dot(n, point - p_tip - rim) / denom if denom < -1e-9 else np.inf
+    return bend, clamped, arc, G, rim
+
+
 class World:
     """Object + table + true arm + spring pad. Not thread-safe for stepping (one caller, the emulated
     Arduino's thread); completed_contacts() may be called from another thread."""
@@ -282,23 +321,10 @@ class World:
 
     def _settle(self, R_tip: np.ndarray, p_tip: np.ndarray, point: np.ndarray, n: np.ndarray):
         """Bend, clamping, arc length and contact point of the pad pressed onto the plane (point, n)."""
-        z = R_tip[:, 2]
-        theta = float(np.arccos(min(1.0, max(-1.0, float(-n @ z)))))
-        axis = cross(z, -n)
-        na = float(np.linalg.norm(axis))
-        axis_tip = R_tip.T @ axis / na if na > 1e-12 else np.zeros(3)
-        clamped = theta > self.sensor.max_bend
-        bend = axis_tip * min(theta, self.sensor.max_bend)
-        G = R_tip @ arc_offset(bend, 1.0)  # pad centre offset per metre of arc
-        rim = np.zeros(3)
-        if clamped:
-            R_s, _ = pad_pose(self.sensor, R_tip, p_tip, bend)
-            f = face_direction(self.sensor, R_s)
-            e = -n - (-n @ f) * f
-            rim = self.spring.pad_radius * e / np.linalg.norm(e)
-        denom = float(n @ G)
-        arc = float(n @ (point - p_tip - rim)) / denom if denom < -1e-9 else np.inf
-        return bend, clamped, arc, G, rim
+        bend, clamped, arc, G, rim = _settle_kernel(R_tip, p_tip, point, n, self.sensor.max_bend,
+                                                    self.spring.pad_radius, mount_rotation(self.sensor),
+                                                    self.sensor.face_axis, self.sensor.spring_length)  # fmt: skip
+        return bend, bool(clamped), float(arc), G, rim
 
     # ---------------------------------------------------------------- stepping
     def step(self, t: float, q: np.ndarray) -> PadState:
