@@ -50,6 +50,11 @@ class _Chain:
     tip_R: np.ndarray
     tip_p: np.ndarray
 
+    @property
+    def walk(self) -> tuple[np.ndarray, ...]:
+        """What the compiled walk needs, in its order: origin rotations and positions, K, K^2, the tip."""
+        return self.origin_R, self.origin_p, self.K, self.K2, self.tip_R, self.tip_p
+
 
 _CACHE: dict[int, tuple[ArmConfig, _Chain]] = {}
 
@@ -88,22 +93,17 @@ def _walk(arm: ArmConfig, qb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     """Joint frames (after each joint's rotation) and the tip, all in the base frame, for (N,J) angles:
     R (N,J,3,3), p (N,J,3), R_tip (N,3,3), p_tip (N,3)."""
     ch = _chain(arm)
-    return _walk_kernel(np.ascontiguousarray(qb), ch.origin_R, ch.origin_p, ch.K, ch.K2, ch.tip_R, ch.tip_p)
+    return _walk_kernel(np.ascontiguousarray(qb), ch.walk)
 
 
 @njit(cache=True)
 def _walk_kernel(
-    q: np.ndarray,
-    Ro: np.ndarray,
-    origin_p: np.ndarray,
-    K: np.ndarray,
-    K2: np.ndarray,
-    tip_R: np.ndarray,
-    tip_p: np.ndarray,
+    q: np.ndarray, chain: tuple[np.ndarray, ...]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The chain's product of transforms as compiled loops: one pose is the inner loop of inverse
     kinematics, the simulator and the streaming detector, where numpy's per-call cost on 3x3 matrices is
-    ten times the arithmetic; a batch is a session's worth of IMU samples. Ro: the origins' rotations."""
+    ten times the arithmetic; a batch is a session's worth of IMU samples. chain: _Chain.walk."""
+    Ro, origin_p, K, K2, tip_R, tip_p = chain
     n, dof = q.shape
     Rs, ps = np.empty((n, dof, 3, 3)), np.empty((n, dof, 3))
     R_tip, p_tip = np.empty((n, 3, 3)), np.empty((n, 3))
@@ -209,8 +209,8 @@ def _newton(
     step away from the joint limits); None if a step leaves the joint limits or it does not converge within
     the tolerances (the bounded solver takes over). Compiled: this is every sample of every planned path."""
     ch = _chain(arm)
-    q, ok = _newton_kernel(np.asarray(q0, dtype=float), arm.lower, arm.upper, p_t, z_t, ch.origin_R, ch.origin_p,
-                           ch.K, ch.K2, ch.tip_R, ch.tip_p, ch.axes, tol_position, tol_angle)  # fmt: skip
+    q, ok = _newton_kernel(np.asarray(q0, dtype=float), arm.lower, arm.upper, p_t, z_t, ch.walk, ch.axes,
+                           tol_position, tol_angle)  # fmt: skip
     return q if ok else None
 
 
@@ -221,12 +221,7 @@ def _newton_kernel(
     hi: np.ndarray,
     p_t: np.ndarray,
     z_t: np.ndarray,
-    Ro: np.ndarray,
-    origin_p: np.ndarray,
-    K: np.ndarray,
-    K2: np.ndarray,
-    tip_R: np.ndarray,
-    tip_p: np.ndarray,
+    chain: tuple[np.ndarray, ...],
     axes: np.ndarray,
     tol_position: float,
     tol_angle: float,
@@ -234,7 +229,7 @@ def _newton_kernel(
     dof = len(q0)
     q = np.minimum(np.maximum(q0, lo), hi)
     for k in range(NEWTON_STEPS):
-        r, J, _ = _residual_kernel(q, p_t, z_t, Ro, origin_p, K, K2, tip_R, tip_p, axes)
+        r, J, _ = _residual_kernel(q, p_t, z_t, chain, axes)
         dq = np.linalg.lstsq(J, -r, rcond=1e-9)[0]
         if k == 0:  # the limit-avoidance step (see _limit_avoidance_kernel)
             dq = dq + _limit_avoidance_kernel(J, q, lo, hi)
@@ -244,7 +239,7 @@ def _newton_kernel(
                 return q, False
         if np.max(np.abs(dq)) < 1e-11:
             break
-    r, _, z = _residual_kernel(q, p_t, z_t, Ro, origin_p, K, K2, tip_R, tip_p, axes)
+    r, _, z = _residual_kernel(q, p_t, z_t, chain, axes)
     e_pos = math.sqrt(r[0] ** 2 + r[1] ** 2 + r[2] ** 2)
     e_ang = math.acos(min(1.0, max(-1.0, z[0] * z_t[0] + z[1] * z_t[1] + z[2] * z_t[2])))
     return q, e_pos <= tol_position and e_ang <= tol_angle
@@ -252,20 +247,11 @@ def _newton_kernel(
 
 @njit(cache=True)
 def _residual_kernel(
-    q: np.ndarray,
-    p_t: np.ndarray,
-    z_t: np.ndarray,
-    Ro: np.ndarray,
-    origin_p: np.ndarray,
-    K: np.ndarray,
-    K2: np.ndarray,
-    tip_R: np.ndarray,
-    tip_p: np.ndarray,
-    axes: np.ndarray,
+    q: np.ndarray, p_t: np.ndarray, z_t: np.ndarray, chain: tuple[np.ndarray, ...], axes: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """_Residual's r and J (position error, weighted direction error, their Jacobian: dz/dq_i = w_i x z) and
     the finger direction z."""
-    Rs, ps, R_tip, p_tip = _walk_kernel(q.reshape(1, -1), Ro, origin_p, K, K2, tip_R, tip_p)
+    Rs, ps, R_tip, p_tip = _walk_kernel(q.reshape(1, -1), chain)
     dof = len(q)
     z = R_tip[0, :, 2].copy()
     r = np.empty(6)
