@@ -19,7 +19,8 @@ from scipy.optimize import least_squares
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import HapticliError
-from hapticli.kinematics.rotations import cross, rpy_matrix, skew
+from hapticli.kinematics.memo import per_object
+from hapticli.kinematics.rotations import cross3, dot3, matvec3, rpy_matrix, skew
 
 # Length that turns the finger-direction error (unitless) into metres in the IK residual: 1 rad of
 # direction error weighs like 0.1 m of position error, about the size of the arms' last links.
@@ -56,18 +57,12 @@ class _Chain:
         return self.origin_R, self.origin_p, self.K, self.K2, self.tip_R, self.tip_p
 
 
-_CACHE: dict[int, tuple[ArmConfig, _Chain]] = {}
-
-
+@per_object
 def _chain(arm: ArmConfig) -> _Chain:
-    """The arm's fixed transforms, built once per ArmConfig object (the cache keeps the arm alive, so an id
-    is never reused for another arm)."""
-    hit = _CACHE.get(id(arm))
-    if hit is not None and hit[0] is arm:
-        return hit[1]
+    """The arm's fixed transforms, built once per ArmConfig object."""
     axes = np.stack([j.axis for j in arm.joints])
     K = skew(axes)
-    chain = _Chain(
+    return _Chain(
         origin_R=np.stack([rpy_matrix(j.origin_rpy) for j in arm.joints]),
         origin_p=np.stack([j.origin_xyz for j in arm.joints]),
         axes=axes,
@@ -76,8 +71,6 @@ def _chain(arm: ArmConfig) -> _Chain:
         tip_R=rpy_matrix(arm.tip_rpy),
         tip_p=np.asarray(arm.tip_xyz, dtype=float),
     )
-    _CACHE[id(arm)] = (arm, chain)
-    return chain
 
 
 def _as_batch(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -157,21 +150,26 @@ def jacobian(arm: ArmConfig, q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape != (arm.dof,):
         raise ValueError(f"jacobian takes one joint vector of {arm.dof} angles, got shape {q.shape}")
-    return _pose_and_jacobian(arm, q)[2]
-
-
-def _pose_and_jacobian(arm: ArmConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Tip rotation, position and the geometric Jacobian for one joint vector (the inner loop of inverse
-    kinematics): column i is (a_i x (p_tip - o_i), a_i) for joint i's axis a_i and origin o_i in the base
-    (its own rotation leaves the axis where it is, so the frame after the joint serves)."""
     ch = _chain(arm)
-    Rs, ps, R_tip, p_tip = _walk(arm, q[None, :])
-    a = np.einsum("jrc,jc->jr", Rs[0], ch.axes)
-    return R_tip[0], p_tip[0], np.vstack([cross(a, p_tip[0] - ps[0]).T, a.T])
+    Rs, ps, _, p_tip = _walk(arm, q[None, :])
+    return _jacobian_kernel(Rs[0], ps[0], p_tip[0], ch.axes)
+
+
+@njit(cache=True)
+def _jacobian_kernel(Rs: np.ndarray, ps: np.ndarray, p_tip: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """Column i is (a_i x (p_tip - o_i), a_i) for joint i's axis a_i and origin o_i in the base, from one
+    walk's joint frames (a joint's own rotation leaves its axis where it is, so the frame after it serves)."""
+    J = np.empty((6, len(axes)))
+    for i in range(len(axes)):
+        a = matvec3(Rs[i], axes[i])
+        J[:3, i] = cross3(a, p_tip - ps[i])
+        J[3:, i] = a
+    return J
 
 
 class _Residual:
-    """Position error and weighted finger-direction error, with the Jacobian from the same FK walk."""
+    """Position error and weighted finger-direction error, with the Jacobian from the same FK walk
+    (_residual_kernel), for the bounded solvers; the warm-started Gauss-Newton steps use the kernel directly."""
 
     def __init__(self, arm: ArmConfig, p_t: np.ndarray, z_t: np.ndarray) -> None:
         self.arm, self.p_t, self.z_t = arm, p_t, z_t
@@ -180,13 +178,9 @@ class _Residual:
     def _eval(self, q: np.ndarray) -> None:
         if self._q is not None and np.array_equal(q, self._q):
             return
-        R, p, J = _pose_and_jacobian(self.arm, q)
-        z = R[:, 2]
-        self.r = np.concatenate([p - self.p_t, DIRECTION_WEIGHT * (z - self.z_t)])
-        dz = cross(J[3:].T, z).T  # dz/dq_i = w_i x z
-        self.J = np.vstack([J[:3], DIRECTION_WEIGHT * dz])
-        self.e_pos = float(np.linalg.norm(p - self.p_t))
-        self.e_ang = float(np.arccos(min(1.0, max(-1.0, float(z @ self.z_t)))))
+        ch = _chain(self.arm)
+        self.r, self.J, z = _residual_kernel(np.asarray(q, dtype=float), self.p_t, self.z_t, ch.walk, ch.axes)
+        self.e_pos, self.e_ang = _errors_kernel(self.r, z, self.z_t)
         self._q = q.copy()
 
     def residual(self, q: np.ndarray) -> np.ndarray:
@@ -240,9 +234,14 @@ def _newton_kernel(
         if np.max(np.abs(dq)) < 1e-11:
             break
     r, _, z = _residual_kernel(q, p_t, z_t, chain, axes)
-    e_pos = math.sqrt(r[0] ** 2 + r[1] ** 2 + r[2] ** 2)
-    e_ang = math.acos(min(1.0, max(-1.0, z[0] * z_t[0] + z[1] * z_t[1] + z[2] * z_t[2])))
+    e_pos, e_ang = _errors_kernel(r, z, z_t)
     return q, e_pos <= tol_position and e_ang <= tol_angle
+
+
+@njit(cache=True)
+def _errors_kernel(r: np.ndarray, z: np.ndarray, z_t: np.ndarray) -> tuple[float, float]:
+    """Position error (m) and finger-direction error (rad) of a residual and its finger direction."""
+    return math.sqrt(r[0] ** 2 + r[1] ** 2 + r[2] ** 2), math.acos(min(1.0, max(-1.0, dot3(z, z_t))))
 
 
 @njit(cache=True)
@@ -252,20 +251,13 @@ def _residual_kernel(
     """_Residual's r and J (position error, weighted direction error, their Jacobian: dz/dq_i = w_i x z) and
     the finger direction z."""
     Rs, ps, R_tip, p_tip = _walk_kernel(q.reshape(1, -1), chain)
-    dof = len(q)
     z = R_tip[0, :, 2].copy()
     r = np.empty(6)
     r[:3] = p_tip[0] - p_t
     r[3:] = DIRECTION_WEIGHT * (z - z_t)
-    J = np.empty((6, dof))
-    for i in range(dof):
-        R, w = Rs[0, i], axes[i]  # the axis is the same before and after the joint's own rotation
-        a = np.array([R[m, 0] * w[0] + R[m, 1] * w[1] + R[m, 2] * w[2] for m in range(3)])
-        d = p_tip[0] - ps[0, i]
-        J[0, i], J[1, i], J[2, i] = a[1] * d[2] - a[2] * d[1], a[2] * d[0] - a[0] * d[2], a[0] * d[1] - a[1] * d[0]
-        J[3, i] = DIRECTION_WEIGHT * (a[1] * z[2] - a[2] * z[1])
-        J[4, i] = DIRECTION_WEIGHT * (a[2] * z[0] - a[0] * z[2])
-        J[5, i] = DIRECTION_WEIGHT * (a[0] * z[1] - a[1] * z[0])
+    J = _jacobian_kernel(Rs[0], ps[0], p_tip[0], axes)
+    for i in range(len(q)):  # the direction rows: dz/dq_i = w_i x z, weighted
+        J[3:, i] = DIRECTION_WEIGHT * cross3(J[3:, i], z)
     return r, J, z
 
 

@@ -13,9 +13,6 @@ import numpy as np
 from numba import njit
 from scipy.spatial.transform import Rotation
 
-IDENTITY = np.eye(3)  # read-only: the per-sample paths add to it instead of building one per call
-IDENTITY.setflags(write=False)
-
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
     """URDF fixed-axis roll (x), pitch (y), yaw (z): Rz(yaw) Ry(pitch) Rx(roll), (3,3)."""
@@ -30,18 +27,22 @@ def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
     )
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross products over the last axis, broadcasting (np.cross's axis handling costs more than the
-    arithmetic of one or a few vectors; the same products and differences, so the same result)."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
+@njit(cache=True)
+def dot3(a: np.ndarray, b: np.ndarray) -> float:
+    """a . b of two 3-vectors, inside compiled kernels."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True)
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors, inside compiled kernels."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+@njit(cache=True)
+def matvec3(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R v of a 3x3 matrix and a 3-vector, inside compiled kernels."""
+    return np.array([dot3(R[0], v), dot3(R[1], v), dot3(R[2], v)])
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -57,11 +58,11 @@ def skew(v: np.ndarray) -> np.ndarray:
 def rotvec_matrix(rotvec: np.ndarray) -> np.ndarray:
     """Rotation matrices (...,3,3) from rotation vectors (...,3) (Rodrigues, series near zero)."""
     v = np.asarray(rotvec, dtype=float)
-    return _rotvec_matrix_kernel(np.ascontiguousarray(v).reshape(-1, 3)).reshape(*v.shape[:-1], 3, 3)
+    return rotvec_matrix_kernel(np.ascontiguousarray(v).reshape(-1, 3)).reshape(*v.shape[:-1], 3, 3)
 
 
 @njit(cache=True)
-def _rotvec_matrix_kernel(v: np.ndarray) -> np.ndarray:
+def rotvec_matrix_kernel(v: np.ndarray) -> np.ndarray:
     """(N,3) -> (N,3,3): R = I + a K + b K^2 with K = [v]x, a = sin(t)/t, b = (1 - cos t)/t^2."""
     out = np.empty((v.shape[0], 3, 3))
     for k in range(v.shape[0]):

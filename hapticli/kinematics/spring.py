@@ -23,36 +23,30 @@ import numpy as np
 from numba import njit
 
 from hapticli.config.arm import SensorConfig
-from hapticli.kinematics.rotations import _rotvec_matrix_kernel, matrix_rotvec, rpy_matrix
+from hapticli.kinematics.memo import per_object
+from hapticli.kinematics.rotations import matrix_rotvec, matvec3, rotvec_matrix_kernel, rpy_matrix
 
 _EPS = 1e-9
 
 
+@per_object
 def mount_rotation(sensor: SensorConfig) -> np.ndarray:
     """The sensor body frame in the fingertip frame in the neutral (unbent) pose, (3,3), read-only; made
-    once per SensorConfig object (the per-sample paths ask at 100 Hz; the cache keeps the sensor alive,
-    so an id is never reused for another one)."""
-    hit = _MOUNTS.get(id(sensor))
-    if hit is not None and hit[0] is sensor:
-        return hit[1]
+    once per SensorConfig object."""
     R = rpy_matrix(np.asarray(sensor.mount_rpy, dtype=float))
     R.setflags(write=False)
-    _MOUNTS[id(sensor)] = (sensor, R)
     return R
-
-
-_MOUNTS: dict[int, tuple[SensorConfig, np.ndarray]] = {}
 
 
 def arc_offset(bend: np.ndarray, length: float | np.ndarray) -> np.ndarray:
     """Pad centre in the fingertip frame for bend rotation(s) `bend` (...,3) and spring (arc) length(s)."""
     b = np.asarray(bend, dtype=float)
-    unit = _unit_arc_kernel(np.ascontiguousarray(b).reshape(-1, 3)).reshape(b.shape)
+    unit = unit_arc_kernel(np.ascontiguousarray(b).reshape(-1, 3)).reshape(b.shape)
     return np.asarray(length, dtype=float)[..., None] * unit
 
 
 @njit(cache=True)
-def _unit_arc_kernel(b: np.ndarray) -> np.ndarray:
+def unit_arc_kernel(b: np.ndarray) -> np.ndarray:
     """(N,3) bends -> (N,3) pad centres on an arc of unit length (compiled: the simulator asks at 100 Hz)."""
     out = np.empty((b.shape[0], 3))
     for k in range(b.shape[0]):
@@ -79,7 +73,7 @@ def pad_pose(
     if not lead == p_tip.shape[:-1] == b.shape[:-1]:
         lead = np.broadcast_shapes(lead, p_tip.shape[:-1], b.shape[:-1])
         R_tip, p_tip, b = (np.broadcast_to(a, (*lead, *a.shape[-k:])) for a, k in ((R_tip, 2), (p_tip, 1), (b, 1)))
-    R_sensor, p_pad = _pad_pose_kernel(np.ascontiguousarray(R_tip).reshape(-1, 3, 3),
+    R_sensor, p_pad = pad_pose_kernel(np.ascontiguousarray(R_tip).reshape(-1, 3, 3),
                                        np.ascontiguousarray(p_tip).reshape(-1, 3),
                                        np.ascontiguousarray(b).reshape(-1, 3), mount_rotation(sensor),
                                        float(sensor.spring_length))  # fmt: skip
@@ -87,15 +81,15 @@ def pad_pose(
 
 
 @njit(cache=True)
-def _pad_pose_kernel(
+def pad_pose_kernel(
     R_tip: np.ndarray, p_tip: np.ndarray, bend: np.ndarray, mount: np.ndarray, length: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """R_tip R(b) mount and p_tip + R_tip arc(b) for (N,...) poses, the bend's twist about the finger
     dropped (compiled: the simulator asks at every frame)."""
     b = bend.copy()
     b[:, 2] = 0.0
-    Rb = _rotvec_matrix_kernel(b)
-    arc = _unit_arc_kernel(b)
+    Rb = rotvec_matrix_kernel(b)
+    arc = unit_arc_kernel(b)
     R_sensor, p_pad = np.empty((len(b), 3, 3)), np.empty((len(b), 3))
     T = np.empty((3, 3))
     for k in range(len(b)):
@@ -106,9 +100,7 @@ def _pad_pose_kernel(
         for i in range(3):
             for j in range(3):
                 R_sensor[k, i, j] = T[i, 0] * mount[0, j] + T[i, 1] * mount[1, j] + T[i, 2] * mount[2, j]
-        a = length * arc[k]
-        for i in range(3):
-            p_pad[k, i] = p_tip[k, i] + (R[i, 0] * a[0] + R[i, 1] * a[1] + R[i, 2] * a[2])
+        p_pad[k] = p_tip[k] + matvec3(R, length * arc[k])
     return R_sensor, p_pad
 
 

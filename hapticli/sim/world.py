@@ -37,7 +37,8 @@ from numba import njit
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import ConfigError
 from hapticli.kinematics.chain import forward
-from hapticli.kinematics.spring import _pad_pose_kernel, _unit_arc_kernel, mount_rotation, pad_pose
+from hapticli.kinematics.rotations import cross3, dot3, matvec3
+from hapticli.kinematics.spring import mount_rotation, pad_pose, pad_pose_kernel, unit_arc_kernel
 from hapticli.sim.config import SimConfig
 from hapticli.sim.objects import object_mesh, place_on_table
 
@@ -160,21 +161,6 @@ def _box_filter_kernel(lo: np.ndarray, hi: np.ndarray, cand: np.ndarray, box_lo:
 
 
 @njit(cache=True)
-def _dot(a: np.ndarray, b: np.ndarray) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-@njit(cache=True)
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-@njit(cache=True)
-def _matvec(R: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.array([_dot(R[0], v), _dot(R[1], v), _dot(R[2], v)])
-
-
-@njit(cache=True)
 def _first_hit_kernel(
     v0: np.ndarray,
     e1: np.ndarray,
@@ -192,16 +178,16 @@ def _first_hit_kernel(
     through the top of a box)."""
     best, best_s = -1, np.inf
     for c in cand:
-        if _dot(normals[c], d) >= 0.0:
+        if dot3(normals[c], d) >= 0.0:
             continue  # front faces only
-        pvec = _cross(d, e2[c])
-        det = _dot(e1[c], pvec)
+        pvec = cross3(d, e2[c])
+        det = dot3(e1[c], pvec)
         if abs(det) <= 1e-15:
             continue
         tvec = origin - v0[c]
-        qvec = _cross(tvec, e1[c])
+        qvec = cross3(tvec, e1[c])
         inv = 1.0 / det
-        u, v, s = _dot(tvec, pvec) * inv, _dot(qvec, d) * inv, _dot(e2[c], qvec) * inv
+        u, v, s = dot3(tvec, pvec) * inv, dot3(qvec, d) * inv, dot3(e2[c], qvec) * inv
         if u >= -_EDGE_EPS and v >= -_EDGE_EPS and u + v <= 1 + _EDGE_EPS and 0 <= s <= length and s < best_s:
             best, best_s = c, s
     return best, best_s
@@ -222,12 +208,12 @@ def _on_surface_kernel(
     for c in cand:
         a, b, n = e1[c], e2[c], normals[c]
         dv = point - v0[c]
-        dist = _dot(dv, n)
+        dist = dot3(dv, n)
         if abs(dist) > tol:
             continue
         p = dv - dist * n  # projection into the triangle's plane
-        d11, d12, d22 = _dot(a, a), _dot(a, b), _dot(b, b)
-        p1, p2 = _dot(p, a), _dot(p, b)
+        d11, d12, d22 = dot3(a, a), dot3(a, b), dot3(b, b)
+        p1, p2 = dot3(p, a), dot3(p, b)
         den = d11 * d22 - d12 * d12
         u, v = (d22 * p1 - d12 * p2) / den, (d11 * p2 - d12 * p1) / den
         eps = tol / math.sqrt(max(d11, d22))
@@ -252,22 +238,22 @@ def _settle_kernel(
     on its rim, pad_radius from the centre towards the plane), the pad-centre offset per metre of arc G, and
     the arc length that reaches the plane (inf if the pad cannot)."""
     z = R_tip[:, 2].copy()
-    theta = math.acos(min(1.0, max(-1.0, _dot(-n, z))))
-    axis = _cross(z, -n)
-    na = math.sqrt(_dot(axis, axis))
-    axis_tip = _matvec(R_tip.T, axis) / na if na > 1e-12 else np.zeros(3)
+    theta = math.acos(min(1.0, max(-1.0, dot3(-n, z))))
+    axis = cross3(z, -n)
+    na = math.sqrt(dot3(axis, axis))
+    axis_tip = matvec3(R_tip.T, axis) / na if na > 1e-12 else np.zeros(3)
     clamped = theta > max_bend
     bend = axis_tip * min(theta, max_bend)
-    G = _matvec(R_tip, _unit_arc_kernel(bend.reshape(1, 3))[0])
+    G = matvec3(R_tip, unit_arc_kernel(bend.reshape(1, 3))[0])
     rim = np.zeros(3)
     if clamped:
-        R_s, _ = _pad_pose_kernel(R_tip.reshape(1, 3, 3).copy(), p_tip.reshape(1, 3).copy(), bend.reshape(1, 3),
+        R_s, _ = pad_pose_kernel(R_tip.reshape(1, 3, 3).copy(), p_tip.reshape(1, 3).copy(), bend.reshape(1, 3),
                                   mount, length)  # fmt: skip
-        f = _matvec(R_s[0], face_axis)
-        e = -n - _dot(-n, f) * f
-        rim = pad_radius * e / math.sqrt(_dot(e, e))
-    denom = _dot(n, G)
-    arc = _dot(n, point - p_tip - rim) / denom if denom < -1e-9 else np.inf
+        f = matvec3(R_s[0], face_axis)
+        e = -n - dot3(-n, f) * f
+        rim = pad_radius * e / math.sqrt(dot3(e, e))
+    denom = dot3(n, G)
+    arc = dot3(n, point - p_tip - rim) / denom if denom < -1e-9 else np.inf
     return bend, clamped, arc, G, rim
 
 
