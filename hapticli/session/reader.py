@@ -113,7 +113,7 @@ def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
                 f"repair it with `hapticli recover {p} -o FIXED.mcap`"
             )
         f.seek(0)
-        reader = make_reader(f, decoder_factories=[_TypestoreDecoderFactory(), DecoderFactory()])
+        reader = make_reader(f, decoder_factories=[_OwnSchemaDecoderFactory(), DecoderFactory()])
         reader.get_summary()  # reads and checks the footer and summary now, not half-way through
     except (*UNREADABLE, OSError) as exc:
         f.close()
@@ -124,7 +124,7 @@ def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
     return f, reader
 
 
-class _TypestoreDecoderFactory(McapDecoderFactory):
+class _OwnSchemaDecoderFactory(McapDecoderFactory):
     """CDR messages of the types our writer uses: the per-frame ones (IMU, joint states) by session/cdr.py's
     fixed-layout readers (light views of the fields the loader reads), the rest through the rosbags
     typestore's generated deserialisers (a quarter of mcap_ros2's dynamic decoder's time). Only for a

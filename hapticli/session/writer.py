@@ -81,7 +81,7 @@ class SessionWriter:
         self._ros = Ros2Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         # mcap_ros2's Writer has no flush(); the mcap Writer it wraps has (closes the chunk, flushes the file)
         self._mcap = self._ros._writer
-        self._channels: dict[str, int] = {}  # topics written pre-encoded (_write_encoded)
+        self._channels: dict[str, int] = {}  # topics written pre-encoded (see _write)
         self._lock = threading.Lock()
         self._counts: Counter[str] = Counter()
         self._dirty = False
@@ -116,7 +116,7 @@ class SessionWriter:
         ns = to_ns(t)
         data = cdr.joint_state(ns, names, position, velocity)
         with self._lock:
-            self._write_encoded(schema.JOINT_STATES, data, ns)
+            self._write(schema.JOINT_STATES, data, ns)
 
     def write_imu(self, sample: ImuSampleLike) -> None:
         ns = to_ns(sample.t)
@@ -127,9 +127,9 @@ class SessionWriter:
         calibration = tuple(int(c) for c in sample.calibration)
         seq = int(sample.seq)
         with self._lock:
-            self._write_encoded(schema.IMU, imu, ns, seq)
-            self._write_encoded(schema.LINEAR_ACCELERATION, cdr.vector3_stamped(ns, frame, lin), ns, seq)
-            self._write_encoded(schema.GRAVITY, cdr.vector3_stamped(ns, frame, grav), ns, seq)
+            self._write(schema.IMU, imu, ns, seq)
+            self._write(schema.LINEAR_ACCELERATION, cdr.vector3_stamped(ns, frame, lin), ns, seq)
+            self._write(schema.GRAVITY, cdr.vector3_stamped(ns, frame, grav), ns, seq)
             if calibration != self._calibration:
                 self._calibration = calibration
                 self._write(schema.CALIBRATION, _calibration_msg(ns, calibration), ns, seq)
@@ -138,7 +138,7 @@ class SessionWriter:
         ns = to_ns(t)
         data = cdr.tf_message(ns, transforms)
         with self._lock:
-            self._write_encoded(schema.TF_STATIC if static else schema.TF, data, ns)
+            self._write(schema.TF_STATIC if static else schema.TF, data, ns)
 
     def write_ground_truth(
         self, t_make: float, t_break: float, point: Sequence[float], normal: Sequence[float]
@@ -237,28 +237,21 @@ class SessionWriter:
         if self._failure is not None:
             raise self._disk_error(self._failure)
 
-    def _write(self, topic: Topic, msg: dict[str, Any], ns: int, sequence: int = 0) -> None:
-        """A message mcap_ros2 encodes from its definition. Caller holds the lock."""
+    def _write(self, topic: Topic, msg: dict[str, Any] | bytes, ns: int, sequence: int = 0) -> None:
+        """One message: a dict for mcap_ros2 to encode from its definition, or bytes already CDR-encoded
+        (session/cdr.py) for a channel of our own registration (mcap_ros2 registers the channels of the
+        topics it encodes; no topic goes both ways). Caller holds the lock."""
         self._check_open()
         try:
-            self._ros.write_message(
-                topic.name, self._schemas[topic.msgtype], msg, log_time=ns, publish_time=ns, sequence=sequence
-            )
-        except OSError as exc:  # disk full, file system gone: the caller stops the arm and reports it
-            raise self._disk_error(exc) from None
-        self._counts[topic.name] += 1
-        self._dirty = True
-
-    def _write_encoded(self, topic: Topic, data: bytes, ns: int, sequence: int = 0) -> None:
-        """A message already CDR-encoded (session/cdr.py), on a channel of its own registration (mcap_ros2
-        registers the channels of the topics it encodes; no topic goes both ways). Caller holds the lock."""
-        self._check_open()
-        try:
-            channel = self._channels.get(topic.name)
-            if channel is None:
-                channel = self._mcap.register_channel(topic.name, "cdr", self._schemas[topic.msgtype].id)
-                self._channels[topic.name] = channel
-            self._mcap.add_message(channel, log_time=ns, data=data, publish_time=ns, sequence=sequence)
+            if isinstance(msg, bytes):
+                channel = self._channels.get(topic.name)
+                if channel is None:
+                    channel = self._mcap.register_channel(topic.name, "cdr", self._schemas[topic.msgtype].id)
+                    self._channels[topic.name] = channel
+                self._mcap.add_message(channel, log_time=ns, data=msg, publish_time=ns, sequence=sequence)
+            else:
+                self._ros.write_message(topic.name, self._schemas[topic.msgtype], msg, log_time=ns, publish_time=ns,
+                                        sequence=sequence)  # fmt: skip
         except OSError as exc:  # disk full, file system gone: the caller stops the arm and reports it
             raise self._disk_error(exc) from None
         self._counts[topic.name] += 1
