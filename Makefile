@@ -38,6 +38,7 @@ demo: $(VENV)/.installed
 ## test: install with the test extras, lint, then run the whole suite
 test: $(VENV)/.installed
 	$(BIN)/ruff check hapticli tests benchmarks
+	$(BIN)/ruff format --check hapticli tests benchmarks
 	$(BIN)/python -m pytest -q
 
 ## bench: reconstruction cost and accuracy from 15 to 20,000 contacts (a table on stdout)

@@ -81,9 +81,14 @@ def session_row(path: Path) -> str:
     if det.timebase is not None:
         print(f"  {path.name}: {det.timebase.describe()}", file=sys.stderr)
     return format_row(
-        path.name, sim.get("object", "?"), session.metadata.get("arm", {}).get("name", "?"), sim.get("seed", "?"),
-        det, (gt.t_make, gt.t_break, gt.point, gt.normal), _orientation_noise_deg(sim.get("toml")),
-    )  # fmt: skip
+        path.name,
+        sim.get("object", "?"),
+        session.metadata.get("arm", {}).get("name", "?"),
+        sim.get("seed", "?"),
+        det,
+        (gt.t_make, gt.t_break, gt.point, gt.normal),
+        _orientation_noise_deg(sim.get("toml")),
+    )
 
 
 def record(out_dir: Path, seeds: list[int], arm6_contacts: int, realtime: bool) -> list[Path]:
@@ -122,12 +127,16 @@ def bench_rows(seeds: list[int], arm6_contacts: int) -> None:
             rec = bench.record_bench(seed=seed, rays=rays, object_name=obj, arm_name=arm)
             wall = time.monotonic() - t0
             det = detect(arm=rec.arm, **rec.arrays())
-            truth = tuple(np.array([getattr(c, k) for c in rec.truth])
-                          for k in ("t_make", "t_break", "point", "normal"))  # fmt: skip
+            truth = tuple(
+                np.array([getattr(c, k) for c in rec.truth]) for k in ("t_make", "t_break", "point", "normal")
+            )
             name = f"bench, {len(rays) - rec.skipped} of {len(rays)} rays"
             print(format_row(name, obj, arm, str(seed), det, truth, noise), flush=True)
-            print(f"  {rec.imu[-1].t:.0f} s session, {sum(c.clamped for c in rec.truth)} contact(s) on the pad's rim, "
-                  f"bench {wall:.0f} s wall", file=sys.stderr)  # fmt: skip
+            print(
+                f"  {rec.imu[-1].t:.0f} s session, {sum(c.clamped for c in rec.truth)} contact(s) on the pad's rim, "
+                f"bench {wall:.0f} s wall",
+                file=sys.stderr,
+            )
 
 
 def main() -> None:

@@ -69,8 +69,9 @@ METRICS = [  # (key, label, scale, unit)
 def bench_inputs(obj: str, seed: int) -> tuple[ArmConfig, SimConfig, trimesh.Trimesh]:
     """The arm, sim file and object mesh of `hapticli record --sim OBJ --lockstep --seed S`."""
     arm = load_arm("planar4")
-    sim = load_sim_config(None, seed=seed, overrides={"object": {"name": obj}, "lockstep": True},
-                          arm_defaults=arm.sim_defaults)
+    sim = load_sim_config(
+        None, seed=seed, overrides={"object": {"name": obj}, "lockstep": True}, arm_defaults=arm.sim_defaults
+    )
     return arm, sim, object_in_base(sim)
 
 
@@ -111,8 +112,9 @@ def evaluate(contacts: Contacts, reference: trimesh.Trimesh) -> dict:
     settings = EvaluationSettings(samples=50_000, seed=0, tau=2e-3, support=TABLE, plane=ARM_PLANE)
     out: dict = {"contacts": len(contacts)}
     for normals in (True, False):
-        rec = reconstruct(contacts.points, contacts.normals, ReconstructOptions(normals=normals, depth=depth,
-                                                                                planar=True))  # fmt: skip
+        rec = reconstruct(
+            contacts.points, contacts.normals, ReconstructOptions(normals=normals, depth=depth, planar=True)
+        )
         result = evaluate_meshes(rec.mesh, reference, settings)
         out["with" if normals else "without"] = {
             "profile_chamfer": result.profile.chamfer_l1,
@@ -145,11 +147,16 @@ def study(seeds: int, more_seeds: int, more: tuple[int, ...]) -> list[Job]:
 def summarise(results: dict, more: tuple[int, ...]) -> str:
     """The markdown table: mean and standard deviation over seeds of every metric; rows scored on the
     nested rays of the larger sessions are starred, with a note below the table."""
-    lines = ["| object | contacts | seeds | normals | " + " | ".join(f"{label}" + (f" [{u}]" if u else "")
-                                                                   for _, label, _, u in METRICS) + " |",
-             "|---|---|---|---|" + "---|" * len(METRICS)]  # fmt: skip
-    counts = sorted({(obj, n) for obj, n, _ in (k.rsplit("_", 2) for k in results)},
-                    key=lambda c: (list(OBJECTS).index(c[0]), int(c[1])))  # fmt: skip
+    lines = [
+        "| object | contacts | seeds | normals | "
+        + " | ".join(f"{label}" + (f" [{u}]" if u else "") for _, label, _, u in METRICS)
+        + " |",
+        "|---|---|---|---|" + "---|" * len(METRICS),
+    ]
+    counts = sorted(
+        {(obj, n) for obj, n, _ in (k.rsplit("_", 2) for k in results)},
+        key=lambda c: (list(OBJECTS).index(c[0]), int(c[1])),
+    )
     for obj, n in counts:
         runs = [r for k, r in results.items() if k.rsplit("_", 1)[0] == f"{obj}_{n}"]
         detected = np.mean([r["contacts"] for r in runs])
@@ -159,20 +166,28 @@ def summarise(results: dict, more: tuple[int, ...]) -> str:
                 v = np.array([r[method][key] for r in runs if r[method][key] is not None], float) * scale
                 cells.append(f"{v.mean():.3g} +- {v.std():.2g}" if len(v) else "n/a")
             star = "*" if more and int(n) in more and int(n) < max(more) else ""
-            lines.append(f"| {obj} | {n}{star} ({detected:.1f} detected) | {len(runs)} | {method} | "
-                         + " | ".join(cells) + " |")  # fmt: skip
+            lines.append(
+                f"| {obj} | {n}{star} ({detected:.1f} detected) | {len(runs)} | {method} | " + " | ".join(cells) + " |"
+            )
     if any(n < max(more) for n in more):
-        lines += ["", f"\\* the contacts made on the rays of the smaller plan within the {max(more)}-ray "
-                      "sessions: spread_rays picks rays one at a time, so an n-ray plan's rays are the first n "
-                      f"of the {max(more)}-ray plan's (recorded there in another travel order)."]
+        lines += [
+            "",
+            f"\\* the contacts made on the rays of the smaller plan within the {max(more)}-ray "
+            "sessions: spread_rays picks rays one at a time, so an n-ray plan's rays are the first n "
+            f"of the {max(more)}-ray plan's (recorded there in another travel order).",
+        ]
     return "\n".join(lines)
 
 
 def figure(run: dict, obj: str, path: Path, number: int) -> None:
     """Like the paper's Figs. 4/5: contacts, reconstruction without and with normals, overlay (cm)."""
     fig, axes = plt.subplots(1, 4, figsize=(16, 4), dpi=130, sharex=True, sharey=True)
-    titles = ["(a) contacts and measured normals", "(b) GPIS without normals", "(c) GPIS with normals",
-              "(d) overlay: object and GPIS with normals"]  # fmt: skip
+    titles = [
+        "(a) contacts and measured normals",
+        "(b) GPIS without normals",
+        "(c) GPIS with normals",
+        "(d) overlay: object and GPIS with normals",
+    ]
     p, n = np.array(run["points"]) * 100, np.array(run["normals"])
     for i, (ax, title) in enumerate(zip(axes, titles, strict=True)):
         for line in run["section"]:
@@ -227,10 +242,14 @@ def run(job: Job, sessions: Path, started: float) -> list[tuple[str, dict]]:
             rays = nested_rays(plan, spread_rays(mesh, arm, count, s, sim.approach_speed))
             subset = contacts.subset(np.isin(contact_rays(session.events, contacts.t), rays))
         result = evaluate(subset, reference)
-        print(f"  {path.name} ({count} rays): {result['contacts']} contacts, profile Chamfer-L1 "
-              f"{result['without']['profile_chamfer'] * 1e3:.2f} mm without / "
-              f"{result['with']['profile_chamfer'] * 1e3:.2f} mm with normals "
-              f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"  {path.name} ({count} rays): {result['contacts']} contacts, profile Chamfer-L1 "
+            f"{result['without']['profile_chamfer'] * 1e3:.2f} mm without / "
+            f"{result['with']['profile_chamfer'] * 1e3:.2f} mm with normals "
+            f"({time.perf_counter() - started:.0f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
         out.append((f"{obj}_{count}_{s}", result))
     return out
 
@@ -239,13 +258,21 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=Path("out/paper"))
     ap.add_argument("--seeds", type=int, default=10, help="seeds of the paper's plans")
-    ap.add_argument("--more-seeds", type=int, default=3,
-                    help="seeds of the larger counts (sessions of the largest; the others nested in them)")  # fmt: skip
-    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
-                    help="sessions recorded and scored at once (one process each)")  # fmt: skip
+    ap.add_argument(
+        "--more-seeds",
+        type=int,
+        default=3,
+        help="seeds of the larger counts (sessions of the largest; the others nested in them)",
+    )
+    ap.add_argument(
+        "--jobs", type=int, default=os.cpu_count() or 1, help="sessions recorded and scored at once (one process each)"
+    )
     ap.add_argument("--readme", type=Path, help="update this README's paper table")
-    ap.add_argument("--more-contacts", default=",".join(map(str, MORE_CONTACTS)),
-                    help="further contact counts besides the paper's (comma-separated; '' for none)")  # fmt: skip
+    ap.add_argument(
+        "--more-contacts",
+        default=",".join(map(str, MORE_CONTACTS)),
+        help="further contact counts besides the paper's (comma-separated; '' for none)",
+    )
     args = ap.parse_args()
     sessions = args.out / "sessions"
     sessions.mkdir(parents=True, exist_ok=True)
@@ -255,12 +282,14 @@ def main() -> None:
     started = time.perf_counter()
     print(f"paper study: {len(jobs)} sessions, {args.jobs} at a time", file=sys.stderr)
     with ProcessPoolExecutor(args.jobs) as pool:
-        results = dict(itertools.chain.from_iterable(pool.map(run, jobs, [sessions] * len(jobs),
-                                                              [started] * len(jobs))))  # fmt: skip
+        results = dict(
+            itertools.chain.from_iterable(pool.map(run, jobs, [sessions] * len(jobs), [started] * len(jobs)))
+        )
     table = summarise(results, more)
     (args.out / "results.md").write_text(table + "\n")
-    (args.out / "results.json").write_text(json.dumps({k: {m: v[m] for m in ("contacts", "with", "without")}
-                                                        for k, v in results.items()}, indent=1))  # fmt: skip
+    (args.out / "results.json").write_text(
+        json.dumps({k: {m: v[m] for m in ("contacts", "with", "without")} for k, v in results.items()}, indent=1)
+    )
     for number, (obj, default) in enumerate(OBJECTS.items(), start=4):
         figure(results[f"{obj}_{default}_0"], obj, args.out / f"fig{number}_{obj}.png", number)
     if args.readme:

@@ -54,9 +54,19 @@ def run_one(name: str, n: int, res: int, method: str, reference: bool, compare_d
     t1 = time.perf_counter()
     mesh, grid, evaluated = mesh_field(model, points, res)
     t2 = time.perf_counter()
-    row = {"shape": name, "n": n, "res": res, "method": path, "fit": t1 - t0, "mesh": t2 - t1,
-           "total": t2 - t0, "evaluated": evaluated, "nodes": int(np.prod(grid.shape)), "h": grid.h,
-           "chamfer": chamfer_to_truth(mesh, truth)}  # fmt: skip
+    row = {
+        "shape": name,
+        "n": n,
+        "res": res,
+        "method": path,
+        "fit": t1 - t0,
+        "mesh": t2 - t1,
+        "total": t2 - t0,
+        "evaluated": evaluated,
+        "nodes": int(np.prod(grid.shape)),
+        "h": grid.h,
+        "chamfer": chamfer_to_truth(mesh, truth),
+    }
     if reference and path == "dense":
         idx = np.random.default_rng(0).choice(row["nodes"], size=min(REFERENCE_NODES, row["nodes"]), replace=False)
         index = np.stack(np.unravel_index(idx, grid.shape), axis=1)
@@ -90,9 +100,11 @@ def fmt(row: dict) -> str:
         ref = "- | -"
     gap = f"{row['reference_gap_cells']:.3f}" if "reference_gap_cells" in row else "-"
     loc = f"{row['local_vs_exact_cells']:.3f}" if "local_vs_exact_cells" in row else "-"
-    return (f"| {row['shape']} | {row['n']} | {row['res']} | {row['method']} | {row['fit']:.2f} | {row['mesh']:.2f} | "
-            f"{row['total']:.2f} | {row['evaluated'] / row['nodes']:.1%} | {row['peak_rss_gib']:.2f} | "
-            f"{row['chamfer'] * 1e3:.2f} ({row['chamfer'] / LONGEST:.2%}) | {ref} | {gap} | {loc} |")  # fmt: skip
+    return (
+        f"| {row['shape']} | {row['n']} | {row['res']} | {row['method']} | {row['fit']:.2f} | {row['mesh']:.2f} | "
+        f"{row['total']:.2f} | {row['evaluated'] / row['nodes']:.1%} | {row['peak_rss_gib']:.2f} | "
+        f"{row['chamfer'] * 1e3:.2f} ({row['chamfer'] / LONGEST:.2%}) | {ref} | {gap} | {loc} |"
+    )
 
 
 HEADER = (
@@ -124,14 +136,15 @@ def main() -> None:
         resolutions = [int(v) for v in args.resolutions.split(",")]
     shapes = args.shapes.split(",")
     configs = [(s, n, r, "auto") for s in shapes for n in sizes for r in resolutions]
-    configs += (
-        [] if args.quick else [("mustard bottle", 5000, 128, "local"), ("mustard bottle", 2000, 128, "local")]
-    )
+    configs += [] if args.quick else [("mustard bottle", 5000, 128, "local"), ("mustard bottle", 2000, 128, "local")]
     print(HEADER)
     for name, n, res, method in configs:
         print(f"running {name} N={n} res={res} ({method}) ...", file=sys.stderr, flush=True)
-        proc = subprocess.run([sys.executable, __file__, "--one", name, str(n), str(res), "--method", method],
-                              capture_output=True, text=True)  # fmt: skip
+        proc = subprocess.run(
+            [sys.executable, __file__, "--one", name, str(n), str(res), "--method", method],
+            capture_output=True,
+            text=True,
+        )
         if proc.returncode != 0:
             reason = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}"])[-1]
             print(f"| {name} | {n} | {res} | failed: {reason} |", flush=True)

@@ -30,8 +30,20 @@ REPO = Path(__file__).resolve().parents[1]
 
 def record(tree: Path, out: Path, obj: str, seed: int, contacts: int | None) -> float:
     """CPU seconds (user + system) of one recording with `tree`'s code."""
-    cmd = [sys.executable, "-m", "hapticli", "-q", "record", "--sim", obj, "--lockstep", "--seed", str(seed),
-           "-o", str(out)]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "hapticli",
+        "-q",
+        "record",
+        "--sim",
+        obj,
+        "--lockstep",
+        "--seed",
+        str(seed),
+        "-o",
+        str(out),
+    ]
     cmd += [] if contacts is None else ["--contacts", str(contacts)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     env = {**os.environ, "PYTHONPATH": str(tree)}
@@ -63,21 +75,22 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--reps", type=int, default=3)
     args = ap.parse_args()
-    known = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", "--quiet", f"{args.against}^{{commit}}"],
-                           capture_output=True)  # fmt: skip
+    known = subprocess.run(
+        ["git", "-C", str(REPO), "rev-parse", "--verify", "--quiet", f"{args.against}^{{commit}}"], capture_output=True
+    )
     if known.returncode != 0:
         raise SystemExit(f"error: --against {args.against!r}: not a commit of {REPO}")
     with tempfile.TemporaryDirectory(prefix="hapticli-ab-") as tmp:
         other = Path(tmp) / "other"
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(other), args.against],
-                       check=True)  # fmt: skip
+        subprocess.run(
+            ["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(other), args.against], check=True
+        )
         try:
             trees = {"this tree": REPO, args.against: other}
             cpu: dict[str, list[float]] = {name: [] for name in trees}
             for rep in range(args.reps):
                 for k, (name, tree) in enumerate(trees.items()):
-                    cpu[name].append(record(tree, Path(tmp) / f"{rep}_{k}.mcap", args.object, args.seed,
-                                            args.contacts))  # fmt: skip
+                    cpu[name].append(record(tree, Path(tmp) / f"{rep}_{k}.mcap", args.object, args.seed, args.contacts))
                     print(f"  run {rep + 1}: {name} {cpu[name][-1]:.2f} s", file=sys.stderr, flush=True)
             diff = differing(Path(tmp) / "0_0.mcap", Path(tmp) / "0_1.mcap")
         finally:

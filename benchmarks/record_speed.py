@@ -19,15 +19,30 @@ import sys
 import time
 from pathlib import Path
 
-SUMMARY = re.compile(r"contacts (\d+)/(\d+), misses (\d+), unreachable (\d+), elapsed [\d.]+ s "
-                     r"\(session ([\d.]+) s\)")  # fmt: skip
+SUMMARY = re.compile(
+    r"contacts (\d+)/(\d+), misses (\d+), unreachable (\d+), elapsed [\d.]+ s "
+    r"\(session ([\d.]+) s\)"
+)
 
 
 def record(out: Path, bench: str, obj: str, arm: str, contacts: int | None, seed: int) -> str:
     """One session; its table row."""
     path = out / f"{obj}_{arm}_{bench}_s{seed}.mcap"
-    cmd = [sys.executable, "-m", "hapticli", "record", "--sim", obj, "--arm", arm, f"--{bench}",
-           "--seed", str(seed), "-o", str(path)]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "hapticli",
+        "record",
+        "--sim",
+        obj,
+        "--arm",
+        arm,
+        f"--{bench}",
+        "--seed",
+        str(seed),
+        "-o",
+        str(path),
+    ]
     cmd += [] if contacts is None else ["--contacts", str(contacts)]
     t0 = time.monotonic()
     done = subprocess.run(cmd, check=True, capture_output=True, text=True)
@@ -37,8 +52,10 @@ def record(out: Path, bench: str, obj: str, arm: str, contacts: int | None, seed
         raise SystemExit(f"{path}: no summary line in the record command's output: {done.stdout!r}")
     made, planned, misses, unreachable, session = match.groups()
     name = Path(obj).stem
-    return (f"| {bench} | {name} | {arm} | {made}/{planned} | {misses} | {unreachable} | {float(session):.1f} | "
-            f"{wall:.1f} | {float(session) / wall:.1f} |")  # fmt: skip
+    return (
+        f"| {bench} | {name} | {arm} | {made}/{planned} | {misses} | {unreachable} | {float(session):.1f} | "
+        f"{wall:.1f} | {float(session) / wall:.1f} |"
+    )
 
 
 def main() -> None:
@@ -49,8 +66,11 @@ def main() -> None:
     ap.add_argument("--no-realtime", action="store_true", help="skip the real-time bench")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    jobs = [("lockstep", "stairs", "planar4", None), ("lockstep", "halfpipe", "planar4", None),
-            ("lockstep", args.arm6_object, "arm6", 100)]  # fmt: skip
+    jobs = [
+        ("lockstep", "stairs", "planar4", None),
+        ("lockstep", "halfpipe", "planar4", None),
+        ("lockstep", args.arm6_object, "arm6", 100),
+    ]
     if not args.no_realtime:
         jobs += [("realtime", "stairs", "planar4", None), ("realtime", "halfpipe", "planar4", None)]
     print("| bench | object | arm | contacts | misses | unreachable | session s | wall s | session/wall |")

@@ -33,8 +33,9 @@ def test_reconstruct_stl_and_ply_with_variance(tmp_path):
     assert r.exit_code == 0, r.output
     mesh = trimesh.load(tmp_path / "m.stl")
     assert mesh.is_watertight and mesh.volume == pytest.approx(4 / 3 * np.pi * 0.05**3, rel=0.05)
-    r = CliRunner().invoke(cli, ["reconstruct", str(src), "-o", str(tmp_path / "m.ply"), "--variance",
-                                 "--resolution", "32"])  # fmt: skip
+    r = CliRunner().invoke(
+        cli, ["reconstruct", str(src), "-o", str(tmp_path / "m.ply"), "--variance", "--resolution", "32"]
+    )
     assert r.exit_code == 0, r.output
     assert b"property double variance" in (tmp_path / "m.ply").read_bytes()[:600]
 
@@ -52,8 +53,20 @@ def test_reconstruct_planar_with_contour_picture(tmp_path):
 
 def test_no_normals_baseline_and_interior_option(tmp_path):
     src = _sphere_file(tmp_path / "c.ply", n=60)
-    r = CliRunner().invoke(cli, ["reconstruct", str(src), "-o", str(tmp_path / "m.stl"), "--no-normals",
-                                 "--interior", "0,0,0", "--resolution", "40"])  # fmt: skip
+    r = CliRunner().invoke(
+        cli,
+        [
+            "reconstruct",
+            str(src),
+            "-o",
+            str(tmp_path / "m.stl"),
+            "--no-normals",
+            "--interior",
+            "0,0,0",
+            "--resolution",
+            "40",
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert trimesh.load(tmp_path / "m.stl").is_watertight
 
@@ -88,12 +101,28 @@ def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, content, args, mes
 def test_subprocess_error_and_success(tmp_path):
     bad = tmp_path / "bad.ply"
     bad.write_bytes(b"ply\nformat ascii 1.0\nend_header\n")
-    p = subprocess.run([sys.executable, "-m", "hapticli", "reconstruct", str(bad), "-o", str(tmp_path / "m.stl")],
-                       capture_output=True, text=True)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-m", "hapticli", "reconstruct", str(bad), "-o", str(tmp_path / "m.stl")],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and p.stderr.startswith("error:")
     src = _sphere_file(tmp_path / "c.ply")
-    p = subprocess.run([sys.executable, "-m", "hapticli", "reconstruct", str(src), "-o", str(tmp_path / "m.stl"),
-                        "--resolution", "32"], capture_output=True, text=True)  # fmt: skip
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hapticli",
+            "reconstruct",
+            str(src),
+            "-o",
+            str(tmp_path / "m.stl"),
+            "--resolution",
+            "32",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 0, p.stderr
     assert "m.stl" in p.stdout and "reconstructing" in p.stderr
 

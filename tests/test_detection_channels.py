@@ -38,8 +38,9 @@ def test_interpolation_is_np_interp_per_column(rng):
 def test_sensor_in_base_composes_like_scipy(rng):
     alignment = Rotation.random(random_state=1)
     q = Rotation.random(50, random_state=2).as_quat() * rng.uniform(0.97, 1.03, (50, 1))  # not quite unit
-    np.testing.assert_allclose(sensor_in_base(alignment, q), (alignment * Rotation.from_quat(q)).as_matrix(),
-                               atol=1e-14)  # fmt: skip
+    np.testing.assert_allclose(
+        sensor_in_base(alignment, q), (alignment * Rotation.from_quat(q)).as_matrix(), atol=1e-14
+    )
 
 
 def test_contact_acceleration_is_the_best_delay_residual(rng):

@@ -185,8 +185,9 @@ def test_with_the_host_clock_the_streaming_detector_times_samples_by_device_time
     latency = 0.002 + np.random.default_rng(8).exponential(0.01, len(t)).clip(0.0, 0.058)
     clock = _ArrivalClock()
     detector = StreamingDetector(rec.arm, detection.thresholds, detection.alignment.rotation, clock=clock)
-    items = sorted([(j.t, 0, j) for j in rec.joints] + [(s.t, 1, k) for k, s in enumerate(rec.imu)],
-                   key=lambda x: (x[0], x[1]))  # fmt: skip
+    items = sorted(
+        [(j.t, 0, j) for j in rec.joints] + [(s.t, 1, k) for k, s in enumerate(rec.imu)], key=lambda x: (x[0], x[1])
+    )
     streamed = []
     for _, kind, item in items:
         if kind == 0:

@@ -33,9 +33,11 @@ def test_blocks_match_finite_differences(kernel, dim):
                 for b in range(dim):
                     e, f = EPS * unit[a], EPS * unit[b]
                     mixed = (
-                        _phi(kernel, u + e, v + f) - _phi(kernel, u + e, v - f)
-                        - _phi(kernel, u - e, v + f) + _phi(kernel, u - e, v - f)
-                    ) / (4 * EPS * EPS)  # fmt: skip
+                        _phi(kernel, u + e, v + f)
+                        - _phi(kernel, u + e, v - f)
+                        - _phi(kernel, u - e, v + f)
+                        + _phi(kernel, u - e, v - f)
+                    ) / (4 * EPS * EPS)
                     assert gg[i, a, j, b] == pytest.approx(mixed, rel=1e-4, abs=1e-5)
 
 
@@ -79,8 +81,10 @@ def test_joint_matrix_is_the_blocks_of_cross(kernel, same):
     rng = np.random.default_rng(11)
     Xv = rng.normal(size=(6, 3))
     Xg = Xv if same else rng.normal(size=(4, 3))
-    blocks = np.block([
-        [cross(kernel, Xv, Xv, "value", "value"), cross(kernel, Xv, Xg, "value", "grad")],
-        [cross(kernel, Xg, Xv, "grad", "value"), cross(kernel, Xg, Xg, "grad", "grad")],
-    ])  # fmt: skip
+    blocks = np.block(
+        [
+            [cross(kernel, Xv, Xv, "value", "value"), cross(kernel, Xv, Xg, "value", "grad")],
+            [cross(kernel, Xg, Xv, "grad", "value"), cross(kernel, Xg, Xg, "grad", "grad")],
+        ]
+    )
     np.testing.assert_allclose(joint(kernel, Xv, Xg), blocks, rtol=1e-12, atol=1e-12)

@@ -10,8 +10,12 @@ from hapticli.io.contacts import Contacts, clean_contacts, read_contacts, write_
 def _contacts(n=5):
     rng = np.random.default_rng(3)
     n_ = rng.normal(size=(n, 3))
-    return Contacts(rng.normal(size=(n, 3)), n_ / np.linalg.norm(n_, axis=1, keepdims=True),
-                    np.arange(n) * 0.5, np.linspace(0.2, 1, n))  # fmt: skip
+    return Contacts(
+        rng.normal(size=(n, 3)),
+        n_ / np.linalg.norm(n_, axis=1, keepdims=True),
+        np.arange(n) * 0.5,
+        np.linspace(0.2, 1, n),
+    )
 
 
 @pytest.mark.parametrize("name", ["c.ply", "c.csv"])
@@ -52,9 +56,11 @@ end_header
 
 
 def test_binary_big_endian_ply(tmp_path):
-    head = "ply\nformat binary_big_endian 1.0\nelement vertex 1\n" + "".join(
-        f"property float {k}\n" for k in ("x", "y", "z", "nx", "ny", "nz")
-    ) + "end_header\n"  # fmt: skip
+    head = (
+        "ply\nformat binary_big_endian 1.0\nelement vertex 1\n"
+        + "".join(f"property float {k}\n" for k in ("x", "y", "z", "nx", "ny", "nz"))
+        + "end_header\n"
+    )
     (tmp_path / "b.ply").write_bytes(head.encode() + np.array([1, 2, 3, 0, 1, 0], ">f4").tobytes())
     c = read_contacts(tmp_path / "b.ply")
     np.testing.assert_allclose(c.points, [[1, 2, 3]])

@@ -27,9 +27,12 @@ def test_rotvec_round_trips_including_tiny_and_near_pi_angles():
 
 def test_quaternion_matches_scipy_with_w_non_negative():
     # random rotations, and turns by pi about each axis and a diagonal (Shepperd's other three branches)
-    Rs = np.concatenate([Rotation.random(50, random_state=2).as_matrix(),
-                         Rotation.from_rotvec(np.pi * np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1],
-                                                                [0.6, 0.0, 0.8]])).as_matrix()])  # fmt: skip
+    Rs = np.concatenate(
+        [
+            Rotation.random(50, random_state=2).as_matrix(),
+            Rotation.from_rotvec(np.pi * np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.6, 0.0, 0.8]])).as_matrix(),
+        ]
+    )
     ref = Rotation.from_matrix(Rs).as_quat()
     ref[ref[:, 3] < 0] *= -1.0
     for R, r in zip(Rs, ref, strict=True):  # one matrix, as the sensor model asks

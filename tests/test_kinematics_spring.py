@@ -40,8 +40,7 @@ def test_arc_end_lies_on_the_bent_circle(theta):
     end = arc_offset(np.array([0.0, theta, 0.0]), L)
     radius = L / theta
     np.testing.assert_allclose(np.linalg.norm(end - [radius, 0.0, 0.0]), radius, rtol=1e-9)
-    np.testing.assert_allclose(end, [L * (1 - np.cos(theta)) / theta, 0.0, L * np.sin(theta) / theta],
-                               atol=1e-12)
+    np.testing.assert_allclose(end, [L * (1 - np.cos(theta)) / theta, 0.0, L * np.sin(theta) / theta], atol=1e-12)
 
 
 def test_lateral_shift_grows_with_bend_and_points_the_way_the_pad_tilts():

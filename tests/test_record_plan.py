@@ -199,17 +199,28 @@ def test_travel_between_default_rays_keeps_the_pad_off_the_object(name: str) -> 
 
 
 def test_plan_without_safe_height_travels_above_its_starts_or_the_object() -> None:
-    plan = parse_plan({"rays": [{"start": [0.3, 0.0, 0.12], "direction": [0.0, 0.0, -1.0], "max_travel": 0.05},
-                                {"start": [0.2, 0.0, 0.05], "direction": [1.0, 0.0, 0.0], "max_travel": 0.05}]},
-                      "plan.toml")
+    plan = parse_plan(
+        {
+            "rays": [
+                {"start": [0.3, 0.0, 0.12], "direction": [0.0, 0.0, -1.0], "max_travel": 0.05},
+                {"start": [0.2, 0.0, 0.05], "direction": [1.0, 0.0, 0.0], "max_travel": 0.05},
+            ]
+        },
+        "plan.toml",
+    )
     assert plan.safe_height is None
     assert plan.travel_height() == pytest.approx(0.12 + SAFE_MARGIN)
     over = plan.with_object(0.15, STANDOFF)
     assert over.travel_height() == pytest.approx(0.15 + STANDOFF + SAFE_MARGIN)
     assert over.with_object(0.30, STANDOFF).safe_height == over.safe_height  # a given height is kept
     with pytest.raises(ConfigError, match="safe_height"):
-        parse_plan({"safe_height": -1.0, "rays": [{"start": [0.3, 0.0, 0.1], "direction": [0.0, 0.0, -1.0],
-                                                   "max_travel": 0.05}]}, "plan.toml")
+        parse_plan(
+            {
+                "safe_height": -1.0,
+                "rays": [{"start": [0.3, 0.0, 0.1], "direction": [0.0, 0.0, -1.0], "max_travel": 0.05}],
+            },
+            "plan.toml",
+        )
 
 
 def test_nothing_within_reach_is_an_input_error() -> None:
@@ -241,8 +252,7 @@ def test_cli_refuses_conflicting_or_missing_plan_options(tmp_path: Path) -> None
     plan = tmp_path / "plan.toml"
     plan.write_text(PLAN)
     out = tmp_path / "s.mcap"
-    both = runner.invoke(cli, ["record", "--sim", "stairs", "--plan", str(plan), "--contacts", "3",
-                               "-o", str(out)])
+    both = runner.invoke(cli, ["record", "--sim", "stairs", "--plan", str(plan), "--contacts", "3", "-o", str(out)])
     assert both.exit_code == 2 and "either --plan or --contacts" in both.output
     real = runner.invoke(cli, ["record", "--arm", "planar4", "-o", str(out)])
     assert real.exit_code == 2 and "needs --plan" in real.output

@@ -41,9 +41,12 @@ BENCHES = ["emulated", "lockstep"]
 
 
 def _sim(obj: str = "stairs", seed: int = 0, bench: str = "emulated", arm: str = "planar4"):
-    return load_sim_config(None, seed=seed, overrides={"object": {"name": obj}, "time_scale": TIME_SCALE,
-                                                       "lockstep": bench == "lockstep"},
-                           arm_defaults=load_arm(arm).sim_defaults)
+    return load_sim_config(
+        None,
+        seed=seed,
+        overrides={"object": {"name": obj}, "time_scale": TIME_SCALE, "lockstep": bench == "lockstep"},
+        arm_defaults=load_arm(arm).sim_defaults,
+    )
 
 
 def _record(tmp_path: Path, arm_name: str, sim, plan: Plan, name: str = "s.mcap", during=None):
@@ -52,9 +55,17 @@ def _record(tmp_path: Path, arm_name: str, sim, plan: Plan, name: str = "s.mcap"
     with simulated_bench(arm, sim) as bench:
         if during is not None:
             during(bench)
-        summary = record_session(path, arm, bench.joints, bench.sensor, bench.clock, plan,
-                                 sim_metadata=bench.metadata(), truth=bench.truth,
-                                 reference_stl=bench.reference_stl())
+        summary = record_session(
+            path,
+            arm,
+            bench.joints,
+            bench.sensor,
+            bench.clock,
+            plan,
+            sim_metadata=bench.metadata(),
+            truth=bench.truth,
+            reference_stl=bench.reference_stl(),
+        )
     return path, summary
 
 
@@ -102,7 +113,7 @@ def test_contact_miss_and_unreachable_recorded_and_read_back(tmp_path: Path, ben
         assert kind in kinds
     assert any(kind == "detector_make" for kind in kinds)
     # the recorder stopped on a true contact on the top, where the ray aims, with the top's normal
-    (point, normal), = _true_contacts_of_recorded(s)
+    ((point, normal),) = _true_contacts_of_recorded(s)
     np.testing.assert_allclose(point, [0.25, 0.0, 0.10], atol=0.006)
     np.testing.assert_allclose(normal, [0.0, 0.0, 1.0], atol=1e-6)
     # streams, frames and metadata
@@ -131,8 +142,7 @@ def _travel_touches(s) -> list[np.ndarray]:
             start = None
     gt = s.ground_truth
     assert gt is not None
-    return [p for t, p in zip(gt.t_make, gt.point, strict=True)
-            if not any(a <= t <= b for a, b in windows)]
+    return [p for t, p in zip(gt.t_make, gt.point, strict=True) if not any(a <= t <= b for a, b in windows)]
 
 
 @pytest.mark.parametrize("bench", BENCHES)
@@ -208,7 +218,11 @@ def test_sigint_during_a_move_leaves_a_complete_session(tmp_path: Path, bench: l
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(
         [sys.executable, "-m", "hapticli", "record", "--sim", "stairs", "--contacts", "4", *bench, "-o", str(out)],
-        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
     )
     try:
         assert proc.stderr is not None
@@ -230,8 +244,10 @@ def test_sigint_during_a_move_leaves_a_complete_session(tmp_path: Path, bench: l
 
 def test_lockstep_same_seed_gives_the_same_session_sample_for_sample(tmp_path: Path) -> None:
     plan = Plan((TOP, MISS), 0.02, 0.18, "test plan")
-    sessions = [load_session(_record(tmp_path, "planar4", _sim(seed=7, bench="lockstep"), plan, f"s{k}.mcap")[0])
-                for k in range(2)]
+    sessions = [
+        load_session(_record(tmp_path, "planar4", _sim(seed=7, bench="lockstep"), plan, f"s{k}.mcap")[0])
+        for k in range(2)
+    ]
     a, b = sessions
     assert len(a.imu.t) == len(b.imu.t) > 500 and len(a.joints.t) == len(b.joints.t) > 500
     np.testing.assert_array_equal(a.imu.t, b.imu.t)
@@ -245,6 +261,7 @@ def test_lockstep_same_seed_gives_the_same_session_sample_for_sample(tmp_path: P
 
 def test_lockstep_sensor_unplugged_stops_the_arm_and_keeps_the_session(tmp_path: Path) -> None:
     """A pulled cable at a known simulated instant: the fault is reported and everything before it kept."""
+
     def unplug_at_5s(bench) -> None:
         bench.clock.every(5.0, lambda _t: bench.sensor.unplug(), first=bench.clock.now() + 5.0)
 

@@ -348,8 +348,15 @@ def test_fixed_layout_encoders_write_what_mcap_ros2_writes() -> None:
     def reference(msgtype: str):
         return serialize_dynamic(msgtype, schema.msgdef(msgtype))[msgtype]
 
-    imu, vec, joints, tf = (reference(t) for t in (schema.IMU.msgtype, schema.LINEAR_ACCELERATION.msgtype,
-                                                   schema.JOINT_STATES.msgtype, schema.TF.msgtype))  # fmt: skip
+    imu, vec, joints, tf = (
+        reference(t)
+        for t in (
+            schema.IMU.msgtype,
+            schema.LINEAR_ACCELERATION.msgtype,
+            schema.JOINT_STATES.msgtype,
+            schema.TF.msgtype,
+        )
+    )
     rng = np.random.default_rng(11)
     xyz = lambda v: dict(zip("xyz", map(float, v), strict=True))  # noqa: E731
     for n in range(9):
@@ -357,10 +364,17 @@ def test_fixed_layout_encoders_write_what_mcap_ros2_writes() -> None:
         frame = "f" * n
         header = {"stamp": schema.stamp(ns), "frame_id": frame}
         q, w, a = rng.normal(size=4), rng.normal(size=3), rng.normal(size=3)
-        assert cdr.imu(ns, frame, q, w, a) == imu({
-            "header": header, "orientation": dict(zip("xyzw", map(float, q), strict=True)),
-            "orientation_covariance": [0.0] * 9, "angular_velocity": xyz(w), "angular_velocity_covariance": [0.0] * 9,
-            "linear_acceleration": xyz(a), "linear_acceleration_covariance": [0.0] * 9})  # fmt: skip
+        assert cdr.imu(ns, frame, q, w, a) == imu(
+            {
+                "header": header,
+                "orientation": dict(zip("xyzw", map(float, q), strict=True)),
+                "orientation_covariance": [0.0] * 9,
+                "angular_velocity": xyz(w),
+                "angular_velocity_covariance": [0.0] * 9,
+                "linear_acceleration": xyz(a),
+                "linear_acceleration_covariance": [0.0] * 9,
+            }
+        )
         assert cdr.vector3_stamped(ns, frame, a) == vec({"header": header, "vector": xyz(a)})
         # and read back: the readers invert the encoders at every alignment
         stamp = cdr.Time(*schema.stamp(ns).values())
@@ -370,13 +384,31 @@ def test_fixed_layout_encoders_write_what_mcap_ros2_writes() -> None:
         assert cdr.read_vector3_stamped(cdr.vector3_stamped(ns, frame, a)) == ((stamp, frame), tuple(a))
         names = ["j" * (k + n) for k in range(1, 5)]
         pos, vel = rng.normal(size=4), rng.normal(size=4)
-        assert cdr.joint_state(ns, names, pos, vel) == joints({
-            "header": {"stamp": schema.stamp(ns), "frame_id": ""}, "name": names, "position": pos.tolist(),
-            "velocity": vel.tolist(), "effort": []})  # fmt: skip
-        assert cdr.read_joint_state(cdr.joint_state(ns, names, pos, vel)) == ((stamp, ""), tuple(names), tuple(pos),
-                                                                              tuple(vel))  # fmt: skip
+        assert cdr.joint_state(ns, names, pos, vel) == joints(
+            {
+                "header": {"stamp": schema.stamp(ns), "frame_id": ""},
+                "name": names,
+                "position": pos.tolist(),
+                "velocity": vel.tolist(),
+                "effort": [],
+            }
+        )
+        assert cdr.read_joint_state(cdr.joint_state(ns, names, pos, vel)) == (
+            (stamp, ""),
+            tuple(names),
+            tuple(pos),
+            tuple(vel),
+        )
         transforms = [("b" * n, "c" * k, rng.normal(size=3), rng.normal(size=4)) for k in range(1, 4)]
-        assert cdr.tf_message(ns, transforms) == tf({"transforms": [
-            {"header": {"stamp": schema.stamp(ns), "frame_id": parent}, "child_frame_id": child,
-             "transform": {"translation": xyz(p), "rotation": dict(zip("xyzw", map(float, r), strict=True))}}
-            for parent, child, p, r in transforms]})  # fmt: skip
+        assert cdr.tf_message(ns, transforms) == tf(
+            {
+                "transforms": [
+                    {
+                        "header": {"stamp": schema.stamp(ns), "frame_id": parent},
+                        "child_frame_id": child,
+                        "transform": {"translation": xyz(p), "rotation": dict(zip("xyzw", map(float, r), strict=True))},
+                    }
+                    for parent, child, p, r in transforms
+                ]
+            }
+        )

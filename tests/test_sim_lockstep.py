@@ -20,8 +20,9 @@ from hapticli.sim.emulated_arduino import ArduinoSketch
 from hapticli.sim.emulated_drive import EmulatedDrive
 from hapticli.sim.lockstep import LockstepClock, LockstepSensorLink
 
-REGS = RawRegisters(quaternion=(16384, 0, 0, 0), linear_acceleration=(0, 0, 0), gravity=(0, 0, 980),
-                    gyro=(0, 0, 0), calibration=0xFF)
+REGS = RawRegisters(
+    quaternion=(16384, 0, 0, 0), linear_acceleration=(0, 0, 0), gravity=(0, 0, 980), gyro=(0, 0, 0), calibration=0xFF
+)
 
 
 def test_tasks_run_at_their_instants_in_order_and_a_lone_sleeper_moves_time():

@@ -51,8 +51,7 @@ def test_stairs_dimensions():
         assert _height_at(m, x, 0.01) == pytest.approx(z, abs=1e-9)
     # the angled face's normal is 45 degrees from vertical, towards +x
     normals = m.face_normals[(m.face_normals[:, 0] > 0.1) & (m.face_normals[:, 2] > 0.1)]
-    np.testing.assert_allclose(normals, np.tile([np.sqrt(0.5), 0.0, np.sqrt(0.5)], (len(normals), 1)),
-                               atol=1e-9)
+    np.testing.assert_allclose(normals, np.tile([np.sqrt(0.5), 0.0, np.sqrt(0.5)], (len(normals), 1)), atol=1e-9)
 
 
 def test_halfpipe_dimensions():

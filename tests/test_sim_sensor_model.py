@@ -22,9 +22,20 @@ QUIET = {"orientation_noise_deg": 0.0, "accel_noise": 0.0, "gyro_noise_dps": 0.0
 
 
 def pad(t: float, R: np.ndarray, accel=(0.0, 0.0, 0.0)) -> PadState:
-    return PadState(t=t, tip_R=R, tip_position=np.zeros(3), R_sensor=R, position=np.zeros(3),
-                    linear_acceleration=np.asarray(accel, dtype=float), in_contact=False, bend=np.zeros(3),
-                    clamped=False, compression=0.0, contact_point=None, contact_normal=None)
+    return PadState(
+        t=t,
+        tip_R=R,
+        tip_position=np.zeros(3),
+        R_sensor=R,
+        position=np.zeros(3),
+        linear_acceleration=np.asarray(accel, dtype=float),
+        in_contact=False,
+        bend=np.zeros(3),
+        clamped=False,
+        compression=0.0,
+        contact_point=None,
+        contact_normal=None,
+    )
 
 
 def model(seed: int = 0, **sensor) -> Bno055Model:
@@ -60,8 +71,7 @@ def test_gyro_is_the_orientation_rate_in_the_body_frame():
     m = model(**QUIET)
     w_body = np.array([0.4, -0.2, 0.9])  # rad/s
     R0 = Rotation.from_euler("xyz", [0.2, 0.1, -0.3])
-    regs = [m.registers(pad(k * 0.01, (R0 * Rotation.from_rotvec(w_body * k * 0.01)).as_matrix()))
-            for k in range(5)]
+    regs = [m.registers(pad(k * 0.01, (R0 * Rotation.from_rotvec(w_body * k * 0.01)).as_matrix())) for k in range(5)]
     for r in regs[1:]:
         np.testing.assert_allclose(angular_velocity_rads(r.gyro), w_body, atol=np.radians(1 / 16))
     assert regs[1].gyro == tuple(int(v) for v in np.round(np.degrees(w_body) * 16.0))
@@ -69,8 +79,7 @@ def test_gyro_is_the_orientation_rate_in_the_body_frame():
 
 def test_calibration_climbs_during_the_warm_up():
     m = model(warmup_s=1.0)
-    levels = [calibration_levels(m.registers(pad(t, np.eye(3))).calibration).tolist()
-              for t in (0.0, 0.25, 0.6, 1.0)]
+    levels = [calibration_levels(m.registers(pad(t, np.eye(3))).calibration).tolist() for t in (0.0, 0.25, 0.6, 1.0)]
     assert levels[0] == [0, 0, 0, 0]
     assert levels[1][1] == 3 and levels[1][0] < 3  # gyro first, sys not yet
     assert levels[2][1:3] == [3, 3] and levels[2][0] < 3
@@ -78,8 +87,14 @@ def test_calibration_climbs_during_the_warm_up():
 
 
 def test_noise_statistics_match_the_configuration():
-    m = model(seed=11, orientation_noise_deg=1.0, orientation_noise_tau_s=0.5, accel_noise=0.05,
-              gyro_noise_dps=0.1, yaw_offset_deg=0.0)
+    m = model(
+        seed=11,
+        orientation_noise_deg=1.0,
+        orientation_noise_tau_s=0.5,
+        accel_noise=0.05,
+        gyro_noise_dps=0.1,
+        yaw_offset_deg=0.0,
+    )
     n = 10000
     R = np.eye(3)
     out = [m.output(pad(k * 0.01, R)) for k in range(n)]
@@ -99,8 +114,7 @@ def test_noise_statistics_match_the_configuration():
 def test_same_seed_same_registers_other_seed_other_registers():
     def run(seed: int) -> list[RawRegisters]:
         m = model(seed=seed)
-        return [m.registers(pad(k * 0.01, Rotation.from_rotvec([0.0, 0.01 * k, 0.0]).as_matrix()))
-                for k in range(50)]
+        return [m.registers(pad(k * 0.01, Rotation.from_rotvec([0.0, 0.01 * k, 0.0]).as_matrix())) for k in range(50)]
 
     assert run(5) == run(5)
     assert run(5) != run(6)

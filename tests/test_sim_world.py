@@ -31,8 +31,9 @@ def wedge(slope_deg: float):
     """A block whose top rises towards +x at `slope_deg`, 0.05 m high under x = X."""
     k = np.tan(np.radians(slope_deg))
     profile = np.array([[-0.05, 0.0], [0.05, 0.0], [0.05, 0.05 + 0.05 * k], [-0.05, 0.05 - 0.05 * k]])
-    return place_on_table(extrude_profile(profile), [X, 0.0]), np.array([-np.sin(np.radians(slope_deg)), 0.0,
-                                                                         np.cos(np.radians(slope_deg))])
+    return place_on_table(extrude_profile(profile), [X, 0.0]), np.array(
+        [-np.sin(np.radians(slope_deg)), 0.0, np.cos(np.radians(slope_deg))]
+    )
 
 
 def descend(arm, world, start_gap, speed, steps, lift_after=None):
@@ -153,8 +154,7 @@ def test_true_arm_has_seeded_link_errors(arm):
 def test_a_pad_settling_beyond_a_faces_edge_does_not_touch(arm, exact_sim):
     """Finger tilted 30 degrees from vertical against the vertical side of a block 0.05 m high: the pad
     rests on its rim up the face, which is only there if the axis hits the face low enough."""
-    block = place_on_table(extrude_profile(np.array([[-0.05, 0], [0.05, 0], [0.05, 0.05], [-0.05, 0.05]])),
-                           [X, 0.0])
+    block = place_on_table(extrude_profile(np.array([[-0.05, 0], [0.05, 0], [0.05, 0.05], [-0.05, 0.05]])), [X, 0.0])
     d = np.array([-np.sin(np.radians(30)), 0.0, -np.cos(np.radians(30))])
     touched = {}
     for z_hit in (0.045, 0.02):
@@ -187,7 +187,6 @@ def test_the_halfpipe_dent_gives_the_circle_normal_and_a_point_on_it(arm, angle_
     truth = world.completed_contacts()[0]
     assert np.linalg.norm(truth.point[[0, 2]] - centre[[0, 2]]) == pytest.approx(0.05, abs=5e-5)
     assert np.linalg.norm(truth.point - surface) < 1e-3
-
 
 
 def test_cached_surface_queries_find_what_a_search_of_every_triangle_finds() -> None:
@@ -224,8 +223,9 @@ def test_segment_queries_agree_with_trimesh_and_never_slip_through_a_shared_edge
     surface = _Surface(mesh)
     rng = np.random.default_rng(5)
     lo, hi = mesh.bounds
-    origins = np.column_stack([rng.uniform(lo[0], hi[0], 300), rng.uniform(lo[1], hi[1], 300),
-                               np.full(300, hi[2] + 0.03)])  # fmt: skip
+    origins = np.column_stack(
+        [rng.uniform(lo[0], hi[0], 300), rng.uniform(lo[1], hi[1], 300), np.full(300, hi[2] + 0.03)]
+    )
     dirs = np.column_stack([rng.normal(0.0, 0.3, (300, 2)), -np.ones(300)])
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     points, index_ray, _ = RayMeshIntersector(mesh).intersects_location(origins, dirs, multiple_hits=True)

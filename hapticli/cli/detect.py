@@ -72,8 +72,11 @@ def cmd(
     detection = detect_session(s, overrides, min_confidence)
     contacts = detection.contacts
     if len(contacts) == 0:
-        log.warning("%s: no contact detected (%d make event(s) rejected); writing an empty file",
-                    session, len(detection.intervals))  # fmt: skip
+        log.warning(
+            "%s: no contact detected (%d make event(s) rejected); writing an empty file",
+            session,
+            len(detection.intervals),
+        )
     write_contacts(output, contacts)
     if plot_path is not None:
         from hapticli.detection.plot import plot_detection  # matplotlib only when asked for

@@ -25,6 +25,8 @@ from hapticli.io.meshes import load_mesh, mesh_from_bytes
 from hapticli.meshing.surface import HalfSpace
 
 FIGURE_FORMATS = (".png", ".svg", ".pdf")
+
+
 def parse_transform(text: str) -> np.ndarray:
     """A 4x4 from a .npy or whitespace text file, or from 16 comma-separated numbers (row-major)."""
     path = Path(text)

@@ -94,11 +94,16 @@ def reconstruct(input_path: str, output: str, contour_path: str | None, **kw) ->
         from hapticli.plots.contour import plot_contour
 
         plot_contour(
-            contour_path, result.contours, result.points2d, result.normals2d,
+            contour_path,
+            result.contours,
+            result.points2d,
+            result.normals2d,
             (axis_name(result.plane.e1), axis_name(result.plane.e2)),
             f"GPIS {'with' if opts.normals else 'without'} normals, {len(contacts)} contacts",
             np.array([result.plane.origin @ result.plane.e1, result.plane.origin @ result.plane.e2]),
-        )  # fmt: skip
+        )
     log.info("%d grid nodes evaluated, %.2f s", result.evaluated, time.perf_counter() - started)
-    click.echo(f"{output}: {len(result.mesh.vertices)} vertices, {len(result.mesh.faces)} faces, "
-               f"watertight={result.mesh.is_watertight}")  # fmt: skip
+    click.echo(
+        f"{output}: {len(result.mesh.vertices)} vertices, {len(result.mesh.faces)} faces, "
+        f"watertight={result.mesh.is_watertight}"
+    )

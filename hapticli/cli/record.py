@@ -18,8 +18,15 @@ from hapticli.record.spread import DEFAULT_CONTACTS, STANDOFF, spread_rays
 from hapticli.record.stopping import StopRequest, stop_on_signals
 
 
-def _plan(plan_path: str | None, contacts: int | None, mesh_for_spread, arm: ArmConfig, default_count: int,
-          seed: int, speed: float) -> Plan:
+def _plan(
+    plan_path: str | None,
+    contacts: int | None,
+    mesh_for_spread,
+    arm: ArmConfig,
+    default_count: int,
+    seed: int,
+    speed: float,
+) -> Plan:
     if plan_path is not None and contacts is not None:
         raise InputError("give either --plan or --contacts, not both")
     if plan_path is not None:
@@ -28,8 +35,10 @@ def _plan(plan_path: str | None, contacts: int | None, mesh_for_spread, arm: Arm
             plan = plan.with_object(float(mesh_for_spread().bounds[1, 2]), STANDOFF)
         return plan
     if mesh_for_spread is None:
-        raise InputError("a real arm needs --plan PLAN.toml, or --contacts N with --object STL (a rough "
-                         "model of the object in the arm's base frame)")
+        raise InputError(
+            "a real arm needs --plan PLAN.toml, or --contacts N with --object STL (a rough "
+            "model of the object in the arm's base frame)"
+        )
     return spread_rays(mesh_for_spread(), arm, default_count if contacts is None else contacts, seed, speed)
 
 
@@ -38,38 +47,79 @@ def _finish(output: str, summary: RecordSummary) -> None:
     if summary.fault is not None:
         raise summary.fault
     if summary.stopped:
-        click.echo(f"error: stopped by {summary.stopped}; {output} holds everything recorded until then",
-                   err=True)
+        click.echo(f"error: stopped by {summary.stopped}; {output} holds everything recorded until then", err=True)
         sys.exit(130)
 
 
 @click.command("record")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
-              help="Session file to write (MCAP, ROS 2 profile).")
-@click.option("--sim", "sim_object", metavar="OBJECT",
-              help="Run on the simulated bench with this object: stairs, halfpipe or an STL path.")
-@click.option("--arm", "arm_name", default="planar4", show_default=True, metavar="planar4|arm6|ARM.toml",
-              help="Arm file (a shipped arm by name, or a path).")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Session file to write (MCAP, ROS 2 profile).",
+)
+@click.option(
+    "--sim",
+    "sim_object",
+    metavar="OBJECT",
+    help="Run on the simulated bench with this object: stairs, halfpipe or an STL path.",
+)
+@click.option(
+    "--arm",
+    "arm_name",
+    default="planar4",
+    show_default=True,
+    metavar="planar4|arm6|ARM.toml",
+    help="Arm file (a shipped arm by name, or a path).",
+)
 @click.option("--plan", "plan_path", type=click.Path(dir_okay=False), help="Plan file: a TOML list of rays.")
-@click.option("--contacts", type=int, help="Spread this many approach rays over the reachable surface "
-              "(simulation default: 15 on stairs, 13 on halfpipe, as in the paper).")
-@click.option("--object", "object_stl", type=click.Path(dir_okay=False),
-              help="Real arm with --contacts: the object's rough model (STL, metres, in the base frame).")
+@click.option(
+    "--contacts",
+    type=int,
+    help="Spread this many approach rays over the reachable surface "
+    "(simulation default: 15 on stairs, 13 on halfpipe, as in the paper).",
+)
+@click.option(
+    "--object",
+    "object_stl",
+    type=click.Path(dir_okay=False),
+    help="Real arm with --contacts: the object's rough model (STL, metres, in the base frame).",
+)
 @click.option("--sim-config", type=click.Path(dir_okay=False), help="Simulation parameters (TOML).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of every simulated noise source.")
-@click.option("--lockstep/--realtime", "lockstep", default=None,
-              help="Simulated bench: lock-step (the default: the clock moves only while the recorder waits; as "
-              "fast as the CPU allows, the same seed gives the same session) or real-time (every device a "
-              "thread on a scaled clock).")
-@click.option("--time-scale", type=float, help="Real-time bench: simulated seconds per wall second (implies "
-              "--realtime; default: the sim file's).")
+@click.option(
+    "--lockstep/--realtime",
+    "lockstep",
+    default=None,
+    help="Simulated bench: lock-step (the default: the clock moves only while the recorder waits; as "
+    "fast as the CPU allows, the same seed gives the same session) or real-time (every device a "
+    "thread on a scaled clock).",
+)
+@click.option(
+    "--time-scale",
+    type=float,
+    help="Real-time bench: simulated seconds per wall second (implies --realtime; default: the sim file's).",
+)
 @click.option("--can-interface", help="python-can interface, instead of the arm file's.")
 @click.option("--can-channel", help="CAN channel, instead of the arm file's.")
 @click.option("--port", help="Serial port (any pyserial URL) of the sensor, instead of the arm file's.")
 @handle_errors
-def cmd(output: str, sim_object: str | None, arm_name: str, plan_path: str | None, contacts: int | None,
-        object_stl: str | None, sim_config: str | None, seed: int, lockstep: bool | None,
-        time_scale: float | None, can_interface: str | None, can_channel: str | None, port: str | None) -> None:
+def cmd(
+    output: str,
+    sim_object: str | None,
+    arm_name: str,
+    plan_path: str | None,
+    contacts: int | None,
+    object_stl: str | None,
+    sim_config: str | None,
+    seed: int,
+    lockstep: bool | None,
+    time_scale: float | None,
+    can_interface: str | None,
+    can_channel: str | None,
+    port: str | None,
+) -> None:
     """Drive the arm along approach rays, stop on contact, record everything to OUTPUT.
 
     \b
@@ -84,13 +134,21 @@ def cmd(output: str, sim_object: str | None, arm_name: str, plan_path: str | Non
     else:
         if sim_config is not None or time_scale is not None or lockstep is not None:
             raise InputError("--sim-config, --time-scale and --lockstep/--realtime need --sim OBJECT")
-        _record_real(output, arm, plan_path, contacts, object_stl, seed, can_interface, can_channel, port,
-                     stop)
+        _record_real(output, arm, plan_path, contacts, object_stl, seed, can_interface, can_channel, port, stop)
 
 
-def _record_sim(output: str, arm: ArmConfig, sim_object: str, plan_path: str | None, contacts: int | None,
-                sim_config: str | None, seed: int, time_scale: float | None, lockstep: bool | None,
-                stop: StopRequest) -> None:
+def _record_sim(
+    output: str,
+    arm: ArmConfig,
+    sim_object: str,
+    plan_path: str | None,
+    contacts: int | None,
+    sim_config: str | None,
+    seed: int,
+    time_scale: float | None,
+    lockstep: bool | None,
+    stop: StopRequest,
+) -> None:
     from hapticli.sim.config import load_sim_config
     from hapticli.sim.session import record_simulated
     from hapticli.sim.world import object_in_base
@@ -108,16 +166,27 @@ def _record_sim(output: str, arm: ArmConfig, sim_object: str, plan_path: str | N
     # plan before the bench is up: once the emulated Arduino sends, nothing may keep the reader waiting
     mesh = object_in_base(sim)
     plan = _plan(plan_path, contacts, lambda: mesh, arm, count, seed, sim.approach_speed)
-    progress(f"record: {len(plan.rays)} rays on the simulated {sim_object} with arm {arm.name} "
-             f"({'lock-step' if sim.lockstep else f'time scale {sim.time_scale:g}'}, seed {seed})")
+    progress(
+        f"record: {len(plan.rays)} rays on the simulated {sim_object} with arm {arm.name} "
+        f"({'lock-step' if sim.lockstep else f'time scale {sim.time_scale:g}'}, seed {seed})"
+    )
     with stop_on_signals(stop):
         summary = record_simulated(output, arm, sim, mesh, plan, stop=stop, report=progress)
     _finish(output, summary)
 
 
-def _record_real(output: str, arm: ArmConfig, plan_path: str | None, contacts: int | None,
-                 object_stl: str | None, seed: int, can_interface: str | None, can_channel: str | None,
-                 port: str | None, stop: StopRequest) -> None:
+def _record_real(
+    output: str,
+    arm: ArmConfig,
+    plan_path: str | None,
+    contacts: int | None,
+    object_stl: str | None,
+    seed: int,
+    can_interface: str | None,
+    can_channel: str | None,
+    port: str | None,
+    stop: StopRequest,
+) -> None:
     from hapticli.hardware.canopen_bus import CanOpenJointBus
     from hapticli.hardware.clock import WallClock
     from hapticli.hardware.sensor import SerialSensorLink
@@ -132,15 +201,16 @@ def _record_real(output: str, arm: ArmConfig, plan_path: str | None, contacts: i
 
     if object_stl is not None and not Path(object_stl).is_file():
         raise InputError(f"{object_stl}: no such mesh file")
-    plan = _plan(plan_path, contacts, rough_model if object_stl else None, arm, 15, seed,
-                 DEFAULT_APPROACH_SPEED)
-    bus = dataclasses.replace(arm.bus, interface=can_interface or arm.bus.interface,
-                              channel=can_channel or arm.bus.channel)
+    plan = _plan(plan_path, contacts, rough_model if object_stl else None, arm, 15, seed, DEFAULT_APPROACH_SPEED)
+    bus = dataclasses.replace(
+        arm.bus, interface=can_interface or arm.bus.interface, channel=can_channel or arm.bus.channel
+    )
     sensor_cfg = dataclasses.replace(arm.sensor, port=port or arm.sensor.port)
     arm = dataclasses.replace(arm, bus=bus, sensor=sensor_cfg)
     clock = WallClock()
-    progress(f"record: {len(plan.rays)} rays with arm {arm.name} on {bus.interface}:{bus.channel}, "
-             f"sensor {arm.sensor.port}")
+    progress(
+        f"record: {len(plan.rays)} rays with arm {arm.name} on {bus.interface}:{bus.channel}, sensor {arm.sensor.port}"
+    )
     sensor = SerialSensorLink(arm.sensor.port, arm.sensor.baudrate, clock)
     try:
         joints = CanOpenJointBus(arm, None, clock)

@@ -165,8 +165,10 @@ def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
     home = get_vector(table, "home", where, len(joints), [0.0] * len(joints))
     for joint, angle in zip(joints, home, strict=True):
         if not joint.lower <= angle <= joint.upper:
-            raise ConfigError(f"{where}: home angle {angle} of joint {joint.name} is outside its limits "
-                              f"[{joint.lower}, {joint.upper}]")
+            raise ConfigError(
+                f"{where}: home angle {angle} of joint {joint.name} is outside its limits "
+                f"[{joint.lower}, {joint.upper}]"
+            )
     return ArmConfig(
         name=get(table, "name", where, str),
         bus=bus,

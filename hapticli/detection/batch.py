@@ -154,9 +154,14 @@ def detect(
     log.info(
         "thresholds: accel make %.3g m/s^2 (free-air median %.3g, sigma %.3g), tilt make %.2f / break %.2f deg "
         "(free-air median %.2f, sigma %.2f deg)",
-        thresholds.accel_make, noise_a.median, noise_a.sigma, math.degrees(thresholds.tilt_make),
-        math.degrees(thresholds.tilt_break), math.degrees(noise_t.median), math.degrees(noise_t.sigma),
-    )  # fmt: skip
+        thresholds.accel_make,
+        noise_a.median,
+        noise_a.sigma,
+        math.degrees(thresholds.tilt_make),
+        math.degrees(thresholds.tilt_break),
+        math.degrees(noise_t.median),
+        math.degrees(noise_t.sigma),
+    )
     samples = SampleGeometry(t_imu, R_sensor, speed > thresholds.still_speed)
     estimates = [
         e
@@ -165,8 +170,11 @@ def detect(
     ]
     log.info(
         "%d contact(s) confirmed of %d make event(s); %d below confidence %.2f",
-        len(estimates), len(intervals), sum(e.confidence < min_confidence for e in estimates), min_confidence,
-    )  # fmt: skip
+        len(estimates),
+        len(intervals),
+        sum(e.confidence < min_confidence for e in estimates),
+        min_confidence,
+    )
     kept = [e for e in estimates if e.confidence >= min_confidence]
     return Detection(
         channels, events, intervals, alignment, thresholds, noise_a, noise_t, estimates, as_contacts(kept), timebase
@@ -179,10 +187,18 @@ def detect_session(
     """detect() on a loaded session (hapticli.session.reader.Session)."""
     imu, joints = session.imu, session.joints
     return detect(
-        imu.t, imu.orientation, imu.linear_acceleration,
-        joints.t, joints.position, joints.velocity, session.arm(), overrides, min_confidence,
-        imu.angular_velocity, imu.seq,
-    )  # fmt: skip
+        imu.t,
+        imu.orientation,
+        imu.linear_acceleration,
+        joints.t,
+        joints.position,
+        joints.velocity,
+        session.arm(),
+        overrides,
+        min_confidence,
+        imu.angular_velocity,
+        imu.seq,
+    )
 
 
 def detect_contacts(

@@ -204,10 +204,15 @@ class _Bench:
         if self.k % IMU_PERIOD == IMU_PHASE:
             regs = quantise(self.model.output(self.world.step(self.t, self.q)))
             s = ImuSample(
-                self.t, len(self.rec.imu), int(self.t * 1e6), quaternion_xyzw(regs),
-                acceleration_ms2(regs.linear_acceleration), acceleration_ms2(regs.gravity),
-                angular_velocity_rads(regs.gyro), np.array([3, 3, 3, 3]),
-            )  # fmt: skip
+                self.t,
+                len(self.rec.imu),
+                int(self.t * 1e6),
+                quaternion_xyzw(regs),
+                acceleration_ms2(regs.linear_acceleration),
+                acceleration_ms2(regs.gravity),
+                angular_velocity_rads(regs.gyro),
+                np.array([3, 3, 3, 3]),
+            )
             self.rec.imu.append(s)
             events += self.detector.add_imu(s)
         self.rec.online += events

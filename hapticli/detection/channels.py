@@ -154,8 +154,9 @@ def arm_acceleration(
     samples up to t + step. The sensor's output may lag the joint states (fusion filtering, frame
     transport); the residual takes the best-matching delay, and a sensor cannot lead the motion."""
     t = np.atleast_1d(np.asarray(t, dtype=float))
-    return _arm_acceleration_kernel(np.asarray(t_joints, dtype=float), np.asarray(v_pad, dtype=float), t,
-                                    _delays(max_delay), step)  # fmt: skip
+    return _arm_acceleration_kernel(
+        np.asarray(t_joints, dtype=float), np.asarray(v_pad, dtype=float), t, _delays(max_delay), step
+    )
 
 
 @njit(cache=True)

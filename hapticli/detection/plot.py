@@ -51,8 +51,16 @@ def plot_detection(detection: Detection, path: str | Path, truth_make: np.ndarra
             else:
                 ax.axvline(a, color="0.5", lw=0.7, ls=":")
     if truth_make is not None and len(truth_make):
-        ax_tilt.plot(np.asarray(truth_make) - t0, np.full(len(truth_make), 1.0), "v", color="k", ms=4,
-                     transform=ax_tilt.get_xaxis_transform(), clip_on=False, label="true make")  # fmt: skip
+        ax_tilt.plot(
+            np.asarray(truth_make) - t0,
+            np.full(len(truth_make), 1.0),
+            "v",
+            color="k",
+            ms=4,
+            transform=ax_tilt.get_xaxis_transform(),
+            clip_on=False,
+            label="true make",
+        )
     handles = [
         plt.Line2D([], [], color="tab:red", lw=0.9, label="make"),
         plt.Line2D([], [], color="tab:purple", lw=0.9, ls="--", label="break"),

@@ -112,8 +112,12 @@ class LocalGPIS:
         with threadpool_limits(1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
             list(pool.map(expert, range(len(self.experts))))
         uncovered = np.flatnonzero(W == 0)  # far from every expert: the coarse global expert decides
-        add(self.background, uncovered, np.full(len(uncovered), BACKGROUND_WEIGHT),
-            np.zeros((len(uncovered), D)) if grad else None)  # fmt: skip
+        add(
+            self.background,
+            uncovered,
+            np.full(len(uncovered), BACKGROUND_WEIGHT),
+            np.zeros((len(uncovered), D)) if grad else None,
+        )
         value = F / W
         out = [self.frame.value_scale * value]
         if grad:

@@ -270,8 +270,9 @@ def fit_in_frame(
     else:
         Xv = Xg = xn
         y = np.concatenate([np.zeros(n), normals.ravel()])
-        noise = np.concatenate([np.full(n, (hyper.value_noise / frame.value_scale) ** 2),
-                                np.full(n * dim, hyper.normal_noise**2)])  # fmt: skip
+        noise = np.concatenate(
+            [np.full(n, (hyper.value_noise / frame.value_scale) ** 2), np.full(n * dim, hyper.normal_noise**2)]
+        )
     extent = diameter(Xv)
     ls = hyper.length_scale / frame.scale if hyper.length_scale else 0.5 * extent
     kernel = make_kernel(hyper.kernel, hyper.margin * extent, ls)

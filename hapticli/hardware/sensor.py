@@ -28,8 +28,15 @@ from hapticli.hardware.bno055_frame import (
 )
 from hapticli.hardware.clock import Clock
 
-__all__ = ["DeviceClockFit", "FrameStream", "ImuSample", "RawRegisters", "SensorLink", "SensorStats",
-           "SerialSensorLink"]
+__all__ = [
+    "DeviceClockFit",
+    "FrameStream",
+    "ImuSample",
+    "RawRegisters",
+    "SensorLink",
+    "SensorStats",
+    "SerialSensorLink",
+]
 
 
 @dataclass(frozen=True)

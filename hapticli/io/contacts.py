@@ -26,11 +26,23 @@ REQUIRED = ("x", "y", "z", "nx", "ny", "nz")
 OPTIONAL = ("t", "confidence")
 
 _PLY_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
-    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
-    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
-}  # fmt: skip
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+}
 
 
 @dataclass
@@ -53,9 +65,12 @@ class Contacts:
             return None if a is None else a[keep]
 
         return Contacts(
-            self.points[keep], self.normals[keep], pick(self.t), pick(self.confidence),
+            self.points[keep],
+            self.normals[keep],
+            pick(self.t),
+            pick(self.confidence),
             {k: v[keep] for k, v in self.extra.items()},
-        )  # fmt: skip
+        )
 
 
 def _from_columns(columns: dict[str, np.ndarray], where: str) -> Contacts:
@@ -195,8 +210,12 @@ def write_contacts(path: str | Path, contacts: Contacts) -> None:
                 write_contacts_csv(f, contacts)
             return
         cols = _columns(contacts)
-        header = ["ply", "format binary_little_endian 1.0", "comment hapticli oriented contacts (metres)",
-                  f"element vertex {len(contacts)}"]  # fmt: skip
+        header = [
+            "ply",
+            "format binary_little_endian 1.0",
+            "comment hapticli oriented contacts (metres)",
+            f"element vertex {len(contacts)}",
+        ]
         header += [f"property double {name}" for name in cols]
         header.append("end_header\n")
         body = np.column_stack(list(cols.values())).astype("<f8") if len(contacts) else np.empty(0, "<f8")
@@ -223,8 +242,9 @@ def clean_contacts(contacts: Contacts, where: str, merge_tol: float = 1e-9) -> C
         raise InputError(f"{where}: zero-length normal in contact(s) {_rows(np.flatnonzero(zero))}")
     if np.abs(lengths - 1).max() > 1e-3:
         log.info("%s: normals of lengths %.3g..%.3g normalised", where, lengths.min(), lengths.max())
-    out = Contacts(contacts.points, contacts.normals / lengths[:, None], contacts.t, contacts.confidence,
-                   contacts.extra)  # fmt: skip
+    out = Contacts(
+        contacts.points, contacts.normals / lengths[:, None], contacts.t, contacts.confidence, contacts.extra
+    )
     keys = np.round(out.points / max(merge_tol, 1e-15)).astype(np.int64)
     _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
     if len(first) < n:

@@ -90,9 +90,7 @@ def _walk(arm: ArmConfig, qb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 @njit(cache=True)
-def _walk_kernel(
-    q: np.ndarray, chain: tuple[np.ndarray, ...]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _walk_kernel(q: np.ndarray, chain: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The chain's product of transforms as compiled loops: one pose is the inner loop of inverse
     kinematics, the simulator and the streaming detector, where numpy's per-call cost on 3x3 matrices is
     ten times the arithmetic; a batch is a session's worth of IMU samples. chain: _Chain.walk."""
@@ -203,8 +201,9 @@ def _newton(
     step away from the joint limits); None if a step leaves the joint limits or it does not converge within
     the tolerances (the bounded solver takes over). Compiled: this is every sample of every planned path."""
     ch = _chain(arm)
-    q, ok = _newton_kernel(np.asarray(q0, dtype=float), arm.lower, arm.upper, p_t, z_t, ch.walk, ch.axes,
-                           tol_position, tol_angle)  # fmt: skip
+    q, ok = _newton_kernel(
+        np.asarray(q0, dtype=float), arm.lower, arm.upper, p_t, z_t, ch.walk, ch.axes, tol_position, tol_angle
+    )
     return q if ok else None
 
 

@@ -73,10 +73,13 @@ def pad_pose(
     if not lead == p_tip.shape[:-1] == b.shape[:-1]:
         lead = np.broadcast_shapes(lead, p_tip.shape[:-1], b.shape[:-1])
         R_tip, p_tip, b = (np.broadcast_to(a, (*lead, *a.shape[-k:])) for a, k in ((R_tip, 2), (p_tip, 1), (b, 1)))
-    R_sensor, p_pad = pad_pose_kernel(np.ascontiguousarray(R_tip).reshape(-1, 3, 3),
-                                       np.ascontiguousarray(p_tip).reshape(-1, 3),
-                                       np.ascontiguousarray(b).reshape(-1, 3), mount_rotation(sensor),
-                                       float(sensor.spring_length))  # fmt: skip
+    R_sensor, p_pad = pad_pose_kernel(
+        np.ascontiguousarray(R_tip).reshape(-1, 3, 3),
+        np.ascontiguousarray(p_tip).reshape(-1, 3),
+        np.ascontiguousarray(b).reshape(-1, 3),
+        mount_rotation(sensor),
+        float(sensor.spring_length),
+    )
     return R_sensor.reshape(*lead, 3, 3), p_pad.reshape(*lead, 3)
 
 
@@ -114,8 +117,11 @@ def bend_from_orientation(sensor: SensorConfig, R_tip: np.ndarray, R_sensor: np.
     orientation R_sensor (base frame) at the fingertip pose R_tip: the inverse of pad_pose's rotation."""
     R_tip, R_sensor = np.broadcast_arrays(np.asarray(R_tip, dtype=float), np.asarray(R_sensor, dtype=float))
     shape = R_tip.shape
-    R_bend = _bend_matrix_kernel(np.ascontiguousarray(R_tip).reshape(-1, 3, 3),
-                                 np.ascontiguousarray(R_sensor).reshape(-1, 3, 3), mount_rotation(sensor))  # fmt: skip
+    R_bend = _bend_matrix_kernel(
+        np.ascontiguousarray(R_tip).reshape(-1, 3, 3),
+        np.ascontiguousarray(R_sensor).reshape(-1, 3, 3),
+        mount_rotation(sensor),
+    )
     b = matrix_rotvec(R_bend)
     b[:, 2] = 0.0
     return b.reshape(shape[:-1])

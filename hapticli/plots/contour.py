@@ -38,8 +38,18 @@ def plot_contour(
     p = points * 1e3
     ax.plot(p[:, 0], p[:, 1], "o", color="tab:red", ms=4, label="contacts")
     arrow = 0.08 * float(np.ptp(np.vstack(contours), axis=0).max()) * 1e3
-    ax.quiver(p[:, 0], p[:, 1], normals[:, 0], normals[:, 1], color="tab:red", angles="xy", scale_units="xy",
-              scale=1 / arrow, width=0.004, label="measured normals")  # fmt: skip
+    ax.quiver(
+        p[:, 0],
+        p[:, 1],
+        normals[:, 0],
+        normals[:, 1],
+        color="tab:red",
+        angles="xy",
+        scale_units="xy",
+        scale=1 / arrow,
+        width=0.004,
+        label="measured normals",
+    )
     ax.set_aspect("equal")
     ax.set_xlabel(f"{axes[0]} [mm] (in the contacts' plane)")
     ax.set_ylabel(f"{axes[1]} [mm]")

@@ -26,8 +26,9 @@ def tip_for_pad(arm: ArmConfig, pad: np.ndarray, direction: np.ndarray) -> np.nd
     return np.asarray(pad, dtype=float) - arm.sensor.spring_length * np.asarray(direction, dtype=float)
 
 
-def pad_pose_ik(arm: ArmConfig, pad: np.ndarray, direction: np.ndarray, q0: np.ndarray | None,
-                restarts: int = 8) -> np.ndarray:
+def pad_pose_ik(
+    arm: ArmConfig, pad: np.ndarray, direction: np.ndarray, q0: np.ndarray | None, restarts: int = 8
+) -> np.ndarray:
     """Joint angles that put the pad at `pad` with the finger along `direction`; raises Unreachable.
     `restarts`: random starts after q0 and mid-range (fewer: faster failures, more missed solutions)."""
     return inverse(arm, tip_for_pad(arm, pad, direction), direction, q0, restarts=restarts)
@@ -77,9 +78,16 @@ def _direction_at(d_from: np.ndarray, d_to: np.ndarray, u: float) -> np.ndarray:
     return Rotation.from_rotvec(axis / norm * angle * u).apply(d_from)
 
 
-def solve_line(arm: ArmConfig, pad_from: np.ndarray, pad_to: np.ndarray, d_from: np.ndarray,
-               d_to: np.ndarray, q0: np.ndarray | None, step: float = TRAVEL_STEP,
-               q0_is_start: bool = False) -> JointPath:
+def solve_line(
+    arm: ArmConfig,
+    pad_from: np.ndarray,
+    pad_to: np.ndarray,
+    d_from: np.ndarray,
+    d_to: np.ndarray,
+    q0: np.ndarray | None,
+    step: float = TRAVEL_STEP,
+    q0_is_start: bool = False,
+) -> JointPath:
     """The pad on the straight line pad_from -> pad_to while the finger turns from d_from to d_to, by IK
     every `step` of path, warm-started from q0 (which is the first sample itself when q0_is_start: the
     arm is there, e.g. in a singular stretched pose where IK converges too slowly). A step whose joints
@@ -95,8 +103,13 @@ def solve_line(arm: ArmConfig, pad_from: np.ndarray, pad_to: np.ndarray, d_from:
 
     def solve(ui: float, q_prev: np.ndarray | None) -> np.ndarray:
         # no random restarts once on the line: a solution far from the last one is a branch change anyway
-        return pad_pose_ik(arm, pad_from + ui * (pad_to - pad_from), _direction_at(d_from, d_to, ui), q_prev,
-                           restarts=8 if q_prev is None else 0)
+        return pad_pose_ik(
+            arm,
+            pad_from + ui * (pad_to - pad_from),
+            _direction_at(d_from, d_to, ui),
+            q_prev,
+            restarts=8 if q_prev is None else 0,
+        )
 
     us = [0.0]
     qs = [np.asarray(q0, dtype=float) if q0_is_start and q0 is not None else solve(0.0, q0)]

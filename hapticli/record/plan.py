@@ -92,8 +92,9 @@ def _speed(value: float, where: str) -> float:
 
 def parse_plan(table: dict[str, Any], where: str) -> Plan:
     """A Plan from a parsed plan table; errors name the file and the ray (`rays[3].direction`)."""
-    approach_speed = _speed(get(table, "approach_speed", where, float, DEFAULT_APPROACH_SPEED),
-                            f"{where}: approach_speed")
+    approach_speed = _speed(
+        get(table, "approach_speed", where, float, DEFAULT_APPROACH_SPEED), f"{where}: approach_speed"
+    )
     safe_height = get(table, "safe_height", where, float, None)
     if safe_height is not None and not (np.isfinite(safe_height) and safe_height > 0):
         raise ConfigError(f"{where}: safe_height must be a positive height in m over the table")

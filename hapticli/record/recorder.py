@@ -120,9 +120,11 @@ class RecordSummary:
 
     def line(self) -> str:
         """The progress line: contacts made of planned, misses, elapsed."""
-        return (f"contacts {self.contacts}/{self.planned}, misses {self.misses}, "
-                f"unreachable {self.unreachable}, elapsed {self.wall_seconds:.1f} s "
-                f"(session {self.session_seconds:.1f} s)")
+        return (
+            f"contacts {self.contacts}/{self.planned}, misses {self.misses}, "
+            f"unreachable {self.unreachable}, elapsed {self.wall_seconds:.1f} s "
+            f"(session {self.session_seconds:.1f} s)"
+        )
 
 
 class _Stopped(Exception):
@@ -171,8 +173,7 @@ class Recorder:
         self.stop = stop or StopRequest()
         self.report = report or (lambda _line: None)
         self._names = tuple(j.name for j in arm.joints)
-        self._tolerance = np.array([self.settings.position_tolerance_counts / j.counts_per_radian
-                                    for j in arm.joints])
+        self._tolerance = np.array([self.settings.position_tolerance_counts / j.counts_per_radian for j in arm.joints])
         self._vmax = np.array([j.max_velocity for j in arm.joints])
         self._count = np.array([1.0 / j.counts_per_radian for j in arm.joints])  # rad per encoder count
         self._amax = np.array([j.max_acceleration for j in arm.joints])
@@ -237,8 +238,7 @@ class Recorder:
         refresh()
         summary.imu_samples, summary.joint_samples = self._imu_count, self._joint_count
         summary.lost_frames = self.sensor.stats.lost
-        self._event("end", f"{summary.line()}; {summary.imu_samples} IMU samples, "
-                           f"{summary.lost_frames} lost frames")
+        self._event("end", f"{summary.line()}; {summary.imu_samples} IMU samples, {summary.lost_frames} lost frames")
         return summary
 
     def _warm_up(self) -> None:
@@ -247,23 +247,23 @@ class Recorder:
         while not self.detector.ready:
             self._check()
             if self.clock.now() > deadline:
-                raise HardwareError(f"sensor {getattr(self.sensor, 'port_url', '')}: no usable IMU stream "
-                                    f"within {self.settings.warmup_timeout:g} s (is the Arduino sending?)")
+                raise HardwareError(
+                    f"sensor {getattr(self.sensor, 'port_url', '')}: no usable IMU stream "
+                    f"within {self.settings.warmup_timeout:g} s (is the Arduino sending?)"
+                )
             self.clock.sleep(self.settings.tick)
         gyro = np.array(self._warm_gyro)
         if gyro.size:  # settle threshold at least 5x the free-air gyro noise (robust)
             noise = float(np.median(gyro) + 5 * 1.4826 * np.median(np.abs(gyro - np.median(gyro))))
             self._settle_rate = max(self.settings.settle_rate, noise)
-        self._event("ready", f"detector ready: {self.detector.thresholds}; settle below "
-                             f"{self._settle_rate:.3f} rad/s")
+        self._event("ready", f"detector ready: {self.detector.thresholds}; settle below {self._settle_rate:.3f} rad/s")
 
     def _explore(self, i: int, ray: ApproachRay, plan: Plan) -> str:
         """One ray: 'contact', 'miss' or 'unreachable'."""
         q_now = self._position()
         R, p = forward(self.arm, q_now)
         try:  # everything solved before the arm moves: a ray that cannot be reached safely is not tried
-            legs = plan_travel(self.arm, q_now, pad_pose(self.arm.sensor, R, p)[1], R[:, 2], ray,
-                               plan.travel_height())
+            legs = plan_travel(self.arm, q_now, pad_pose(self.arm.sensor, R, p)[1], R[:, 2], ray, plan.travel_height())
             q_start = legs[-1].q[-1] if legs else q_now
             path = solve_ray(self.arm, ray, q_start)
             if np.max(np.abs(path.q[0] - q_start)) > MAX_JOINT_STEP:
@@ -272,8 +272,9 @@ class Recorder:
             self._event("unreachable", f"ray {i}: {exc}")
             return "unreachable"
         if not path.complete:
-            self._event("unreachable", f"ray {i}: reachable for {path.length * 1000:.0f} of "
-                                       f"{ray.max_travel * 1000:.0f} mm only")
+            self._event(
+                "unreachable", f"ray {i}: reachable for {path.length * 1000:.0f} of {ray.max_travel * 1000:.0f} mm only"
+            )
         for leg in legs:
             self._stream(leg, 0, len(leg.s) - 1, self.settings.travel_speed_pad, guarded=False)
         self._travel(path.q[0])  # the same pose to within IK tolerance: only closes the residual
@@ -292,14 +293,22 @@ class Recorder:
             pad = pad_pose(self.arm.sensor, R, p)[1]
             travelled = float((pad - ray.start) @ ray.direction)
             if confirmed:
-                self.writer.write_event(t_make, "contact", f"ray {i}: contact made{_channels_text(channels)} "
-                                        f"after {travelled * 1000:.1f} mm; pad (unbent) at "
-                                        f"{np.round(pad, 4).tolist()} m")
+                self.writer.write_event(
+                    t_make,
+                    "contact",
+                    f"ray {i}: contact made{_channels_text(channels)} "
+                    f"after {travelled * 1000:.1f} mm; pad (unbent) at "
+                    f"{np.round(pad, 4).tolist()} m",
+                )
                 outcome = "contact"
                 break
             # the detector's own test of a real contact (a confirmed break): the pad stays tilted
-            self.writer.write_event(t_make, "unconfirmed", f"ray {i}: make{_channels_text(channels)} after "
-                                    f"{travelled * 1000:.1f} mm without the pad tilting; going on")
+            self.writer.write_event(
+                t_make,
+                "unconfirmed",
+                f"ray {i}: make{_channels_text(channels)} after "
+                f"{travelled * 1000:.1f} mm without the pad tilting; going on",
+            )
             index = int(np.argmin(np.linalg.norm(path.q - self._position(), axis=1)))
         if outcome == "miss":
             self._event("miss", f"ray {i}: no contact within {path.length * 1000:.0f} mm of travel")
@@ -331,8 +340,10 @@ class Recorder:
             if self.clock.now() > deadline:
                 worst = int(np.argmax(np.abs(np.asarray(self.joints.latest().position) - q)))
                 joint = self.arm.joints[worst]
-                raise HardwareError(f"joint {joint.name} (node {joint.node_id}) did not reach its set-point "
-                                    f"within {expected + self.settings.move_margin:.1f} s")
+                raise HardwareError(
+                    f"joint {joint.name} (node {joint.node_id}) did not reach its set-point "
+                    f"within {expected + self.settings.move_margin:.1f} s"
+                )
             self.clock.sleep(self.settings.tick)
 
     def _stream(self, path: JointPath, i_from: int, i_to: int, speed: float, guarded: bool) -> int:
@@ -349,9 +360,10 @@ class Recorder:
             self._contact.clear()
         order = np.arange(i_from, i_to + 1) if i_to >= i_from else np.arange(i_from, i_to - 1, -1)
         q_path = path.q[order]
-        pace = np.maximum(np.abs(np.diff(path.s[order])) / speed,
-                          np.max(np.abs(np.diff(q_path, axis=0)) / (self.settings.travel_speed * self._vmax),
-                                 axis=1, initial=0.0))
+        pace = np.maximum(
+            np.abs(np.diff(path.s[order])) / speed,
+            np.max(np.abs(np.diff(q_path, axis=0)) / (self.settings.travel_speed * self._vmax), axis=1, initial=0.0),
+        )
         T = np.concatenate([[0.0], np.cumsum(pace)])  # s from the first sample to each one
         lead = max(PATH_STEP / speed, SET_POINT_LEAD if guarded else TRAVEL_LEAD)
         j = 0
@@ -366,7 +378,7 @@ class Recorder:
             k = max(int(np.searchsorted(T, due, side="right")) - 1, j)
             if k != j and not guarded:  # never a long chord: the drives interpolate in joint space
                 q_now = self._position()
-                far = np.max(np.abs(q_path[j + 1:k + 1] - q_now), axis=1) > MAX_CHORD
+                far = np.max(np.abs(q_path[j + 1 : k + 1] - q_now), axis=1) > MAX_CHORD
                 if far.any():
                     k = j + max(1, int(np.argmax(far)))
             if k != j and (guarded or k == len(order) - 1 or now - last_sent >= TRAVEL_SET_POINT_PERIOD):
@@ -435,8 +447,7 @@ class Recorder:
             # settled in the detector's own time: it evaluates samples up to max_joint_lag late
             quiet_since = max(t_halt, self._last_motion_t)
             seen = -np.inf if last_t is None else last_t
-            if (self.clock.now() - t_halt >= self.settings.max_dwell
-                    or seen - quiet_since >= self.settings.settle_time):
+            if self.clock.now() - t_halt >= self.settings.max_dwell or seen - quiet_since >= self.settings.settle_time:
                 return thresholds is not None and tilted >= thresholds.min_duration
             self.clock.sleep(self.settings.tick)
 
@@ -464,8 +475,9 @@ class Recorder:
             self._check()
             self.clock.sleep(self.settings.tick)
         if self.detector.in_contact:
-            self._event("warning", f"ray {i}: detector still in contact at the ray's start"
-                                   f"{_channels_text(self.detector.last)}")
+            self._event(
+                "warning", f"ray {i}: detector still in contact at the ray's start{_channels_text(self.detector.last)}"
+            )
 
     def _safe_stop(self) -> None:
         """After a stop request: halt, then retract along the ray unless the request was urgent."""
@@ -542,15 +554,24 @@ class Recorder:
 
     def _on_events(self, events: list) -> None:
         for e in events:
-            self.writer.write_event(e.t_decided, f"detector_{e.kind}", f"at t={e.t:.3f} s"
-                                    f"{_channels_text(self.detector.last)}"
-                                    + (f", confirmed {e.confirmed}" if e.kind is EventKind.BREAK else ""))
+            self.writer.write_event(
+                e.t_decided,
+                f"detector_{e.kind}",
+                f"at t={e.t:.3f} s"
+                f"{_channels_text(self.detector.last)}"
+                + (f", confirmed {e.confirmed}" if e.kind is EventKind.BREAK else ""),
+            )
             if e.kind is EventKind.MAKE and e.t >= self._guard_from and not self._contact.is_set():
                 self._touch(e.t)
         last = self.detector.last
         thresholds = self.detector.thresholds
-        if (last is not None and thresholds is not None and last[0] >= self._guard_from
-                and last[2] > thresholds.tilt_make and not self._contact.is_set()):
+        if (
+            last is not None
+            and thresholds is not None
+            and last[0] >= self._guard_from
+            and last[2] > thresholds.tilt_make
+            and not self._contact.is_set()
+        ):
             # the state machine may still be in a contact that began during travel (no new make edge):
             # the pad tilting beyond the make threshold during the guarded move is contact all the same
             self._touch(last[0])

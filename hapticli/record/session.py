@@ -27,8 +27,9 @@ from hapticli.record.stopping import StopRequest
 from hapticli.session.writer import SessionWriter
 
 
-def session_metadata(arm: ArmConfig, plan: Plan, settings: RecordSettings,
-                     sim: dict[str, str] | None = None) -> dict[str, dict[str, str]]:
+def session_metadata(
+    arm: ArmConfig, plan: Plan, settings: RecordSettings, sim: dict[str, str] | None = None
+) -> dict[str, dict[str, str]]:
     """Metadata records: the arm file, the sensor mounting, the plan, the recorder settings (and the sim).
     The tool version is added by the writer."""
     s = arm.sensor
@@ -78,8 +79,10 @@ def record_session(
             writer.attach_reference(reference_stl)
         # fixed thresholds for guarded moves (the detector's documented defaults): thresholds derived from a
         # few seconds of a still arm's noise would fire on the arm's own motion; the alignment is estimated
-        detector = StreamingDetector(arm, Thresholds(), warmup=settings.detector_warmup,
-                                     max_joint_lag=settings.max_joint_lag)
-        recorder = Recorder(arm, joints, sensor, writer, clock, detector, settings=settings, truth=truth,
-                            stop=stop, report=report)
+        detector = StreamingDetector(
+            arm, Thresholds(), warmup=settings.detector_warmup, max_joint_lag=settings.max_joint_lag
+        )
+        recorder = Recorder(
+            arm, joints, sensor, writer, clock, detector, settings=settings, truth=truth, stop=stop, report=report
+        )
         return recorder.run(plan)

@@ -94,8 +94,9 @@ def _drop_unsuitable(mesh: trimesh.Trimesh, p: np.ndarray, n: np.ndarray) -> tup
     return p[clear], n[clear]
 
 
-def _reachable(arm: ArmConfig, ray: ApproachRay, target: np.ndarray, q_home: np.ndarray, reach: float,
-               shoulder: np.ndarray) -> bool:
+def _reachable(
+    arm: ArmConfig, ray: ApproachRay, target: np.ndarray, q_home: np.ndarray, reach: float, shoulder: np.ndarray
+) -> bool:
     """IK at the start, the expected contact and the end of travel (cheap distance test first)."""
     for pad in (ray.start, ray.point(ray.max_travel)):
         if np.linalg.norm(tip_for_pad(arm, pad, ray.direction) - shoulder) > reach:
@@ -130,8 +131,9 @@ def _clear_at_start(mesh: trimesh.Trimesh, arm: ArmConfig, ray: ApproachRay) -> 
         origins.append(point)
         directions.append(np.array([0.0, 0.0, 1.0]))
         lengths.append(np.inf)
-    _, index_ray, hits = mesh.ray.intersects_id(np.array(origins), np.array(directions), multiple_hits=False,
-                                                return_locations=True)
+    _, index_ray, hits = mesh.ray.intersects_id(
+        np.array(origins), np.array(directions), multiple_hits=False, return_locations=True
+    )
     if len(index_ray) == 0:
         return True
     distance = np.linalg.norm(np.reshape(hits, (-1, 3)) - np.array(origins)[index_ray], axis=1)
@@ -153,8 +155,16 @@ def _approach_directions(n: np.ndarray, plane_normal: np.ndarray | None) -> list
     return sorted(dirs, key=lambda d: d[2])[:TRIED]
 
 
-def _first_usable_ray(mesh: trimesh.Trimesh, arm: ArmConfig, p: np.ndarray, n: np.ndarray, speed: float,
-                      q_home: np.ndarray, reach: float, shoulder: np.ndarray) -> ApproachRay | None:
+def _first_usable_ray(
+    mesh: trimesh.Trimesh,
+    arm: ArmConfig,
+    p: np.ndarray,
+    n: np.ndarray,
+    speed: float,
+    q_home: np.ndarray,
+    reach: float,
+    shoulder: np.ndarray,
+) -> ApproachRay | None:
     """The first approach direction onto (p, n) whose stand-off line is clear and which the arm reaches."""
     for d in _approach_directions(n, arm.plane_normal):
         start = p - STANDOFF * d
@@ -183,15 +193,21 @@ def _order_for_travel(rays: list[ApproachRay]) -> list[ApproachRay]:
     left.remove(i)
     while left:
         last = rays[tour[-1]]
-        i = min(left, key=lambda k: np.linalg.norm(rays[k].start - last.start)
-                + NORMAL_WEIGHT * np.arccos(np.clip(rays[k].direction @ last.direction, -1, 1)))
+        i = min(
+            left,
+            key=lambda k: (
+                np.linalg.norm(rays[k].start - last.start)
+                + NORMAL_WEIGHT * np.arccos(np.clip(rays[k].direction @ last.direction, -1, 1))
+            ),
+        )
         tour.append(i)
         left.remove(i)
     return [rays[k] for k in tour]
 
 
-def spread_rays(mesh: trimesh.Trimesh, arm: ArmConfig, count: int, seed: int = 0,
-                approach_speed: float = DEFAULT_APPROACH_SPEED) -> Plan:
+def spread_rays(
+    mesh: trimesh.Trimesh, arm: ArmConfig, count: int, seed: int = 0, approach_speed: float = DEFAULT_APPROACH_SPEED
+) -> Plan:
     """A plan of up to `count` reachable, well-spread approach rays onto `mesh` (in the base frame).
     Fewer rays when fewer are reachable; none is an InputError."""
     if count < 1:
@@ -218,8 +234,10 @@ def spread_rays(mesh: trimesh.Trimesh, arm: ArmConfig, count: int, seed: int = 0
             alive &= d > UNREACHABLE_RADIUS
         i = int(np.argmax(np.where(alive, dist, -np.inf)))
     if not chosen:
-        raise InputError(f"no point of the object is within reach of arm '{arm.name}' "
-                         f"(object bounds {np.round(mesh.bounds, 3).tolist()} m)")
+        raise InputError(
+            f"no point of the object is within reach of arm '{arm.name}' "
+            f"(object bounds {np.round(mesh.bounds, 3).tolist()} m)"
+        )
     origin = f"{len(chosen)} rays spread over the reachable surface (asked for {count}, seed {seed})"
     plan = Plan(tuple(_order_for_travel(chosen)), approach_speed, None, origin)
     return plan.with_object(float(mesh.bounds[1, 2]), STANDOFF)

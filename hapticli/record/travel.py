@@ -57,8 +57,9 @@ def _solve_route(arm: ArmConfig, route: list[Waypoint], q: np.ndarray) -> list[J
     return legs
 
 
-def plan_travel(arm: ArmConfig, q_now: np.ndarray, pad: np.ndarray, d_now: np.ndarray, ray: ApproachRay,
-                safe_height: float) -> list[JointPath]:
+def plan_travel(
+    arm: ArmConfig, q_now: np.ndarray, pad: np.ndarray, d_now: np.ndarray, ray: ApproachRay, safe_height: float
+) -> list[JointPath]:
     """The legs (continuous joint paths, each starting where the previous ends, the first at q_now) that
     take the pad from `pad` (finger along d_now) to the ray's start; raises Unreachable naming the last
     reason when no route can be followed."""
@@ -68,5 +69,7 @@ def plan_travel(arm: ArmConfig, q_now: np.ndarray, pad: np.ndarray, d_now: np.nd
             return _solve_route(arm, route, np.asarray(q_now, dtype=float))
         except Unreachable as exc:
             reason = str(exc)
-    raise Unreachable(f"no straight travel via the safe height {safe_height:.3f} m to the ray's start "
-                      f"{np.round(ray.start, 3).tolist()}: {reason}")
+    raise Unreachable(
+        f"no straight travel via the safe height {safe_height:.3f} m to the ray's start "
+        f"{np.round(ray.start, 3).tolist()}: {reason}"
+    )

@@ -73,13 +73,26 @@ class _Buffer:
         return b"".join(self.parts)
 
 
-def imu(ns: int, frame_id: str, orientation_xyzw: Sequence[float], angular_velocity: Sequence[float],
-        acceleration: Sequence[float]) -> bytes:  # fmt: skip
+def imu(
+    ns: int,
+    frame_id: str,
+    orientation_xyzw: Sequence[float],
+    angular_velocity: Sequence[float],
+    acceleration: Sequence[float],
+) -> bytes:
     """sensor_msgs/msg/Imu with every covariance zero (unknown)."""
     b = _Buffer()
     b.header(ns, frame_id)
-    b.doubles((*map(float, orientation_xyzw), *_ZEROS9, *map(float, angular_velocity), *_ZEROS9,
-               *map(float, acceleration), *_ZEROS9))  # fmt: skip
+    b.doubles(
+        (
+            *map(float, orientation_xyzw),
+            *_ZEROS9,
+            *map(float, angular_velocity),
+            *_ZEROS9,
+            *map(float, acceleration),
+            *_ZEROS9,
+        )
+    )
     return b.getvalue()
 
 

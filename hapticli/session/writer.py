@@ -250,8 +250,9 @@ class SessionWriter:
                     self._channels[topic.name] = channel
                 self._mcap.add_message(channel, log_time=ns, data=msg, publish_time=ns, sequence=sequence)
             else:
-                self._ros.write_message(topic.name, self._schemas[topic.msgtype], msg, log_time=ns, publish_time=ns,
-                                        sequence=sequence)  # fmt: skip
+                self._ros.write_message(
+                    topic.name, self._schemas[topic.msgtype], msg, log_time=ns, publish_time=ns, sequence=sequence
+                )
         except OSError as exc:  # disk full, file system gone: the caller stops the arm and reports it
             raise self._disk_error(exc) from None
         self._counts[topic.name] += 1

@@ -64,7 +64,7 @@ class WorldTruth:
 
     def _take(self, close_open: bool) -> list[TrueContact]:
         out = []
-        for c in self.world.completed_contacts()[self._given:]:
+        for c in self.world.completed_contacts()[self._given :]:
             if math.isnan(c.t_break) and not close_open:
                 break
             t_break = c.t_break if not math.isnan(c.t_break) else max(c.t_make, self.clock.now())
@@ -157,8 +157,7 @@ def _initial(arm: ArmConfig, q0: np.ndarray | None) -> list[float]:
     return [float(q) for q in (arm.home if q0 is None else q0)]
 
 
-def _source_at(world: World, model: Bno055Model, drives: list[_TimedDrive]
-               ) -> Callable[[float], RawRegisters]:
+def _source_at(world: World, model: Bno055Model, drives: list[_TimedDrive]) -> Callable[[float], RawRegisters]:
     """The Arduino's register source, with the drives' true angles at the frame's own time t."""
 
     def source(t: float) -> RawRegisters:
@@ -179,8 +178,9 @@ def _world(arm: ArmConfig, sim: SimConfig, mesh: trimesh.Trimesh | None) -> tupl
 
 
 @contextlib.contextmanager
-def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None,
-                    mesh: trimesh.Trimesh | None = None) -> Iterator[SimulatedBench]:
+def simulated_bench(
+    arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None, mesh: trimesh.Trimesh | None = None
+) -> Iterator[SimulatedBench]:
     """Bring up drives (at joint angles q0, default the arm's home pose), Arduino and world (with `mesh` in the base
     frame instead of the sim file's object, e.g. the one a plan was made for); tear all down on exit.
     The sim file's `lockstep` key (true by default) chooses lockstep_bench instead."""
@@ -192,8 +192,7 @@ def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None
     world, model = _world(arm, sim, mesh)
     channel = f"hapticli-sim-{os.getpid()}-{next(_channels)}"
     with contextlib.ExitStack() as stack:
-        network, drives = _drives(arm, can.Bus(interface="virtual", channel=channel, receive_own_messages=False),
-                                  clock)
+        network, drives = _drives(arm, can.Bus(interface="virtual", channel=channel, receive_own_messages=False), clock)
         network.connect()
         for drive, q in zip(drives, _initial(arm, q0), strict=True):
             drive.start(q)
@@ -213,8 +212,9 @@ def simulated_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None
 
 
 @contextlib.contextmanager
-def lockstep_bench(arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None,
-                   mesh: trimesh.Trimesh | None = None) -> Iterator[SimulatedBench]:
+def lockstep_bench(
+    arm: ArmConfig, sim: SimConfig, q0: np.ndarray | None = None, mesh: trimesh.Trimesh | None = None
+) -> Iterator[SimulatedBench]:
     """The bench of simulated_bench on a LockstepClock: drives stepped by the clock on a loopback CAN
     link, the sketch's frames decoded at their own instants. Session time starts at 0 (the Unix epoch in
     a viewer): every run then does the same float arithmetic, so the same seed gives the same file."""

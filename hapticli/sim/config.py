@@ -112,7 +112,9 @@ def _value(v: Any) -> str:
 
 
 def load_sim_config(
-    path: str | Path | None = None, seed: int = 0, overrides: dict[str, Any] | None = None,
+    path: str | Path | None = None,
+    seed: int = 0,
+    overrides: dict[str, Any] | None = None,
     arm_defaults: dict[str, Any] | None = None,
 ) -> SimConfig:
     """The default sim parameters, overridden by the arm file's [sim] table (`arm_defaults`), then by

@@ -18,6 +18,7 @@ from hapticli.hardware.clock import Clock
 
 MAX_LATE_FRAMES = 10  # frames (0.1 s at 100 Hz) the emulator may run late before it skips
 
+
 class ArduinoSketch:
     """The sketch's side of the line: sequence numbers, the device's microsecond clock, the frame bytes for
     session time t from `source(t)`, and injected faults. EmulatedArduino puts them into a pty on its own

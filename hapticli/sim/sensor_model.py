@@ -58,12 +58,14 @@ def quantise(out: Bno055Output) -> RawRegisters:
     """Datasheet register scalings of the outputs (quaternion as w, x, y, z with w >= 0)."""
     x, y, z, w = out.orientation
     sign = 1.0 if w >= 0 else -1.0
-    scaled = np.concatenate([
-        np.array([w, x, y, z]) * (sign * QUAT_LSB),
-        out.linear_acceleration * ACCEL_LSB_PER_MS2,
-        out.gravity * ACCEL_LSB_PER_MS2,
-        np.degrees(out.angular_velocity) * GYRO_LSB_PER_DPS,
-    ])  # fmt: skip
+    scaled = np.concatenate(
+        [
+            np.array([w, x, y, z]) * (sign * QUAT_LSB),
+            out.linear_acceleration * ACCEL_LSB_PER_MS2,
+            out.gravity * ACCEL_LSB_PER_MS2,
+            np.degrees(out.angular_velocity) * GYRO_LSB_PER_DPS,
+        ]
+    )
     raw = _int16(scaled)  # one rounding call for the frame's 13 registers
     s, g, a, m = out.calibration
     return RawRegisters(

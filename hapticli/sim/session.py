@@ -20,12 +20,30 @@ from hapticli.sim.bench import simulated_bench
 from hapticli.sim.config import SimConfig
 
 
-def record_simulated(path: str | Path, arm: ArmConfig, sim: SimConfig, mesh: trimesh.Trimesh, plan: Plan, *,
-                     stop: StopRequest | None = None, report: Callable[[str], None] | None = None
-                     ) -> RecordSummary:
+def record_simulated(
+    path: str | Path,
+    arm: ArmConfig,
+    sim: SimConfig,
+    mesh: trimesh.Trimesh,
+    plan: Plan,
+    *,
+    stop: StopRequest | None = None,
+    report: Callable[[str], None] | None = None,
+) -> RecordSummary:
     """Record `plan` on the bench `sim` describes, with `mesh` (base frame) as the object, into `path`."""
     settings = RecordSettings(retract_speed=sim.retract_speed)
     with simulated_bench(arm, sim, mesh=mesh) as bench:
-        return record_session(path, arm, bench.joints, bench.sensor, bench.clock, plan, settings=settings,
-                              sim_metadata=bench.metadata(), truth=bench.truth,
-                              reference_stl=bench.reference_stl(), stop=stop, report=report)
+        return record_session(
+            path,
+            arm,
+            bench.joints,
+            bench.sensor,
+            bench.clock,
+            plan,
+            settings=settings,
+            sim_metadata=bench.metadata(),
+            truth=bench.truth,
+            reference_stl=bench.reference_stl(),
+            stop=stop,
+            report=report,
+        )

@@ -155,8 +155,14 @@ def _box_filter_kernel(lo: np.ndarray, hi: np.ndarray, cand: np.ndarray, box_lo:
     """The candidates (ascending, kept so) whose bounding boxes [lo, hi] overlap the box."""
     keep = np.empty(len(cand), dtype=np.bool_)
     for i, c in enumerate(cand):
-        keep[i] = (lo[c, 0] <= box_hi[0] and lo[c, 1] <= box_hi[1] and lo[c, 2] <= box_hi[2]
-                   and hi[c, 0] >= box_lo[0] and hi[c, 1] >= box_lo[1] and hi[c, 2] >= box_lo[2])  # fmt: skip
+        keep[i] = (
+            lo[c, 0] <= box_hi[0]
+            and lo[c, 1] <= box_hi[1]
+            and lo[c, 2] <= box_hi[2]
+            and hi[c, 0] >= box_lo[0]
+            and hi[c, 1] >= box_lo[1]
+            and hi[c, 2] >= box_lo[2]
+        )
     return cand[keep]
 
 
@@ -247,8 +253,9 @@ def _settle_kernel(
     G = matvec3(R_tip, unit_arc_kernel(bend.reshape(1, 3))[0])
     rim = np.zeros(3)
     if clamped:
-        R_s, _ = pad_pose_kernel(R_tip.reshape(1, 3, 3).copy(), p_tip.reshape(1, 3).copy(), bend.reshape(1, 3),
-                                  mount, length)  # fmt: skip
+        R_s, _ = pad_pose_kernel(
+            R_tip.reshape(1, 3, 3).copy(), p_tip.reshape(1, 3).copy(), bend.reshape(1, 3), mount, length
+        )
         f = matvec3(R_s[0], face_axis)
         e = -n - dot3(-n, f) * f
         rim = pad_radius * e / math.sqrt(dot3(e, e))
@@ -307,9 +314,17 @@ class World:
 
     def _settle(self, R_tip: np.ndarray, p_tip: np.ndarray, point: np.ndarray, n: np.ndarray):
         """Bend, clamping, arc length and contact point of the pad pressed onto the plane (point, n)."""
-        bend, clamped, arc, G, rim = _settle_kernel(R_tip, p_tip, point, n, self.sensor.max_bend,
-                                                    self.spring.pad_radius, mount_rotation(self.sensor),
-                                                    self.sensor.face_axis, self.sensor.spring_length)  # fmt: skip
+        bend, clamped, arc, G, rim = _settle_kernel(
+            R_tip,
+            p_tip,
+            point,
+            n,
+            self.sensor.max_bend,
+            self.spring.pad_radius,
+            mount_rotation(self.sensor),
+            self.sensor.face_axis,
+            self.sensor.spring_length,
+        )
         return bend, bool(clamped), float(arc), G, rim
 
     # ---------------------------------------------------------------- stepping
