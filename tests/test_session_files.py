@@ -218,7 +218,7 @@ def test_reader_decodes_as_mcap_ros2_does(written: Written, monkeypatch: pytest.
     typestore (the rest); a file with other definitions of the same types goes to mcap_ros2's decoder,
     which follows the file's own. Both give the same session."""
     fast = load_session(written.path)
-    monkeypatch.setattr("hapticli.session.reader._OUR_TYPES", set())  # as if every definition were foreign
+    monkeypatch.setattr("hapticli.session.mcap_file._OUR_TYPES", set())  # as if every definition were foreign
     dynamic = load_session(written.path)
     for part in ("joints", "imu", "ground_truth"):
         a, b = getattr(fast, part), getattr(dynamic, part)
@@ -244,7 +244,7 @@ def test_missing_topic_names_it(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="/fingertip/imu"):
         load_session(path)
     s = load_session(path, require=("joints",))
-    assert s.imu is None and s.ground_truth is None and s.lost_frames == 0
+    assert s.imu is None and s.ground_truth is None and s.lost_frames is None
     assert s.joints.position.shape == (1, 1)
 
 

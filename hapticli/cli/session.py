@@ -27,8 +27,11 @@ def _print_summary(s: SessionSummary) -> None:
     click.echo(f"file        {s.path}")
     click.echo(f"profile     {s.profile}   (written by {s.library})")
     click.echo(f"duration    {s.duration:.3f} s   ({_utc(s.start)} .. {_utc(s.end)})")
-    share = 100.0 * s.lost_frames / (s.imu_frames + s.lost_frames) if s.imu_frames else 0.0
-    click.echo(f"lost frames {s.lost_frames} of {s.imu_frames + s.lost_frames} IMU frames ({share:.2f} %)")
+    if s.lost_frames is None:
+        click.echo("lost frames unknown (the recording has no BNO055 frame sequence numbers)")
+    else:
+        share = 100.0 * s.lost_frames / (s.imu_frames + s.lost_frames) if s.imu_frames else 0.0
+        click.echo(f"lost frames {s.lost_frames} of {s.imu_frames + s.lost_frames} IMU frames ({share:.2f} %)")
     width = max([len(t.topic) for t in s.topics] + [5])
     twidth = max([len(t.msgtype) for t in s.topics] + [4])
     click.echo(f"\n{'topic':<{width}}  {'type':<{twidth}}  {'messages':>8}  {'rate/Hz':>8}")

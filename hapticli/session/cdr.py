@@ -157,6 +157,7 @@ class Quaternion(NamedTuple):
 class Imu(NamedTuple):
     header: Header
     orientation: Quaternion
+    orientation_covariance: tuple[float, ...]  # (9,); element 0 = -1: no orientation (sensor_msgs/Imu)
     angular_velocity: Vector3
     linear_acceleration: Vector3
 
@@ -195,11 +196,11 @@ def _aligned(pos: int, n: int) -> int:
 
 
 def read_imu(data: bytes) -> Imu:
-    """sensor_msgs/msg/Imu (covariances are not kept: ours are all zero)."""
+    """sensor_msgs/msg/Imu (of the covariances only the orientation's is kept: it says whether there is one)."""
     m = _payload(data)
     header, pos = _header(m)
     v = _IMU_BODY.unpack_from(m, _aligned(pos, 8))
-    return Imu(header, Quaternion(*v[0:4]), Vector3(*v[13:16]), Vector3(*v[25:28]))
+    return Imu(header, Quaternion(*v[0:4]), v[4:13], Vector3(*v[13:16]), Vector3(*v[25:28]))
 
 
 def read_vector3_stamped(data: bytes) -> Vector3Stamped:

@@ -22,7 +22,8 @@ from mcap.writer import CompressionType, Writer
 
 from hapticli.errors import InputError
 from hapticli.io.atomic import atomic_output
-from hapticli.session.reader import MAGIC, UNREADABLE
+from hapticli.session.integrity import UNREADABLE
+from hapticli.session.recording import MCAP_MAGIC as MAGIC
 
 
 @dataclass

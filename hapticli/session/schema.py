@@ -22,7 +22,14 @@ generated from the rosbags typestore (ROS 2 Humble), so no ROS installation is n
 
 The three IMU topics of one BNO055 frame share its header stamp, and their MCAP `sequence` field is the
 frame's sequence number (u16, wraps), from which lost frames are counted. Every message's log time and
-publish time equal its header stamp, so a session replays on its own clock.
+publish time equal its header stamp, so a session replays on its own clock: on a real arm that is
+wall-clock (Unix) time, on the lock-step simulator session time from 0 (the same seed gives the same
+file), on the real-time simulator a scaled clock started at the wall-clock time of the start.
+
+Each channel carries the QoS its publisher would offer, in rosbag2's `offered_qos_profiles` metadata
+(Humble's YAML), so that `ros2 bag play` republishes it the same way: reliable everywhere, /tf_static
+transient-local (latched, as tf2's static broadcaster offers it), the rest volatile. Each message type has
+one schema record.
 """
 
 from __future__ import annotations
@@ -30,6 +37,8 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2.metadata import dump_qos_v8
 from rosbags.typesys import Stores, get_typestore
 
 STORE = Stores.ROS2_HUMBLE
@@ -77,6 +86,21 @@ PARTS: dict[str, tuple[Topic, ...]] = {
 CALIBRATION_KEYS = ("sys", "gyro", "accel", "mag")  # BNO055 calibration byte, 2 bits each, high to low
 REFERENCE_ATTACHMENT = "reference.stl"
 ARROW_LENGTH = 0.02  # m, the ground-truth normal arrow as drawn; the reader divides it out again
+
+
+_INFINITE = QosTime(2147483647, 4294967295)  # rmw's "infinite" duration, as rosbag2 records it
+
+
+@functools.cache
+def offered_qos(topic: Topic) -> str:
+    """rosbag2's `offered_qos_profiles` channel metadata for a topic: one reliable profile, transient-local
+    for /tf_static (a late subscriber still gets the static transforms), volatile for the rest."""
+    durability = QosDurability.TRANSIENT_LOCAL if topic == TF_STATIC else QosDurability.VOLATILE
+    profile = Qos(
+        QosHistory.UNKNOWN, 0, QosReliability.RELIABLE, durability, _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC,
+        _INFINITE, avoid_ros_namespace_conventions=False,
+    )  # fmt: skip
+    return dump_qos_v8([profile])
 
 
 @functools.cache

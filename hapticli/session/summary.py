@@ -1,4 +1,4 @@
-"""summarize: what `hapticli info` shows of a session, read without decoding a single message."""
+"""summarize: what `hapticli info` shows of a recording, read without decoding a single message."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 
 from hapticli.session import schema
-from hapticli.session.reader import UNREADABLE, corrupt, lost_frames, open_session
+from hapticli.session.reader import lost_frames
+from hapticli.session.recording import open_recording
 
 
 @dataclass
@@ -35,7 +36,7 @@ class SessionSummary:
     library: str
     topics: list[TopicSummary]
     imu_frames: int
-    lost_frames: int
+    lost_frames: int | None  # None: the recording has no frame sequence numbers
     metadata: dict[str, dict[str, str]]
     attachments: list[dict[str, Any]] = field(default_factory=list)  # name, media_type, bytes
 
@@ -60,39 +61,34 @@ class SessionSummary:
 
 
 def summarize(path: str | os.PathLike[str]) -> SessionSummary:
+    """Topics, times, metadata and attachments of any recording open_recording reads; lost frames from
+    hapticli's own frame sequence numbers (None for other recordings, which have none)."""
     p = Path(path)
-    f, reader = open_session(p)
-    with f:
-        try:
-            header = reader.get_header()
-            times: dict[str, list[int]] = {}
-            types: dict[str, str] = {}
-            imu_seq: list[tuple[int, int]] = []  # (log time, frame sequence number)
-            for sch, channel, message in reader.iter_messages(log_time_order=False):
-                first_last = times.setdefault(channel.topic, [message.log_time, message.log_time, 0])
-                first_last[0] = min(first_last[0], message.log_time)
-                first_last[1] = max(first_last[1], message.log_time)
-                first_last[2] += 1
-                types[channel.topic] = sch.name if sch else ""
-                if channel.topic == schema.IMU.name:
-                    imu_seq.append((message.log_time, message.sequence))
-            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-            attachments = [
-                {"name": a.name, "media_type": a.media_type, "bytes": len(a.data)} for a in reader.iter_attachments()
-            ]
-        except UNREADABLE as exc:
-            raise corrupt(p, "cannot read messages", exc) from None
+    with open_recording(p) as rec:
+        times: dict[str, list[int]] = {}
+        imu_seq: list[tuple[int, int]] = []  # (log time, frame sequence number)
+        for topic, log_time, sequence in rec.log_times():
+            first_last = times.setdefault(topic, [log_time, log_time, 0])
+            first_last[0] = min(first_last[0], log_time)
+            first_last[1] = max(first_last[1], log_time)
+            first_last[2] += 1
+            if topic == schema.IMU.name:
+                imu_seq.append((log_time, sequence))
+        metadata = rec.metadata()
+        attachments = [{"name": n, "media_type": m, "bytes": len(d)} for n, m, d in rec.attachments()]
+        types = {t: info.msgtype for t, info in rec.topics.items()}
+        profile, library, own = rec.profile, rec.library, rec.own
     topics = [
-        TopicSummary(topic, types[topic], n, first / 1e9, last / 1e9)
+        TopicSummary(topic, types.get(topic, ""), n, first / 1e9, last / 1e9)
         for topic, (first, last, n) in sorted(times.items())
     ]
     return SessionSummary(
         path=str(p),
-        profile=header.profile,
-        library=header.library,
+        profile=profile,
+        library=library,
         topics=topics,
         imu_frames=len(imu_seq),
-        lost_frames=lost_frames(np.array([q for _, q in sorted(imu_seq)], np.int64)),
+        lost_frames=lost_frames(np.array([q for _, q in sorted(imu_seq)], np.int64)) if own else None,
         metadata=metadata,
         attachments=attachments,
     )

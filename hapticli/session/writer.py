@@ -21,9 +21,11 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Protocol
 
+import mcap
 import numpy as np
 from mcap.writer import CompressionType
-from mcap_ros2.writer import Writer as Ros2Writer
+from mcap.writer import Writer as McapWriter
+from mcap_ros2._dynamic import serialize_dynamic
 
 from hapticli import __version__
 from hapticli.errors import HapticliError, InputError
@@ -78,10 +80,13 @@ class SessionWriter:
             self._file = open(self.path, "wb")  # noqa: SIM115 (closed in close())
         except OSError as exc:
             raise InputError(f"cannot create session file {self.path}: {exc.strerror}") from None
-        self._ros = Ros2Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-        # mcap_ros2's Writer has no flush(); the mcap Writer it wraps has (closes the chunk, flushes the file)
-        self._mcap = self._ros._writer
-        self._channels: dict[str, int] = {}  # topics written pre-encoded (see _write)
+        # mcap's own writer rather than mcap_ros2's, for what that one cannot do: the data section's CRC (so
+        # that a reader can tell damaged metadata from good), channels with QoS metadata, one schema per type
+        self._mcap = McapWriter(
+            self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD, enable_crcs=True, enable_data_crcs=True
+        )
+        self._channels: dict[str, int] = {}
+        self._encoders: dict[str, Any] = {}  # msgtype -> mcap_ros2's encoder of its definition (for dicts)
         self._lock = threading.Lock()
         self._counts: Counter[str] = Counter()
         self._dirty = False
@@ -91,11 +96,13 @@ class SessionWriter:
         self._marker_id = 0
         self._fsync = fsync
         try:
+            self._mcap.start(profile="ros2", library=f"hapticli {__version__}, mcap-python/{mcap.__version__}")
             self._schemas = {
-                t.msgtype: self._ros.register_msgdef(t.msgtype, schema.msgdef(t.msgtype)) for t in schema.TOPICS
+                msgtype: self._mcap.register_schema(msgtype, "ros2msg", schema.msgdef(msgtype).encode())
+                for msgtype in dict.fromkeys(t.msgtype for t in schema.TOPICS)
             }
             for name, record in records.items():
-                self._ros.add_metadata(name, record)
+                self._mcap.add_metadata(name, record)
             self._flush()
         except OSError as exc:
             self._file.close()
@@ -180,7 +187,7 @@ class SessionWriter:
         now = time.time_ns()
         with self._lock:
             self._check_open()
-            self._ros.add_attachment(now, now, schema.REFERENCE_ATTACHMENT, "model/stl", bytes(stl_bytes))
+            self._mcap.add_attachment(now, now, schema.REFERENCE_ATTACHMENT, "model/stl", bytes(stl_bytes))
             self._dirty = True
 
     def flush(self) -> None:
@@ -209,7 +216,7 @@ class SessionWriter:
         with self._lock:
             self._closed = True
             try:
-                self._ros.finish()
+                self._mcap.finish()
                 self._file.flush()
                 if self._fsync:
                     os.fsync(self._file.fileno())
@@ -238,21 +245,23 @@ class SessionWriter:
             raise self._disk_error(self._failure)
 
     def _write(self, topic: Topic, msg: dict[str, Any] | bytes, ns: int, sequence: int = 0) -> None:
-        """One message: a dict for mcap_ros2 to encode from its definition, or bytes already CDR-encoded
-        (session/cdr.py) for a channel of our own registration (mcap_ros2 registers the channels of the
-        topics it encodes; no topic goes both ways). Caller holds the lock."""
+        """One message: bytes already CDR-encoded (session/cdr.py), or a dict that mcap_ros2's encoder turns
+        into CDR from the type's definition. A topic's channel is registered with its first message, with
+        the QoS its publisher offers. Caller holds the lock."""
         self._check_open()
         try:
-            if isinstance(msg, bytes):
-                channel = self._channels.get(topic.name)
-                if channel is None:
-                    channel = self._mcap.register_channel(topic.name, "cdr", self._schemas[topic.msgtype].id)
-                    self._channels[topic.name] = channel
-                self._mcap.add_message(channel, log_time=ns, data=msg, publish_time=ns, sequence=sequence)
-            else:
-                self._ros.write_message(
-                    topic.name, self._schemas[topic.msgtype], msg, log_time=ns, publish_time=ns, sequence=sequence
-                )
+            if not isinstance(msg, bytes):
+                encode = self._encoders.get(topic.msgtype)
+                if encode is None:
+                    encode = serialize_dynamic(topic.msgtype, schema.msgdef(topic.msgtype))[topic.msgtype]
+                    self._encoders[topic.msgtype] = encode
+                msg = encode(msg)
+            channel = self._channels.get(topic.name)
+            if channel is None:
+                qos = {"offered_qos_profiles": schema.offered_qos(topic)}
+                channel = self._mcap.register_channel(topic.name, "cdr", self._schemas[topic.msgtype], qos)
+                self._channels[topic.name] = channel
+            self._mcap.add_message(channel, log_time=ns, data=msg, publish_time=ns, sequence=sequence)
         except OSError as exc:  # disk full, file system gone: the caller stops the arm and reports it
             raise self._disk_error(exc) from None
         self._counts[topic.name] += 1

@@ -1,0 +1,208 @@
+"""A recording's IMU and joint-state messages as arrays: hapticli's BNO055 topics, or any robot's.
+
+hapticli records the BNO055's fusion outputs on three topics (sensor_msgs/Imu with the raw acceleration,
+and the chip's own gravity-compensated acceleration and gravity vector as Vector3Stamped beside it). Any
+other robot's recording has a standard sensor_msgs/Imu alone, with orientation and an acceleration that
+per REP 145 includes gravity (the specific force: +g upwards at rest), though some drivers publish it
+already removed. Which one a recording has is told from the data: at rest and on average the
+acceleration turned into the orientation's fixed frame is gravity, so its median there is about 9.8 m/s^2
+(included) or about 0 (removed). Included gravity is then subtracted along that frame's vertical.
+
+Joint states are matched to the arm's joints by name: other joints (a gripper's, a mobile base's) are
+ignored, messages that carry none of the arm's joints (another publisher on the topic) are skipped.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from hapticli.errors import InputError
+from hapticli.session import schema
+from hapticli.session.recording import Message, TopicInfo
+from hapticli.session.schema import stamp_ns
+
+log = logging.getLogger(__name__)
+
+IMU_TYPE = schema.IMU.msgtype
+JOINTS_TYPE = schema.JOINT_STATES.msgtype
+STANDARD_GRAVITY = 9.80665  # m/s^2
+GRAVITY_MODES = ("auto", "included", "removed")
+VERTICAL_TOLERANCE = math.radians(10.0)  # a median gravity this close to the frame's +-z is taken as exact
+# median acceleration magnitudes (m/s^2, in the orientation's frame) that tell the two conventions apart
+INCLUDED_ABOVE, REMOVED_BELOW = 0.7 * STANDARD_GRAVITY, 0.3 * STANDARD_GRAVITY
+
+
+@dataclass(frozen=True)
+class TopicChoice:
+    """Which topics of a recording hold the IMU and the joint states, and how to read them."""
+
+    imu: str | None = None  # a sensor_msgs/Imu topic; None: the recording's only one
+    joints: str = schema.JOINT_STATES.name
+    joint_names: tuple[str, ...] | None = None  # pick these joints out of larger joint states
+    gravity: str = "auto"  # the acceleration: auto (told from the data), included (REP 145) or removed
+
+
+def choose_imu_topic(path: Path, topics: dict[str, TopicInfo], wanted: str | None) -> str | None:
+    """The IMU topic: `wanted` (checked), else the only sensor_msgs/Imu topic; None if there is none."""
+    imu_topics = sorted(t for t, info in topics.items() if info.msgtype == IMU_TYPE)
+    if wanted is not None:
+        if wanted not in topics:
+            raise InputError(
+                f"{path}: no topic {wanted} (--imu-topic); {IMU_TYPE} topics: {', '.join(imu_topics) or 'none'}"
+            )
+        if topics[wanted].msgtype != IMU_TYPE:
+            raise InputError(f"{path}: topic {wanted} has type {topics[wanted].msgtype}, expected {IMU_TYPE}")
+        return wanted
+    if len(imu_topics) > 1:
+        raise InputError(
+            f"{path}: several sensor_msgs/msg/Imu topics ({', '.join(imu_topics)}): choose one with --imu-topic"
+        )
+    return imu_topics[0] if imu_topics else None
+
+
+def bno055_topics(imu_topic: str, topics: dict[str, TopicInfo]) -> dict[str, str] | None:
+    """hapticli's BNO055 topics beside `imu_topic` (same namespace), if the recording has them:
+    {'linear_acceleration': topic, 'gravity': topic, 'calibration': topic or absent}."""
+    ns = imu_topic.rsplit("/", 1)[0]
+    found = {}
+    for part, own in (("linear_acceleration", schema.LINEAR_ACCELERATION), ("gravity", schema.GRAVITY)):
+        name = f"{ns}/{own.name.rsplit('/', 1)[1]}"
+        if name not in topics or topics[name].msgtype != own.msgtype or not topics[name].count:
+            return None
+        found[part] = name
+    calibration = f"{ns}/{schema.CALIBRATION.name.rsplit('/', 1)[1]}"
+    if topics.get(calibration) and topics[calibration].msgtype == schema.CALIBRATION.msgtype:
+        found["calibration"] = calibration
+    return found
+
+
+def stamps(msgs: Sequence[Message]) -> np.ndarray:
+    """(N,) int ns: the header stamps, or the log times where a publisher leaves every stamp zero."""
+    ns = np.array([stamp_ns(m.msg.header.stamp) for m in msgs], np.int64)
+    if len(ns) and not ns.any():
+        log.info("%s: every header stamp is zero: using the recorder's log times", msgs[0].topic)
+        return np.array([m.log_time for m in msgs], np.int64)
+    return ns
+
+
+def _vec(v: Any) -> tuple[float, float, float]:
+    return (v.x, v.y, v.z)
+
+
+def standard_imu(path: Path, msgs: Sequence[Message], gravity: str) -> dict[str, np.ndarray]:
+    """Arrays of a standard sensor_msgs/Imu topic (sorted by stamp): t (s), orientation (xyzw),
+    angular_velocity, linear_acceleration (gravity removed), gravity (sensor frame)."""
+    topic = msgs[0].topic
+    q = np.array([(m.msg.orientation.x, m.msg.orientation.y, m.msg.orientation.z, m.msg.orientation.w) for m in msgs])
+    no_orientation = [m.msg.orientation_covariance[0] == -1.0 for m in msgs]
+    norms = np.linalg.norm(q, axis=1)
+    if all(no_orientation) or not np.any(norms > 0.5):
+        raise InputError(
+            f"{path}: {topic} has no orientation (orientation_covariance[0] = -1 or a zero quaternion): "
+            "detection needs the sensor's fused orientation"
+        )
+    acc = np.array([_vec(m.msg.linear_acceleration) for m in msgs], float).reshape(-1, 3)
+    usable = (norms > 0.5) & np.isfinite(q).all(axis=1) & np.isfinite(acc).all(axis=1)
+    rot = Rotation.from_quat(np.where(usable[:, None], q, [0.0, 0.0, 0.0, 1.0]))
+    up, included = _gravity_in_frame(path, topic, rot[usable].apply(acc[usable]), gravity)
+    g_sensor = rot.inv().apply(up)
+    return {
+        "t": stamps(msgs) / 1e9,
+        "orientation": q,
+        "angular_velocity": np.array([_vec(m.msg.angular_velocity) for m in msgs], float).reshape(-1, 3),
+        "linear_acceleration": acc - g_sensor if included else acc,
+        "gravity": g_sensor,
+    }
+
+
+def _gravity_in_frame(path: Path, topic: str, acc_frame: np.ndarray, mode: str) -> tuple[np.ndarray, bool]:
+    """Gravity's specific force (+g upwards) in the orientation's fixed frame, from the accelerations
+    turned into that frame, and whether the topic's acceleration includes it (told or forced)."""
+    median = np.median(acc_frame, axis=0) if len(acc_frame) else np.zeros(3)
+    size = float(np.linalg.norm(median))
+    if mode == "auto":
+        if size >= INCLUDED_ABOVE:
+            mode = "included"
+        elif size <= REMOVED_BELOW:
+            mode = "removed"
+        else:
+            raise InputError(
+                f"{path}: cannot tell whether {topic}'s acceleration includes gravity (median {size:.2f} m/s^2 "
+                "in the orientation's frame): give --gravity included or --gravity removed"
+            )
+        told = "from the data"
+    else:
+        told = "as --gravity says"
+    direction = median / size if size > 0 else np.array([0.0, 0.0, 1.0])
+    vertical = np.array([0.0, 0.0, math.copysign(1.0, direction[2])])
+    if math.acos(min(1.0, abs(float(direction[2])))) <= VERTICAL_TOLERANCE or mode == "removed":
+        direction = vertical
+    up = STANDARD_GRAVITY * direction
+    if mode == "included":
+        log.info(
+            "%s: acceleration includes gravity (REP 145; %s: median %.2f m/s^2 along (%.2f, %.2f, %.2f) of the "
+            "orientation's frame); subtracting %.5g m/s^2 along (%.0f, %.0f, %.0f)",
+            topic, told, size, *median / max(size, 1e-12), STANDARD_GRAVITY, *direction,
+        )  # fmt: skip
+    else:
+        log.info("%s: acceleration already without gravity (%s: median %.2f m/s^2)", topic, told, size)
+    return up, mode == "included"
+
+
+def joint_arrays(
+    path: Path, msgs: Sequence[Message], names: tuple[str, ...] | None
+) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+    """(names, t (N,) s, position (N,J), velocity (N,J)) of a sensor_msgs/JointState topic sorted by stamp.
+    With `names`, those joints by name (others ignored, messages with none of them skipped); without,
+    the names every message must share. Velocities a publisher leaves out are differentiated."""
+    topic = msgs[0].topic if msgs else schema.JOINT_STATES.name
+    if names is None:
+        names = tuple(msgs[0].msg.name)
+        for m in msgs:
+            if tuple(m.msg.name) != names:
+                raise InputError(
+                    f"{path}: {topic}: joint names change within the recording ({names} vs {tuple(m.msg.name)}); "
+                    "give --arm to pick the arm's joints by name"
+                )
+    rows, kept = [], []
+    for m in msgs:
+        index = {n: i for i, n in enumerate(m.msg.name)}
+        if not any(n in index for n in names):
+            continue
+        missing = [n for n in names if n not in index]
+        if missing:
+            raise InputError(
+                f"{path}: {topic} has no joint {missing[0]!r} (of the arm's {', '.join(names)}); "
+                f"its message at {stamp_ns(m.msg.header.stamp) / 1e9:.3f} s names {', '.join(m.msg.name)}"
+            )
+        pos, vel = list(m.msg.position), list(m.msg.velocity)
+        if len(pos) != len(index) or len(vel) not in (0, len(index)):
+            raise InputError(
+                f"{path}: {topic}: a message has {len(index)} names, {len(pos)} positions, {len(vel)} velocities"
+            )
+        idx = [index[n] for n in names]
+        rows.append(([pos[i] for i in idx], [vel[i] for i in idx] if vel else [math.nan] * len(idx)))
+        kept.append(m)
+    if not kept:
+        found = sorted({n for m in msgs for n in m.msg.name})
+        raise InputError(
+            f"{path}: {topic} has no joint {names[0]!r} (nor any of the arm's {', '.join(names)}); "
+            f"it names {', '.join(found) or 'no joints'}"
+        )
+    t = stamps(kept) / 1e9
+    position = np.array([r[0] for r in rows], float).reshape(len(rows), len(names))
+    velocity = np.array([r[1] for r in rows], float).reshape(len(rows), len(names))
+    if np.isnan(velocity).any():
+        if len(t) < 2:
+            raise InputError(f"{path}: {topic}: one joint state without velocities: nothing to differentiate")
+        log.info("%s: velocities missing: differentiated from the positions", topic)
+        velocity = np.where(np.isnan(velocity), np.gradient(position, t, axis=0), velocity)
+    return names, t, position, velocity

@@ -1,0 +1,161 @@
+"""McapRecording: an MCAP file of any ROS 2 writer, its CRCs checked, read through the mcap library.
+
+A file without its footer (a recorder that was killed) is refused with a pointer to `hapticli recover`
+instead of silently reading a prefix of it; so is a file whose bytes fail a CRC (session/integrity.py).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from types import TracebackType
+from typing import BinaryIO
+
+from mcap.decoder import DecoderFactory as McapDecoderFactory
+from mcap.exceptions import DecoderNotFoundError
+from mcap.reader import McapReader, make_reader
+from mcap.records import Schema
+from mcap.stream_reader import CRCValidationError
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.typesys import get_typestore
+
+from hapticli.errors import InputError
+from hapticli.session import cdr, integrity, schema
+from hapticli.session.integrity import UNREADABLE
+from hapticli.session.recording import MCAP_MAGIC, Message, TopicInfo, ros2_type
+
+
+def corrupt(path: str | os.PathLike[str], what: str, exc: BaseException) -> InputError:
+    """The one error for an unreadable part of a session, pointing at the tool that saves the rest."""
+    return InputError(f"{path}: {what} ({exc}); `hapticli recover {path} -o FIXED.mcap` saves the rest")
+
+
+def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
+    """Open a complete MCAP file whose stored CRCs match; InputError for anything else (the caller closes
+    the stream)."""
+    p = Path(path)
+    try:
+        f = open(p, "rb")  # noqa: SIM115 (returned to the caller)
+    except OSError as exc:
+        raise InputError(f"cannot read {p}: {exc.strerror}") from None
+    try:
+        head = f.read(len(MCAP_MAGIC))
+        if head != MCAP_MAGIC:
+            raise InputError(f"{p}: not an MCAP file")
+        f.seek(-len(MCAP_MAGIC), os.SEEK_END)
+        if f.tell() < len(MCAP_MAGIC) or f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise InputError(
+                f"{p}: truncated MCAP file (no footer; was the recorder killed?): "
+                f"repair it with `hapticli recover {p} -o FIXED.mcap`"
+            )
+        f.seek(0)
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[_OwnSchemaDecoderFactory(), DecoderFactory()])
+        integrity.check_file(f, p, reader)
+        reader.get_summary()  # reads and checks the footer and summary now, not half-way through
+    except (*UNREADABLE, OSError) as exc:
+        f.close()
+        raise corrupt(p, "corrupt MCAP file", exc) from None
+    except BaseException:
+        f.close()
+        raise
+    return f, reader
+
+
+class _OwnSchemaDecoderFactory(McapDecoderFactory):
+    """CDR messages of the types our writer uses: the per-frame ones (IMU, joint states) by session/cdr.py's
+    fixed-layout readers (light views of the fields the loader reads), the rest through the rosbags
+    typestore's generated deserialisers (a quarter of mcap_ros2's dynamic decoder's time). Only for a
+    schema whose definition is exactly the one we write; anything else goes on to mcap_ros2's decoder,
+    which follows the file's own definitions. A message that is not little-endian CDR goes to rosbags."""
+
+    def decoder_for(self, message_encoding: str, schema_record: Schema | None):
+        if message_encoding != "cdr" or schema_record is None or schema_record.encoding != "ros2msg":
+            return None
+        name = schema_record.name
+        if name not in _OUR_TYPES or schema_record.data != schema.msgdef(name).encode():
+            return None
+        store = get_typestore(schema.STORE)
+        fixed = cdr.READERS.get(name)
+        if fixed is None:
+            return lambda data: store.deserialize_cdr(data, name)
+        return lambda data: fixed(data) if data[:4] == cdr.ENCAPSULATION else store.deserialize_cdr(data, name)
+
+
+_OUR_TYPES = {t.msgtype for t in schema.TOPICS}
+
+
+class McapRecording:
+    """An MCAP file opened for reading (see session/recording.py's Recording)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._file, self._reader = open_session(path)
+        try:
+            header = self._reader.get_header()
+            summary = self._reader.get_summary()
+        except UNREADABLE as exc:
+            self._file.close()
+            raise corrupt(path, "corrupt MCAP file", exc) from None
+        self.profile, self.library = header.profile, header.library
+        self.kind = f"MCAP file ({header.profile or 'no'} profile)"
+        channels = summary.channels if summary else {}
+        counts = summary.statistics.channel_message_counts if summary and summary.statistics else {}
+        schemas = summary.schemas if summary else {}
+        self.topics: dict[str, TopicInfo] = {}
+        for cid, c in channels.items():
+            name = schemas[c.schema_id].name if c.schema_id in schemas else ""
+            n = counts.get(cid, 0) + (self.topics[c.topic].count if c.topic in self.topics else 0)
+            self.topics[c.topic] = TopicInfo(ros2_type(name), n)
+        self.own = "hapticli" in self.metadata()
+
+    def messages(self, topics: Iterable[str]) -> Iterator[Message]:
+        # a log-time merge costs a fifth of the read time; callers sort by stamp
+        try:
+            for _, channel, message, decoded in self._reader.iter_decoded_messages(
+                topics=list(topics), log_time_order=False
+            ):
+                yield Message(channel.topic, decoded, message.sequence, message.log_time)
+        except CRCValidationError as exc:
+            raise integrity.crc_error(self.path, exc, self._reader) from None
+        except DecoderNotFoundError as exc:
+            raise InputError(f"{self.path}: {exc} (hapticli reads CDR-encoded ROS 2 messages)") from None
+        except UNREADABLE as exc:
+            raise self._unreadable("cannot decode messages", exc) from None
+
+    def log_times(self) -> Iterator[tuple[str, int, int]]:
+        try:
+            for _, channel, message in self._reader.iter_messages(log_time_order=False):
+                yield channel.topic, message.log_time, message.sequence
+        except CRCValidationError as exc:
+            raise integrity.crc_error(self.path, exc, self._reader) from None
+        except UNREADABLE as exc:
+            raise self._unreadable("cannot read messages", exc) from None
+
+    def _unreadable(self, what: str, exc: BaseException) -> InputError:
+        """A record that does not decode: the damaged chunk's time range if a chunk is the cause."""
+        try:
+            integrity.find_damaged_chunk(self._file, self.path, self._reader)
+        except InputError as located:
+            return located
+        return corrupt(self.path, what, exc)
+
+    def metadata(self) -> dict[str, dict[str, str]]:
+        try:
+            return {m.name: dict(m.metadata) for m in self._reader.iter_metadata()}
+        except UNREADABLE as exc:
+            raise corrupt(self.path, "cannot read metadata", exc) from None
+
+    def attachments(self) -> list[tuple[str, str, bytes]]:
+        try:
+            return [(a.name, a.media_type, bytes(a.data)) for a in self._reader.iter_attachments()]
+        except UNREADABLE as exc:
+            raise corrupt(self.path, "cannot read attachments", exc) from None
+
+    def __enter__(self) -> McapRecording:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self._file.close()
