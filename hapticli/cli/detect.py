@@ -1,4 +1,4 @@
-"""`hapticli detect SESSION.mcap -o contacts.ply`: contact events and oriented contacts from a session."""
+"""`hapticli detect SESSION -o contacts.ply`: contact events and oriented contacts from a recording."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import math
 import click
 
 from hapticli.cli.common import handle_errors, progress
+from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.detection.batch import detect_session
 from hapticli.io.contacts import write_contacts
 from hapticli.session.reader import load_session
@@ -20,7 +21,7 @@ def _radians(value: float | None) -> float | None:
 
 
 @click.command("detect")
-@click.argument("session", type=click.Path(dir_okay=False))
+@click.argument("session", type=click.Path())
 @click.option(
     "-o",
     "--output",
@@ -48,9 +49,14 @@ def _radians(value: float | None) -> float | None:
     metavar="FIG.png",
     help="Also draw both channels with the make/break instants (paper Fig. 6).",
 )
+@recording_options
 @handle_errors
 def cmd(
     session: str,
+    arm_name: str | None,
+    imu_topic: str | None,
+    joints_topic: str,
+    gravity: str,
     output: str,
     accel_threshold: float | None,
     tilt_make: float | None,
@@ -60,8 +66,13 @@ def cmd(
     min_confidence: float,
     plot_path: str | None,
 ) -> None:
-    """Detect contacts in SESSION and write them as an oriented point cloud."""
-    s = load_session(session, require=("imu", "joints"))
+    """Detect contacts in SESSION and write them as an oriented point cloud.
+
+    SESSION: a hapticli session, or any recording with a sensor_msgs/Imu and sensor_msgs/JointState (MCAP,
+    a ROS 2 bag directory or its .db3, a ROS 1 .bag); give --arm for one without hapticli's metadata.
+    """
+    choice = recording_choice(arm_name, imu_topic, joints_topic, gravity)
+    s = load_session(session, require=("imu", "joints"), choice=choice.topics)
     overrides = {
         "accel_make": accel_threshold,
         "tilt_make": _radians(tilt_make),
@@ -69,7 +80,7 @@ def cmd(
         "min_duration": min_duration,
         "break_hold": break_hold,
     }
-    detection = detect_session(s, overrides, min_confidence)
+    detection = detect_session(s, overrides, min_confidence, choice.arm)
     contacts = detection.contacts
     if len(contacts) == 0:
         log.warning(

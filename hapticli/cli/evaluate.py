@@ -62,14 +62,19 @@ class Reference:
 
 
 def load_reference(path: Path) -> Reference:
-    """A reference mesh file, or the `reference.stl` attachment (and the arm) of a session .mcap."""
-    if path.suffix.lower() != ".mcap":
+    """A reference mesh file, or the `reference.stl` attachment (and the arm) of a recording."""
+    from hapticli.session.recording import is_recording_path
+
+    if not is_recording_path(path):
         return Reference(load_mesh(path), from_session=False)
     from hapticli.session.reader import read_metadata, read_reference_mesh
 
     data = read_reference_mesh(path)
     if data is None:
-        raise InputError(f"{path}: the session has no reference.stl attachment; pass the reference mesh file")
+        raise InputError(
+            f"{path}: the recording has no reference.stl attachment (only hapticli's simulated sessions carry "
+            "one; a ROS bag cannot): pass the reference mesh file"
+        )
     arm_text = read_metadata(path).get("arm", {}).get("toml")
     plane = None
     if arm_text is not None:
@@ -81,7 +86,7 @@ def load_reference(path: Path) -> Reference:
 
 @click.command("evaluate")
 @click.argument("mesh", type=click.Path(dir_okay=False, path_type=Path))
-@click.argument("reference", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("reference", type=click.Path(path_type=Path))
 @click.option(
     "--samples",
     type=click.IntRange(min=1),
@@ -145,7 +150,7 @@ def cmd(
     plot: Path | None,
     error_mesh: Path | None,
 ) -> None:
-    """Score MESH against REFERENCE (a mesh file, or a session .mcap with a reference.stl attachment).
+    """Score MESH against REFERENCE (a mesh file, or a session with a reference.stl attachment).
 
     Chamfer-L1/L2, normal consistency and IoU as Occupancy Networks define them, F-score, sample-based
     Hausdorff, and 2-D profile metrics in --plane. Distances are in mesh units (metres by convention).

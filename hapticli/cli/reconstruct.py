@@ -10,6 +10,7 @@ import numpy as np
 from hapticli.cli.common import handle_errors, log, progress
 from hapticli.cli.inputs import load_contacts
 from hapticli.cli.options import Plane, Vector3
+from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.errors import InputError
 from hapticli.gpis.kernels import KERNELS
 from hapticli.gpis.model import PRIORS
@@ -66,9 +67,20 @@ from hapticli.reconstruction import reconstruct as run_reconstruct
 @click.option("--depth", type=float, help="Extrusion depth of a planar profile [m] (default: half its extent).")
 @click.option("--contour", "contour_path", help="Draw the planar contour, contacts and normals (.png or .svg).")
 @click.option("--variance", is_flag=True, help="Write the posterior variance per vertex (needs a .ply output).")
+@recording_options
 @handle_errors
-def reconstruct(input_path: str, output: str, contour_path: str | None, **kw) -> None:
-    """Reconstruct a watertight mesh from oriented contacts (PLY or CSV; '-' reads CSV from stdin)."""
+def reconstruct(
+    input_path: str,
+    output: str,
+    contour_path: str | None,
+    arm_name: str | None,
+    imu_topic: str | None,
+    joints_topic: str,
+    gravity: str,
+    **kw,
+) -> None:
+    """Reconstruct a watertight mesh from oriented contacts (PLY or CSV; '-' reads CSV from stdin), or from
+    a recording (detection runs first; the recording options are detect's)."""
     fmt = check_mesh_path(output)
     if kw["variance"] and fmt != "ply":
         raise InputError("--variance is written as a vertex property: use a .ply output")
@@ -79,7 +91,7 @@ def reconstruct(input_path: str, output: str, contour_path: str | None, **kw) ->
             raise InputError(f"--{name.replace('_', '-')} must be positive, got {kw[name]}")
     if kw["depth"] is not None and kw["depth"] <= 0:
         raise InputError(f"--depth must be positive, got {kw['depth']}")
-    contacts = load_contacts(input_path)
+    contacts = load_contacts(input_path, recording_choice(arm_name, imu_topic, joints_topic, gravity))
     opts = ReconstructOptions(**{**kw, "interior": list(kw["interior"])})
     started = time.perf_counter()
     progress(f"reconstructing from {len(contacts)} contacts ({'with' if opts.normals else 'without'} normals)")

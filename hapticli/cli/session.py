@@ -49,7 +49,7 @@ def _print_summary(s: SessionSummary) -> None:
 
 
 @click.command("info")
-@click.argument("session", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("session", type=click.Path(path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (full metadata values).")
 @click.option(
     "--require",
@@ -65,7 +65,8 @@ def _print_summary(s: SessionSummary) -> None:
 )
 @handle_errors
 def info(session: Path, as_json: bool, require: str, reference_out: Path | None) -> None:
-    """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION.mcap."""
+    """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION (a hapticli
+    session, any MCAP file, a ROS 2 bag directory or .db3, a ROS 1 .bag)."""
     summary = summarize(session)
     if reference_out is not None:
         data = read_reference_mesh(session)

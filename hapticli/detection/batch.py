@@ -182,10 +182,15 @@ def detect(
 
 
 def detect_session(
-    session: Session, overrides: Mapping[str, float | None] | None = None, min_confidence: float = 0.0
+    session: Session,
+    overrides: Mapping[str, float | None] | None = None,
+    min_confidence: float = 0.0,
+    arm: ArmConfig | None = None,
 ) -> Detection:
-    """detect() on a loaded session (hapticli.session.reader.Session)."""
-    imu, joints = session.imu, session.joints
+    """detect() on a loaded session (hapticli.session.reader.Session), with the arm it names or `arm`
+    (whose joints are picked out of the session's joint states by name)."""
+    arm = arm or session.arm()
+    imu, joints = session.imu, session.joints.select([j.name for j in arm.joints], str(session.path))
     return detect(
         imu.t,
         imu.orientation,
@@ -193,7 +198,7 @@ def detect_session(
         joints.t,
         joints.position,
         joints.velocity,
-        session.arm(),
+        arm,
         overrides,
         min_confidence,
         imu.angular_velocity,
@@ -202,7 +207,10 @@ def detect_session(
 
 
 def detect_contacts(
-    session: Session, overrides: Mapping[str, float | None] | None = None, min_confidence: float = 0.0
+    session: Session,
+    overrides: Mapping[str, float | None] | None = None,
+    min_confidence: float = 0.0,
+    arm: ArmConfig | None = None,
 ) -> Contacts:
     """The contract's entry point: oriented contacts of a session (what `reconstruct SESSION` uses)."""
-    return detect_session(session, overrides, min_confidence).contacts
+    return detect_session(session, overrides, min_confidence, arm).contacts

@@ -12,7 +12,9 @@ numbers (lost frames leave their slots empty, reordered stamps fall back into pl
 one free offset is the shift that makes the measured angular velocity (gyro, sensor frame) agree best
 with the one forward kinematics gives from the joint states (the sensor hangs in its neutral pose in
 free air; transit moves start and stop sharply, which pins the shift down to a few milliseconds).
-Stamps already regular come back unchanged but for that shift.
+Stamps already regular come back unchanged but for that shift. An IMU without frame sequence numbers (any
+other robot's sensor_msgs/Imu, a session converted to a ROS bag) gets its slots from the stamps' own
+spacing instead: its median spacing is the period, a gap of k periods holds k - 1 lost samples.
 """
 
 from __future__ import annotations
@@ -58,11 +60,23 @@ class Timebase:
         )
 
 
+def sample_period(t: np.ndarray, seq: np.ndarray | None) -> float:
+    """The IMU's sample period: the BNO055's with frame sequence numbers, else the stamps' median spacing."""
+    if seq is not None or len(t) < 2:
+        return FRAME_PERIOD
+    spacing = float(np.median(np.diff(t)))
+    return spacing if spacing > 0 else FRAME_PERIOD
+
+
 def regular_grid(t: np.ndarray, seq: np.ndarray | None = None, period: float = FRAME_PERIOD) -> tuple[np.ndarray, int]:
     """Sample times on a regular grid from the first stamp, one period per frame of the sequence numbers
-    (one per sample without them), and the number of stamp steps that this removes."""
+    (without them, the slots the stamps' spacing gives: at least one per sample), and the number of
+    stamp steps that this removes."""
     t = np.asarray(t, dtype=float)
-    index = np.arange(len(t)) if seq is None else unwrap_sequence(seq)
+    if seq is None:
+        index = np.concatenate([[0], np.cumsum(np.maximum(1, np.rint(np.diff(t) / period)))]).astype(np.int64)
+    else:
+        index = unwrap_sequence(seq)
     grid = t[0] + period * index
     steps = int(np.count_nonzero(np.abs(np.diff(t) - np.diff(grid)) > STEP_TOLERANCE * period))
     return grid, steps
@@ -114,7 +128,7 @@ def rebuild_imu_times(
 ) -> tuple[np.ndarray, Timebase]:
     """IMU times on the sensor's regular sample clock, shifted onto the joint states' clock (the caller
     re-sorts if reordered frames make them non-monotonic)."""
-    grid, steps = regular_grid(t_imu, seq)
+    grid, steps = regular_grid(t_imu, seq, sample_period(np.asarray(t_imu, float), seq))
     rate = predicted_body_rate(arm, joint_position, joint_velocity)
     # the rebuilt gyro sample at grid time g really happened at g + shift on the joints' clock
     shift, informative = estimate_shift(grid, gyro, np.asarray(t_joints, float), rate)

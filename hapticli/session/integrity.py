@@ -33,7 +33,15 @@ MAGIC_SIZE = 8
 # What a torn or corrupt record raises while being read, decompressed or decoded (lz4: RuntimeError; a
 # garbled length: OverflowError; a garbled id: KeyError).
 UNREADABLE = (
-    McapError, struct.error, ValueError, RuntimeError, EOFError, OverflowError, IndexError, KeyError, zstandard.ZstdError
+    McapError,
+    struct.error,
+    ValueError,
+    RuntimeError,
+    EOFError,
+    OverflowError,
+    IndexError,
+    KeyError,
+    zstandard.ZstdError,
 )
 _FOOTER = struct.Struct("<BQQQI")  # opcode, record length, summary_start, summary_offset_start, summary_crc
 _DATA_END = struct.Struct("<BQI")  # opcode, record length, data_section_crc
