@@ -12,7 +12,6 @@ import trimesh
 
 from hapticli.cli.common import handle_errors, log, progress
 from hapticli.cli.options import Plane, parse_fraction, parse_length
-from hapticli.config.arm import arm_from_text
 from hapticli.errors import InputError
 from hapticli.evaluation.error_mesh import COLORMAP, coloured_error_mesh, vertex_distances
 from hapticli.evaluation.evaluate import check_transform, evaluate_meshes, place_reference
@@ -67,7 +66,7 @@ def load_reference(path: Path) -> Reference:
 
     if not is_recording_path(path):
         return Reference(load_mesh(path), from_session=False)
-    from hapticli.session.reader import read_metadata, read_reference_mesh
+    from hapticli.session.reader import metadata_arm, read_metadata, read_reference_mesh
 
     data = read_reference_mesh(path)
     if data is None:
@@ -75,10 +74,10 @@ def load_reference(path: Path) -> Reference:
             f"{path}: the recording has no reference.stl attachment (only hapticli's simulated sessions carry "
             "one; a ROS bag cannot): pass the reference mesh file"
         )
-    arm_text = read_metadata(path).get("arm", {}).get("toml")
+    arm = metadata_arm(read_metadata(path), path)
     plane = None
-    if arm_text is not None:
-        normal = arm_from_text(arm_text, f"{path}: arm metadata").plane_normal
+    if arm is not None:
+        normal = arm.plane_normal
         if normal is not None and np.isclose(np.max(np.abs(normal)), 1.0):
             plane = AxisPlane.from_half_space(HalfSpace(normal, 0.0))  # planar arms work through the base
     return Reference(mesh_from_bytes(data, "stl", f"{path} (reference.stl)"), from_session=True, arm_plane=plane)

@@ -4,7 +4,10 @@ One TOML file describes a real arm completely, so that `record` can drive it and
 forward kinematics from a session alone (the file's text is stored in the session's metadata).
 Kinematics are URDF-like: each joint has a fixed origin (xyz, rpy) in its parent's frame and rotates
 about `axis` by its angle; the tip (fingertip frame) follows the last joint. The fingertip frame's +z
-is the finger's pointing direction. See hapticli/arms/planar4.toml for a documented example.
+is the finger's pointing direction. See hapticli/arms/planar4.toml for a documented example. Instead of
+the geometry, an arm file may name a URDF and its base and tip links ([urdf], config/urdf.py); the joints
+then only give their drive parameters (limits and velocity default to the URDF's): see
+hapticli/arms/planar4_urdf.toml.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from hapticli.config.toml import get, get_vector, read_toml
+from hapticli.config.urdf import ChainJoint, arm_chain, check_joint_order
 from hapticli.errors import ConfigError
 
 SHIPPED_ARMS = ("planar4", "arm6")
@@ -82,6 +86,7 @@ class ArmConfig:
     # stretched-out zero pose is singular for inverse kinematics)
     sim_defaults: dict  # the arm file's [sim] table: sim-file keys for this arm's simulated bench (e.g.
     # where the object stands), applied before a sim file's own
+    urdf: str | None = None  # the URDF's text, when the geometry comes from one (for session metadata)
 
     @property
     def dof(self) -> int:
@@ -103,10 +108,19 @@ def _unit(v: np.ndarray, where: str) -> np.ndarray:
     return v / n
 
 
-def _joint(t: dict[str, Any], i: int) -> JointConfig:
+def _joint(t: dict[str, Any], i: int, link: ChainJoint | None = None) -> JointConfig:
+    """One [[joints]] entry; with `link` (its URDF joint) the geometry and default limits come from there."""
     w = f"joints[{i}]"
-    lower = get(t, "lower", w, float)
-    upper = get(t, "upper", w, float)
+    if link is not None:
+        for key in ("origin_xyz", "origin_rpy", "axis"):
+            if key in t:
+                raise ConfigError(f"{w}.{key}: joint '{link.name}' takes its geometry from the URDF")
+
+    def from_urdf(value: Any) -> Any:
+        return ... if value is None else value  # no URDF value: the key is required
+
+    lower = get(t, "lower", w, float, from_urdf(link and link.lower))
+    upper = get(t, "upper", w, float, from_urdf(link and link.upper))
     if not lower < upper:
         raise ConfigError(f"{w}: lower limit {lower} must be below upper limit {upper}")
     joint = JointConfig(
@@ -116,11 +130,11 @@ def _joint(t: dict[str, Any], i: int) -> JointConfig:
         zero_offset=get(t, "zero_offset", w, int, 0),
         lower=lower,
         upper=upper,
-        max_velocity=get(t, "max_velocity", w, float),
+        max_velocity=get(t, "max_velocity", w, float, from_urdf(link and link.velocity)),
         max_acceleration=get(t, "max_acceleration", w, float),
-        origin_xyz=get_vector(t, "origin_xyz", w, 3, [0.0, 0.0, 0.0]),
-        origin_rpy=get_vector(t, "origin_rpy", w, 3, [0.0, 0.0, 0.0]),
-        axis=_unit(get_vector(t, "axis", w, 3), f"{w}.axis"),
+        origin_xyz=link.origin_xyz if link else get_vector(t, "origin_xyz", w, 3, [0.0, 0.0, 0.0]),
+        origin_rpy=link.origin_rpy if link else get_vector(t, "origin_rpy", w, 3, [0.0, 0.0, 0.0]),
+        axis=link.axis if link else _unit(get_vector(t, "axis", w, 3), f"{w}.axis"),
     )
     if not 1 <= joint.node_id <= 127:
         raise ConfigError(f"{w}.node_id: CANopen node ids are 1..127, got {joint.node_id}")
@@ -130,8 +144,11 @@ def _joint(t: dict[str, Any], i: int) -> JointConfig:
     return joint
 
 
-def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
-    """Build an ArmConfig from a parsed TOML table (`where` names the file in errors)."""
+def parse_arm(
+    table: dict[str, Any], source: str, where: str, base_dir: Path | None = None, urdf_text: str | None = None
+) -> ArmConfig:
+    """Build an ArmConfig from a parsed TOML table (`where` names the file in errors; a [urdf] file is
+    found relative to `base_dir`, or given as `urdf_text`)."""
     bus_t = get(table, "bus", where, dict, {})
     bus = BusConfig(
         interface=get(bus_t, "interface", "bus", str, None),
@@ -147,11 +164,17 @@ def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
     joints_t = get(table, "joints", where, list)
     if not joints_t:
         raise ConfigError(f"{where}: the arm has no joints")
-    joints = tuple(_joint(j, i) for i, j in enumerate(joints_t))
+    urdf_t = get(table, "urdf", where, dict, None)
+    chain, urdf_text = arm_chain(urdf_t, where, base_dir, urdf_text) if urdf_t is not None else (None, None)
+    if chain is not None:
+        check_joint_order([get(j, "name", f"joints[{i}]", str) for i, j in enumerate(joints_t)], chain, where)
+        if "tip" in table:
+            raise ConfigError(f"{where}: [tip]: the fingertip frame is the URDF's urdf.tip_link")
+    joints = tuple(_joint(j, i, chain.joints[i] if chain else None) for i, j in enumerate(joints_t))
     ids = [j.node_id for j in joints]
     if len(set(ids)) != len(ids):
         raise ConfigError(f"{where}: node ids must be distinct, got {ids}")
-    tip_t = get(table, "tip", where, dict)
+    tip_t = get(table, "tip", where, dict) if chain is None else {}
     sensor_t = get(table, "sensor", where, dict)
     sensor = SensorConfig(
         port=get(sensor_t, "port", "sensor", str, "/dev/ttyACM0"),
@@ -173,13 +196,14 @@ def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
         name=get(table, "name", where, str),
         bus=bus,
         joints=joints,
-        tip_xyz=get_vector(tip_t, "origin_xyz", "tip", 3),
-        tip_rpy=get_vector(tip_t, "origin_rpy", "tip", 3, [0.0, 0.0, 0.0]),
+        tip_xyz=chain.tip_xyz if chain else get_vector(tip_t, "origin_xyz", "tip", 3),
+        tip_rpy=chain.tip_rpy if chain else get_vector(tip_t, "origin_rpy", "tip", 3, [0.0, 0.0, 0.0]),
         sensor=sensor,
         plane_normal=None if plane is None else _unit(get_vector(table, "plane_normal", where, 3), "plane_normal"),
         source=source,
         home=home,
         sim_defaults=get(table, "sim", where, dict, {}),
+        urdf=urdf_text,
     )
 
 
@@ -189,13 +213,13 @@ def load_arm(name_or_path: str | Path) -> ArmConfig:
         text = resources.files("hapticli.arms").joinpath(f"{name_or_path}.toml").read_text(encoding="utf-8")
         return arm_from_text(text, str(name_or_path))
     table, text = read_toml(name_or_path)
-    return parse_arm(table, text, str(name_or_path))
+    return parse_arm(table, text, str(name_or_path), base_dir=Path(name_or_path).parent)
 
 
-def arm_from_text(text: str, where: str = "arm metadata") -> ArmConfig:
-    """An arm from TOML text (a shipped arm, or the text stored in a session)."""
+def arm_from_text(text: str, where: str = "arm metadata", urdf_text: str | None = None) -> ArmConfig:
+    """An arm from TOML text (a shipped arm, or the text stored in a session with its URDF's)."""
     try:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{where}: TOML error: {exc}") from None
-    return parse_arm(table, text, where)
+    return parse_arm(table, text, where, urdf_text=urdf_text)

@@ -34,7 +34,7 @@ def session_metadata(
     The tool version is added by the writer."""
     s = arm.sensor
     records = {
-        "arm": {"name": arm.name, "toml": arm.source},
+        "arm": {"name": arm.name, "toml": arm.source, **({"urdf": arm.urdf} if arm.urdf is not None else {})},
         "sensor": {
             "port": s.port,
             "baudrate": str(s.baudrate),

@@ -82,13 +82,21 @@ class Session:
 
     def arm(self) -> ArmConfig:
         """The arm the session was recorded with (its file's text is in the metadata)."""
-        text = self.metadata.get("arm", {}).get("toml")
-        if text is None:
+        arm = metadata_arm(self.metadata, self.path)
+        if arm is None:
             raise InputError(
                 f"{self.path}: the recording does not say which arm it is (no hapticli metadata): "
                 "give --arm planar4|arm6|ARM.toml"
             )
-        return arm_from_text(text, f"{self.path}: arm metadata")
+        return arm
+
+
+def metadata_arm(metadata: dict[str, dict[str, str]], path: str | os.PathLike[str]) -> ArmConfig | None:
+    """The arm in a session's metadata (its file's text, and its URDF's if it has one), or None."""
+    record = metadata.get("arm", {})
+    if "toml" not in record:
+        return None
+    return arm_from_text(record["toml"], f"{path}: arm metadata", urdf_text=record.get("urdf"))
 
 
 def lost_frames(seq: np.ndarray) -> int:
