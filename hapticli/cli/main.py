@@ -8,6 +8,7 @@ from hapticli import __version__
 from hapticli.cli.common import setup_logging
 from hapticli.cli.detect import cmd as detect_cmd
 from hapticli.cli.evaluate import cmd as evaluate_cmd
+from hapticli.cli.export import cmd as export_cmd
 from hapticli.cli.firmware import firmware
 from hapticli.cli.reconstruct import reconstruct
 from hapticli.cli.record import cmd as record_cmd
@@ -33,6 +34,7 @@ cli.add_command(recover)
 cli.add_command(firmware)
 cli.add_command(evaluate_cmd)
 cli.add_command(record_cmd)
+cli.add_command(export_cmd)
 
 
 def main() -> None:

@@ -117,6 +117,11 @@ def joint_state(ns: int, names: Sequence[str], position: Sequence[float], veloci
     return b.getvalue()
 
 
+def float64(value: float) -> bytes:
+    """std_msgs/msg/Float64."""
+    return ENCAPSULATION + struct.pack("<d", float(value))
+
+
 def tf_message(ns: int, transforms: Sequence[tuple[str, str, Sequence[float], Sequence[float]]]) -> bytes:
     """tf2_msgs/msg/TFMessage: (parent, child, xyz, quaternion xyzw) per transform, all stamped ns."""
     b = _Buffer()

@@ -21,15 +21,12 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Protocol
 
-import mcap
 import numpy as np
-from mcap.writer import CompressionType
-from mcap.writer import Writer as McapWriter
-from mcap_ros2._dynamic import serialize_dynamic
 
 from hapticli import __version__
 from hapticli.errors import HapticliError, InputError
 from hapticli.session import cdr, schema
+from hapticli.session.ros2_mcap import Ros2Mcap
 from hapticli.session.schema import Topic, stamp, to_ns
 
 FLUSH_PERIOD = 0.5  # s of wall-clock time between flushes: the most a killed recorder loses (plus a flush)
@@ -80,13 +77,6 @@ class SessionWriter:
             self._file = open(self.path, "wb")  # noqa: SIM115 (closed in close())
         except OSError as exc:
             raise InputError(f"cannot create session file {self.path}: {exc.strerror}") from None
-        # mcap's own writer rather than mcap_ros2's, for what that one cannot do: the data section's CRC (so
-        # that a reader can tell damaged metadata from good), channels with QoS metadata, one schema per type
-        self._mcap = McapWriter(
-            self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD, enable_crcs=True, enable_data_crcs=True
-        )
-        self._channels: dict[str, int] = {}
-        self._encoders: dict[str, Any] = {}  # msgtype -> mcap_ros2's encoder of its definition (for dicts)
         self._lock = threading.Lock()
         self._counts: Counter[str] = Counter()
         self._dirty = False
@@ -96,11 +86,8 @@ class SessionWriter:
         self._marker_id = 0
         self._fsync = fsync
         try:
-            self._mcap.start(profile="ros2", library=f"hapticli {__version__}, mcap-python/{mcap.__version__}")
-            self._schemas = {
-                msgtype: self._mcap.register_schema(msgtype, "ros2msg", schema.msgdef(msgtype).encode())
-                for msgtype in dict.fromkeys(t.msgtype for t in schema.TOPICS)
-            }
+            self._out = Ros2Mcap(self._file, CHUNK_SIZE, dict.fromkeys(t.msgtype for t in schema.TOPICS))
+            self._mcap = self._out.mcap  # mcap's Writer: its flush() closes the chunk and flushes the file
             for name, record in records.items():
                 self._mcap.add_metadata(name, record)
             self._flush()
@@ -245,23 +232,11 @@ class SessionWriter:
             raise self._disk_error(self._failure)
 
     def _write(self, topic: Topic, msg: dict[str, Any] | bytes, ns: int, sequence: int = 0) -> None:
-        """One message: bytes already CDR-encoded (session/cdr.py), or a dict that mcap_ros2's encoder turns
-        into CDR from the type's definition. A topic's channel is registered with its first message, with
-        the QoS its publisher offers. Caller holds the lock."""
+        """One message: a dict for mcap_ros2 to encode from its definition, or bytes already CDR-encoded
+        (session/cdr.py). Caller holds the lock."""
         self._check_open()
         try:
-            if not isinstance(msg, bytes):
-                encode = self._encoders.get(topic.msgtype)
-                if encode is None:
-                    encode = serialize_dynamic(topic.msgtype, schema.msgdef(topic.msgtype))[topic.msgtype]
-                    self._encoders[topic.msgtype] = encode
-                msg = encode(msg)
-            channel = self._channels.get(topic.name)
-            if channel is None:
-                qos = {"offered_qos_profiles": schema.offered_qos(topic)}
-                channel = self._mcap.register_channel(topic.name, "cdr", self._schemas[topic.msgtype], qos)
-                self._channels[topic.name] = channel
-            self._mcap.add_message(channel, log_time=ns, data=msg, publish_time=ns, sequence=sequence)
+            self._out.write(topic, msg, ns, sequence)
         except OSError as exc:  # disk full, file system gone: the caller stops the arm and reports it
             raise self._disk_error(exc) from None
         self._counts[topic.name] += 1
