@@ -21,7 +21,12 @@ from hapticli.reconstruction import reconstruct as run_reconstruct
 
 @click.command()
 @click.argument("input_path", metavar="INPUT")
-@click.option("-o", "--output", required=True, help="Output mesh: .stl (binary) or .ply.")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    help="Output mesh: .stl (binary), .ply, .obj or .glb; metres, in the contacts' (the robot base's) frame.",
+)
 @click.option(
     "--normals/--no-normals",
     default=True,

@@ -1,4 +1,6 @@
-"""Writing meshes: binary STL, or PLY (with per-vertex properties such as the GPIS variance)."""
+"""Writing meshes: binary STL, PLY (with per-vertex properties such as the GPIS variance), OBJ or GLB, in
+the coordinates given (hapticli's: metres, the robot's base frame, z up; glTF viewers assume y up, and a
+GLB keeps hapticli's z-up coordinates so that every format holds the same numbers)."""
 
 from __future__ import annotations
 
@@ -10,20 +12,22 @@ import trimesh
 from hapticli.errors import InputError
 from hapticli.io.atomic import atomic_output
 
-MESH_FORMATS = (".stl", ".ply")
+MESH_FORMATS = (".stl", ".ply", ".obj", ".glb")
 
 
 def check_mesh_path(path: str | Path) -> str:
     """The output format from the file name; fail before any work is done if it is unknown."""
     suffix = Path(path).suffix.lower()
     if suffix not in MESH_FORMATS:
-        raise InputError(f"{path}: unknown mesh format '{suffix}' (use .stl or .ply)")
+        raise InputError(f"{path}: unknown mesh format '{suffix}' (use {', '.join(MESH_FORMATS)})")
     return suffix[1:]
 
 
 def save_mesh(path: str | Path, mesh: trimesh.Trimesh, vertex_properties: dict[str, np.ndarray] | None = None) -> None:
     fmt = check_mesh_path(path)
     mesh = mesh.copy()
+    if vertex_properties and fmt != "ply":
+        raise InputError(f"{path}: per-vertex properties ({', '.join(vertex_properties)}) need a .ply file")
     for name, values in (vertex_properties or {}).items():
         mesh.vertex_attributes[name] = np.asarray(values, dtype=float)
     with atomic_output(path) as tmp:
