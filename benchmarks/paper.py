@@ -45,11 +45,11 @@ from hapticli.io.contacts import Contacts, clean_contacts
 from hapticli.io.meshes import mesh_from_bytes
 from hapticli.meshing.surface import HalfSpace
 from hapticli.reconstruction import ReconstructOptions, reconstruct
+from hapticli.record.benches import record_simulated
 from hapticli.record.plan import Plan
 from hapticli.record.spread import DEFAULT_CONTACTS, spread_rays
 from hapticli.session.reader import load_session
 from hapticli.sim.config import SimConfig, load_sim_config
-from hapticli.sim.session import record_simulated
 from hapticli.sim.world import object_in_base
 
 OBJECTS = {obj: DEFAULT_CONTACTS[obj] for obj in ("stairs", "halfpipe")}  # the paper's contact counts

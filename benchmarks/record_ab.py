@@ -15,12 +15,14 @@ Prints one row per tree (CPU of each repetition, median) and the ratio of the me
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import resource
 import statistics
 import subprocess
 import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 from mcap.reader import make_reader
@@ -54,6 +56,23 @@ def record(tree: Path, out: Path, obj: str, seed: int, contacts: int | None) -> 
     return after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
 
 
+@contextlib.contextmanager
+def checkout(rev: str) -> Iterator[Path]:
+    """A detached worktree of `rev` in a temporary directory, removed afterwards."""
+    known = subprocess.run(
+        ["git", "-C", str(REPO), "rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}"], capture_output=True
+    )
+    if known.returncode != 0:
+        raise SystemExit(f"error: --against {rev!r}: not a commit of {REPO}")
+    with tempfile.TemporaryDirectory(prefix="hapticli-ab-") as tmp:
+        other = Path(tmp) / "other"
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(other), rev], check=True)
+        try:
+            yield other
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(other)], check=True)
+
+
 def messages(path: Path) -> list[tuple[str, int, bytes]]:
     with open(path, "rb") as f:
         return [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages(log_time_order=False)]
@@ -75,26 +94,14 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--reps", type=int, default=3)
     args = ap.parse_args()
-    known = subprocess.run(
-        ["git", "-C", str(REPO), "rev-parse", "--verify", "--quiet", f"{args.against}^{{commit}}"], capture_output=True
-    )
-    if known.returncode != 0:
-        raise SystemExit(f"error: --against {args.against!r}: not a commit of {REPO}")
-    with tempfile.TemporaryDirectory(prefix="hapticli-ab-") as tmp:
-        other = Path(tmp) / "other"
-        subprocess.run(
-            ["git", "-C", str(REPO), "worktree", "add", "--detach", "-q", str(other), args.against], check=True
-        )
-        try:
-            trees = {"this tree": REPO, args.against: other}
-            cpu: dict[str, list[float]] = {name: [] for name in trees}
-            for rep in range(args.reps):
-                for k, (name, tree) in enumerate(trees.items()):
-                    cpu[name].append(record(tree, Path(tmp) / f"{rep}_{k}.mcap", args.object, args.seed, args.contacts))
-                    print(f"  run {rep + 1}: {name} {cpu[name][-1]:.2f} s", file=sys.stderr, flush=True)
-            diff = differing(Path(tmp) / "0_0.mcap", Path(tmp) / "0_1.mcap")
-        finally:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(other)], check=True)
+    with checkout(args.against) as other, tempfile.TemporaryDirectory(prefix="hapticli-ab-") as tmp:
+        trees = {"this tree": REPO, args.against: other}
+        cpu: dict[str, list[float]] = {name: [] for name in trees}
+        for rep in range(args.reps):
+            for k, (name, tree) in enumerate(trees.items()):
+                cpu[name].append(record(tree, Path(tmp) / f"{rep}_{k}.mcap", args.object, args.seed, args.contacts))
+                print(f"  run {rep + 1}: {name} {cpu[name][-1]:.2f} s", file=sys.stderr, flush=True)
+        diff = differing(Path(tmp) / "0_0.mcap", Path(tmp) / "0_1.mcap")
     print(f"lock-step `record --sim {args.object} --seed {args.seed}`, CPU seconds (user + system) per run:")
     print("| tree | " + " | ".join(f"run {i + 1}" for i in range(args.reps)) + " | median |")
     print("|---|" + "---|" * (args.reps + 1))

@@ -159,7 +159,7 @@ def test_a_stamp_stepping_back_does_not_hold_a_contact_and_every_sample_is_repor
     assert np.all(np.diff([s.t for s in seen]) >= 0.8 * FRAME_PERIOD - 1e-9)  # the detector's clock never steps back
     assert len(seen) == len(rec.imu)  # thresholds and alignment given: every sample is decided on
     assert [e for s in seen for e in s.events] == streamed[: sum(len(s.events) for s in seen)]
-    assert (seen[-1].t, seen[-1].accel, seen[-1].tilt, seen[-1].joint_speed) == detector.last
+    assert seen[-1] == detector.last
     for s in seen:  # in_contact is the state after the sample: a make opens it, a break closes it
         if s.events:
             assert s.in_contact == (s.events[-1].kind is EventKind.MAKE)

@@ -23,8 +23,8 @@ import trimesh
 
 from hapticli.config.arm import load_arm
 from hapticli.errors import HardwareError
+from hapticli.record.benches import record_session
 from hapticli.record.plan import ApproachRay, Plan
-from hapticli.record.session import record_session
 from hapticli.record.spread import spread_rays
 from hapticli.session.reader import load_session
 from hapticli.sim.bench import simulated_bench

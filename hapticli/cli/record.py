@@ -11,9 +11,9 @@ import click
 from hapticli.cli.common import handle_errors, progress
 from hapticli.config.arm import ArmConfig, load_arm
 from hapticli.errors import InputError
+from hapticli.record.benches import record_session
 from hapticli.record.plan import DEFAULT_APPROACH_SPEED, Plan, load_plan
-from hapticli.record.recorder import RecordSummary
-from hapticli.record.session import record_session
+from hapticli.record.settings import RecordSummary
 from hapticli.record.spread import DEFAULT_CONTACTS, STANDOFF, spread_rays
 from hapticli.record.stopping import StopRequest, stop_on_signals
 
@@ -149,8 +149,8 @@ def _record_sim(
     lockstep: bool | None,
     stop: StopRequest,
 ) -> None:
+    from hapticli.record.benches import record_simulated
     from hapticli.sim.config import load_sim_config
-    from hapticli.sim.session import record_simulated
     from hapticli.sim.world import object_in_base
 
     overrides: dict = {"object": {"name": sim_object}}
@@ -211,14 +211,10 @@ def _record_real(
     progress(
         f"record: {len(plan.rays)} rays with arm {arm.name} on {bus.interface}:{bus.channel}, sensor {arm.sensor.port}"
     )
-    sensor = SerialSensorLink(arm.sensor.port, arm.sensor.baudrate, clock)
-    try:
-        joints = CanOpenJointBus(arm, None, clock)
-        try:
-            with stop_on_signals(stop):
-                summary = record_session(output, arm, joints, sensor, clock, plan, stop=stop, report=progress)
-        finally:
-            joints.close()
-    finally:
-        sensor.close()
+    with (
+        SerialSensorLink(arm.sensor.port, arm.sensor.baudrate, clock) as sensor,
+        CanOpenJointBus(arm, None, clock) as joints,
+        stop_on_signals(stop),
+    ):
+        summary = record_session(output, arm, joints, sensor, clock, plan, stop=stop, report=progress)
     _finish(output, summary)

@@ -67,7 +67,7 @@ MAX_SLEW = 0.2  # of a frame period per sample: after a step back the clock meet
 
 @dataclass(frozen=True)
 class ChannelSample:
-    """One evaluated IMU sample: what the state machine saw and decided (for `record`'s dwell and log)."""
+    """One evaluated IMU sample: what the state machine saw and decided (for `record`'s guard, dwell and log)."""
 
     t: float  # s, on the detector's frame clock
     accel: float  # m/s^2, contact acceleration
@@ -164,7 +164,7 @@ class StreamingDetector:
     can release IMU samples that waited for it); `on_event`, if given, is called for each of them too, and
     `on_sample` with a ChannelSample for every IMU sample evaluated once deciding (both under the
     detector's lock: they must not call back into the detector). `last` holds the newest
-    (t, accel, tilt, joint speed). With the host `clock` that the samples arrive on (the recorder's), IMU
+    ChannelSample. With the host `clock` that the samples arrive on (the recorder's), IMU
     samples are timed by their device time and the lowest transport latency instead of their stamps.
     A make event is decided at the IMU sample where a threshold is crossed (event.t_decided; event.t is the
     estimated touch, the start of the rising edge) and returned as soon as the joint states one period
@@ -203,7 +203,7 @@ class StreamingDetector:
         self._t_warm: float | None = None
         self._machine: ContactStateMachine | None = None
         self.events: list[ContactEvent] = []
-        self.last: tuple[float, float, float, float] | None = None  # newest (t, accel, tilt, joint speed)
+        self.last: ChannelSample | None = None  # the newest evaluated sample
         if self._thresholds is not None and self._alignment is not None:
             self._machine = ContactStateMachine(self._thresholds)
 
@@ -282,10 +282,10 @@ class StreamingDetector:
         # held joints (they lag more than max_joint_lag) leave the arm's own acceleration unknown, as a gap does
         known = arm_motion_known(tj, t, self._step, self._delay)[0] and tj[-1] >= t[0] + self._step
         accel = float(contact_acceleration(s.linear_acceleration, R_sensor, a_arm)[0]) if known else 0.0
-        self.last = (t[0], accel, tilt, speed)
         events = self._emit(self._machine.update(t[0], accel, tilt, speed))
+        self.last = ChannelSample(t[0], accel, tilt, speed, self._machine.in_contact, tuple(events))
         if self.on_sample is not None:
-            self.on_sample(ChannelSample(t[0], accel, tilt, speed, self._machine.in_contact, tuple(events)))
+            self.on_sample(self.last)
         return events
 
     def _finish_warmup(self) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Self
 
 import numpy as np
 
@@ -56,6 +57,12 @@ class JointBus(ABC):
     @abstractmethod
     def close(self) -> None:
         """Quick stop and disable if enabled, then release the bus."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def check_targets(arm: ArmConfig, q: np.ndarray, velocity: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:

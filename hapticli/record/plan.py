@@ -21,6 +21,7 @@ SAFE_MARGIN: a plan for an object taller than its highest start must say `safe_h
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -53,6 +54,14 @@ class Plan:
     approach_speed: float
     safe_height: float | None  # travel between rays at this height (m), None: see travel_height
     origin: str  # where the plan came from: a file name or how it was generated (for metadata)
+
+    @property
+    def planned(self) -> int:
+        return len(self.rays)
+
+    def next_ray(self, outcomes: Sequence[object]) -> ApproachRay | None:
+        """The rays in order, one per outcome so far (a fixed plan does not look at what they found)."""
+        return self.rays[len(outcomes)] if len(outcomes) < len(self.rays) else None
 
     def travel_height(self) -> float:
         """The height of the travel between rays: the plan's safe height, else above its highest start."""

@@ -199,15 +199,13 @@ def simulated_bench(
         stack.callback(_stop_drives, network, drives)
         host_bus = can.Bus(interface="virtual", channel=channel)
         stack.callback(host_bus.shutdown)
-        joints = CanOpenJointBus(arm, host_bus, clock)
-        stack.callback(joints.close)
+        joints = stack.enter_context(CanOpenJointBus(arm, host_bus, clock))
         # the Arduino last, right before its reader: frames queued in the pty before anyone reads them are
         # a backlog that arrives all at once
         arduino = EmulatedArduino(_source_at(world, model, drives), clock, rate_hz=sim.sensor.rate_hz)
         stack.callback(arduino.close)
         arduino.start()
-        sensor = SerialSensorLink(arduino.port, arm.sensor.baudrate, clock)
-        stack.callback(sensor.close)
+        sensor = stack.enter_context(SerialSensorLink(arduino.port, arm.sensor.baudrate, clock))
         yield SimulatedBench(arm, sim, clock, joints, sensor, world, drives, arduino, WorldTruth(world, clock))
 
 
@@ -237,6 +235,5 @@ def lockstep_bench(
 
         clock.every(drives[0].tick_s, step_drives)  # each drive thread's own tick on the emulated bench
         sketch = ArduinoSketch(_source_at(world, model, drives), clock, rate_hz=sim.sensor.rate_hz)
-        sensor = LockstepSensorLink(sketch, clock, name=f"{channel}-sensor")
-        stack.callback(sensor.close)
+        sensor = stack.enter_context(LockstepSensorLink(sketch, clock, name=f"{channel}-sensor"))
         yield SimulatedBench(arm, sim, clock, joints, sensor, world, drives, sketch, WorldTruth(world, clock))

@@ -1,8 +1,11 @@
-"""One recording: the session file opened with its metadata, the detector, the recorder, the plan run.
+"""A bench wired to the recorder: the session file opened with its metadata, the detector, the rays run.
 
-Real and simulated hardware both come here with a JointBus, a SensorLink and a Clock; a simulation adds
-its truth source, reference mesh and 'sim' metadata. The file is written in place (SessionWriter): a run
-that is stopped or meets a hardware fault still ends with a complete, readable file of everything recorded.
+Real and simulated hardware both come to record_session with a JointBus, a SensorLink and a Clock; a
+simulation adds its truth source, reference mesh and 'sim' metadata. record_simulated brings up the bench a
+sim file describes and records on it: `hapticli record --sim` and the paper study (many sessions in one
+process) both record through it, so a study's session is exactly what the command writes for the same
+seed. The file is written in place (SessionWriter): a run that is stopped or meets a hardware fault still
+ends with a complete, readable file of everything recorded.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
@@ -21,10 +25,15 @@ from hapticli.hardware.clock import Clock
 from hapticli.hardware.joints import JointBus
 from hapticli.hardware.sensor import SensorLink
 from hapticli.record.plan import Plan
-from hapticli.record.recorder import Recorder, RecordSettings, RecordSummary, TruthSource
+from hapticli.record.recorder import Recorder
+from hapticli.record.settings import RecordSettings, RecordSummary
 from hapticli.record.spread import STANDOFF
 from hapticli.record.stopping import StopRequest
+from hapticli.record.streams import TruthSource
 from hapticli.session.writer import SessionWriter
+
+if TYPE_CHECKING:
+    from hapticli.sim.config import SimConfig
 
 
 def session_metadata(
@@ -86,3 +95,34 @@ def record_session(
             arm, joints, sensor, writer, clock, detector, settings=settings, truth=truth, stop=stop, report=report
         )
         return recorder.run(plan)
+
+
+def record_simulated(
+    path: str | Path,
+    arm: ArmConfig,
+    sim: SimConfig,
+    mesh: trimesh.Trimesh,
+    plan: Plan,
+    *,
+    stop: StopRequest | None = None,
+    report: Callable[[str], None] | None = None,
+) -> RecordSummary:
+    """Record `plan` on the bench `sim` describes, with `mesh` (base frame) as the object, into `path`."""
+    from hapticli.sim.bench import simulated_bench  # the simulator only for simulated sessions
+
+    settings = RecordSettings(retract_speed=sim.retract_speed)
+    with simulated_bench(arm, sim, mesh=mesh) as bench:
+        return record_session(
+            path,
+            arm,
+            bench.joints,
+            bench.sensor,
+            bench.clock,
+            plan,
+            settings=settings,
+            sim_metadata=bench.metadata(),
+            truth=bench.truth,
+            reference_stl=bench.reference_stl(),
+            stop=stop,
+            report=report,
+        )
