@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 OUT    ?= out
 DEPTH  ?= 0.08   # the simulated objects' depth across the planar arm's plane (it cannot see it)
 
-.PHONY: demo test bench accuracy bench-hardware paper sample-data clean
+.PHONY: demo test bench accuracy peers bench-hardware paper sample-data clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -48,6 +48,14 @@ bench: $(VENV)/.installed
 ## accuracy: the GPIS accuracy table of the README (Chamfer-L1 with and without normals)
 accuracy: $(VENV)/.installed
 	$(BIN)/python benchmarks/accuracy.py
+
+## peers: hapticli against Open3D Poisson, the Carr RBF and GPyTorch, side by side (about an hour on 2 cores)
+$(VENV)/.peers: pyproject.toml $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet -e '.[test,peers]'
+	touch $@
+
+peers: $(VENV)/.peers
+	nice $(BIN)/python benchmarks/peers.py
 
 ## bench-hardware: frame rate, lost frames and TPDO rates of the emulated sensor and drives (60 s)
 bench-hardware: $(VENV)/.installed
