@@ -14,34 +14,55 @@ import psutil
 import trimesh
 
 from hapticli.errors import InputError
+from hapticli.gpis.hyper import Hyper, check_choice, check_positive, option
 from hapticli.gpis.local import LocalGPIS, fit_local
-from hapticli.gpis.model import GPISModel, Hyper, dense_bytes, fit
-from hapticli.meshing.grid import Progress
+from hapticli.gpis.model import GPISModel, dense_bytes, fit
+from hapticli.meshing.grid import Grid, Progress
 from hapticli.meshing.planar import Plane, contour_field, extrude, fit_plane, is_planar
-from hapticli.meshing.surface import HalfSpace, mesh_field
+from hapticli.meshing.surface import HalfSpace, box_around, mesh_field
 
 log = logging.getLogger(__name__)
 
 METHODS = ("auto", "dense", "local")
 DENSE_LIMIT = 2500  # contacts: a dense fit of 10^4 unknowns takes seconds; beyond, local experts are faster
+MEMORY_SHARE = 0.8  # of the available memory that one reconstruction may plan to use
+# measured (fit_local on 10^4 contacts of a sphere, the stairs, the mustard bottle): 86-118 kB of expert
+# factors per contact; grid: sample_near_surface + marching cubes peaked at 22-23 B per node
+LOCAL_BYTES_PER_CONTACT = 160_000
+GRID_BYTES_PER_NODE = 32
 
 
 @dataclass
 class ReconstructOptions:
+    """Everything a reconstruction depends on besides the contacts (the CLI's options are built from it)."""
+
     normals: bool = True
-    kernel: str = "thin-plate"
-    prior: str = "sphere"
-    margin: float = 1.5
-    length_scale: float | None = None
-    value_noise: float = 1e-3
-    normal_noise: float = 0.05
+    hyper: Hyper = field(default_factory=Hyper)
     interior: list[np.ndarray] = field(default_factory=list)
-    resolution: int = 128
+    resolution: int = option(128, "Grid cells along the longest side.")
     support: HalfSpace | None = None
     planar: bool | None = None  # None: detect
-    depth: float | None = None  # extrusion depth of planar data; None: half the contour's extent
+    depth: float | None = option(None, "Extrusion depth of a planar profile [m] (default: half its extent).")
     variance: bool = False
-    method: str = "auto"
+    method: str = option(
+        "auto",
+        f"dense: one exact GP; local: blended local experts (for many contacts); auto: dense up to {DENSE_LIMIT}.",
+        METHODS,
+    )
+
+    def check(self) -> None:
+        """Every value finite and in range; errors name the parameter (`resolution`), not a CLI flag."""
+        self.hyper.check()
+        check_choice("method", self.method, METHODS)
+        if not isinstance(self.resolution, int | np.integer) or self.resolution < 8:
+            raise InputError.naming(f"{{resolution}} must be an integer >= 8, got {self.resolution}")
+        check_positive("depth", self.depth, optional=True)
+        if any(not np.isfinite(p).all() for p in self.interior):
+            raise InputError.naming("{interior} must be finite points")
+        if self.support is not None and not (
+            np.isfinite(self.support.normal).all() and np.isfinite(self.support.offset)
+        ):
+            raise InputError.naming("{support} must be a finite plane")
 
 
 @dataclass
@@ -58,8 +79,7 @@ class Reconstruction:
 
 def choose_method(n_contacts: int, dim: int, with_normals: bool, method: str) -> str:
     """'dense' up to DENSE_LIMIT contacts (and while it fits in memory), else 'local' experts."""
-    if method not in METHODS:
-        raise InputError(f"unknown method '{method}' (choose {', '.join(METHODS)})")
+    check_choice("method", method, METHODS)
     if method != "auto":
         return method
     if not with_normals:
@@ -68,23 +88,40 @@ def choose_method(n_contacts: int, dim: int, with_normals: bool, method: str) ->
     return "dense" if n_contacts <= DENSE_LIMIT and fits else "local"
 
 
+def check_memory(points: np.ndarray, opts: ReconstructOptions, method: str) -> None:
+    """Refuse, before allocating, a reconstruction whose model and grid would not fit in memory."""
+    n, dim = points.shape
+    model = dense_bytes(n, dim, opts.normals) if method == "dense" else n * LOCAL_BYTES_PER_CONTACT
+    lo, hi = box_around(points, opts.support if dim == 3 else None)
+    grid = GRID_BYTES_PER_NODE * float(np.prod(Grid.around(lo, hi, opts.resolution).shape, dtype=float))
+    limit = MEMORY_SHARE * psutil.virtual_memory().available
+    if model + grid <= limit:
+        return
+    gib = 2.0**30
+    what = f"{{resolution}} {opts.resolution} (grid {grid / gib:.3g} GiB)" if grid > model else f"{n} contacts"
+    raise InputError.naming(
+        f"{what}: the reconstruction needs about {(model + grid) / gib:.3g} GiB "
+        f"({method} model {model / gib:.3g} GiB), more than the {limit / gib:.3g} GiB it may use "
+        f"({MEMORY_SHARE:.0%} of the available memory)"
+    )
+
+
 def fit_model(
     points: np.ndarray, normals: np.ndarray, opts: ReconstructOptions, interior: np.ndarray | None
 ) -> GPISModel | LocalGPIS:
-    hyper = Hyper(opts.kernel, opts.margin, opts.length_scale, opts.value_noise, opts.normal_noise, opts.prior)
     method = choose_method(len(points), points.shape[1], opts.normals, opts.method)
+    check_memory(points, opts, method)
     log.info("GPIS method: %s (%d contacts)", method, len(points))
     if method == "local":
-        return fit_local(points, normals if opts.normals else None, hyper)
-    return fit(points, normals if opts.normals else None, interior=interior, **vars(hyper))
+        return fit_local(points, normals if opts.normals else None, opts.hyper)
+    return fit(points, normals if opts.normals else None, interior=interior, **vars(opts.hyper))
 
 
 def reconstruct(
     points: np.ndarray, normals: np.ndarray, opts: ReconstructOptions, progress: Progress | None = None
 ) -> Reconstruction:
     """Reconstruct a watertight mesh from contacts (positions and unit outward normals, base frame)."""
-    if opts.resolution < 8:
-        raise InputError(f"--resolution must be at least 8, got {opts.resolution}")
+    opts.check()
     planar = is_planar(points) if opts.planar is None else opts.planar
     interior = np.array(opts.interior) if opts.interior else None
     if not planar:

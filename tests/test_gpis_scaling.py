@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from hapticli.errors import NumericalError
+from hapticli.errors import InputError
 from hapticli.evaluation.metrics import mean_surface_gap
 from hapticli.gpis import covariance, local, model
 from hapticli.gpis.local import fit_local, split_leaves
@@ -86,5 +86,5 @@ def test_memory_estimate_and_guard(monkeypatch):
     assert dense_bytes(20_000, 3, True) > 50 * 2**30
     monkeypatch.setattr(model.psutil, "virtual_memory", lambda: SimpleNamespace(available=64 * 2**20))
     _, p, n = _bottle(1500)
-    with pytest.raises(NumericalError, match="GiB"):
+    with pytest.raises(InputError, match="GiB"):
         fit(p, n)

@@ -36,13 +36,22 @@ def handle_errors(func: F) -> F:
         try:
             return func(*args, **kwargs)
         except HapticliError as exc:
-            click.echo(f"error: {exc}", err=True)
+            click.echo(f"error: {exc.renamed(flag_of)}", err=True)
             sys.exit(exc.exit_code)
         except KeyboardInterrupt:
             click.echo("error: interrupted", err=True)
             sys.exit(130)
 
     return wrapper  # type: ignore[return-value]
+
+
+def flag_of(name: str) -> str:
+    """The running command's flag for a library parameter name (`value_noise` -> `--value-noise`)."""
+    ctx = click.get_current_context(silent=True)
+    for param in ctx.command.params if ctx else ():
+        if param.name == name and isinstance(param, click.Option):
+            return max(param.opts, key=len)
+    return name
 
 
 def progress(message: str) -> None:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Callable
 
 import click
 import numpy as np
@@ -11,11 +13,31 @@ from hapticli.cli.common import handle_errors, log, progress
 from hapticli.cli.inputs import load_contacts
 from hapticli.cli.options import Plane, Vector3
 from hapticli.errors import InputError
-from hapticli.gpis.kernels import KERNELS
-from hapticli.gpis.model import PRIORS
+from hapticli.gpis.hyper import Hyper
 from hapticli.io.mesh_writer import check_mesh_path, save_mesh
-from hapticli.reconstruction import DENSE_LIMIT, METHODS, ReconstructOptions
+from hapticli.reconstruction import ReconstructOptions
 from hapticli.reconstruction import reconstruct as run_reconstruct
+
+
+def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable], Callable]:
+    """Click options for these fields of a dataclass: flag, type, default, help and choices all read from it."""
+    by_name = {f.name: f for f in dataclasses.fields(cls)}
+
+    def add(command: Callable) -> Callable:
+        for name in reversed(names):
+            f = by_name[name]
+            choices = f.metadata["choices"]
+            kind = click.Choice(choices) if choices else int if f.type == "int" else float
+            command = click.option(
+                "--" + name.replace("_", "-"),
+                type=kind,
+                default=f.default,
+                show_default=f.default is not None,
+                help=f.metadata["help"],
+            )(command)
+        return command
+
+    return add
 
 
 @click.command()
@@ -23,47 +45,25 @@ from hapticli.reconstruction import reconstruct as run_reconstruct
 @click.option("-o", "--output", required=True, help="Output mesh: .stl (binary) or .ply.")
 @click.option(
     "--normals/--no-normals",
-    default=True,
+    default=ReconstructOptions.normals,
     show_default=True,
     help="Use the measured normals (GPIS with gradients), or positions only (the paper's baseline).",
 )
-@click.option("--kernel", type=click.Choice(KERNELS), default="thin-plate", show_default=True)
-@click.option(
-    "--method",
-    type=click.Choice(METHODS),
-    default="auto",
-    show_default=True,
-    help=f"dense: one exact GP; local: blended local experts (for many contacts); auto: dense up to {DENSE_LIMIT}.",
-)
-@click.option(
-    "--prior",
-    type=click.Choice(PRIORS),
-    default="sphere",
-    show_default=True,
-    help="Prior mean: a sphere through the contacts, or zero (the paper's choice).",
-)
-@click.option(
-    "--margin",
-    type=float,
-    default=1.5,
-    show_default=True,
-    help="Thin-plate R as a multiple of the largest distance between observations (>= 1.25 is safe).",
-)
-@click.option("--length-scale", type=float, help="Length scale of matern52/squared-exponential [m].")
-@click.option("--value-noise", type=float, default=1e-3, show_default=True, help="Std of contact positions [m].")
-@click.option("--normal-noise", type=float, default=0.05, show_default=True, help="Std of each normal component.")
+@dataclass_options(Hyper, ("kernel",))
+@dataclass_options(ReconstructOptions, ("method",))
+@dataclass_options(Hyper, ("prior", "margin", "length_scale", "value_noise", "normal_noise"))
 @click.option(
     "--interior",
     type=Vector3(),
     multiple=True,
     help="Interior point (f = -1) for --no-normals; repeatable. Default: the contacts' centroid.",
 )
-@click.option("--resolution", type=int, default=128, show_default=True, help="Grid cells along the longest side.")
+@dataclass_options(ReconstructOptions, ("resolution",))
 @click.option("--support-plane", "support", type=Plane(), help="Close the surface on a table plane, e.g. 'z=0'.")
 @click.option(
     "--planar/--no-planar", default=None, help="Force or forbid the planar (2-D profile) path; default: detect."
 )
-@click.option("--depth", type=float, help="Extrusion depth of a planar profile [m] (default: half its extent).")
+@dataclass_options(ReconstructOptions, ("depth",))
 @click.option("--contour", "contour_path", help="Draw the planar contour, contacts and normals (.png or .svg).")
 @click.option("--variance", is_flag=True, help="Write the posterior variance per vertex (needs a .ply output).")
 @handle_errors
@@ -74,13 +74,10 @@ def reconstruct(input_path: str, output: str, contour_path: str | None, **kw) ->
         raise InputError("--variance is written as a vertex property: use a .ply output")
     if contour_path and not contour_path.lower().endswith((".png", ".svg")):
         raise InputError(f"{contour_path}: --contour writes .png or .svg")
-    for name in ("margin", "value_noise", "normal_noise"):
-        if kw[name] <= 0:
-            raise InputError(f"--{name.replace('_', '-')} must be positive, got {kw[name]}")
-    if kw["depth"] is not None and kw["depth"] <= 0:
-        raise InputError(f"--depth must be positive, got {kw['depth']}")
+    hyper = Hyper(**{f.name: kw.pop(f.name) for f in dataclasses.fields(Hyper)})
+    opts = ReconstructOptions(hyper=hyper, **{**kw, "interior": list(kw["interior"])})
+    opts.check()
     contacts = load_contacts(input_path)
-    opts = ReconstructOptions(**{**kw, "interior": list(kw["interior"])})
     started = time.perf_counter()
     progress(f"reconstructing from {len(contacts)} contacts ({'with' if opts.normals else 'without'} normals)")
     result = run_reconstruct(

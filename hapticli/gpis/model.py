@@ -24,14 +24,13 @@ from threadpoolctl import threadpool_limits
 
 from hapticli.errors import InputError, NumericalError
 from hapticli.gpis import covariance
-from hapticli.gpis.kernels import Kernel, Matern52, SquaredExponential, ThinPlate
+from hapticli.gpis.hyper import Hyper
+from hapticli.gpis.kernels import KERNELS, Kernel, Matern52, SquaredExponential, ThinPlate
 
 log = logging.getLogger(__name__)
 
-MIN_SAFE_MARGIN = 1.25  # below this the thin-plate covariance was indefinite in GPIS.md's measurements
 CHUNK_ELEMENTS = 1 << 20  # test points x observations per evaluation block (8 MiB of float64)
 MIN_RCOND = 1e-14  # a reciprocal condition number below this makes the solve meaningless
-PRIORS = ("sphere", "none")
 # Above this order the bundled OpenBLAS's multi-threaded SkylakeX kernels segfaulted here (a 20000 x 20000
 # potrf, and even a GEMM with that output); one BLAS thread, or OPENBLAS_CORETYPE=Haswell, ran it fine.
 THREADED_BLAS_LIMIT = 16000
@@ -53,7 +52,7 @@ def make_kernel(name: str, R: float, length_scale: float) -> Kernel:
         return Matern52(length_scale)
     if name == "squared-exponential":
         return SquaredExponential(length_scale)
-    raise InputError(f"unknown kernel '{name}' (choose thin-plate, matern52, squared-exponential)")
+    raise InputError.naming(f"{{kernel}}: unknown value {name!r} (choose {', '.join(KERNELS)})")
 
 
 @dataclass(frozen=True)
@@ -88,28 +87,6 @@ class SpherePrior:
 
     def grad(self, x: np.ndarray) -> np.ndarray:
         return (x - self.centre) / self.radius
-
-
-@dataclass(frozen=True)
-class Hyper:
-    """What fixes the model besides the data: kernel, R margin, noise, prior mean."""
-
-    kernel: str = "thin-plate"
-    margin: float = 1.5
-    length_scale: float | None = None  # in the input's units
-    value_noise: float = 1e-3  # std of contact positions, in the input's units
-    normal_noise: float = 0.05  # std of each normal component
-    prior: str = "sphere"
-
-    def check(self) -> None:
-        if self.kernel == "thin-plate" and self.margin <= 1.0:
-            raise InputError(f"--margin must exceed 1 for the thin-plate kernel, got {self.margin}")
-        if self.kernel == "thin-plate" and self.margin < MIN_SAFE_MARGIN:
-            log.warning("margin %.3g < %.2f: the thin-plate covariance may be indefinite", self.margin, MIN_SAFE_MARGIN)
-        if self.value_noise <= 0 or self.normal_noise <= 0:
-            raise InputError("value and normal noise must be positive")
-        if self.prior not in PRIORS:
-            raise InputError(f"unknown prior '{self.prior}' (choose {', '.join(PRIORS)})")
 
 
 @dataclass
@@ -242,9 +219,9 @@ def check_memory(n_contacts: int, dim: int, with_normals: bool) -> None:
     """Refuse a dense fit that would not fit in the available memory, before allocating anything."""
     need, have = dense_bytes(n_contacts, dim, with_normals), psutil.virtual_memory().available
     if need > 0.8 * have:
-        raise NumericalError(
+        raise InputError.naming(
             f"a dense GPIS of {n_contacts} contacts needs about {need / 2**30:.1f} GiB, "
-            f"{have / 2**30:.1f} GiB are available: use --method local"
+            f"{have / 2**30:.1f} GiB are available: use {{method}} 'local'"
         )
 
 
@@ -286,14 +263,20 @@ def fit_in_frame(
         factor, info = scipy.linalg.lapack.dpotrf(K.T, lower=1, overwrite_a=1, clean=1)
     if info != 0:
         hint = (
-            f" (R = {hyper.margin:g} x the largest distance): raise --margin or" if hyper.kernel == "thin-plate" else ""
+            f" (R = {hyper.margin:g} x the largest distance): raise {{margin}} or"
+            if hyper.kernel == "thin-plate"
+            else ""
         )
-        raise NumericalError(
-            f"the {kernel.name} covariance of {n} contacts is not positive definite{hint} raise the noise"
+        raise NumericalError.naming(
+            f"the {kernel.name} covariance of {n} contacts is not positive definite{hint} raise {{value_noise}} "
+            "and {normal_noise}"
         )
     rcond, _ = scipy.linalg.lapack.dpocon(factor, anorm, uplo="L")
     if not rcond > MIN_RCOND:
-        raise NumericalError(f"the GPIS covariance is too ill-conditioned (rcond {rcond:.1e}): raise the noise")
+        raise NumericalError.naming(
+            f"the GPIS covariance is too ill-conditioned (rcond {rcond:.1e}): "
+            "raise {value_noise} and {normal_noise}"
+        )
     alpha = scipy.linalg.cho_solve((factor, True), y, check_finite=False)
     return GPISModel(kernel, frame, Xv, Xg, alpha, factor, prior)
 

@@ -107,5 +107,5 @@ def mesh_field(
     mesh = surface_from_values(values, grid)
     mesh = keep_touched_components(mesh, points, tol=3.0 * grid.h)
     if not mesh.is_watertight:
-        raise NumericalError("the extracted surface is not watertight (try another --resolution)")
+        raise NumericalError.naming("the extracted surface is not watertight (try another {resolution})")
     return mesh, grid, evaluated
