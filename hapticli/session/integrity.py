@@ -14,6 +14,7 @@ Chunks are checked again while messages are read (files without a data CRC rely 
 
 from __future__ import annotations
 
+import io
 import os
 import struct
 import zlib
@@ -45,6 +46,7 @@ UNREADABLE = (
 )
 _FOOTER = struct.Struct("<BQQQI")  # opcode, record length, summary_start, summary_offset_start, summary_crc
 _DATA_END = struct.Struct("<BQI")  # opcode, record length, data_section_crc
+_CHUNK_HEAD = struct.Struct("<QQQI")  # a chunk's message start and end time, uncompressed size and CRC
 _BLOCK = 1 << 20  # bytes read at a time for a CRC
 
 
@@ -113,16 +115,27 @@ def check_file(f: BinaryIO, path: str | os.PathLike[str], reader: McapReader) ->
 
 
 def find_damaged_chunk(f: BinaryIO, path: str | os.PathLike[str], reader: McapReader) -> None:
-    """Raise the error naming the first chunk that fails its CRC or does not decompress; return if every
-    chunk is intact."""
+    """Raise the error naming the first chunk that fails its CRC, does not decompress or whose header
+    disagrees with its index; return if every chunk is intact."""
     summary = reader.get_summary()
     for index in summary.chunk_indexes if summary else []:
         f.seek(index.chunk_start_offset + 1 + 8)
+        size = index.chunk_length - 1 - 8  # the verified summary's length, not the chunk's own
+        raw = f.read(size)
+        why = None
         try:
-            breakup_chunk(Chunk.read(ReadDataStream(f)), validate_crc=True)
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(raw)))
+            records_at = _CHUNK_HEAD.size + 4 + len(chunk.compression.encode())
+            (records_length,) = struct.unpack_from("<Q", raw, records_at)
+            header = (chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size, chunk.compression)
+            indexed = (index.message_start_time, index.message_end_time, index.uncompressed_size, index.compression)
+            if records_length != size - records_at - 8 or header != indexed:
+                why = "has a damaged header (it disagrees with the chunk index)"
+            else:
+                breakup_chunk(chunk, validate_crc=True)
         except CRCValidationError:
-            raise chunk_damaged(path, index.message_start_time, index.message_end_time, reader) from None
-        except UNREADABLE:  # a garbled chunk header or compressed stream
-            raise chunk_damaged(
-                path, index.message_start_time, index.message_end_time, reader, "does not decompress"
-            ) from None
+            why = "fails its CRC"
+        except (*UNREADABLE, MemoryError):  # a garbled header or compressed stream (a size zstd believed)
+            why = "does not decompress"
+        if why is not None:
+            raise chunk_damaged(path, index.message_start_time, index.message_end_time, reader, why)

@@ -6,6 +6,7 @@ instead of silently reading a prefix of it; so is a file whose bytes fail a CRC 
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -31,12 +32,29 @@ def corrupt(path: str | os.PathLike[str], what: str, exc: BaseException) -> Inpu
     return InputError(f"{path}: {what} ({exc}); `hapticli recover {path} -o FIXED.mcap` saves the rest")
 
 
+class _ClampedFile(io.BufferedReader):
+    """A file whose reads never ask for more than is left: in a damaged file a garbled record length must
+    not make the reader allocate gigabytes (CPython allocates what read(n) asks for) before it comes up
+    short."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(io.FileIO(path, "rb"))
+        self._size = os.fstat(self.fileno()).st_size
+
+    def read(self, size: int | None = -1) -> bytes:
+        if size is not None and size > 0:
+            size = min(size, max(0, self._size - self.tell()))
+            if size == 0:
+                return b""
+        return super().read(size)
+
+
 def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
     """Open a complete MCAP file whose stored CRCs match; InputError for anything else (the caller closes
     the stream)."""
     p = Path(path)
     try:
-        f = open(p, "rb")  # noqa: SIM115 (returned to the caller)
+        f = _ClampedFile(p)
     except OSError as exc:
         raise InputError(f"cannot read {p}: {exc.strerror}") from None
     try:
@@ -120,7 +138,7 @@ class McapRecording:
             raise integrity.crc_error(self.path, exc, self._reader) from None
         except DecoderNotFoundError as exc:
             raise InputError(f"{self.path}: {exc} (hapticli reads CDR-encoded ROS 2 messages)") from None
-        except UNREADABLE as exc:
+        except (*UNREADABLE, MemoryError) as exc:  # MemoryError: a garbled size the decompressor believed
             raise self._unreadable("cannot decode messages", exc) from None
 
     def log_times(self) -> Iterator[tuple[str, int, int]]:
@@ -129,7 +147,7 @@ class McapRecording:
                 yield channel.topic, message.log_time, message.sequence
         except CRCValidationError as exc:
             raise integrity.crc_error(self.path, exc, self._reader) from None
-        except UNREADABLE as exc:
+        except (*UNREADABLE, MemoryError) as exc:
             raise self._unreadable("cannot read messages", exc) from None
 
     def _unreadable(self, what: str, exc: BaseException) -> InputError:

@@ -7,6 +7,7 @@ without a data-section CRC (another writer's, or one rewritten by `recover`) sti
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import pytest
@@ -108,6 +109,26 @@ def test_without_a_data_crc_the_chunk_crc_still_catches_it(recorded: Path, tmp_p
     assert len(load_session(plain).imu.t) == len(load_session(recorded).imu.t)
     start, end = flip_inside_chunk(plain, damaged, which=1)
     with pytest.raises(InputError, match=rf"logged {start:.3f}\.\.{end:.3f} s .*fails its CRC.*hapticli recover"):
+        load_session(damaged)
+
+
+@pytest.mark.parametrize("data_crc", [True, False])
+def test_a_garbled_length_is_refused_without_allocating_it(recorded: Path, tmp_path: Path, data_crc: bool) -> None:
+    """A chunk whose records claim 2^62 bytes: one line naming the chunk, not a MemoryError (the reader
+    never asks the OS for more than the file holds)."""
+    source = recorded
+    if not data_crc:
+        source = tmp_path / "plain.mcap"
+        _rewrite_uncompressed(recorded, source)
+    index = _chunks(source)[1]
+    data = bytearray(source.read_bytes())
+    at = index.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4  # opcode, length, start, end, size, crc
+    (n,) = struct.unpack_from("<I", data, at)  # the compression name's length
+    struct.pack_into("<Q", data, at + 4 + n, 1 << 62)
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    start, end = index.message_start_time / 1e9, index.message_end_time / 1e9
+    with pytest.raises(InputError, match=rf"logged {start:.3f}\.\.{end:.3f} s .*hapticli recover"):
         load_session(damaged)
 
 
