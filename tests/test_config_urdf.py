@@ -84,14 +84,16 @@ def test_bad_urdf_descriptions_name_the_problem(tmp_path: Path) -> None:
 
 def test_a_urdf_whose_tip_link_is_missing_is_one_line_exit_2(tmp_path: Path) -> None:
     good = Path(str(ARMS.joinpath("planar4.urdf"))).read_text()
-    arm = _arm_file(
-        tmp_path,
-        good.replace('<link name="fingertip"/>', "").replace('child link="fingertip"', 'child link="finger_link"'),
-    )
-    result = CliRunner().invoke(cli, ["record", "--sim", "stairs", "--arm", str(arm), "-o", str(tmp_path / "s.mcap")])
-    assert result.exit_code == 2 and result.stderr.count("\n") == 1, result.output
-    assert "urdf.tip_link 'fingertip' is not a link of the URDF" in result.stderr
-    assert not (tmp_path / "s.mcap").exists()
+    no_tip = good.replace('<link name="fingertip"/>', "").replace('child link="fingertip"', 'child link="finger_link"')
+    arm = _arm_file(tmp_path, no_tip)
+    for args in (
+        ["record", "--sim", "stairs", "--arm", str(arm), "-o", str(tmp_path / "s.mcap")],
+        ["detect", str(tmp_path / "robot_bag"), "--arm", str(arm), "-o", str(tmp_path / "c.ply")],
+    ):
+        result = CliRunner().invoke(cli, args)
+        assert result.exit_code == 2 and result.stderr.count("\n") == 1, result.output
+        assert "urdf.tip_link 'fingertip' is not a link of the URDF" in result.stderr
+    assert not (tmp_path / "s.mcap").exists() and not (tmp_path / "c.ply").exists()
 
 
 def test_record_takes_a_urdf_arm_and_the_session_keeps_its_urdf(tmp_path: Path) -> None:
