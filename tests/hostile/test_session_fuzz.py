@@ -7,7 +7,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
 from click.testing import CliRunner
 
 from hapticli.cli.main import cli
@@ -16,14 +15,6 @@ from hapticli.session.reader import Session, load_session
 
 TRIALS = 300  # byte-flip trials (plus truncations); each loads a 2-contact session once
 PARTS = ("imu", "joints", "ground_truth", "events")
-
-
-@pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("fuzz") / "session.mcap"
-    result = CliRunner().invoke(cli, ["-q", "record", "--sim", "stairs", "--contacts", "2", "-o", str(path)])
-    assert result.exit_code == 0, result.output
-    return path
 
 
 def _same(a: Session, b: Session) -> bool:

@@ -21,14 +21,6 @@ from hapticli.session.reader import load_session
 from hapticli.session.recover import recover
 
 
-@pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("integrity") / "session.mcap"
-    result = CliRunner().invoke(cli, ["-q", "record", "--sim", "stairs", "--contacts", "2", "-o", str(path)])
-    assert result.exit_code == 0, result.output
-    return path
-
-
 def _chunks(path: Path) -> list:
     with open(path, "rb") as f:
         return make_reader(f).get_summary().chunk_indexes
