@@ -17,10 +17,33 @@ from typing import Any
 
 import numpy as np
 
-from hapticli.config.toml import get, get_vector, read_toml
+from hapticli.config.toml import check_keys, get, get_vector, in_range, read_toml
 from hapticli.errors import ConfigError
 
 SHIPPED_ARMS = ("planar4", "arm6")
+
+# The keys each table of an arm file may have; any other key is refused as a typo (with the closest of
+# these). A new key of the format is added here and read in parse_arm, _joint or _sensor.
+KEYS = {
+    "arm": ("name", "plane_normal", "home", "bus", "joints", "tip", "sensor", "sim"),
+    "bus": ("interface", "channel", "bitrate", "config_file", "tpdo_period_ms"),
+    "joints": (
+        "name",
+        "node_id",
+        "counts_per_radian",
+        "zero_offset",
+        "lower",
+        "upper",
+        "max_velocity",
+        "max_acceleration",
+        "origin_xyz",
+        "origin_rpy",
+        "axis",
+    ),
+    "tip": ("origin_xyz", "origin_rpy"),
+    "sensor": ("port", "baudrate", "spring_length", "max_bend_deg", "mount_rpy", "face_axis"),
+}
+INT32 = (-(2**31), 2**31 - 1)  # CiA 402 positions are INTEGER32
 
 
 @dataclass(frozen=True)
@@ -103,65 +126,86 @@ def _unit(v: np.ndarray, where: str) -> np.ndarray:
     return v / n
 
 
-def _joint(t: dict[str, Any], i: int) -> JointConfig:
-    w = f"joints[{i}]"
-    lower = get(t, "lower", w, float)
-    upper = get(t, "upper", w, float)
+def _table(table: dict[str, Any], key: str, where: str, default: Any = ...) -> tuple[dict[str, Any], str]:
+    """A sub-table with its allowed keys checked, and the `where` that names it in errors."""
+    sub = get(table, key, where, dict, default)
+    inner = f"{where}: {key}"
+    check_keys(sub, KEYS[key], inner)
+    return sub, inner
+
+
+def _positive(t: dict[str, Any], key: str, where: str, kind: type = float, default: Any = ...) -> Any:
+    return in_range(get(t, key, where, kind, default), f"{where}.{key}", 0, open_low=True)
+
+
+def _joint(t: Any, where: str) -> JointConfig:
+    if not isinstance(t, dict):
+        raise ConfigError(f"{where}: expected a table, got {t!r}")
+    check_keys(t, KEYS["joints"], where)
+    lower = get(t, "lower", where, float)
+    upper = get(t, "upper", where, float)
     if not lower < upper:
-        raise ConfigError(f"{w}: lower limit {lower} must be below upper limit {upper}")
-    joint = JointConfig(
-        name=get(t, "name", w, str),
-        node_id=get(t, "node_id", w, int),
-        counts_per_radian=get(t, "counts_per_radian", w, float),
-        zero_offset=get(t, "zero_offset", w, int, 0),
+        raise ConfigError(f"{where}: lower limit {lower} must be below upper limit {upper}")
+    node_id = get(t, "node_id", where, int)
+    if not 1 <= node_id <= 127:
+        raise ConfigError(f"{where}.node_id: CANopen node ids are 1..127, got {node_id}")
+    return JointConfig(
+        name=get(t, "name", where, str),
+        node_id=node_id,
+        counts_per_radian=_positive(t, "counts_per_radian", where),
+        zero_offset=int(in_range(get(t, "zero_offset", where, int, 0), f"{where}.zero_offset", *INT32)),
         lower=lower,
         upper=upper,
-        max_velocity=get(t, "max_velocity", w, float),
-        max_acceleration=get(t, "max_acceleration", w, float),
-        origin_xyz=get_vector(t, "origin_xyz", w, 3, [0.0, 0.0, 0.0]),
-        origin_rpy=get_vector(t, "origin_rpy", w, 3, [0.0, 0.0, 0.0]),
-        axis=_unit(get_vector(t, "axis", w, 3), f"{w}.axis"),
+        max_velocity=_positive(t, "max_velocity", where),
+        max_acceleration=_positive(t, "max_acceleration", where),
+        origin_xyz=get_vector(t, "origin_xyz", where, 3, [0.0, 0.0, 0.0]),
+        origin_rpy=get_vector(t, "origin_rpy", where, 3, [0.0, 0.0, 0.0]),
+        axis=_unit(get_vector(t, "axis", where, 3), f"{where}.axis"),
     )
-    if not 1 <= joint.node_id <= 127:
-        raise ConfigError(f"{w}.node_id: CANopen node ids are 1..127, got {joint.node_id}")
-    for key in ("counts_per_radian", "max_velocity", "max_acceleration"):
-        if getattr(joint, key) <= 0:
-            raise ConfigError(f"{w}.{key}: must be positive")
-    return joint
+
+
+def _bus(table: dict[str, Any], where: str) -> BusConfig:
+    t, w = _table(table, "bus", where, {})
+    channel = get(t, "channel", w, (str, int), None)
+    bus = BusConfig(
+        interface=get(t, "interface", w, str, None),
+        channel=None if channel is None else str(channel),
+        bitrate=_positive(t, "bitrate", w, int, None) if "bitrate" in t else None,
+        config_file=get(t, "config_file", w, str, None),
+        tpdo_period_ms=get(t, "tpdo_period_ms", w, int, 10),
+    )
+    if not 1 <= bus.tpdo_period_ms <= 20:
+        raise ConfigError(f"{w}.tpdo_period_ms: must be 1..20 (50 Hz or faster), got {bus.tpdo_period_ms}")
+    return bus
+
+
+def _sensor(table: dict[str, Any], where: str) -> SensorConfig:
+    t, w = _table(table, "sensor", where)
+    return SensorConfig(
+        port=get(t, "port", w, str, "/dev/ttyACM0"),
+        baudrate=_positive(t, "baudrate", w, int, 1_000_000),
+        spring_length=_positive(t, "spring_length", w),
+        max_bend=np.radians(in_range(get(t, "max_bend_deg", w, float), f"{w}.max_bend_deg", 0, 90, open_low=True)),
+        mount_rpy=get_vector(t, "mount_rpy", w, 3, [0.0, 0.0, 0.0]),
+        face_axis=_unit(get_vector(t, "face_axis", w, 3, [0.0, 0.0, 1.0]), f"{w}.face_axis"),
+    )
 
 
 def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
     """Build an ArmConfig from a parsed TOML table (`where` names the file in errors)."""
-    bus_t = get(table, "bus", where, dict, {})
-    bus = BusConfig(
-        interface=get(bus_t, "interface", "bus", str, None),
-        channel=get(bus_t, "channel", "bus", (str, int), None),
-        bitrate=get(bus_t, "bitrate", "bus", int, None),
-        config_file=get(bus_t, "config_file", "bus", str, None),
-        tpdo_period_ms=get(bus_t, "tpdo_period_ms", "bus", int, 10),
-    )
-    if bus.channel is not None:
-        bus = BusConfig(bus.interface, str(bus.channel), bus.bitrate, bus.config_file, bus.tpdo_period_ms)
-    if not 1 <= bus.tpdo_period_ms <= 20:
-        raise ConfigError(f"{where}: bus.tpdo_period_ms must be 1..20 (50 Hz or faster)")
+    check_keys(table, KEYS["arm"], where)
+    bus = _bus(table, where)
     joints_t = get(table, "joints", where, list)
     if not joints_t:
         raise ConfigError(f"{where}: the arm has no joints")
-    joints = tuple(_joint(j, i) for i, j in enumerate(joints_t))
+    joints = tuple(_joint(j, f"{where}: joints[{i}]") for i, j in enumerate(joints_t))
     ids = [j.node_id for j in joints]
     if len(set(ids)) != len(ids):
         raise ConfigError(f"{where}: node ids must be distinct, got {ids}")
-    tip_t = get(table, "tip", where, dict)
-    sensor_t = get(table, "sensor", where, dict)
-    sensor = SensorConfig(
-        port=get(sensor_t, "port", "sensor", str, "/dev/ttyACM0"),
-        baudrate=get(sensor_t, "baudrate", "sensor", int, 1_000_000),
-        spring_length=get(sensor_t, "spring_length", "sensor", float),
-        max_bend=np.radians(get(sensor_t, "max_bend_deg", "sensor", float)),
-        mount_rpy=get_vector(sensor_t, "mount_rpy", "sensor", 3, [0.0, 0.0, 0.0]),
-        face_axis=_unit(get_vector(sensor_t, "face_axis", "sensor", 3, [0.0, 0.0, 1.0]), "sensor.face_axis"),
-    )
-    plane = get(table, "plane_normal", where, list, None)
+    tip_t, tip_w = _table(table, "tip", where)
+    plane = None
+    if "plane_normal" in table:
+        plane = _unit(get_vector(table, "plane_normal", where, 3), f"{where}: plane_normal")
     home = get_vector(table, "home", where, len(joints), [0.0] * len(joints))
     for joint, angle in zip(joints, home, strict=True):
         if not joint.lower <= angle <= joint.upper:
@@ -173,10 +217,12 @@ def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
         name=get(table, "name", where, str),
         bus=bus,
         joints=joints,
-        tip_xyz=get_vector(tip_t, "origin_xyz", "tip", 3),
-        tip_rpy=get_vector(tip_t, "origin_rpy", "tip", 3, [0.0, 0.0, 0.0]),
-        sensor=sensor,
-        plane_normal=None if plane is None else _unit(get_vector(table, "plane_normal", where, 3), "plane_normal"),
+        tip_xyz=get_vector(tip_t, "origin_xyz", tip_w, 3),
+        tip_rpy=get_vector(tip_t, "origin_rpy", tip_w, 3, [0.0, 0.0, 0.0]),
+        sensor=_sensor(table, where),
+        plane_normal=None
+        if plane is None
+        else _unit(get_vector(table, "plane_normal", where, 3), f"{where}: plane_normal"),
         source=source,
         home=home,
         sim_defaults=get(table, "sim", where, dict, {}),

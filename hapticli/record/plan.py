@@ -27,12 +27,14 @@ from typing import Any
 
 import numpy as np
 
-from hapticli.config.toml import get, get_vector, read_toml
+from hapticli.config.toml import check_keys, get, get_vector, read_toml
 from hapticli.errors import ConfigError
 
 DEFAULT_APPROACH_SPEED = 0.02  # m/s: slow enough for the spring to take the impact, fast enough for a spike
 MAX_APPROACH_SPEED = 0.2  # m/s: beyond this a guarded move is not guarded any more
 SAFE_MARGIN = 0.03  # m above the highest ray start (or the object's top plus a ray's stand-off) for travel
+PLAN_KEYS = ("approach_speed", "safe_height", "rays")
+RAY_KEYS = ("start", "direction", "max_travel", "speed")
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,7 @@ def _speed(value: float, where: str) -> float:
 
 def parse_plan(table: dict[str, Any], where: str) -> Plan:
     """A Plan from a parsed plan table; errors name the file and the ray (`rays[3].direction`)."""
+    check_keys(table, PLAN_KEYS, where)
     approach_speed = _speed(
         get(table, "approach_speed", where, float, DEFAULT_APPROACH_SPEED), f"{where}: approach_speed"
     )
@@ -106,6 +109,7 @@ def parse_plan(table: dict[str, Any], where: str) -> Plan:
         w = f"{where}: rays[{i}]"
         if not isinstance(t, dict):
             raise ConfigError(f"{w}: expected a table with start, direction, max_travel")
+        check_keys(t, RAY_KEYS, w)
         start = get_vector(t, "start", w, 3)
         direction = get_vector(t, "direction", w, 3)
         norm = float(np.linalg.norm(direction))

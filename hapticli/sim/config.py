@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from hapticli.config.toml import get, get_vector, read_toml
+from hapticli.config.toml import check_keys, get, get_vector, read_toml
 from hapticli.errors import ConfigError
 
 DEFAULT_SIM = "default_sim.toml"
@@ -72,10 +72,9 @@ def _default_text() -> str:
 
 
 def _merge(base: dict[str, Any], over: dict[str, Any], where: str) -> dict[str, Any]:
+    check_keys(over, base, where)
     out = dict(base)
     for key, value in over.items():
-        if key not in base:
-            raise ConfigError(f"{where}: unknown key '{key}' (known: {', '.join(sorted(base))})")
         if isinstance(base[key], dict):
             if not isinstance(value, dict):
                 raise ConfigError(f"{where}: '{key}' must be a table")
