@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hapticli.hardware.sequence import SequenceCounts, SequenceTracker
+
 PAYLOAD = struct.Struct("<HI4h3h3h3hB")
 CRC = struct.Struct("<H")
 FRAME_LEN = PAYLOAD.size + CRC.size  # 35 bytes before COBS
@@ -140,16 +142,24 @@ class FrameDecoder:
     """Streaming decoder: feed it whatever the port returns; it yields whole, CRC-checked frames.
 
     Counters: `frames` (good), `crc_errors` (right length, CRC failed), `garbage_bytes` (bytes that
-    belonged to no frame), `lost` (missing sequence numbers, u16 wrap aware; includes CRC-dropped ones).
+    belonged to no frame), `sequence` (lost, duplicate and reordered frames and device resets by the
+    sequence numbers, hapticli.hardware.sequence's rule; lost ones include CRC-dropped ones).
     """
 
     def __init__(self) -> None:
         self._buffer = bytearray()
-        self._last_seq: int | None = None
+        self._sequence = SequenceTracker()
         self.frames = 0
         self.crc_errors = 0
         self.garbage_bytes = 0
-        self.lost = 0
+
+    @property
+    def sequence(self) -> SequenceCounts:
+        return self._sequence.counts
+
+    @property
+    def lost(self) -> int:
+        return self._sequence.counts.lost
 
     def feed(self, data: bytes) -> list[Frame]:
         self._buffer += data
@@ -184,9 +194,7 @@ class FrameDecoder:
         if frame is None:
             self.crc_errors += 1
             return None
-        if self._last_seq is not None:
-            self.lost += (frame.seq - self._last_seq - 1) & 0xFFFF
-        self._last_seq = frame.seq
+        self._sequence.add(frame.seq)
         self.frames += 1
         return frame
 

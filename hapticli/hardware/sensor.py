@@ -27,6 +27,7 @@ from hapticli.hardware.bno055_frame import (
     quaternion_xyzw,
 )
 from hapticli.hardware.clock import Clock
+from hapticli.hardware.sequence import SequenceCounts
 
 __all__ = [
     "DeviceClockFit",
@@ -54,8 +55,12 @@ class ImuSample:
 @dataclass(frozen=True)
 class SensorStats:
     frames: int  # good frames decoded
-    lost: int  # missing sequence numbers (includes CRC-dropped frames)
     crc_errors: int
+    sequence: SequenceCounts  # lost (includes CRC-dropped frames), duplicate, reordered frames, resets
+
+    @property
+    def lost(self) -> int:
+        return self.sequence.lost
 
 
 class SensorLink(ABC):
@@ -177,7 +182,7 @@ class FrameStream:
     @property
     def stats(self) -> SensorStats:
         d = self._decoder
-        return SensorStats(frames=d.frames, lost=d.lost, crc_errors=d.crc_errors)
+        return SensorStats(frames=d.frames, crc_errors=d.crc_errors, sequence=d.sequence)
 
 
 # Longest single blocking read: read(timeout) loops over these rather than changing the port's timeout,

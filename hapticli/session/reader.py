@@ -25,7 +25,7 @@ from rosbags.typesys import get_typestore
 
 from hapticli.config.arm import ArmConfig, arm_from_text
 from hapticli.errors import InputError
-from hapticli.hardware.bno055_frame import unwrap_sequence
+from hapticli.hardware.sequence import count_sequence
 from hapticli.session import cdr, schema
 from hapticli.session.schema import Topic, stamp_ns
 
@@ -82,12 +82,9 @@ class Session:
 
 
 def lost_frames(seq: np.ndarray) -> int:
-    """Frames missing from a run of u16 sequence numbers: wrap-around aware; repeats and frames whose stamps
-    sort slightly out of order count zero (each step is taken as the nearest one modulo 2^16)."""
-    if len(seq) < 2:
-        return 0
-    unwrapped = unwrap_sequence(seq)
-    return int(unwrapped.max() - unwrapped.min() + 1 - len(np.unique(unwrapped)))
+    """Frames missing from a run of u16 sequence numbers in time order (hapticli.hardware.sequence's rule:
+    wrap-around aware; repeats, reordered frames and device resets lose nothing)."""
+    return count_sequence(seq).lost
 
 
 def corrupt(path: str | os.PathLike[str], what: str, exc: BaseException) -> InputError:

@@ -7,10 +7,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from hapticli.hardware.sequence import count_sequence
 from hapticli.session import schema
-from hapticli.session.reader import UNREADABLE, corrupt, lost_frames, open_session
+from hapticli.session.reader import UNREADABLE, corrupt, open_session
 
 
 @dataclass
@@ -35,7 +34,10 @@ class SessionSummary:
     library: str
     topics: list[TopicSummary]
     imu_frames: int
-    lost_frames: int
+    lost_frames: int  # by the sequence numbers, the same rule as the recorder's live count
+    duplicate_frames: int
+    reordered_frames: int
+    device_resets: int
     metadata: dict[str, dict[str, str]]
     attachments: list[dict[str, Any]] = field(default_factory=list)  # name, media_type, bytes
 
@@ -82,6 +84,7 @@ def summarize(path: str | os.PathLike[str]) -> SessionSummary:
             ]
         except UNREADABLE as exc:
             raise corrupt(p, "cannot read messages", exc) from None
+    frames = count_sequence(q for _, q in sorted(imu_seq))
     topics = [
         TopicSummary(topic, types[topic], n, first / 1e9, last / 1e9)
         for topic, (first, last, n) in sorted(times.items())
@@ -92,7 +95,10 @@ def summarize(path: str | os.PathLike[str]) -> SessionSummary:
         library=header.library,
         topics=topics,
         imu_frames=len(imu_seq),
-        lost_frames=lost_frames(np.array([q for _, q in sorted(imu_seq)], np.int64)),
+        lost_frames=frames.lost,
+        duplicate_frames=frames.duplicates,
+        reordered_frames=frames.reordered,
+        device_resets=frames.resets,
         metadata=metadata,
         attachments=attachments,
     )
