@@ -22,6 +22,7 @@ from hapticli.config.toml import get
 from hapticli.errors import ConfigError
 
 MOVABLE = ("revolute", "continuous")
+URDF_KEYS = ("file", "base_link", "tip_link")  # an arm file's [urdf] table
 
 
 @dataclass(frozen=True)
@@ -121,9 +122,9 @@ def arm_chain(table: dict[str, Any], where: str, base_dir: Path | None, urdf_tex
     """The arm file's [urdf] table (file, base_link, tip_link) read: the chain and the URDF's text (kept
     with the arm file's in session metadata). `urdf_text` (from a session) stands in for the file; a
     relative file is found beside the arm file."""
-    file = get(table, "file", "urdf", str)
-    base_link = get(table, "base_link", "urdf", str)
-    tip_link = get(table, "tip_link", "urdf", str)
+    file = get(table, "file", where, str)
+    base_link = get(table, "base_link", where, str)
+    tip_link = get(table, "tip_link", where, str)
     if urdf_text is None:
         path = Path(file) if base_dir is None or Path(file).is_absolute() else base_dir / file
         try:
@@ -132,14 +133,14 @@ def arm_chain(table: dict[str, Any], where: str, base_dir: Path | None, urdf_tex
             raise ConfigError(
                 f"{where}: urdf.file: cannot read {path} ({getattr(exc, 'strerror', None) or exc})"
             ) from None
-    return read_chain(urdf_text, base_link, tip_link, f"{where}: urdf.file {file}"), urdf_text
+    return read_chain(urdf_text, base_link, tip_link, f"{where}.file {file}"), urdf_text
 
 
-def check_joint_order(names: list[str], chain: Chain, where: str) -> None:
+def check_joint_order(names: list[str | None], chain: Chain, where: str) -> None:
     """The arm file's [[joints]] name the chain's movable joints, base to tip (drive parameters per joint)."""
     expected = [j.name for j in chain.joints]
     if names != expected:
         raise ConfigError(
             f"{where}: [[joints]] must name the URDF chain's movable joints from base to tip, "
-            f"{', '.join(expected)}; got {', '.join(names)}"
+            f"{', '.join(expected)}; got {', '.join(map(str, names))}"
         )

@@ -18,7 +18,7 @@ import numpy as np
 
 from hapticli.config.arm import ArmConfig, arm_from_text
 from hapticli.errors import InputError
-from hapticli.hardware.bno055_frame import unwrap_sequence
+from hapticli.hardware.sequence import count_sequence
 from hapticli.session import imu as imu_topics
 from hapticli.session import schema
 from hapticli.session.imu import TopicChoice
@@ -100,12 +100,9 @@ def metadata_arm(metadata: dict[str, dict[str, str]], path: str | os.PathLike[st
 
 
 def lost_frames(seq: np.ndarray) -> int:
-    """Frames missing from a run of u16 sequence numbers: wrap-around aware; repeats and frames whose stamps
-    sort slightly out of order count zero (each step is taken as the nearest one modulo 2^16)."""
-    if len(seq) < 2:
-        return 0
-    unwrapped = unwrap_sequence(seq)
-    return int(unwrapped.max() - unwrapped.min() + 1 - len(np.unique(unwrapped)))
+    """Frames missing from a run of u16 sequence numbers in time order (hapticli.hardware.sequence's rule:
+    wrap-around aware; repeats, reordered frames and device resets lose nothing)."""
+    return count_sequence(seq).lost
 
 
 def _stamp_of(msg: Any) -> int:

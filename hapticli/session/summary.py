@@ -7,10 +7,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from hapticli.hardware.sequence import count_sequence
 from hapticli.session import schema
-from hapticli.session.reader import lost_frames
 from hapticli.session.recording import open_recording
 
 
@@ -36,7 +34,10 @@ class SessionSummary:
     library: str
     topics: list[TopicSummary]
     imu_frames: int
-    lost_frames: int | None  # None: the recording has no frame sequence numbers
+    lost_frames: int | None  # by the sequence numbers, the recorder's live rule; None: the recording has none
+    duplicate_frames: int | None
+    reordered_frames: int | None
+    device_resets: int | None
     metadata: dict[str, dict[str, str]]
     attachments: list[dict[str, Any]] = field(default_factory=list)  # name, media_type, bytes
 
@@ -78,6 +79,7 @@ def summarize(path: str | os.PathLike[str]) -> SessionSummary:
         attachments = [{"name": n, "media_type": m, "bytes": len(d)} for n, m, d in rec.attachments()]
         types = {t: info.msgtype for t, info in rec.topics.items()}
         profile, library, own = rec.profile, rec.library, rec.own
+    frames = count_sequence(q for _, q in sorted(imu_seq)) if own else None
     topics = [
         TopicSummary(topic, types.get(topic, ""), n, first / 1e9, last / 1e9)
         for topic, (first, last, n) in sorted(times.items())
@@ -88,7 +90,10 @@ def summarize(path: str | os.PathLike[str]) -> SessionSummary:
         library=library,
         topics=topics,
         imu_frames=len(imu_seq),
-        lost_frames=lost_frames(np.array([q for _, q in sorted(imu_seq)], np.int64)) if own else None,
+        lost_frames=frames.lost if frames else None,
+        duplicate_frames=frames.duplicates if frames else None,
+        reordered_frames=frames.reordered if frames else None,
+        device_resets=frames.resets if frames else None,
         metadata=metadata,
         attachments=attachments,
     )
