@@ -4,7 +4,8 @@ The reader now checks every CRC the file stores and goes through the Recording i
 ROS bags (issue 15, issue 18 #1); hapticli's own sessions keep the fixed-layout CDR readers. This measures
 what that costs on a large session: each repetition loads the same file with both trees, each in its own
 process with its code first on the import path, `--loads` times after one warm-up load (imports and
-numba's compilation excluded), and keeps the median. Absolute times drift on this shared VM; the ratio of
+numba's compilation excluded), and keeps the median of the loads' CPU time (the process's, so that other
+users of the machine weigh less than in wall time). Absolute times drift on this shared VM; the ratio of
 the medians measured in the same run is the number.
 
     python benchmarks/load_ab.py SESSION.mcap --against REV [--reps 5] [--loads 5]
@@ -32,9 +33,9 @@ path, loads = sys.argv[1], int(sys.argv[2])
 s = load_session(path)
 times = []
 for _ in range(loads):
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     s = load_session(path)
-    times.append(time.perf_counter() - t0)
+    times.append(time.process_time() - t0)
 print(json.dumps({"median": statistics.median(times), "imu": len(s.imu.t), "joints": len(s.joints.t)}))
 """
 
@@ -72,7 +73,7 @@ def main() -> None:
     imu, joints = sizes["this tree"]
     print(
         f"load_session({args.session.name}): {imu} IMU samples, {joints} joint states; "
-        f"s per load (median of {args.loads})"
+        f"CPU s per load (median of {args.loads})"
     )
     print("| tree | " + " | ".join(f"run {i + 1}" for i in range(args.reps)) + " | median |")
     print("|---|" + "---|" * (args.reps + 1))

@@ -150,8 +150,13 @@ def _gravity_in_frame(path: Path, topic: str, acc_frame: np.ndarray, mode: str) 
         log.info(
             "%s: acceleration includes gravity (REP 145; %s: median %.2f m/s^2 along (%.2f, %.2f, %.2f) of the "
             "orientation's frame); subtracting %.5g m/s^2 along (%.0f, %.0f, %.0f)",
-            topic, told, size, *median / max(size, 1e-12), STANDARD_GRAVITY, *direction,
-        )  # fmt: skip
+            topic,
+            told,
+            size,
+            *median / max(size, 1e-12),
+            STANDARD_GRAVITY,
+            *direction,
+        )
     else:
         log.info("%s: acceleration already without gravity (%s: median %.2f m/s^2)", topic, told, size)
     return up, mode == "included"
@@ -162,44 +167,54 @@ def joint_arrays(
 ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
     """(names, t (N,) s, position (N,J), velocity (N,J)) of a sensor_msgs/JointState topic sorted by stamp.
     With `names`, those joints by name (others ignored, messages with none of them skipped); without,
-    the names every message must share. Velocities a publisher leaves out are differentiated."""
+    the names every message must share. Velocities a publisher leaves out are differentiated. Messages
+    are grouped by their list of names (one or a few per recording), so the matching is done per group."""
     topic = msgs[0].topic if msgs else schema.JOINT_STATES.name
+    layouts: dict[tuple[str, ...], list[int]] = {}
+    for k, m in enumerate(msgs):
+        layouts.setdefault(tuple(m.msg.name), []).append(k)
     if names is None:
-        names = tuple(msgs[0].msg.name)
-        for m in msgs:
-            if tuple(m.msg.name) != names:
-                raise InputError(
-                    f"{path}: {topic}: joint names change within the recording ({names} vs {tuple(m.msg.name)}); "
-                    "give --arm to pick the arm's joints by name"
-                )
-    rows, kept = [], []
-    for m in msgs:
-        index = {n: i for i, n in enumerate(m.msg.name)}
+        if len(layouts) > 1:
+            first, other = list(layouts)[:2]
+            raise InputError(
+                f"{path}: {topic}: joint names change within the recording ({first} vs {other}); "
+                "give --arm to pick the arm's joints by name"
+            )
+        names = next(iter(layouts), ())
+    position = np.full((len(msgs), len(names)), np.nan)
+    velocity = np.full((len(msgs), len(names)), np.nan)
+    kept = np.zeros(len(msgs), dtype=bool)
+    for layout, ks in layouts.items():
+        index = {n: i for i, n in enumerate(layout)}
         if not any(n in index for n in names):
-            continue
+            continue  # another publisher's joints
         missing = [n for n in names if n not in index]
         if missing:
+            at = stamp_ns(msgs[ks[0]].msg.header.stamp) / 1e9
             raise InputError(
                 f"{path}: {topic} has no joint {missing[0]!r} (of the arm's {', '.join(names)}); "
-                f"its message at {stamp_ns(m.msg.header.stamp) / 1e9:.3f} s names {', '.join(m.msg.name)}"
+                f"its message at {at:.3f} s names {', '.join(layout)}"
             )
-        pos, vel = list(m.msg.position), list(m.msg.velocity)
-        if len(pos) != len(index) or len(vel) not in (0, len(index)):
+        pos = [msgs[k].msg.position for k in ks]
+        vel = [msgs[k].msg.velocity for k in ks]
+        if any(len(p) != len(layout) for p in pos) or any(len(v) not in (0, len(layout)) for v in vel):
             raise InputError(
-                f"{path}: {topic}: a message has {len(index)} names, {len(pos)} positions, {len(vel)} velocities"
+                f"{path}: {topic}: a message's positions or velocities do not match its {len(layout)} names"
             )
         idx = [index[n] for n in names]
-        rows.append(([pos[i] for i in idx], [vel[i] for i in idx] if vel else [math.nan] * len(idx)))
-        kept.append(m)
-    if not kept:
-        found = sorted({n for m in msgs for n in m.msg.name})
+        position[ks] = np.array(pos, float).reshape(len(ks), len(layout))[:, idx]
+        for k, v in zip(ks, vel, strict=True):
+            if len(v):
+                velocity[k] = np.asarray(v, float)[idx]
+        kept[ks] = True
+    if not kept.any():
+        found = sorted({n for layout in layouts for n in layout})
         raise InputError(
             f"{path}: {topic} has no joint {names[0]!r} (nor any of the arm's {', '.join(names)}); "
             f"it names {', '.join(found) or 'no joints'}"
         )
-    t = stamps(kept) / 1e9
-    position = np.array([r[0] for r in rows], float).reshape(len(rows), len(names))
-    velocity = np.array([r[1] for r in rows], float).reshape(len(rows), len(names))
+    t = stamps([m for m, keep in zip(msgs, kept, strict=True) if keep]) / 1e9
+    position, velocity = position[kept], velocity[kept]
     if np.isnan(velocity).any():
         if len(t) < 2:
             raise InputError(f"{path}: {topic}: one joint state without velocities: nothing to differentiate")

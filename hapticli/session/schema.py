@@ -97,9 +97,16 @@ def offered_qos(topic: Topic) -> str:
     for /tf_static (a late subscriber still gets the static transforms), volatile for the rest."""
     durability = QosDurability.TRANSIENT_LOCAL if topic == TF_STATIC else QosDurability.VOLATILE
     profile = Qos(
-        QosHistory.UNKNOWN, 0, QosReliability.RELIABLE, durability, _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC,
-        _INFINITE, avoid_ros_namespace_conventions=False,
-    )  # fmt: skip
+        QosHistory.UNKNOWN,
+        0,
+        QosReliability.RELIABLE,
+        durability,
+        _INFINITE,
+        _INFINITE,
+        QosLiveliness.AUTOMATIC,
+        _INFINITE,
+        avoid_ros_namespace_conventions=False,
+    )
     return dump_qos_v8([profile])
 
 
