@@ -48,6 +48,7 @@ from hapticli.reconstruction import ReconstructOptions, reconstruct
 from hapticli.record.benches import record_simulated
 from hapticli.record.plan import Plan
 from hapticli.record.spread import DEFAULT_CONTACTS, spread_rays
+from hapticli.session.events import Event
 from hapticli.session.reader import load_session
 from hapticli.sim.config import SimConfig, load_sim_config
 from hapticli.sim.world import object_in_base
@@ -97,10 +98,10 @@ def nested_rays(session_plan: Plan, smaller: Plan) -> np.ndarray:
     return np.array(sorted(index))
 
 
-def contact_rays(events: list[tuple[float, str, str]], t: np.ndarray) -> np.ndarray:
-    """The ray each contact time belongs to: the one whose 'approach' event ("ray i: ...") came last
-    before it (-1 before the first)."""
-    approaches = [(t_e, int(text.split()[1].rstrip(":"))) for t_e, kind, text in events if kind == "approach"]
+def contact_rays(events: list[Event], t: np.ndarray) -> np.ndarray:
+    """The ray each contact time belongs to: the one whose 'approach' event came last before it (-1 before
+    the first)."""
+    approaches = [(e.t, int(e.fields["ray"])) for e in events if e.kind == "approach"]
     times = np.array([a[0] for a in approaches])
     rays = np.array([a[1] for a in approaches] + [-1])
     return rays[np.searchsorted(times, t, side="right") - 1]

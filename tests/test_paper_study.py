@@ -12,6 +12,7 @@ import pytest
 
 from hapticli.config.arm import load_arm
 from hapticli.record.spread import spread_rays
+from hapticli.session.events import Event
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.world import object_in_base
 
@@ -38,12 +39,12 @@ def test_nested_rays_are_the_session_plan_numbers_of_the_smaller_plans_rays(pape
 
 def test_contacts_belong_to_the_ray_whose_approach_came_last_before_them(paper) -> None:
     events = [
-        (0.0, "start", "plan"),
-        (1.0, "approach", "ray 0: at its start [0.1, 0.0, 0.1] m"),
-        (2.0, "contact", "ray 0: contact made"),
-        (3.0, "unreachable", "ray 1: no straight travel"),
-        (4.0, "approach", "ray 2: at its start [0.2, 0.0, 0.1] m"),
-        (9.0, "approach", "ray 3: at its start [0.3, 0.0, 0.1] m"),
+        Event(0.0, "start", "plan"),
+        Event(1.0, "approach", "ray 0: at its start [0.1, 0.0, 0.1] m", {"ray": 0}),
+        Event(2.0, "contact", "ray 0: contact made", {"ray": 0}),
+        Event(3.0, "unreachable", "ray 1: no straight travel", {"ray": 1}),
+        Event(4.0, "approach", "ray 2: at its start [0.2, 0.0, 0.1] m", {"ray": 2}),
+        Event(9.0, "approach", "ray 3: at its start [0.3, 0.0, 0.1] m", {"ray": 3}),
     ]
     t = np.array([0.5, 1.0, 2.2, 4.5, 8.9, 9.5])
     np.testing.assert_array_equal(paper.contact_rays(events, t), [-1, 0, 0, 2, 2, 3])

@@ -90,11 +90,11 @@ def _true_contacts_of_recorded(s) -> list[tuple[np.ndarray, np.ndarray]]:
     gt = s.ground_truth
     assert gt is not None
     out = []
-    for t, kind, text in s.events:
-        if kind == "contact":
-            gap = np.maximum(gt.t_make - t, 0.0) + np.maximum(t - gt.t_break, 0.0)
+    for e in s.events:
+        if e.kind == "contact":
+            gap = np.maximum(gt.t_make - e.t, 0.0) + np.maximum(e.t - gt.t_break, 0.0)
             k = int(np.argmin(gap))
-            assert gap[k] <= 0.1, f"{text}: no true contact within 0.1 s of its make"
+            assert gap[k] <= 0.1, f"{e.text}: no true contact within 0.1 s of its make"
             out.append((gt.point[k], gt.normal[k]))
     return out
 
@@ -108,10 +108,18 @@ def test_contact_miss_and_unreachable_recorded_and_read_back(tmp_path: Path, ben
     assert summary.fault is None and not summary.stopped
 
     s = load_session(path)
-    kinds = [kind for _, kind, _ in s.events]
+    kinds = [e.kind for e in s.events]
     for kind in ("start", "ready", "contact", "miss", "unreachable", "end"):
         assert kind in kinds
     assert any(kind == "detector_make" for kind in kinds)
+    # the outcomes as fields: which ray, where the pad stopped, why a ray was not tried
+    outcome = {e.kind: e.fields for e in s.events if e.kind in ("contact", "miss", "unreachable")}
+    assert [outcome[k]["ray"] for k in ("contact", "miss", "unreachable")] == [0, 1, 2]
+    contact = next(e for e in s.events if e.kind == "contact")
+    assert contact.fields["t_make"] == contact.t and contact.fields["tilt"] > np.radians(6.0)
+    np.testing.assert_allclose(contact.fields["pad_position"], TOP.point(contact.fields["travelled"]), atol=1e-3)
+    assert outcome["miss"]["travelled"] == pytest.approx(MISS.max_travel, abs=0.002)
+    assert "reach" in outcome["unreachable"]["reason"]
     # the recorder stopped on a true contact on the top, where the ray aims, with the top's normal
     ((point, normal),) = _true_contacts_of_recorded(s)
     np.testing.assert_allclose(point, [0.25, 0.0, 0.10], atol=0.006)
@@ -134,11 +142,11 @@ def _travel_touches(s) -> list[np.ndarray]:
     """True touches that began outside every ray's approach (from its 'approach' event to its 'retracted'
     event): the pad hitting the object or the table in travel."""
     windows, start = [], None
-    for t, kind, _ in s.events:
-        if kind == "approach":
-            start = t
-        elif kind == "retracted" and start is not None:
-            windows.append((start, t))
+    for e in s.events:
+        if e.kind == "approach":
+            start = e.t
+        elif e.kind == "retracted" and start is not None:
+            windows.append((start, e.t))
             start = None
     gt = s.ground_truth
     assert gt is not None
@@ -151,7 +159,7 @@ def test_travel_between_rays_never_touches_the_object_or_the_table(tmp_path: Pat
     path, summary = _record(tmp_path, "planar4", _sim(bench=bench), plan)
     assert summary.unreachable == 0 and summary.fault is None
     s = load_session(path)
-    assert [k for _, k, _ in s.events].count("approach") == 3
+    assert [e.kind for e in s.events].count("approach") == 3
     assert _travel_touches(s) == []
     assert summary.contacts == 3
     assert float(s.metadata["plan"]["toml"].split("safe_height = ")[1].split()[0]) > 0.10 + 0.03
@@ -172,7 +180,7 @@ def test_arm6_explores_a_shared_mesh(tmp_path: Path) -> None:
     assert summary.contacts == 3 - summary.unreachable >= 2 and summary.misses == 0 and summary.fault is None
     s = load_session(path)
     # the halt never pulls the pad back off a shallow contact: no make without a lasting tilt, no brief touch
-    assert not [text for _, kind, text in s.events if kind == "unconfirmed"]
+    assert not [e.text for e in s.events if e.kind == "unconfirmed"]
     assert np.all(s.ground_truth.t_break - s.ground_truth.t_make > 0.08)
     assert len(s.joints.names) == 6
     reference = trimesh.load(trimesh.util.wrap_as_stream(s.reference_mesh), file_type="stl")
@@ -194,7 +202,7 @@ def test_drive_fault_stops_the_arm_and_keeps_the_session(tmp_path: Path, bench: 
     assert isinstance(summary.fault, HardwareError)
     assert "node 2" in str(summary.fault)
     s = load_session(path)
-    assert any(kind == "fault" for _, kind, _ in s.events)
+    assert any(e.kind == "fault" for e in s.events)
     assert len(s.joints.t) > 100 and len(s.imu.t) > 100
 
 
@@ -208,8 +216,8 @@ def test_same_seed_gives_the_same_contacts(tmp_path: Path) -> None:
         np.testing.assert_allclose(pa, pb, atol=0.0015)  # where the pad touched, to sampling jitter
         np.testing.assert_allclose(na, nb, atol=1e-9)
     assert sessions[0].metadata["sim"] == sessions[1].metadata["sim"]  # the same true arm, noise, object
-    contacts = [[text.split(":")[0] for _, kind, text in s.events if kind == "contact"] for s in sessions]
-    assert contacts[0] == contacts[1] == ["ray 0"]
+    contacts = [[e.fields["ray"] for e in s.events if e.kind == "contact"] for s in sessions]
+    assert contacts[0] == contacts[1] == [0]
 
 
 @pytest.mark.parametrize("bench", [["--time-scale", str(TIME_SCALE)], ["--lockstep"]], ids=BENCHES)
@@ -237,7 +245,7 @@ def test_sigint_during_a_move_leaves_a_complete_session(tmp_path: Path, bench: l
     assert proc.returncode == 130, err
     assert "stopped by SIGINT" in err
     s = load_session(out)
-    kinds = [kind for _, kind, _ in s.events]
+    kinds = [e.kind for e in s.events]
     assert "stopped" in kinds and "end" in kinds
     assert kinds.count("contact") >= 1
 
@@ -255,7 +263,7 @@ def test_lockstep_same_seed_gives_the_same_session_sample_for_sample(tmp_path: P
     np.testing.assert_array_equal(a.imu.linear_acceleration, b.imu.linear_acceleration)
     np.testing.assert_array_equal(a.joints.t, b.joints.t)
     np.testing.assert_array_equal(a.joints.position, b.joints.position)
-    events = [[(kind, text) for _, kind, text in s.events if kind != "end"] for s in sessions]  # 'end': wall time
+    events = [[(e.kind, e.text, e.fields) for e in s.events if e.kind != "end"] for s in sessions]  # 'end': wall time
     assert events[0] == events[1]
 
 
@@ -270,7 +278,7 @@ def test_lockstep_sensor_unplugged_stops_the_arm_and_keeps_the_session(tmp_path:
     assert isinstance(summary.fault, HardwareError)
     assert "connection lost" in str(summary.fault)
     s = load_session(path)
-    assert any(kind == "fault" for _, kind, _ in s.events)
+    assert any(e.kind == "fault" for e in s.events)
     assert 400 < len(s.imu.t) <= 501  # 100 Hz for 5 simulated seconds, nothing after the cable was pulled
     assert s.imu.t[-1] - s.imu.t[0] <= 5.0 + 1e-6
 

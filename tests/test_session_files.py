@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import threading
 from dataclasses import dataclass
 from importlib import resources
@@ -21,6 +22,7 @@ from hapticli import __version__
 from hapticli.cli.main import cli
 from hapticli.errors import InputError
 from hapticli.session import schema
+from hapticli.session.events import Event, decode_message, encode_message
 from hapticli.session.reader import load_session, lost_frames, read_reference_mesh
 from hapticli.session.writer import SessionWriter
 
@@ -52,7 +54,7 @@ class Written:
     position: np.ndarray
     velocity: np.ndarray
     contacts: list[tuple[float, float, np.ndarray, np.ndarray]]
-    events: list[tuple[float, str, str]]
+    events: list[Event]
     counts: dict[str, int]
     arm_toml: str
 
@@ -88,7 +90,10 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> Written:
     position = rng.uniform(-1, 1, (N, len(JOINTS)))
     velocity = rng.normal(0, 0.3, (N, len(JOINTS)))
     contacts = [(T0 + 0.5 + i, T0 + 0.8 + i, rng.normal(0, 0.1, 3), rng.normal(0, 1, 3)) for i in range(3)]
-    events = [(T0 + 0.1, "plan", "start: 3 probes"), (T0 + 2.0, "unreachable", "probe 2: out of reach")]
+    events = [
+        Event(T0 + 0.1, "plan", "start: 3 probes"),
+        Event(T0 + 2.0, "unreachable", "probe 2: out of reach", {"ray": 2, "start": [0.1, 0.0, 0.2], "full": False}),
+    ]
     metadata = {
         "arm": {"name": "planar4", "toml": arm_toml},
         "sensor": {"mount_rpy": "0 0 0"},
@@ -110,7 +115,7 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> Written:
         for c in contacts:
             w.write_ground_truth(*c)
         for e in events:
-            w.write_event(*e)
+            w.write_event(e.t, e.kind, e.text, e.fields)
         w.attach_reference(STL)
         counts = w.counts
     return Written(path, frames, joint_t, position, velocity, contacts, events, counts, arm_toml)
@@ -145,7 +150,7 @@ def test_load_session_gives_back_what_was_written(written: Written) -> None:
         assert gt.t_break[i] == pytest.approx(brk, abs=1e-6)
         np.testing.assert_array_equal(gt.point[i], point)
         np.testing.assert_allclose(gt.normal[i], normal / np.linalg.norm(normal), atol=1e-12)
-    assert [(pytest.approx(t, abs=1e-6), k, x) for t, k, x in written.events] == s.events
+    assert [Event(pytest.approx(e.t, abs=1e-6), e.kind, e.text, e.fields) for e in written.events] == s.events
     assert s.metadata["hapticli"] == {"version": __version__}
     assert s.metadata["plan"] == {"kind": "grid", "probes": "3"}
     assert s.arm().name == "planar4" and [j.name for j in s.arm().joints] == list(JOINTS)
@@ -185,7 +190,9 @@ def test_rosbags_anyreader_reads_every_message(written: Written) -> None:
     np.testing.assert_array_equal(joints[45].position, written.position[45])
     assert list(joints[45].name) == list(JOINTS)
     assert markers[1].type == 0 and len(markers[1].points) == 2
-    assert [(m.name, m.msg) for m in logs] == [(k, x) for _, k, x in written.events]
+    # a Log whose first line is the text people read, the fields on the next
+    assert [(m.name, m.msg.split("\n")[0]) for m in logs] == [(e.kind, e.text) for e in written.events]
+    assert logs[1].msg == 'probe 2: out of reach\n{"ray": 2, "start": [0.1, 0.0, 0.2], "full": false}'
 
 
 def test_mcap_ros2_decoder_reads_every_message(written: Written) -> None:
@@ -335,7 +342,7 @@ def test_writes_from_several_threads_all_land(tmp_path: Path) -> None:
     np.testing.assert_array_equal(s.imu.seq, [f.seq for f in frames])
     np.testing.assert_array_equal(s.imu.gravity, [f.gravity for f in frames])
     np.testing.assert_array_equal(s.joints.position[:, 0], np.arange(N))
-    assert [text for _, _, text in s.events] == [f"probe {i}" for i in range(50)]
+    assert [e.text for e in s.events] == [f"probe {i}" for i in range(50)]
 
 
 def test_fixed_layout_encoders_write_what_mcap_ros2_writes() -> None:
@@ -412,3 +419,14 @@ def test_fixed_layout_encoders_write_what_mcap_ros2_writes() -> None:
                 ]
             }
         )
+
+
+def test_event_fields_are_plain_json_and_other_tools_logs_read_as_text() -> None:
+    msg = encode_message("ray 1: made\nafter 3 mm", {"at": np.float64(1.5), "pad": np.eye(2), "tilt": math.nan})
+    assert msg == 'ray 1: made after 3 mm\n{"at": 1.5, "pad": [[1.0, 0.0], [0.0, 1.0]], "tilt": null}'
+    assert decode_message(msg) == ("ray 1: made after 3 mm", {"at": 1.5, "pad": [[1.0, 0.0], [0.0, 1.0]], "tilt": None})
+    assert decode_message("plain line") == ("plain line", {})
+    for foreign in ("two\nlines", "a list\n[1, 2]", "broken\n{not json"):
+        assert decode_message(foreign) == (foreign, {})
+    with pytest.raises(TypeError, match="not a number"):
+        encode_message("x", {"what": object()})

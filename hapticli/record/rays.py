@@ -19,7 +19,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -28,11 +28,12 @@ from hapticli.detection.streaming import ChannelSample
 from hapticli.errors import HardwareError
 from hapticli.kinematics.chain import Unreachable, forward
 from hapticli.kinematics.spring import pad_pose
+from hapticli.record.events import channels_fields, channels_text
 from hapticli.record.motion import Motion, Stopped
 from hapticli.record.path import MAX_JOINT_STEP, JointPath, RayPath, solve_ray
 from hapticli.record.plan import ApproachRay
 from hapticli.record.settings import RecordSettings
-from hapticli.record.streams import RecordingStreams, channels_text
+from hapticli.record.streams import RecordingStreams
 from hapticli.record.travel import plan_travel
 
 MAX_UNCONFIRMED = 3  # makes without tilt (impacts, the arm's own jerks) after which a ray is given up
@@ -59,6 +60,16 @@ class RayOutcome:
     make_time: float = math.nan  # a contact: the detector's make time (s, session clock)
     make_sample: ChannelSample | None = None  # a contact: the detector's channels that decided the make
     reason: str = ""  # unreachable: why
+
+    def fields(self) -> dict[str, Any]:
+        """The outcome as event fields (hapticli.record.events)."""
+        fields: dict[str, Any] = {"ray": self.index, "outcome": str(self.kind)}
+        if self.kind is Outcome.UNREACHABLE:
+            return {**fields, "reason": self.reason}
+        fields |= {"travelled": self.travelled, "pad_position": self.pad_position, "pad_rotation": self.pad_rotation}
+        if math.isfinite(self.make_time):
+            fields |= {"t_make": self.make_time, **channels_fields(self.make_sample)}
+        return fields
 
     def free_segment(self) -> tuple[np.ndarray, np.ndarray]:
         """(start, end), each (3,): the part of the ray the pad crossed in free air (up to where it stopped;
@@ -96,7 +107,8 @@ class RayRunner:
         self.arm, self.motion, self.streams, self.settings = arm, motion, streams, settings
         self.travel_height = travel_height
         self.count = 0  # rays run so far
-        self._on_ray: RayPath | None = None  # the ray the pad is on (a stop retracts along it)
+        self.events = streams.events
+        self._on_ray: tuple[int, RayPath] | None = None  # the ray the pad is on (a stop retracts along it)
 
     def run_ray(self, ray: ApproachRay) -> RayOutcome:
         """Travel to the ray's start, approach, dwell on a contact, retract: what it found."""
@@ -105,22 +117,25 @@ class RayRunner:
         try:  # everything solved before the arm moves: a ray that cannot be reached safely is not tried
             legs, path = self._solve(ray)
         except Unreachable as exc:
-            self._event("unreachable", f"ray {i}: {exc}")
-            return RayOutcome(Outcome.UNREACHABLE, ray, i, reason=str(exc))
+            outcome = RayOutcome(Outcome.UNREACHABLE, ray, i, reason=str(exc))
+            self.events("unreachable", f"ray {i}: {exc}", **outcome.fields())
+            return outcome
         if not path.complete:
-            self._event(
-                "unreachable", f"ray {i}: reachable for {path.length * 1000:.0f} of {ray.max_travel * 1000:.0f} mm only"
-            )
+            text = f"ray {i}: reachable for {path.length * 1000:.0f} of {ray.max_travel * 1000:.0f} mm only"
+            self.events("unreachable", text, ray=i, reachable=path.length, max_travel=ray.max_travel)
         for leg in legs:
             self.motion.stream(leg, 0, len(leg.s) - 1, self.settings.travel_speed_pad, guarded=False)
         self.motion.travel(path.q[0])  # the same pose to within IK tolerance: only closes the residual
-        self._on_ray = path
-        self._event("approach", f"ray {i}: at its start {np.round(ray.start, 4).tolist()} m")
+        self._on_ray = (i, path)
+        text = f"ray {i}: at its start {np.round(ray.start, 4).tolist()} m"
+        fields = {"start": ray.start, "direction": ray.direction, "max_travel": ray.max_travel, "speed": ray.speed}
+        self.events("approach", text, ray=i, **fields)
         self.motion.pause(self.settings.free_air_pause)
         self._wait_free(i)
         outcome = self._approach(i, ray, path)
         if outcome.kind is Outcome.MISS:
-            self._event("miss", f"ray {i}: no contact within {path.length * 1000:.0f} mm of travel")
+            text = f"ray {i}: no contact within {path.length * 1000:.0f} mm of travel"
+            self.events("miss", text, **outcome.fields(), reachable=path.length)
         self.retract()
         return outcome
 
@@ -128,16 +143,17 @@ class RayRunner:
         """Back along the ray the pad is on to its start (nothing when it is on none)."""
         if self._on_ray is None:
             return
-        self.motion.retract(self._on_ray, self.settings.retract_speed)
+        i, path = self._on_ray
+        self.motion.retract(path, self.settings.retract_speed)
         self._on_ray = None
-        self._event("retracted", "back at the ray's start")
+        self.events("retracted", "back at the ray's start", ray=i)
 
     def safe_stop(self) -> None:
         """After a stop request: halt, then retract along the ray unless the request was urgent."""
         with contextlib.suppress(HardwareError):
             self.motion.halt()
             if not self.motion.stop.urgent and self._on_ray is not None:
-                self._event("stopped", "retracting along the ray")
+                self.events("stopped", "retracting along the ray", ray=self._on_ray[0])
                 try:
                     self.retract()
                 except Stopped:
@@ -161,9 +177,9 @@ class RayRunner:
         deadline = clock.now() + self.settings.free_wait
         self.motion.poll_until(lambda: not detector.in_contact or clock.now() >= deadline)
         if detector.in_contact:
-            self._event(
-                "warning", f"ray {i}: detector still in contact at the ray's start{channels_text(detector.last)}"
-            )
+            last = detector.last
+            text = f"ray {i}: detector still in contact at the ray's start{channels_text(last)}"
+            self.events("warning", text, ray=i, **channels_fields(last))
 
     def _approach(self, i: int, ray: ApproachRay, path: RayPath) -> RayOutcome:
         """Guarded moves along the ray until a confirmed contact or its end (a miss)."""
@@ -177,21 +193,17 @@ class RayRunner:
             confirmed = motion.dwell()
             R_pad, pad, travelled = self._pad(ray)
             if confirmed:
-                self.streams.writer.write_event(
-                    t_make,
-                    "contact",
-                    f"ray {i}: contact made{channels_text(channels)} "
-                    f"after {travelled * 1000:.1f} mm; pad (unbent) at "
-                    f"{np.round(pad, 4).tolist()} m",
+                outcome = RayOutcome(Outcome.CONTACT, ray, i, travelled, R_pad, pad, t_make, channels)
+                text = (
+                    f"ray {i}: contact made{channels_text(channels)} after {travelled * 1000:.1f} mm; "
+                    f"pad (unbent) at {np.round(pad, 4).tolist()} m"
                 )
-                return RayOutcome(Outcome.CONTACT, ray, i, travelled, R_pad, pad, t_make, channels)
+                self.events("contact", text, t_make, **outcome.fields())
+                return outcome
             # the detector's own test of a real contact (a confirmed break): the pad stays tilted
-            self.streams.writer.write_event(
-                t_make,
-                "unconfirmed",
-                f"ray {i}: make{channels_text(channels)} after "
-                f"{travelled * 1000:.1f} mm without the pad tilting; going on",
-            )
+            text = f"ray {i}: make{channels_text(channels)} after {travelled * 1000:.1f} mm without the pad tilting"
+            made = {"t_make": t_make, "travelled": travelled, **channels_fields(channels)}
+            self.events("unconfirmed", text + "; going on", t_make, ray=i, **made)
             index = int(np.argmin(np.linalg.norm(path.q - motion.position(), axis=1)))
         R_pad, pad, travelled = self._pad(ray)
         return RayOutcome(Outcome.MISS, ray, i, travelled, R_pad, pad)
@@ -201,6 +213,3 @@ class RayRunner:
         R, p = forward(self.arm, self.motion.position())
         R_pad, pad = pad_pose(self.arm.sensor, R, p)
         return R_pad, pad, float((pad - ray.start) @ ray.direction)
-
-    def _event(self, kind: str, text: str) -> None:
-        self.streams.writer.write_event(self.motion.clock.now(), kind, text)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import asdict, fields
 
 from hapticli.config.arm import ArmConfig
 from hapticli.detection.streaming import StreamingDetector
@@ -71,7 +72,8 @@ class Recorder:
         ) as streams:
             motion = Motion(self.arm, self.joints, self.clock, s, streams, self.stop)
             runner = RayRunner(self.arm, motion, streams, s, rays.travel_height())
-            self._event("start", f"plan {rays.origin}: {rays.planned} rays")
+            events = streams.events
+            events("start", f"plan {rays.origin}: {rays.planned} rays", origin=rays.origin, planned=rays.planned)
             try:
                 self.joints.enable()
                 self._warm_up(motion, streams)
@@ -83,16 +85,17 @@ class Recorder:
                     self.report(f"record: ray {len(outcomes)}/{rays.planned} {outcomes[-1].kind}; {summary.line()}")
             except Stopped:
                 summary.stopped = self.stop.reason
-                self._event("stopped", f"{self.stop.reason}: stopping the arm")
+                events("stopped", f"{self.stop.reason}: stopping the arm", reason=self.stop.reason)
                 runner.safe_stop()
             except HardwareError as exc:
                 summary.fault = exc
-                self._event("fault", str(exc))
+                events("fault", str(exc))
                 motion.quick_stop()
         refresh()
         summary.imu_samples, summary.joint_samples = streams.imu_count, streams.joint_count
         summary.lost_frames = self.sensor.stats.lost
-        self._event("end", f"{summary.line()}; {summary.imu_samples} IMU samples, {summary.lost_frames} lost frames")
+        text = f"{summary.line()}; {summary.imu_samples} IMU samples, {summary.lost_frames} lost frames"
+        events("end", text, **{f.name: getattr(summary, f.name) for f in fields(summary) if f.name != "fault"})
         return summary
 
     def _warm_up(self, motion: Motion, streams: RecordingStreams) -> None:
@@ -104,10 +107,9 @@ class Recorder:
                 f"within {timeout:g} s (is the Arduino sending?)"
             )
         settle = streams.settle_threshold()
-        self._event("ready", f"detector ready: {self.detector.thresholds}; settle below {settle:.3f} rad/s")
-
-    def _event(self, kind: str, text: str) -> None:
-        self.writer.write_event(self.clock.now(), kind, text)
+        thresholds = self.detector.thresholds
+        text = f"detector ready: {thresholds}; settle below {settle:.3f} rad/s"
+        streams.events("ready", text, settle_rate=settle, thresholds=asdict(thresholds) if thresholds else {})
 
 
 def _count(summary: RecordSummary, kind: Outcome) -> None:

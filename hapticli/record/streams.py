@@ -30,6 +30,7 @@ from hapticli.hardware.sensor import ImuSample, SensorLink
 from hapticli.kinematics.chain import link_poses
 from hapticli.kinematics.rotations import matrix_quat_xyzw
 from hapticli.kinematics.spring import pad_pose
+from hapticli.record.events import EventLog, channels_fields, channels_text
 from hapticli.record.settings import RecordSettings
 from hapticli.session.schema import BASE_FRAME, IMU_FRAME
 from hapticli.session.writer import SessionWriter
@@ -60,11 +61,6 @@ def sensor_mount_transform(arm: ArmConfig) -> tuple[str, str, np.ndarray, np.nda
     """The unbent sensor body in the fingertip frame, for /tf_static."""
     R, p = pad_pose(arm.sensor, np.eye(3), np.zeros(3))
     return ("fingertip", IMU_FRAME, p, matrix_quat_xyzw(R))
-
-
-def channels_text(sample: ChannelSample | None) -> str:
-    """The detector's channels at a sample, for event texts."""
-    return "" if sample is None else f" (|a| {sample.accel:.1f} m/s^2, tilt {np.degrees(sample.tilt):.1f} deg)"
 
 
 class Guard:
@@ -111,6 +107,7 @@ class RecordingStreams:
         self.settings = settings
         self.truth = truth
         self.guard = Guard()
+        self.events = EventLog(writer, clock)
         self.settle_rate = settings.settle_rate  # rad/s, raised by settle_threshold() to the free-air noise
         self.last_motion_t = -math.inf  # the last IMU sample whose angular speed was above the settle rate
         self.imu_count = 0
@@ -216,11 +213,15 @@ class RecordingStreams:
     def _on_events(self, events: list[ContactEvent]) -> None:
         guard = self.guard
         for e in events:
-            self.writer.write_event(
-                e.t_decided,
+            last = self.detector.last
+            confirmed = {"confirmed": e.confirmed} if e.kind is EventKind.BREAK else {}
+            self.events(
                 f"detector_{e.kind}",
-                f"at t={e.t:.3f} s{channels_text(self.detector.last)}"
-                + (f", confirmed {e.confirmed}" if e.kind is EventKind.BREAK else ""),
+                f"at t={e.t:.3f} s{channels_text(last)}" + (f", confirmed {e.confirmed}" if confirmed else ""),
+                e.t_decided,
+                at=e.t,
+                **channels_fields(last),
+                **confirmed,
             )
             if e.kind is EventKind.MAKE and e.t >= guard.since and not guard.touched:
                 guard.touch(e.t, self.detector.last)

@@ -27,6 +27,7 @@ from hapticli.config.arm import ArmConfig, arm_from_text
 from hapticli.errors import InputError
 from hapticli.hardware.bno055_frame import unwrap_sequence
 from hapticli.session import cdr, schema
+from hapticli.session.events import Event, decode_message
 from hapticli.session.schema import Topic, stamp_ns
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -67,7 +68,7 @@ class Session:
     joints: JointStates | None  # None only when not required and absent; likewise imu
     imu: ImuSeries | None
     ground_truth: GroundTruth | None
-    events: list[tuple[float, str, str]]  # (t, kind, text)
+    events: list[Event]  # in time order
     metadata: dict[str, dict[str, str]]
     reference_mesh: bytes | None
     lost_frames: int
@@ -261,7 +262,9 @@ def load_session(path: str | os.PathLike[str], require: Iterable[str] = ("imu", 
 
     has = {part: all(by_topic.get(t.name) for t in ts) for part, ts in schema.PARTS.items()}
     imu = _imu(by_topic) if has["imu"] else None
-    events = [(stamp_ns(m.stamp) / 1e9, m.name, m.msg) for m, _ in by_topic.get(schema.EVENTS.name, [])]
+    events = [
+        Event(stamp_ns(m.stamp) / 1e9, m.name, *decode_message(m.msg)) for m, _ in by_topic.get(schema.EVENTS.name, [])
+    ]
     return Session(
         path=p,
         joints=_joints([m for m, _ in by_topic[schema.JOINT_STATES.name]], p) if has["joints"] else None,

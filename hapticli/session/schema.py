@@ -18,7 +18,9 @@ generated from the rosbags typestore (ROS 2 Humble), so no ROS installation is n
                                                                          normal (points[1]); stamp = contact
                                                                          made, lifetime = its duration
     /events                         rcl_interfaces/msg/Log               plan/recorder events: name = kind,
-                                                                         msg = text (Foxglove's Log panel)
+                                                                         msg = text (Foxglove's Log panel),
+                                                                         then a line of JSON fields
+                                                                         (session/events.py)
 
 The three IMU topics of one BNO055 frame share its header stamp, and their MCAP `sequence` field is the
 frame's sequence number (u16, wraps), from which lost frames are counted. Every message's log time and

@@ -28,6 +28,7 @@ from mcap_ros2.writer import Writer as Ros2Writer
 from hapticli import __version__
 from hapticli.errors import HapticliError, InputError
 from hapticli.session import cdr, schema
+from hapticli.session.events import Fields, encode_message
 from hapticli.session.schema import Topic, stamp, to_ns
 
 FLUSH_PERIOD = 0.5  # s of wall-clock time between flushes: the most a killed recorder loses (plus a flush)
@@ -169,9 +170,10 @@ class SessionWriter:
             }
             self._write(schema.GROUND_TRUTH, msg, ns)
 
-    def write_event(self, t: float, kind: str, text: str) -> None:
+    def write_event(self, t: float, kind: str, text: str, fields: Fields | None = None) -> None:
+        """An event: its kind, a line of text for people and machine-readable fields (session/events.py)."""
         ns = to_ns(t)
-        msg = {"stamp": stamp(ns), "level": 20, "name": kind, "msg": text}  # level INFO
+        msg = {"stamp": stamp(ns), "level": 20, "name": kind, "msg": encode_message(text, fields)}  # level INFO
         with self._lock:
             self._write(schema.EVENTS, msg, ns)
 
