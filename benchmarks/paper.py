@@ -39,11 +39,9 @@ from hapticli.config.arm import ArmConfig, load_arm
 from hapticli.detection.batch import detect_contacts
 from hapticli.evaluation.evaluate import evaluate_meshes
 from hapticli.evaluation.profile import section_polylines
+from hapticli.evaluation.reference import Reference, session_reference
 from hapticli.evaluation.result import EvaluationSettings
-from hapticli.evaluation.support import AxisPlane, SupportPlane
 from hapticli.io.contacts import Contacts, clean_contacts
-from hapticli.io.meshes import mesh_from_bytes
-from hapticli.meshing.surface import HalfSpace
 from hapticli.reconstruction import ReconstructOptions, reconstruct
 from hapticli.record.benches import record_simulated
 from hapticli.record.plan import Plan
@@ -55,8 +53,6 @@ from hapticli.sim.world import object_in_base
 
 OBJECTS = {obj: DEFAULT_CONTACTS[obj] for obj in ("stairs", "halfpipe")}  # the paper's contact counts
 MORE_CONTACTS = (30, 100)
-ARM_PLANE = AxisPlane(1, 0.0)  # planar4 works in y = 0
-TABLE = SupportPlane(HalfSpace(np.array([0.0, 0.0, 1.0]), 0.0), band=1e-3)
 METRICS = [  # (key, label, scale, unit)
     ("profile_chamfer", "profile Chamfer-L1", 1e3, "mm"),
     ("profile_hausdorff", "profile Hausdorff", 1e3, "mm"),
@@ -107,10 +103,12 @@ def contact_rays(events: list[Event], t: np.ndarray) -> np.ndarray:
     return rays[np.searchsorted(times, t, side="right") - 1]
 
 
-def evaluate(contacts: Contacts, reference: trimesh.Trimesh) -> dict:
-    """Reconstruct with and without normals, evaluate; metrics per method."""
+def evaluate(contacts: Contacts, ref: Reference) -> dict:
+    """Reconstruct with and without normals, evaluate against the session's reference (its table and the
+    arm's plane as `hapticli evaluate` takes them); metrics per method."""
+    reference = ref.mesh
     depth = float(np.ptp(reference.vertices[:, 1]))
-    settings = EvaluationSettings(samples=50_000, seed=0, tau=2e-3, support=TABLE, plane=ARM_PLANE)
+    settings = EvaluationSettings(samples=50_000, seed=0, tau=2e-3, support=ref.support(), plane=ref.arm_plane)
     out: dict = {"contacts": len(contacts)}
     for normals in (True, False):
         rec = reconstruct(
@@ -128,7 +126,7 @@ def evaluate(contacts: Contacts, reference: trimesh.Trimesh) -> dict:
         }
     out["points"] = contacts.points[:, [0, 2]].tolist()
     out["normals"] = contacts.normals[:, [0, 2]].tolist()
-    out["section"] = [p.tolist() for p in section_polylines(reference, ARM_PLANE)]
+    out["section"] = [p.tolist() for p in section_polylines(reference, ref.arm_plane)]
     return out
 
 
@@ -234,7 +232,7 @@ def run(job: Job, sessions: Path, started: float) -> list[tuple[str, dict]]:
     plan = spread_rays(mesh, arm, n, s, sim.approach_speed)
     record(path, arm, sim, mesh, plan)
     session = load_session(path, require=("imu", "joints"))
-    reference = mesh_from_bytes(session.reference_mesh, "stl", f"{path} (reference.stl)")
+    reference = session_reference(session)
     contacts = clean_contacts(detect_contacts(session), str(path))
     out = []
     for count in counts:

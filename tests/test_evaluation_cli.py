@@ -13,9 +13,12 @@ from click.testing import CliRunner
 
 from hapticli.cli.main import cli
 from hapticli.cli.options import parse_fraction, parse_length
+from hapticli.config.arm import load_arm
 from hapticli.errors import InputError
 from hapticli.evaluation.evaluate import evaluate_meshes
+from hapticli.evaluation.reference import arm_plane, load_reference, session_reference
 from hapticli.evaluation.result import EvaluationSettings
+from hapticli.session.reader import load_session
 
 R_REC, R_REF = 0.050, 0.053
 FAST = ["--samples", "5000", "--seed", "4"]
@@ -234,7 +237,6 @@ def test_bad_inputs_give_one_line_errors(meshes: tuple[Path, Path], tmp_path: Pa
 
 
 def test_session_reference(meshes: tuple[Path, Path], tmp_path: Path) -> None:
-    pytest.importorskip("hapticli.session.reader")
     import hapticli.arms
     from hapticli.session.writer import SessionWriter
 
@@ -254,6 +256,16 @@ def test_session_reference(meshes: tuple[Path, Path], tmp_path: Path) -> None:
     code, out, _ = run(rec, tmp_path / "with.mcap", *FAST, "--json", "--plane", "x=0", "--support-plane", "z=-1")
     data = json.loads(out)
     assert data["settings"]["plane"] == "x=0" and data["settings"]["support"]["plane"].startswith("z=-1")
+    # the library gives the CLI's defaults, from a path or a loaded session alike
+    by_path, loaded = (
+        load_reference(tmp_path / "with.mcap"),
+        session_reference(load_session(tmp_path / "with.mcap", require=())),
+    )
+    for r in (by_path, loaded):
+        assert str(r.arm_plane) == "y=0" and str(r.support()) == "z=0 (band 0.001)"
+        assert r.mesh.volume == pytest.approx(trimesh.load(ref).volume, rel=1e-6)
+    assert load_reference(ref).support() is None and load_reference(ref).arm_plane is None
+    assert arm_plane(load_arm("arm6")) is None
     code, _, err = run(rec, tmp_path / "without.mcap", *FAST)
     assert code == 2 and "no reference.stl attachment" in error_line(err)
     (tmp_path / "truncated.mcap").write_bytes((tmp_path / "with.mcap").read_bytes()[:100])

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import click
@@ -12,16 +11,16 @@ import trimesh
 
 from hapticli.cli.common import handle_errors, log, progress
 from hapticli.cli.options import Plane, parse_fraction, parse_length
-from hapticli.config.arm import arm_from_text
 from hapticli.errors import InputError
 from hapticli.evaluation.error_mesh import COLORMAP, coloured_error_mesh, vertex_distances
 from hapticli.evaluation.evaluate import check_transform, evaluate_meshes, place_reference
+from hapticli.evaluation.reference import Reference, load_reference
 from hapticli.evaluation.report import format_table
-from hapticli.evaluation.result import EvaluationSettings
+from hapticli.evaluation.result import EvaluationResult, EvaluationSettings
 from hapticli.evaluation.support import AxisPlane, SupportPlane
 from hapticli.io.atomic import atomic_output
 from hapticli.io.mesh_writer import save_mesh
-from hapticli.io.meshes import load_mesh, mesh_from_bytes
+from hapticli.io.meshes import load_mesh
 from hapticli.meshing.surface import HalfSpace
 
 FIGURE_FORMATS = (".png", ".svg", ".pdf")
@@ -46,37 +45,6 @@ def parse_transform(text: str) -> np.ndarray:
             raise InputError(f"--reference-transform: expected 16 numbers, got {len(numbers)}")
         matrix = np.array(numbers).reshape(4, 4)
     return check_transform(matrix)
-
-
-# The arm files' base frame: z up, origin on the table top, so a session's table is z = 0.
-SESSION_TABLE = HalfSpace(np.array([0.0, 0.0, 1.0]), 0.0)
-
-
-@dataclass(frozen=True)
-class Reference:
-    """The reference mesh, and for a session the arm's plane (planar arms) to score the profile in."""
-
-    mesh: trimesh.Trimesh
-    from_session: bool
-    arm_plane: AxisPlane | None = None
-
-
-def load_reference(path: Path) -> Reference:
-    """A reference mesh file, or the `reference.stl` attachment (and the arm) of a session .mcap."""
-    if path.suffix.lower() != ".mcap":
-        return Reference(load_mesh(path), from_session=False)
-    from hapticli.session.reader import read_metadata, read_reference_mesh
-
-    data = read_reference_mesh(path)
-    if data is None:
-        raise InputError(f"{path}: the session has no reference.stl attachment; pass the reference mesh file")
-    arm_text = read_metadata(path).get("arm", {}).get("toml")
-    plane = None
-    if arm_text is not None:
-        normal = arm_from_text(arm_text, f"{path}: arm metadata").plane_normal
-        if normal is not None and np.isclose(np.max(np.abs(normal)), 1.0):
-            plane = AxisPlane.from_half_space(HalfSpace(normal, 0.0))  # planar arms work through the base
-    return Reference(mesh_from_bytes(data, "stl", f"{path} (reference.stl)"), from_session=True, arm_plane=plane)
 
 
 @click.command("evaluate")
@@ -166,13 +134,7 @@ def cmd(
 
     reconstruction = load_mesh(mesh)
     ref = load_reference(reference)
-    reference_mesh = ref.mesh
-    if ref.from_session and support_plane is None:
-        support_plane = SESSION_TABLE
-        progress("support plane z=0: the session's table (give --support-plane to override)")
-    if plane is None and ref.arm_plane is not None:
-        plane = ref.arm_plane
-        progress(f"profile plane {plane}: the session's planar arm (give --plane to override)")
+    support_plane, plane = _session_defaults(ref, support_plane, plane)
     settings = EvaluationSettings(
         samples=samples,
         seed=seed,
@@ -183,11 +145,34 @@ def cmd(
         plane=plane,
     )
     progress(f"evaluating {mesh} against {reference} ({samples} samples each)")
-    result = evaluate_meshes(reconstruction, reference_mesh, settings, names=(str(mesh), str(reference)))
+    result = evaluate_meshes(reconstruction, ref.mesh, settings, names=(str(mesh), str(reference)))
     for warning in result.warnings:
         log.warning(warning)
+    _write_figures(reconstruction, place_reference(ref.mesh, settings.reference_transform), result, plot, error_mesh)
+    click.echo(json.dumps(result.to_dict(), indent=2) if as_json else format_table(result))
 
-    placed = place_reference(reference_mesh, settings.reference_transform)
+
+def _session_defaults(
+    ref: Reference, support_plane: HalfSpace | None, plane: AxisPlane | None
+) -> tuple[HalfSpace | None, AxisPlane | None]:
+    """The support and profile planes not given: a session's table and its planar arm's plane."""
+    if ref.table is not None and support_plane is None:
+        support_plane = ref.table
+        progress("support plane z=0: the session's table (give --support-plane to override)")
+    if plane is None and ref.arm_plane is not None:
+        plane = ref.arm_plane
+        progress(f"profile plane {plane}: the session's planar arm (give --plane to override)")
+    return support_plane, plane
+
+
+def _write_figures(
+    reconstruction: trimesh.Trimesh,
+    placed: trimesh.Trimesh,
+    result: EvaluationResult,
+    plot: Path | None,
+    error_mesh: Path | None,
+) -> None:
+    """The overlay figure and the error-coloured mesh, when asked for."""
     if plot is not None:
         from hapticli.evaluation.plots import plot_overlay  # matplotlib only when a figure is asked for
 
@@ -199,5 +184,3 @@ def cmd(
         coloured, top = coloured_error_mesh(reconstruction, distances)
         save_mesh(error_mesh, coloured, {"distance": distances})
         progress(f"error mesh: {error_mesh} ({COLORMAP} colours 0 .. {top:.4g}, vertex property 'distance')")
-
-    click.echo(json.dumps(result.to_dict(), indent=2) if as_json else format_table(result))
