@@ -15,8 +15,8 @@ from hapticli.detection.bench import DT, IMU_PERIOD, STAIRS_RAYS, Recording, rec
 from hapticli.detection.events import EventKind
 from hapticli.detection.scoring import score
 from hapticli.detection.streaming import ChannelSample, StreamingDetector
-from hapticli.detection.timebase import FRAME_PERIOD
 from hapticli.hardware.clock import Clock
+from hapticli.hardware.sample_clock import FRAME_PERIOD
 from hapticli.session.writer import SessionWriter
 
 

@@ -7,13 +7,9 @@ import numpy as np
 import pytest
 
 from hapticli.config.arm import load_arm
-from hapticli.detection.timebase import (
-    FRAME_PERIOD,
-    predicted_body_rate,
-    rebuild_imu_times,
-    regular_grid,
-)
+from hapticli.detection.timebase import predicted_body_rate, rebuild_imu_times
 from hapticli.hardware.bno055_frame import unwrap_sequence
+from hapticli.hardware.sample_clock import FRAME_PERIOD, regular_grid
 
 
 def stepped(t: np.ndarray, rng: np.random.Generator, size: float = 0.08) -> np.ndarray:

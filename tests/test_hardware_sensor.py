@@ -8,7 +8,8 @@ import pytest
 from hapticli.errors import HardwareError
 from hapticli.hardware.bno055_frame import RawRegisters
 from hapticli.hardware.clock import ScaledClock
-from hapticli.hardware.sensor import DeviceClockFit, SerialSensorLink
+from hapticli.hardware.sample_clock import DeviceClockFit, DeviceTime
+from hapticli.hardware.sensor import SerialSensorLink
 from hapticli.sim.emulated_arduino import EmulatedArduino
 
 
@@ -119,9 +120,11 @@ def test_clock_fit_recovers_offset_and_drift_under_latency_jitter():
 
 
 def test_device_time_unwraps_u32_microseconds():
-    fit = DeviceClockFit()
-    assert fit.device_seconds(0xFFFFFF00) == pytest.approx(0xFFFFFF00 * 1e-6)
-    assert fit.device_seconds(0x100) == pytest.approx((2**32 + 0x100) * 1e-6)
+    device = DeviceTime()
+    assert device.seconds(0xFFFFFF00) == pytest.approx(0xFFFFFF00 * 1e-6)
+    assert device.seconds(0x100) == pytest.approx((2**32 + 0x100) * 1e-6)
+    assert device.seconds(0xFF) == pytest.approx((2**32 + 0xFF) * 1e-6)  # a small step back is no wrap
+    assert device.seconds(0x80000200) == pytest.approx((2**32 + 0x80000200) * 1e-6)
 
 
 def test_clock_fit_stays_put_on_a_loaded_host():

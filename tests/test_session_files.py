@@ -34,7 +34,7 @@ STL = b"solid cube\nendsolid cube\n"
 
 @dataclass
 class Frame:
-    """The fields of hardware.sensor.ImuSample that the writer reads."""
+    """The fields of hapticli.samples.ImuSample that the writer reads."""
 
     t: float
     seq: int

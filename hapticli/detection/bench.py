@@ -22,9 +22,8 @@ from hapticli.config.arm import ArmConfig, load_arm
 from hapticli.detection.events import EventKind
 from hapticli.detection.streaming import StreamingDetector
 from hapticli.hardware.bno055_frame import acceleration_ms2, angular_velocity_rads, quaternion_xyzw
-from hapticli.hardware.joints import JointSample
-from hapticli.hardware.sensor import ImuSample
 from hapticli.kinematics.chain import Unreachable, forward, inverse
+from hapticli.samples import ImuSample, JointSample
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.objects import object_mesh
 from hapticli.sim.sensor_model import Bno055Model, quantise

@@ -8,12 +8,10 @@ time have arrived (the arm's own acceleration is differenced over +- one period;
 joint states as the batch detector; if the joints go quiet for longer than `max_joint_lag`, the last
 joint state is held.
 
-IMU times: a sample's stamp is its device time through the host's fitted clock mapping, which steps at
-every refit (timebase.py). A stamp stepping back by more than break_hold held a contact open until the
-stamps caught up again (live only: a replay sorted by stamps never steps back). So the detector times
-IMU samples on a clock that never goes back (FrameClock): the stamp, or, where the stamps step back,
-FRAME_PERIOD per sequence number less MAX_SLEW of a period, until the stamps catch up. The batch
-detector rebuilds the whole time base instead (timebase.py), which needs the whole session.
+IMU times: a sample's stamp steps at every refit of the host's clock mapping, and a stamp stepping back
+by more than break_hold held a contact open until the stamps caught up again (live only: a replay sorted
+by stamps never steps back). So the detector times IMU samples on a clock that never goes back
+(hardware.sample_clock.FrameClock, which decides sample time at every stage).
 
 Before free-air statistics exist: with `thresholds` and `alignment` given, it decides from the first
 sample; otherwise it first collects `warmup` seconds of samples (the sensor must hang free and, ideally,
@@ -49,20 +47,16 @@ from hapticli.detection.channels import (
 )
 from hapticli.detection.events import ContactEvent, ContactStateMachine
 from hapticli.detection.thresholds import Thresholds, robust_noise, thresholds_from_noise
-from hapticli.detection.timebase import FRAME_PERIOD
-from hapticli.hardware.bno055_frame import SEQUENCE_MODULUS
+from hapticli.hardware.sample_clock import FrameClock
 
 if TYPE_CHECKING:
     from hapticli.hardware.clock import Clock
-    from hapticli.hardware.joints import JointSample
-    from hapticli.hardware.sensor import ImuSample
+    from hapticli.samples import ImuSample, JointSample
 
 # s of still free-air samples before deciding, when thresholds/alignment must be estimated: the BNO055's
 # fusion error wanders with a correlation time of about half a second, a shorter look underestimates it
 DEFAULT_WARMUP = 3.0
 MAX_JOINT_LAG = 0.15  # s: evaluate an IMU sample with held joints if no newer joint sample came by then
-DEVICE_US_MODULUS = 1 << 32  # the frames' device time is a u32 microsecond counter
-MAX_SLEW = 0.2  # of a frame period per sample: after a step back the clock meets the stamps at 0.2 s/s
 
 
 @dataclass(frozen=True)
@@ -75,45 +69,6 @@ class ChannelSample:
     joint_speed: float  # rad/s
     in_contact: bool  # after this sample
     events: tuple[ContactEvent, ...]  # what this sample caused
-
-
-class FrameClock:
-    """IMU sample times that never step back: the stamp, but at least the previous time plus (1 - MAX_SLEW)
-    frame periods per sequence number since the previous sample.
-
-    With the host `clock` the stamps are not needed at all: device time plus the smallest (arrival -
-    device time) seen so far, the lower envelope of the transport latency (no drift fit, so no refit
-    steps; a device crystal's drift of tens of ppm is a millisecond in a minute)."""
-
-    def __init__(self, clock: Clock | None = None) -> None:
-        self.clock = clock
-        self._last_seq: int | None = None
-        self._t = -np.inf
-        self._offset = np.inf
-        self._wraps = 0
-        self._last_us: int | None = None
-
-    def _device_seconds(self, device_time_us: int) -> float:
-        us = int(device_time_us)
-        if self._last_us is not None and us < self._last_us and self._last_us - us > DEVICE_US_MODULUS // 2:
-            self._wraps += 1
-        self._last_us = us
-        return (self._wraps * DEVICE_US_MODULUS + us) * 1e-6
-
-    def time(self, sample: ImuSample) -> float:
-        t_stamp = float(sample.t)
-        if self.clock is not None:
-            device = self._device_seconds(sample.device_time_us)
-            self._offset = min(self._offset, self.clock.now() - device)
-            t_stamp = device + self._offset
-        if self._last_seq is None:
-            self._t = t_stamp
-        else:
-            step = (int(sample.seq) - self._last_seq) % SEQUENCE_MODULUS
-            step = step - SEQUENCE_MODULUS if step > SEQUENCE_MODULUS // 2 else step
-            self._t = max(t_stamp, self._t + (1.0 - MAX_SLEW) * FRAME_PERIOD * max(step, 1))
-        self._last_seq = int(sample.seq)
-        return self._t
 
 
 class JointHistory:

@@ -1,17 +1,18 @@
 """The IMU samples' times, rebuilt on the sensor's own sample clock and put on the joint states' clock.
 
 Why: an IMU sample's session time is its device time mapped through a fitted offset and drift
-(hardware.sensor.DeviceClockFit); every refit moves the mapping, so on a busy host the stamps step by
+(hardware.sample_clock.DeviceClockFit); every refit moves the mapping, so on a busy host the stamps step by
 tens of milliseconds at block boundaries and wander by a hundred or more. The BNO055, however, delivers
 its fusion output at a fixed rate. Both channels compare the sensor against forward kinematics at the
 sample's time, and a make time is only as good as that time: during a 2 rad/s transit move 100 ms of
 stamp error is a 10 degree fake tilt and an arm acceleration subtracted at the wrong instant.
 
 So: (1) the samples are put back on a regular grid of FRAME_PERIOD, indexed by the frames' sequence
-numbers (lost frames leave their slots empty, reordered stamps fall back into place), (2) the grid's
-one free offset is the shift that makes the measured angular velocity (gyro, sensor frame) agree best
-with the one forward kinematics gives from the joint states (the sensor hangs in its neutral pose in
-free air; transit moves start and stop sharply, which pins the shift down to a few milliseconds).
+numbers (hardware.sample_clock.regular_grid: lost frames leave their slots empty, reordered stamps fall
+back into place), (2) the grid's one free offset is the shift that makes the measured angular velocity
+(gyro, sensor frame) agree best with the one forward kinematics gives from the joint states (the sensor
+hangs in its neutral pose in free air; transit moves start and stop sharply, which pins the shift down
+to a few milliseconds).
 Stamps already regular come back unchanged but for that shift.
 """
 
@@ -22,12 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from hapticli.config.arm import ArmConfig
-from hapticli.hardware.bno055_frame import unwrap_sequence
+from hapticli.hardware.sample_clock import FRAME_PERIOD, regular_grid
 from hapticli.kinematics.chain import forward
 from hapticli.kinematics.spring import mount_rotation
 
-FRAME_PERIOD = 0.01  # s: the BNO055's NDOF fusion output rate is 100 Hz (hardware.bno055_frame)
-STEP_TOLERANCE = 0.25  # of a period: a spacing further off than this is a step of the stamps' mapping
 MAX_SHIFT = 2.0  # s searched either side of the first stamp's offset (a loaded host maps seconds off)
 COARSE_STEP = 0.01  # s
 FINE_STEP = 0.0005  # s
@@ -56,16 +55,6 @@ class Timebase:
             f"the joint clock from {self.informative} moving sample(s); stamps were off by "
             f"{1e3 * self.deviation_median:.1f} ms median, {1e3 * self.deviation_max:.1f} ms max"
         )
-
-
-def regular_grid(t: np.ndarray, seq: np.ndarray | None = None, period: float = FRAME_PERIOD) -> tuple[np.ndarray, int]:
-    """Sample times on a regular grid from the first stamp, one period per frame of the sequence numbers
-    (one per sample without them), and the number of stamp steps that this removes."""
-    t = np.asarray(t, dtype=float)
-    index = np.arange(len(t)) if seq is None else unwrap_sequence(seq)
-    grid = t[0] + period * index
-    steps = int(np.count_nonzero(np.abs(np.diff(t) - np.diff(grid)) > STEP_TOLERANCE * period))
-    return grid, steps
 
 
 def predicted_body_rate(arm: ArmConfig, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:

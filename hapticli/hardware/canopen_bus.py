@@ -34,7 +34,8 @@ from hapticli.errors import ConfigError, HardwareError
 from hapticli.hardware import cia402, one_line
 from hapticli.hardware.cia402 import Command, State
 from hapticli.hardware.clock import Clock, WallClock
-from hapticli.hardware.joints import JointBus, JointSample, check_targets
+from hapticli.hardware.joints import JointBus, check_targets
+from hapticli.samples import JointSample
 
 log = logging.getLogger(__name__)
 

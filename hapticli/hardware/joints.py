@@ -8,21 +8,13 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Self
 
 import numpy as np
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import InputError
-
-
-@dataclass(frozen=True)
-class JointSample:
-    t: float  # session clock (s), when the drives' state arrived
-    position: np.ndarray  # (J,) rad
-    velocity: np.ndarray  # (J,) rad/s
-    statusword: np.ndarray  # (J,) CiA 402 statuswords
+from hapticli.samples import JointSample
 
 
 class JointBus(ABC):

@@ -9,11 +9,9 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from collections import deque
 from dataclasses import dataclass
 from typing import Self
 
-import numpy as np
 import serial
 
 from hapticli.errors import HardwareError
@@ -28,28 +26,10 @@ from hapticli.hardware.bno055_frame import (
     quaternion_xyzw,
 )
 from hapticli.hardware.clock import Clock
+from hapticli.hardware.sample_clock import DeviceClockFit
+from hapticli.samples import ImuSample
 
-__all__ = [
-    "DeviceClockFit",
-    "FrameStream",
-    "ImuSample",
-    "RawRegisters",
-    "SensorLink",
-    "SensorStats",
-    "SerialSensorLink",
-]
-
-
-@dataclass(frozen=True)
-class ImuSample:
-    t: float  # session clock (s)
-    seq: int
-    device_time_us: int
-    orientation: np.ndarray  # (4,) xyzw, in the sensor's own earth frame
-    linear_acceleration: np.ndarray  # (3,) m/s^2, gravity removed
-    gravity: np.ndarray  # (3,) m/s^2
-    angular_velocity: np.ndarray  # (3,) rad/s
-    calibration: np.ndarray  # (4,) sys, gyro, accel, mag in 0..3
+__all__ = ["FrameStream", "RawRegisters", "SensorLink", "SensorStats", "SerialSensorLink"]
 
 
 @dataclass(frozen=True)
@@ -80,75 +60,6 @@ class SensorLink(ABC):
         self.close()
 
 
-class DeviceClockFit:
-    """Device time -> session time: offset and drift fitted to the lower envelope of arrival delays.
-
-    USB delivers a frame some latency after the device stamped it, and the latency only ever adds, so
-    the smallest (arrival - device time) in each block of `block_s` device seconds is the best evidence of
-    the true offset. The drift is the slope of the lower envelope of the last `blocks` block minima
-    (least squares, refitted to the points on or below the line), bounded by MAX_DRIFT: a crystal drifts tens
-    of ppm, and an unbounded slope turns a loaded host's late minima into seconds of error. The offset puts
-    that line through the lowest minimum, so no frame is mapped to before it was sent. Until two blocks are
-    complete the running minimum (drift 0) is used. Batches of frames read at once share one arrival time;
-    only the newest of them lies near the envelope, which is all the minimum needs.
-    """
-
-    MAX_DRIFT = 2e-4  # 200 ppm: four times a typical crystal's tolerance
-
-    def __init__(self, block_s: float = 1.0, blocks: int = 60) -> None:
-        self.block_s = block_s
-        self._minima: deque[tuple[float, float]] = deque(maxlen=blocks)
-        self._block_start: float | None = None
-        self._block_min: tuple[float, float] | None = None
-        self._offset = 0.0
-        self._drift = 0.0
-        self._ref = 0.0
-        self._wraps = 0
-        self._last_raw: int | None = None
-
-    def device_seconds(self, device_time_us: int) -> float:
-        """Unwrapped device time (s) from the u32 microsecond counter."""
-        if self._last_raw is not None and device_time_us < self._last_raw and self._last_raw - device_time_us > 1 << 31:
-            self._wraps += 1
-        self._last_raw = device_time_us
-        return (self._wraps * (1 << 32) + device_time_us) * 1e-6
-
-    def observe(self, device_s: float, arrival: float) -> None:
-        delay = arrival - device_s
-        if self._block_start is None:
-            self._block_start, self._ref = device_s, device_s
-        if device_s - self._block_start >= self.block_s and self._block_min is not None:
-            self._minima.append(self._block_min)
-            self._block_start, self._block_min = device_s, None
-            if len(self._minima) >= 2:  # refit on complete blocks only: a block just begun has a poor minimum
-                d = np.array([p[0] for p in self._minima]) - self._ref
-                o = np.array([p[1] for p in self._minima])
-                self._drift = _envelope_slope(d, o, self.MAX_DRIFT)
-                self._offset = float(np.min(o - self._drift * d))
-        if self._block_min is None or delay < self._block_min[1]:
-            self._block_min = (device_s, delay)
-        if len(self._minima) < 2:
-            self._offset = min(p[1] for p in [*self._minima, self._block_min])
-
-    def to_session(self, device_s: float) -> float:
-        return float(device_s + self._offset + self._drift * (device_s - self._ref))
-
-
-def _envelope_slope(d: np.ndarray, o: np.ndarray, bound: float) -> float:
-    """Slope of the lower envelope of (d, o): least squares, refitted to the points on or below the line."""
-    keep = np.ones(len(d), dtype=bool)
-    slope = 0.0
-    for _ in range(4):
-        if keep.sum() < 2 or np.ptp(d[keep]) <= 0:
-            break
-        slope, intercept = np.polyfit(d[keep], o[keep], 1)
-        below = o <= slope * d + intercept
-        if below.sum() < 2 or np.array_equal(below, keep):
-            break
-        keep = below
-    return float(np.clip(slope, -bound, bound))
-
-
 def sample_from_frame(frame: Frame, t: float) -> ImuSample:
     """An ImuSample in SI units from a decoded frame (datasheet scalings)."""
     regs = frame.registers
@@ -176,7 +87,7 @@ class FrameStream:
         """The samples completed by `data`, which arrived at session time `arrival`."""
         samples = []
         for frame in self._decoder.feed(data):
-            device_s = self._fit.device_seconds(frame.device_time_us)
+            device_s = self._fit.device.seconds(frame.device_time_us)
             self._fit.observe(device_s, arrival)
             samples.append(sample_from_frame(frame, self._fit.to_session(device_s)))
         return samples

@@ -25,13 +25,14 @@ from hapticli.detection.streaming import ChannelSample, StreamingDetector
 from hapticli.detection.thresholds import robust_noise
 from hapticli.errors import HardwareError
 from hapticli.hardware.clock import Clock
-from hapticli.hardware.joints import JointBus, JointSample
-from hapticli.hardware.sensor import ImuSample, SensorLink
+from hapticli.hardware.joints import JointBus
+from hapticli.hardware.sensor import SensorLink
 from hapticli.kinematics.chain import link_poses
 from hapticli.kinematics.rotations import matrix_quat_xyzw
 from hapticli.kinematics.spring import pad_pose
 from hapticli.record.events import EventLog, channels_fields, channels_text
 from hapticli.record.settings import RecordSettings
+from hapticli.samples import ImuSample, JointSample
 from hapticli.session.schema import BASE_FRAME, IMU_FRAME
 from hapticli.session.writer import SessionWriter
 

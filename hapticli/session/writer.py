@@ -19,7 +19,7 @@ from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from mcap.writer import CompressionType
@@ -27,24 +27,13 @@ from mcap_ros2.writer import Writer as Ros2Writer
 
 from hapticli import __version__
 from hapticli.errors import HapticliError, InputError
+from hapticli.samples import ImuSample
 from hapticli.session import cdr, schema
 from hapticli.session.events import Fields, encode_message
 from hapticli.session.schema import Topic, stamp, to_ns
 
 FLUSH_PERIOD = 0.5  # s of wall-clock time between flushes: the most a killed recorder loses (plus a flush)
 CHUNK_SIZE = 256 * 1024  # bytes; a chunk is also closed by every periodic flush
-
-
-class ImuSampleLike(Protocol):
-    """What write_imu reads of a hardware.sensor.ImuSample."""
-
-    t: float
-    seq: int
-    orientation: np.ndarray  # (4,) xyzw
-    linear_acceleration: np.ndarray  # (3,) m/s^2, gravity-compensated
-    gravity: np.ndarray  # (3,) m/s^2
-    angular_velocity: np.ndarray  # (3,) rad/s
-    calibration: np.ndarray  # (4,) sys, gyro, accel, mag
 
 
 Transform = tuple[str, str, Sequence[float], Sequence[float]]  # parent, child, xyz, quaternion xyzw
@@ -119,7 +108,7 @@ class SessionWriter:
         with self._lock:
             self._write(schema.JOINT_STATES, data, ns)
 
-    def write_imu(self, sample: ImuSampleLike) -> None:
+    def write_imu(self, sample: ImuSample) -> None:
         ns = to_ns(sample.t)
         lin = np.asarray(sample.linear_acceleration, float)
         grav = np.asarray(sample.gravity, float)

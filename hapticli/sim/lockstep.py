@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 
 from hapticli.errors import HardwareError
 from hapticli.hardware.clock import Clock
-from hapticli.hardware.sensor import FrameStream, ImuSample, SensorLink, SensorStats
+from hapticli.hardware.sensor import FrameStream, SensorLink, SensorStats
+from hapticli.samples import ImuSample
 from hapticli.sim.emulated_arduino import ArduinoSketch
 
 _READER_GRACE_S = 0.5  # wall seconds a first sleep waits for a stream thread to show up before running alone
