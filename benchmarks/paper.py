@@ -39,23 +39,20 @@ from hapticli.config.arm import ArmConfig, load_arm
 from hapticli.detection.batch import detect_contacts
 from hapticli.evaluation.evaluate import evaluate_meshes
 from hapticli.evaluation.profile import section_polylines
+from hapticli.evaluation.reference import Reference, session_reference
 from hapticli.evaluation.result import EvaluationSettings
-from hapticli.evaluation.support import AxisPlane, SupportPlane
 from hapticli.io.contacts import Contacts, clean_contacts
-from hapticli.io.meshes import mesh_from_bytes
-from hapticli.meshing.surface import HalfSpace
 from hapticli.reconstruction import ReconstructOptions, reconstruct
 from hapticli.record.benches import record_simulated
 from hapticli.record.plan import Plan
 from hapticli.record.spread import DEFAULT_CONTACTS, spread_rays
+from hapticli.session.events import Event
 from hapticli.session.reader import load_session
 from hapticli.sim.config import SimConfig, load_sim_config
 from hapticli.sim.world import object_in_base
 
 OBJECTS = {obj: DEFAULT_CONTACTS[obj] for obj in ("stairs", "halfpipe")}  # the paper's contact counts
 MORE_CONTACTS = (30, 100)
-ARM_PLANE = AxisPlane(1, 0.0)  # planar4 works in y = 0
-TABLE = SupportPlane(HalfSpace(np.array([0.0, 0.0, 1.0]), 0.0), band=1e-3)
 METRICS = [  # (key, label, scale, unit)
     ("profile_chamfer", "profile Chamfer-L1", 1e3, "mm"),
     ("profile_hausdorff", "profile Hausdorff", 1e3, "mm"),
@@ -97,19 +94,21 @@ def nested_rays(session_plan: Plan, smaller: Plan) -> np.ndarray:
     return np.array(sorted(index))
 
 
-def contact_rays(events: list[tuple[float, str, str]], t: np.ndarray) -> np.ndarray:
-    """The ray each contact time belongs to: the one whose 'approach' event ("ray i: ...") came last
-    before it (-1 before the first)."""
-    approaches = [(t_e, int(text.split()[1].rstrip(":"))) for t_e, kind, text in events if kind == "approach"]
+def contact_rays(events: list[Event], t: np.ndarray) -> np.ndarray:
+    """The ray each contact time belongs to: the one whose 'approach' event came last before it (-1 before
+    the first)."""
+    approaches = [(e.t, int(e.fields["ray"])) for e in events if e.kind == "approach"]
     times = np.array([a[0] for a in approaches])
     rays = np.array([a[1] for a in approaches] + [-1])
     return rays[np.searchsorted(times, t, side="right") - 1]
 
 
-def evaluate(contacts: Contacts, reference: trimesh.Trimesh) -> dict:
-    """Reconstruct with and without normals, evaluate; metrics per method."""
+def evaluate(contacts: Contacts, ref: Reference) -> dict:
+    """Reconstruct with and without normals, evaluate against the session's reference (its table and the
+    arm's plane as `hapticli evaluate` takes them); metrics per method."""
+    reference = ref.mesh
     depth = float(np.ptp(reference.vertices[:, 1]))
-    settings = EvaluationSettings(samples=50_000, seed=0, tau=2e-3, support=TABLE, plane=ARM_PLANE)
+    settings = EvaluationSettings(samples=50_000, seed=0, tau=2e-3, support=ref.support(), plane=ref.arm_plane)
     out: dict = {"contacts": len(contacts)}
     for normals in (True, False):
         rec = reconstruct(
@@ -127,7 +126,7 @@ def evaluate(contacts: Contacts, reference: trimesh.Trimesh) -> dict:
         }
     out["points"] = contacts.points[:, [0, 2]].tolist()
     out["normals"] = contacts.normals[:, [0, 2]].tolist()
-    out["section"] = [p.tolist() for p in section_polylines(reference, ARM_PLANE)]
+    out["section"] = [p.tolist() for p in section_polylines(reference, ref.arm_plane)]
     return out
 
 
@@ -233,7 +232,7 @@ def run(job: Job, sessions: Path, started: float) -> list[tuple[str, dict]]:
     plan = spread_rays(mesh, arm, n, s, sim.approach_speed)
     record(path, arm, sim, mesh, plan)
     session = load_session(path, require=("imu", "joints"))
-    reference = mesh_from_bytes(session.reference_mesh, "stl", f"{path} (reference.stl)")
+    reference = session_reference(session)
     contacts = clean_contacts(detect_contacts(session), str(path))
     out = []
     for count in counts:
