@@ -21,6 +21,7 @@ from hapticli.errors import InputError
 from hapticli.hardware.sequence import count_sequence
 from hapticli.session import imu as imu_topics
 from hapticli.session import schema
+from hapticli.session.events import Event, decode_message
 from hapticli.session.imu import TopicChoice
 from hapticli.session.mcap_file import corrupt, open_session  # noqa: F401 (the session layer's API)
 from hapticli.session.recording import Message, Recording, open_recording
@@ -74,7 +75,7 @@ class Session:
     joints: JointStates | None  # None only when not required and absent; likewise imu
     imu: ImuSeries | None
     ground_truth: GroundTruth | None
-    events: list[tuple[float, str, str]]  # (t, kind, text)
+    events: list[Event]  # in time order
     metadata: dict[str, dict[str, str]]
     reference_mesh: bytes | None
     lost_frames: int | None  # None: the recording has no frame sequence numbers
@@ -232,7 +233,10 @@ def load_session(
         names, t, position, velocity = imu_topics.joint_arrays(p, by_topic[choice.joints], choice.joint_names)
         joints = JointStates(t, names, position, velocity)
     truth = by_topic.get(schema.GROUND_TRUTH.name)
-    events = [(stamp_ns(m.msg.stamp) / 1e9, m.msg.name, m.msg.msg) for m in by_topic.get(schema.EVENTS.name, [])]
+    events = [
+        Event(stamp_ns(m.msg.stamp) / 1e9, m.msg.name, *decode_message(m.msg.msg))
+        for m in by_topic.get(schema.EVENTS.name, [])
+    ]
     return Session(
         path=p,
         joints=joints,
