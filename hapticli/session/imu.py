@@ -84,13 +84,18 @@ def bno055_topics(imu_topic: str, topics: dict[str, TopicInfo]) -> dict[str, str
     return found
 
 
-def stamps(msgs: Sequence[Message]) -> np.ndarray:
-    """(N,) int ns: the header stamps, or the log times where a publisher leaves every stamp zero."""
+def in_stamp_order(msgs: Sequence[Message]) -> tuple[list[Message], np.ndarray]:
+    """The messages sorted by their header stamps, and the stamps (N,) int ns; the recorder's log times
+    where a publisher leaves every stamp zero. (Sorting here, where the stamps are read anyway, instead of
+    by a Python key over every message.)"""
     ns = np.array([stamp_ns(m.msg.header.stamp) for m in msgs], np.int64)
     if len(ns) and not ns.any():
         log.info("%s: every header stamp is zero: using the recorder's log times", msgs[0].topic)
-        return np.array([m.log_time for m in msgs], np.int64)
-    return ns
+        ns = np.array([m.log_time for m in msgs], np.int64)
+    if np.all(ns[1:] >= ns[:-1]):
+        return list(msgs), ns
+    order = np.argsort(ns, kind="stable")
+    return [msgs[i] for i in order], ns[order]
 
 
 def _vec(v: Any) -> tuple[float, float, float]:
@@ -98,9 +103,10 @@ def _vec(v: Any) -> tuple[float, float, float]:
 
 
 def standard_imu(path: Path, msgs: Sequence[Message], gravity: str) -> dict[str, np.ndarray]:
-    """Arrays of a standard sensor_msgs/Imu topic (sorted by stamp): t (s), orientation (xyzw),
+    """Arrays of a standard sensor_msgs/Imu topic in stamp order: t (s), orientation (xyzw),
     angular_velocity, linear_acceleration (gravity removed), gravity (sensor frame)."""
     topic = msgs[0].topic
+    msgs, ns = in_stamp_order(msgs)
     q = np.array([(m.msg.orientation.x, m.msg.orientation.y, m.msg.orientation.z, m.msg.orientation.w) for m in msgs])
     no_orientation = [m.msg.orientation_covariance[0] == -1.0 for m in msgs]
     norms = np.linalg.norm(q, axis=1)
@@ -115,7 +121,7 @@ def standard_imu(path: Path, msgs: Sequence[Message], gravity: str) -> dict[str,
     up, included = _gravity_in_frame(path, topic, rot[usable].apply(acc[usable]), gravity)
     g_sensor = rot.inv().apply(up)
     return {
-        "t": stamps(msgs) / 1e9,
+        "t": ns / 1e9,
         "orientation": q,
         "angular_velocity": np.array([_vec(m.msg.angular_velocity) for m in msgs], float).reshape(-1, 3),
         "linear_acceleration": acc - g_sensor if included else acc,
@@ -165,11 +171,12 @@ def _gravity_in_frame(path: Path, topic: str, acc_frame: np.ndarray, mode: str) 
 def joint_arrays(
     path: Path, msgs: Sequence[Message], names: tuple[str, ...] | None
 ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
-    """(names, t (N,) s, position (N,J), velocity (N,J)) of a sensor_msgs/JointState topic sorted by stamp.
+    """(names, t (N,) s, position (N,J), velocity (N,J)) of a sensor_msgs/JointState topic in stamp order.
     With `names`, those joints by name (others ignored, messages with none of them skipped); without,
     the names every message must share. Velocities a publisher leaves out are differentiated. Messages
     are grouped by their list of names (one or a few per recording), so the matching is done per group."""
     topic = msgs[0].topic if msgs else schema.JOINT_STATES.name
+    msgs, ns = in_stamp_order(msgs)
     layouts: dict[tuple[str, ...], list[int]] = {}
     for k, m in enumerate(msgs):
         layouts.setdefault(tuple(m.msg.name), []).append(k)
@@ -203,9 +210,10 @@ def joint_arrays(
             )
         idx = [index[n] for n in names]
         position[ks] = np.array(pos, float).reshape(len(ks), len(layout))[:, idx]
-        for k, v in zip(ks, vel, strict=True):
-            if len(v):
-                velocity[k] = np.asarray(v, float)[idx]
+        given = [k for k, v in zip(ks, vel, strict=True) if len(v)]
+        if given:
+            rows = vel if len(given) == len(ks) else [msgs[k].msg.velocity for k in given]
+            velocity[given] = np.array(rows, float).reshape(len(given), len(layout))[:, idx]
         kept[ks] = True
     if not kept.any():
         found = sorted({n for layout in layouts for n in layout})
@@ -213,7 +221,7 @@ def joint_arrays(
             f"{path}: {topic} has no joint {names[0]!r} (nor any of the arm's {', '.join(names)}); "
             f"it names {', '.join(found) or 'no joints'}"
         )
-    t = stamps([m for m, keep in zip(msgs, kept, strict=True) if keep]) / 1e9
+    t = ns[kept] / 1e9
     position, velocity = position[kept], velocity[kept]
     if np.isnan(velocity).any():
         if len(t) < 2:

@@ -106,11 +106,6 @@ def lost_frames(seq: np.ndarray) -> int:
     return count_sequence(seq).lost
 
 
-def _stamp_of(msg: Any) -> int:
-    """A message's stamp in ns: its header's, or rcl_interfaces/Log's own."""
-    return stamp_ns(msg.header.stamp if hasattr(msg, "header") else msg.stamp)
-
-
 def _bno055_imu(by_topic: dict[str, list[Message]], imu: str, extra: dict[str, str], own: bool) -> ImuSeries:
     """hapticli's three IMU topics joined on their shared stamp (and, in its own files, the frame sequence
     number); the on-change calibration filled forward."""
@@ -212,8 +207,6 @@ def load_session(
         by_topic: dict[str, list[Message]] = {}
         for m in rec.messages([t for t in read if t in rec.topics]):
             by_topic.setdefault(m.topic, []).append(m)
-        for msgs in by_topic.values():
-            msgs.sort(key=lambda m: _stamp_of(m.msg))
         metadata = rec.metadata()
         reference = next(
             (data for name, _, data in reversed(rec.attachments()) if name == schema.REFERENCE_ATTACHMENT), None
@@ -232,10 +225,10 @@ def load_session(
     if by_topic.get(choice.joints):
         names, t, position, velocity = imu_topics.joint_arrays(p, by_topic[choice.joints], choice.joint_names)
         joints = JointStates(t, names, position, velocity)
-    truth = by_topic.get(schema.GROUND_TRUTH.name)
+    truth = sorted(by_topic.get(schema.GROUND_TRUTH.name, []), key=lambda m: stamp_ns(m.msg.header.stamp))
     events = [
         Event(stamp_ns(m.msg.stamp) / 1e9, m.msg.name, *decode_message(m.msg.msg))
-        for m in by_topic.get(schema.EVENTS.name, [])
+        for m in sorted(by_topic.get(schema.EVENTS.name, []), key=lambda m: stamp_ns(m.msg.stamp))
     ]
     return Session(
         path=p,

@@ -17,7 +17,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from hapticli.errors import InputError
 
@@ -31,8 +31,10 @@ class TopicInfo:
     count: int
 
 
-@dataclass(frozen=True)
-class Message:
+class Message(NamedTuple):
+    """One message of a recording (a tuple: a session has hundreds of thousands, and a frozen dataclass
+    costs several times a tuple to create)."""
+
     topic: str
     msg: Any  # decoded, attribute access with the ROS 2 field names
     sequence: int  # MCAP's sequence field (hapticli: the BNO055 frame counter); 0 where the format has none
