@@ -43,7 +43,6 @@ class BagRecording:
         self.ros1 = not self._reader.is2
         self.profile = "ros1" if self.ros1 else "ros2"
         self.library = "rosbag1" if self.ros1 else "rosbag2"
-        self.kind = "ROS 1 bag" if self.ros1 else "ROS 2 bag"
         self.topics: dict[str, TopicInfo] = {}
         for c in self._reader.connections:
             n = c.msgcount + (self.topics[c.topic].count if c.topic in self.topics else 0)

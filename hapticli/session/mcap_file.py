@@ -110,13 +110,18 @@ class McapRecording:
         self.path = path
         self._file, self._reader = open_session(path)
         try:
+            self._index()
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _index(self) -> None:
+        try:
             header = self._reader.get_header()
             summary = self._reader.get_summary()
         except UNREADABLE as exc:
-            self._file.close()
-            raise corrupt(path, "corrupt MCAP file", exc) from None
+            raise corrupt(self.path, "corrupt MCAP file", exc) from None
         self.profile, self.library = header.profile, header.library
-        self.kind = f"MCAP file ({header.profile or 'no'} profile)"
         channels = summary.channels if summary else {}
         counts = summary.statistics.channel_message_counts if summary and summary.statistics else {}
         schemas = summary.schemas if summary else {}

@@ -23,7 +23,6 @@ from hapticli.session import imu as imu_topics
 from hapticli.session import schema
 from hapticli.session.events import Event, decode_message
 from hapticli.session.imu import TopicChoice
-from hapticli.session.mcap_file import corrupt, open_session  # noqa: F401 (the session layer's API)
 from hapticli.session.recording import Message, Recording, open_recording
 from hapticli.session.schema import stamp_ns
 
@@ -154,30 +153,38 @@ def _ground_truth(msgs: list[Any]) -> GroundTruth:
 
 
 def _check_parts(rec: Recording, require: tuple[str, ...], imu: str | None, joints: str) -> None:
-    """Every part in `require` has its topics, of the right types (InputError naming what is missing)."""
+    """Every part in `require` has messages on its topics, and every topic read has the type expected
+    (InputError naming what is missing or wrong)."""
     present = ", ".join(sorted(t for t, i in rec.topics.items() if i.count)) or "none"
-    for part in require:
-        if part == "imu":
-            topics = [imu] if imu else []
-            if imu is None:
-                raise InputError(
-                    f"{rec.path}: no messages on a {schema.IMU.msgtype} topic (hapticli's: {schema.IMU.name}), "
-                    f"needed for the session's imu; topics present: {present}"
-                )
-        else:
-            topics = [joints] if part == "joints" else [t.name for t in schema.PARTS[part]]
-        for name in topics:
+    if "imu" in require and imu is None:
+        raise InputError(
+            f"{rec.path}: no messages on a {schema.IMU.msgtype} topic (hapticli's: {schema.IMU.name}), "
+            f"needed for the session's imu; topics present: {present}"
+        )
+    named = {
+        "imu": [(imu, schema.IMU.msgtype)],
+        "joints": [(joints, schema.JOINT_STATES.msgtype)],
+        **{
+            part: [(t.name, t.msgtype) for t in ts]
+            for part, ts in schema.PARTS.items()
+            if part not in ("imu", "joints")
+        },
+    }
+    for part, topics in named.items():
+        for name, msgtype in topics:
             info = rec.topics.get(name)
-            if info is None or not info.count:
-                expected = schema.JOINT_STATES.msgtype if part == "joints" else schema.PARTS[part][0].msgtype
+            if info is not None and info.msgtype != msgtype:
+                raise InputError(f"{rec.path}: topic {name} has type {info.msgtype}, expected {msgtype}")
+            if part in require and (info is None or not info.count):
                 raise InputError(
-                    f"{rec.path}: no messages on {name} ({expected}), needed for the session's {part}; "
+                    f"{rec.path}: no messages on {name} ({msgtype}), needed for the session's {part}; "
                     f"topics present: {present}"
                 )
-    if joints in rec.topics and rec.topics[joints].msgtype != schema.JOINT_STATES.msgtype:
-        raise InputError(
-            f"{rec.path}: topic {joints} has type {rec.topics[joints].msgtype}, expected {schema.JOINT_STATES.msgtype}"
-        )
+
+
+def _reference(rec: Recording) -> bytes | None:
+    """The `reference.stl` attachment, if any (the last one wins)."""
+    return next((data for name, _, data in reversed(rec.attachments()) if name == schema.REFERENCE_ATTACHMENT), None)
 
 
 def load_session(
@@ -208,9 +215,7 @@ def load_session(
         for m in rec.messages([t for t in read if t in rec.topics]):
             by_topic.setdefault(m.topic, []).append(m)
         metadata = rec.metadata()
-        reference = next(
-            (data for name, _, data in reversed(rec.attachments()) if name == schema.REFERENCE_ATTACHMENT), None
-        )
+        reference = _reference(rec)
         topics = {t: info.count for t, info in rec.topics.items()}
         own = rec.own
 
@@ -246,9 +251,7 @@ def load_session(
 def read_reference_mesh(path: str | os.PathLike[str]) -> bytes | None:
     """The `reference.stl` attachment, if any (the last one wins), without decoding a single message."""
     with open_recording(path) as rec:
-        return next(
-            (data for name, _, data in reversed(rec.attachments()) if name == schema.REFERENCE_ATTACHMENT), None
-        )
+        return _reference(rec)
 
 
 def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:

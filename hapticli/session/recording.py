@@ -45,7 +45,6 @@ class Recording(Protocol):
     """An open recording; use as a context manager."""
 
     path: Path
-    kind: str  # what the file is, for messages (e.g. "MCAP file (ros2 profile)", "ROS 1 bag")
     profile: str  # MCAP's profile ("ros2"), or "ros1"/"ros2" for a bag
     library: str  # the writing library, where the file says
     own: bool  # written by hapticli's recorder (its frame sequence numbers and definitions can be trusted)
