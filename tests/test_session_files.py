@@ -14,7 +14,9 @@ import pytest
 from click.testing import CliRunner
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rosbags.convert.converter import convert
 from rosbags.highlevel import AnyReader
+from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 
@@ -126,6 +128,23 @@ def test_every_topic_is_written(written: Written) -> None:
     assert written.counts[schema.IMU.name] == N
     assert written.counts[schema.CALIBRATION.name] == 4  # on change only: frames 0, 100, 150, 200
     assert written.counts[schema.TF_STATIC.name] == 1
+
+
+def test_channels_offer_rosbag2_qos_and_each_type_has_one_schema(written: Written, tmp_path: Path) -> None:
+    """/tf_static transient-local (latched) as rosbag2 records tf2's static broadcaster, the rest volatile,
+    all reliable; read by rosbags from the MCAP file and kept by its converter in a sqlite3 bag."""
+    with open(written.path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert sorted(s.name for s in summary.schemas.values()) == sorted({t.msgtype for t in schema.TOPICS})
+    db = tmp_path / "db"
+    convert([written.path], db, "sqlite3", 8, None, "file", None, None, [], [], [], [])
+    for path in (written.path, db):
+        with AnyReader([path]) as reader:
+            qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+        assert set(qos) == {t.name for t in schema.TOPICS}
+        for topic, (profile,) in qos.items():
+            expected = QosDurability.TRANSIENT_LOCAL if topic == schema.TF_STATIC.name else QosDurability.VOLATILE
+            assert profile.durability == expected and profile.reliability == QosReliability.RELIABLE, topic
 
 
 def test_load_session_gives_back_what_was_written(written: Written) -> None:
