@@ -1,6 +1,6 @@
 """Chamfer-L1 of GPIS reconstructions of known shapes: with and without normals, 15 and 100 contacts.
 
-The experiment of tests/test_gpis_accuracy.py (hapticli.evaluation.shapes: the same shapes at 0.15 m, the same
+The experiment of tests/test_gpis_accuracy.py (tests/support/shapes.py: the same shapes at 0.15 m, the same
 contact sets), here at full settings everywhere: the default resolution and 100k samples, also for the sparse
 sets the tests score cheaper. Prints a Markdown table on stdout (errors in % of the longest side and in mm;
 15 contacts as mean ± standard deviation over the sets), progress on stderr. Usage:
@@ -14,12 +14,15 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 from pathlib import Path
 
 from hapticli.cli.common import progress
 from hapticli.errors import HapticliError
-from hapticli.evaluation.shapes import LONGEST_SIDE, SHAPE_NAMES, KnownShape, Recovery, load_shape, recover, shared_dir
 from hapticli.reconstruction import ReconstructOptions
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the fixtures in tests/support
+from support.shapes import LONGEST_SIDE, SHAPE_NAMES, KnownShape, Recovery, load_shape, recover
 
 SPARSE, DENSE = 15, 100
 TIMING_RUNS = 3
@@ -85,11 +88,10 @@ def main() -> None:
     if args.sets < 2:
         parser.error("--sets must be at least 2 (the table gives a spread)")
 
-    shared = shared_dir(Path(__file__))
     lines, notes, seconds = [], [], []
     for name in args.shapes:
         progress(f"{name} ...")
-        shape = load_shape(name, shared)
+        shape = load_shape(name)
         line, timed = row(shape, args, notes)
         lines.append(line)
         seconds += timed

@@ -5,12 +5,12 @@
         [--seeds 0,1,2] [--arm6-contacts 100]             `hapticli record --sim --lockstep` (stairs and
         [--realtime]                                      halfpipe on planar4, and a 6-DOF session on
                                                           arm6; --realtime: the threaded real-time bench)
-    python benchmarks/detection.py --bench [--seeds ...]  the scripted bench of hapticli.detection.bench
-        [--arm6-contacts N]                               (the simulator's world and BNO055 model driven
-                                                          along guarded moves without the threaded recorder)
+    python benchmarks/detection.py --bench [--seeds ...]  the tests' bench sessions (tests/support/
+        [--arm6-contacts N]                               recorded.py: rays at known surface points, the
+                                                          recorder on the lock-step bench)
 
 One row per session: true and detected contacts (touches shorter than two frames, which no 100 Hz sensor
-can resolve, are listed as 'brief' and not counted: detection.scoring.resolvable), precision, recall,
+can resolve, are listed as 'brief' and not counted: tests/support/scoring.py), precision, recall,
 make-time error (median/max), normal
 error (median/90th percentile over all matched contacts, and the median over confident ones, >= 0.5:
 a pad resting on its rim reports the rim's normal by design) against twice the simulated orientation
@@ -24,6 +24,7 @@ import argparse
 import math
 import subprocess
 import sys
+import tempfile
 import time
 import tomllib
 from pathlib import Path
@@ -31,9 +32,12 @@ from pathlib import Path
 import numpy as np
 
 from hapticli.detection.batch import Detection, detect, detect_session
-from hapticli.detection.scoring import resolvable, score
 from hapticli.errors import HapticliError
 from hapticli.session.reader import load_session
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the fixtures in tests/support
+from support import recorded
+from support.scoring import resolvable, score
 
 PLANAR_OBJECTS = ("stairs", "halfpipe")
 ARM6_OBJECT = "stairs"
@@ -112,25 +116,24 @@ def record(out_dir: Path, seeds: list[int], arm6_contacts: int, realtime: bool) 
 
 
 def bench_rows(seeds: list[int], arm6_contacts: int) -> None:
-    """Sessions from the test suite's scripted bench (real world and sensor model, scripted motion)."""
-    from hapticli.detection import bench
+    """The test suite's bench sessions (rays at known surface points, recorded on the lock-step bench)."""
     from hapticli.sim.config import load_sim_config
 
     noise = math.degrees(load_sim_config().sensor.orientation_noise)
-    jobs = [
-        (obj, "planar4", {"stairs": bench.STAIRS_RAYS, "halfpipe": bench.HALFPIPE_RAYS}[obj]) for obj in PLANAR_OBJECTS
-    ]
+    planar = {"stairs": recorded.STAIRS_RAYS, "halfpipe": recorded.HALFPIPE_RAYS}
+    jobs = [(obj, "planar4", planar[obj]) for obj in PLANAR_OBJECTS]
     for seed in seeds:
         for obj, arm, rays in jobs + ([(ARM6_OBJECT, "arm6", None)] if arm6_contacts > 0 else []):
-            rays = rays if rays is not None else bench.surface_rays(obj, arm6_contacts, seed)
+            rays = rays if rays is not None else recorded.surface_rays(obj, arm6_contacts, seed)
             t0 = time.monotonic()
-            rec = bench.record_bench(seed=seed, rays=rays, object_name=obj, arm_name=arm)
+            with tempfile.TemporaryDirectory(prefix="hapticli-bench-") as tmp:
+                rec = recorded.record_bench(Path(tmp) / "bench.mcap", seed, rays=rays, object_name=obj, arm_name=arm)
             wall = time.monotonic() - t0
             det = detect(arm=rec.arm, **rec.arrays())
             truth = tuple(
                 np.array([getattr(c, k) for c in rec.truth]) for k in ("t_make", "t_break", "point", "normal")
             )
-            name = f"bench, {len(rays) - rec.skipped} of {len(rays)} rays"
+            name = f"bench, {len(rays) - rec.summary.unreachable} of {len(rays)} rays"
             print(format_row(name, obj, arm, str(seed), det, truth, noise), flush=True)
             print(
                 f"  {rec.imu[-1].t:.0f} s session, {sum(c.clamped for c in rec.truth)} contact(s) on the pad's rim, "
@@ -143,7 +146,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("sessions", nargs="*", type=Path)
     ap.add_argument("--record", type=Path, metavar="OUT_DIR", help="record the default sessions into OUT_DIR first")
-    ap.add_argument("--bench", action="store_true", help="score the scripted bench instead of recorded sessions")
+    ap.add_argument("--bench", action="store_true", help="score the tests' bench sessions as well")
     ap.add_argument("--seeds", default="0,1,2", help="seeds (comma-separated)")
     ap.add_argument("--arm6-contacts", type=int, default=100, help="rays of the 6-DOF session (0: none)")
     ap.add_argument("--realtime", action="store_true", help="--record on the real-time (threaded) bench")

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import threading
 import time
+from pathlib import Path
 
 import can
 import numpy as np
@@ -23,6 +25,9 @@ from hapticli.hardware.clock import ScaledClock
 from hapticli.hardware.sensor import SerialSensorLink
 from hapticli.sim.emulated_arduino import EmulatedArduino
 from hapticli.sim.emulated_drive import EmulatedArm
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the fixtures in tests/support
+from support.joints import wait_reached
 
 STILL = RawRegisters(
     quaternion=(16384, 0, 0, 0),
@@ -56,7 +61,7 @@ def main() -> None:
         k = 0
         while not stop.is_set():
             joints.move_to(poses[k % 2])
-            joints.wait_reached(timeout=10.0)
+            wait_reached(joints, arm, poses[k % 2], clock, timeout=10.0)
             k += 1
 
     mover = threading.Thread(target=shuttle, daemon=True)

@@ -20,11 +20,13 @@ import resource
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import trimesh
 
-LONGEST = 0.15  # m, the shapes' longest side (hapticli.evaluation.shapes)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the fixtures in tests/support
+LONGEST = 0.15  # m, the shapes' longest side (tests/support/shapes.py)
 REFERENCE_NODES = 4000  # grid nodes timed for the plain dense reference
 
 
@@ -37,14 +39,15 @@ def chamfer_to_truth(mesh: trimesh.Trimesh, truth: trimesh.Trimesh) -> float:
 
 
 def run_one(name: str, n: int, res: int, method: str, reference: bool, compare_dense: bool) -> dict:
+    from support.shapes import load_shape
+
     from hapticli.evaluation.metrics import mean_surface_gap
-    from hapticli.evaluation.shapes import load_shape, shared_dir
     from hapticli.gpis import covariance
     from hapticli.meshing.grid import Grid, sample_dense
     from hapticli.meshing.surface import box_around, mesh_field, surface_from_values
     from hapticli.reconstruction import ReconstructOptions, choose_method, fit_model
 
-    truth = load_shape(name, shared_dir(__file__)).mesh
+    truth = load_shape(name).mesh
     points, faces = trimesh.sample.sample_surface(truth, n, seed=7)
     normals = truth.face_normals[faces]
     opts = ReconstructOptions(resolution=res, method=method)

@@ -1,4 +1,4 @@
-"""CPU of lock-step recordings, this tree against another revision, interleaved in one run (issue 6).
+"""CPU of lock-step recordings, this tree against another revision, interleaved in one run.
 
 Absolute timings on a shared 2-core VM drift by +-15% from run to run, more than most single changes
 save, so speed work is judged by this ratio. Each repetition records the same session with both trees,

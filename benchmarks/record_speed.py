@@ -1,4 +1,4 @@
-"""Wall time of simulated recording sessions on both benches (issue 4): the paper's default plans on
+"""Wall time of simulated recording sessions on both benches: the paper's default plans on
 planar4 and a 100-ray plan on arm6, each through `hapticli record --sim` in its own process.
 
     python benchmarks/record_speed.py [--seed 0] [--out out/record_speed] [--arm6-object stairs]

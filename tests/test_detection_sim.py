@@ -1,5 +1,5 @@
-"""Detection on sessions from the simulator's own components: the scripted bench
-(hapticli.detection.bench) with the batch detector, the streaming detector and the CLI."""
+"""Detection on sessions the recorder made on the lock-step bench (tests/support/recorded.py: rays at known
+surface points, the world's full ground truth): the batch detector, the streaming detector and the CLI."""
 
 from __future__ import annotations
 
@@ -9,18 +9,18 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from support.recorded import STAIRS_RAYS, BenchSession, record_bench
+from support.scoring import score
 
 from hapticli.detection.batch import detect, run_machine
-from hapticli.detection.bench import DT, IMU_PERIOD, STAIRS_RAYS, Recording, record_bench
 from hapticli.detection.events import EventKind
-from hapticli.detection.scoring import score
 from hapticli.detection.streaming import ChannelSample, StreamingDetector
 from hapticli.hardware.clock import Clock
 from hapticli.hardware.sample_clock import FRAME_PERIOD
 from hapticli.session.writer import SessionWriter
 
 
-def write_session(rec: Recording, path, imu: bool = True, joints: bool = True) -> None:
+def write_session(rec: BenchSession, path, imu: bool = True, joints: bool = True) -> None:
     """The recording as a session file, through the session layer's writer."""
     names = [j.name for j in rec.arm.joints]
     with SessionWriter(path, {"arm": {"name": rec.arm.name, "toml": rec.arm.source}}) as w:
@@ -40,8 +40,8 @@ TEST_RAYS = (STAIRS_RAYS[0], STAIRS_RAYS[1], STAIRS_RAYS[3], STAIRS_RAYS[5], STA
 
 
 @pytest.fixture(scope="module")
-def rec() -> Recording:
-    return record_bench(seed=4, yaw_deg=37.0, rays=TEST_RAYS)
+def rec(tmp_path_factory) -> BenchSession:
+    return record_bench(tmp_path_factory.mktemp("bench") / "session.mcap", seed=4, yaw_deg=37.0, rays=TEST_RAYS)
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +49,7 @@ def detection(rec):
     return detect(arm=rec.arm, **rec.arrays())
 
 
-def _truth(rec: Recording):
+def _truth(rec: BenchSession):
     return (
         np.array([c.t_make for c in rec.truth]),
         np.array([c.point for c in rec.truth]),
@@ -92,7 +92,7 @@ def test_alignment_recovers_the_sensor_yaw_and_any_yaw_gives_the_same_contacts(r
     assert (detection.alignment.rotation.inv() * turned.alignment.rotation * extra).magnitude() < 1e-6
 
 
-def _stream(rec: Recording, detector: StreamingDetector, imu: list | None = None) -> list:
+def _stream(rec: BenchSession, detector: StreamingDetector, imu: list | None = None) -> list:
     """Replay the recording in arrival order (joint states and IMU samples interleaved by time); `imu`:
     the same samples with other stamps, arriving in the same order."""
     imu = rec.imu if imu is None else imu
@@ -113,16 +113,17 @@ def test_streaming_detector_makes_the_batch_decisions(rec, detection):
 
 
 def test_streaming_detector_fires_within_a_few_samples_of_the_true_make(rec):
-    """The bench's own online detector (warm-up from the first free-air samples) stopped the arm."""
+    """The recorder's own online detector (its alignment from the first free-air samples) stopped the arm."""
     t_make = np.array([c.t_make for c in rec.truth])
-    makes = [(e, t) for e, t in zip(rec.online, rec.fired, strict=True) if e.kind is EventKind.MAKE]
-    confirmed = [m for m, b in zip(makes, rec.online[1::2], strict=True) if b.confirmed]
+    online = rec.online()
+    makes = [(e, seen) for e, seen in online if e.kind is EventKind.MAKE]
+    confirmed = [m for m, (b, _) in zip(makes, online[1::2], strict=True) if b.confirmed]
     assert len(confirmed) == len(t_make)
-    for (m, fired), t in zip(confirmed, t_make, strict=True):
+    for (m, seen), t in zip(confirmed, t_make, strict=True):
         assert abs(m.t - t) <= 0.02
-        assert m.t_decided - t <= IMU_PERIOD * DT + 1e-9  # decided on the first 100 Hz sample after touching
-        # ... and returned once the joint states one period later were in: within three samples in all
-        assert fired - t <= 3 * IMU_PERIOD * DT + 1e-9
+        assert m.t_decided - t <= FRAME_PERIOD + 1e-6  # decided on the first 100 Hz sample after touching
+        # ... and the recorder had it once the joint states one period later were in: within three samples
+        assert seen - t <= 3 * FRAME_PERIOD + 1e-6
 
 
 def _stepped(t: np.ndarray, seed: int = 5, size: float = 0.08) -> np.ndarray:
@@ -206,10 +207,8 @@ def test_with_the_host_clock_the_streaming_detector_times_samples_by_device_time
 
 # -------------------------------------------------------------------------------------------- the CLI
 @pytest.fixture(scope="module")
-def session_file(rec, tmp_path_factory):
-    path = tmp_path_factory.mktemp("detect") / "session.mcap"
-    write_session(rec, path)
-    return path
+def session_file(rec):
+    return rec.path
 
 
 def _cli(*args: str):
@@ -258,12 +257,13 @@ def test_cli_writes_ply_csv_and_stdout_and_the_plot(rec, session_file, tmp_path)
 def test_cli_thresholds_by_option(session_file, tmp_path):
     from hapticli.io.contacts import read_contacts
 
-    # an acceleration threshold above every impact leaves the tilted contacts only
+    # an acceleration threshold above every impact and a tilt threshold of 25 degrees leave the contacts of
+    # the rays that come in further off the normal than that (all planar rays on flat faces)
     out = tmp_path / "tilt_only.csv"
-    assert _cli("detect", session_file, "-o", out, "--accel-threshold", "500").exit_code == 0
-    tilted = read_contacts(out)
-    tilted_rays = sum(abs(r.tilt_deg) >= 10.0 for r in TEST_RAYS)  # all planar rays on flat faces
-    assert len(tilted) == tilted_rays < len(TEST_RAYS)
+    result = _cli("detect", session_file, "-o", out, "--accel-threshold", "500", "--tilt-make", "25")
+    assert result.exit_code == 0, result.output
+    steep = sum(abs(r.tilt_deg) > 25.0 for r in TEST_RAYS)
+    assert len(read_contacts(out)) == steep < len(TEST_RAYS)
 
 
 @pytest.mark.parametrize(
@@ -297,8 +297,7 @@ def test_cli_bad_sessions(rec, session_file, tmp_path):
 def test_cli_session_without_contact_gives_an_empty_file_and_a_warning(tmp_path):
     from hapticli.io.contacts import read_contacts
 
-    free = tmp_path / "free.mcap"
-    write_session(record_bench(seed=2, rays=()), free)
+    free = record_bench(tmp_path / "free.mcap", seed=2, rays=()).path
     out = tmp_path / "none.ply"
     result = _cli("detect", free, "-o", out)
     assert result.exit_code == 0, result.output
@@ -318,7 +317,7 @@ def test_samples_before_the_fusion_starts_are_left_out(rec, detection):
 
 
 def test_touches_shorter_than_two_frames_are_not_resolvable():
-    from hapticli.detection.scoring import resolvable
+    from support.scoring import resolvable
 
     t_make = np.array([1.0, 2.0, 3.0, 4.0])
     t_break = t_make + np.array([0.008, 0.0199, 0.02, 0.3])

@@ -8,13 +8,12 @@ to the nearest target sample, where for area density rho, pi*rho*R^2 ~ Exp(1) (p
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 from scipy.spatial import cKDTree
+from support.shared import shared_mesh
 
 from hapticli.errors import InputError
 from hapticli.evaluation.evaluate import evaluate_meshes
@@ -25,17 +24,6 @@ from hapticli.evaluation.support import SupportPlane
 from hapticli.meshing.surface import HalfSpace
 
 N = 20_000
-
-
-def shared_mesh(name: str) -> trimesh.Trimesh:
-    """A real mesh from shared/meshes (next to the repository, or $HAPTICLI_SHARED)."""
-    candidates = [Path(__file__).resolve().parents[2] / "shared"]
-    if os.environ.get("HAPTICLI_SHARED"):
-        candidates.append(Path(os.environ["HAPTICLI_SHARED"]))
-    for root in candidates:
-        if (root / "meshes" / name).is_file():
-            return trimesh.load(root / "meshes" / name)
-    pytest.skip(f"shared/meshes/{name} not found (set HAPTICLI_SHARED)")
 
 
 def face_plane_radius(sphere: trimesh.Trimesh) -> float:
@@ -126,7 +114,7 @@ def _independent(rec: trimesh.Trimesh, ref: trimesh.Trimesh, tau: float, seed: i
 
 
 def test_agrees_with_independent_ckdtree_on_a_real_mesh() -> None:
-    ref = shared_mesh("YcbMustardBottle.stl")  # metres, ~0.19 m tall
+    ref = trimesh.load(shared_mesh("YcbMustardBottle.stl"))  # metres, ~0.19 m tall
     rec = ref.copy()
     rec.apply_transform(trimesh.transformations.rotation_matrix(0.05, (0, 0, 1), ref.centroid))
     rec.apply_translation((0.002, -0.001, 0.001))

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import trimesh
-from test_evaluation_metrics import shared_mesh  # pytest puts tests/ on sys.path (rootdir-less modules)
+from support.shared import shared_mesh
 
 from hapticli.evaluation.volume import volumetric_iou
 
@@ -57,7 +57,7 @@ def test_open_or_inverted_meshes_say_why_not() -> None:
 
 
 def test_agrees_with_monte_carlo_winding_numbers_on_a_real_mesh() -> None:
-    reference = shared_mesh("stairs_round_plain_stairs.stl")  # 320 triangles
+    reference = trimesh.load(shared_mesh("stairs_round_plain_stairs.stl"))  # 320 triangles
     reference.apply_scale(0.001)
     moved = reference.copy()
     moved.apply_transform(trimesh.transformations.rotation_matrix(0.3, (0, 0, 1), reference.centroid))

@@ -1,7 +1,7 @@
 """Issue 2's accuracy bar: known shapes recovered from contacts with exact normals.
 
 Every shape (sphere, box, torus from trimesh.creation; the mustard bottle, cracker box, stairs and fandisk from
-shared/meshes) is scaled to 0.15 m on its longest side (hapticli.evaluation.shapes, shared with
+shared/meshes) is scaled to 0.15 m on its longest side (tests/support/shapes.py, shared with
 benchmarks/accuracy.py, which prints the full table).
 
 - 100 contacts, default resolution, Chamfer-L1 over 100k samples: at most 1 % of the longest side on smooth
@@ -25,8 +25,7 @@ import functools
 
 import numpy as np
 import pytest
-
-from hapticli.evaluation.shapes import MESH_FILES, SHAPE_NAMES, KnownShape, load_shape, recover, shared_dir
+from support.shapes import SHAPE_NAMES, KnownShape, load_shape, recover
 
 DEFAULT_RESOLUTION = 128
 SMOOTH_TOLERANCE, SHARP_TOLERANCE = 0.01, 0.02  # Chamfer-L1 / longest side with 100 contacts
@@ -36,10 +35,7 @@ SPARSE_RESOLUTION, SPARSE_SAMPLES = 64, 30_000
 
 @functools.cache
 def shape(name: str) -> KnownShape:
-    shared = shared_dir(__file__)
-    if name in MESH_FILES and not (shared / "meshes" / MESH_FILES[name][0]).is_file():
-        pytest.skip(f"{shared / 'meshes' / MESH_FILES[name][0]} not found (set HAPTICLI_SHARED)")
-    return load_shape(name, shared)
+    return load_shape(name)
 
 
 def assert_one_closed_piece(mesh, what: str) -> None:

@@ -8,6 +8,7 @@ from dataclasses import replace
 import can
 import numpy as np
 import pytest
+from support.joints import wait_reached
 
 from hapticli.config.arm import load_arm
 from hapticli.errors import ConfigError, HardwareError, InputError
@@ -75,7 +76,7 @@ def rig():
 
 
 def test_enable_move_and_target_reached(rig):
-    arm, host, _ = rig
+    arm, host, clock = rig
     host.enable()
     first = host.latest()
     assert all(cia402.decode_state(int(sw)) is State.OPERATION_ENABLED for sw in first.statusword)
@@ -84,7 +85,7 @@ def test_enable_move_and_target_reached(rig):
     host.subscribe(samples.append)
     target = np.array([1.0, -0.6, 0.4, 0.2])
     host.move_to(target)
-    assert host.wait_reached(timeout=10.0)
+    assert wait_reached(host, ARM, target, clock, timeout=10.0)
     last = host.latest()
     cpr = ARM.joints[0].counts_per_radian
     np.testing.assert_allclose(last.position, target, atol=1.0 / cpr)  # integer encoder counts
@@ -96,12 +97,13 @@ def test_enable_move_and_target_reached(rig):
 
 
 def test_drive_fault_halts_every_drive_and_names_the_node(rig):
-    arm, host, _ = rig
+    arm, host, clock = rig
     host.enable()
-    host.move_to(np.array([2.0, 1.0, 1.0, 1.0]))
+    target = np.array([2.0, 1.0, 1.0, 1.0])
+    host.move_to(target)
     arm.drive(3).inject_fault(0x2310)
     with pytest.raises(HardwareError, match=r"node 3 \(wrist\).*0x2310"):
-        host.wait_reached(timeout=10.0)
+        wait_reached(host, ARM, target, clock, timeout=10.0)
     states = [d.state for d in arm.drives]
     assert states[2] is State.FAULT
     assert all(s is State.SWITCH_ON_DISABLED for i, s in enumerate(states) if i != 2)
@@ -118,21 +120,23 @@ def test_node_that_does_not_answer_is_named(rig):
 
 
 def test_node_lost_mid_run_is_named(rig):
-    arm, host, _ = rig
+    arm, host, clock = rig
     host.enable()
     arm.drive(4).unplug()
+    target = np.array([0.5, 0.0, 0.0, 0.0])
     with pytest.raises(HardwareError, match=r"node 4 \(finger\)"):
-        host.move_to(np.array([0.5, 0.0, 0.0, 0.0]))
-        host.wait_reached(timeout=10.0)
+        host.move_to(target)
+        wait_reached(host, ARM, target, clock, timeout=10.0)
 
 
 def test_silent_drive_is_lost_by_the_tpdo_watchdog(rig):
-    arm, host, _ = rig
+    arm, host, clock = rig
     host.enable()
-    host.move_to(np.array([2.0, 0.0, 0.0, 0.0]))
+    target = np.array([2.0, 0.0, 0.0, 0.0])
+    host.move_to(target)
     arm.drive(4).unplug()
     with pytest.raises(HardwareError, match=r"node 4 \(finger\).*no TPDO"):
-        host.wait_reached(timeout=30.0)
+        wait_reached(host, ARM, target, clock, timeout=30.0)
     assert arm.drive(1).state is State.SWITCH_ON_DISABLED  # the others were halted
 
 
@@ -150,13 +154,13 @@ def test_quick_stop_ramps_down_short_of_the_target(rig):
 
 
 def test_joint_target_outside_limits_moves_nothing(rig):
-    arm, host, _ = rig
+    arm, host, clock = rig
     host.enable()
     before = [d.node.sdo[cia402.TARGET_POSITION].raw for d in arm.drives]
     with pytest.raises(InputError, match="joint elbow"):
         host.move_to(np.array([0.5, 3.0, 0.0, 0.0]))
     assert [d.node.sdo[cia402.TARGET_POSITION].raw for d in arm.drives] == before
-    assert host.wait_reached(timeout=1.0)
+    assert wait_reached(host, ARM, np.array([0.1, 0.0, 0.0, 0.0]), clock, timeout=1.0)
     np.testing.assert_allclose(arm.positions(), [0.1, 0, 0, 0], atol=1e-9)
 
 
@@ -175,7 +179,7 @@ def test_bus_opened_from_the_arm_file():
     try:
         host.enable()
         host.move_to(np.array([0.3, 0.0, 0.0, 0.0]))
-        assert host.wait_reached(timeout=10.0)
+        assert wait_reached(host, arm_cfg, np.array([0.3, 0.0, 0.0, 0.0]), clock, timeout=10.0)
         assert f"virtual:{channel}" in host.bus_name
     finally:
         host.close()

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 from click.testing import CliRunner
+from support.shared import shared_mesh
 
 from hapticli.cli.main import cli
 from hapticli.config.arm import load_arm
@@ -22,8 +22,6 @@ from hapticli.record.travel import plan_travel
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.objects import load_stl, place_on_table
 from hapticli.sim.world import object_in_base
-
-SHARED = Path(os.environ.get("HAPTICLI_SHARED", Path(__file__).resolve().parents[2] / "shared"))
 
 PLAN = """
 approach_speed = 0.01
@@ -231,9 +229,7 @@ def test_nothing_within_reach_is_an_input_error() -> None:
 
 
 def test_arm6_rays_over_a_shared_mesh_start_outside_and_are_reachable() -> None:
-    path = SHARED / "meshes" / "YcbMustardBottle.stl"
-    if not path.exists():
-        pytest.skip(f"{path} not present")
+    path = shared_mesh("YcbMustardBottle.stl")
     arm = load_arm("arm6")
     bottle = place_on_table(load_stl(path, 0.15), np.array([0.30, 0.0]))
     plan = spread_rays(bottle, arm, 6)

@@ -20,19 +20,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from support.shared import shared_mesh
 
 from hapticli.config.arm import load_arm
 from hapticli.errors import HardwareError
-from hapticli.record.benches import record_session
+from hapticli.record.benches import record_simulated
 from hapticli.record.plan import ApproachRay, Plan
+from hapticli.record.rays import Outcome, RayOutcome
 from hapticli.record.spread import spread_rays
 from hapticli.session.reader import load_session
-from hapticli.sim.bench import simulated_bench
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.world import object_in_base
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("HAPTICLI_SHARED", Path(__file__).resolve().parents[2] / "shared"))
 TIME_SCALE = 2.0  # below the ~2.5 this 2-core machine sustains, for margin when other tests run too
 TILT = np.radians(18.0)
 
@@ -50,23 +50,8 @@ def _sim(obj: str = "stairs", seed: int = 0, bench: str = "emulated", arm: str =
 
 
 def _record(tmp_path: Path, arm_name: str, sim, plan: Plan, name: str = "s.mcap", during=None):
-    arm = load_arm(arm_name)
     path = tmp_path / name
-    with simulated_bench(arm, sim) as bench:
-        if during is not None:
-            during(bench)
-        summary = record_session(
-            path,
-            arm,
-            bench.joints,
-            bench.sensor,
-            bench.clock,
-            plan,
-            sim_metadata=bench.metadata(),
-            truth=bench.truth,
-            reference_stl=bench.reference_stl(),
-        )
-    return path, summary
+    return path, record_simulated(path, load_arm(arm_name), sim, None, plan, during=during)
 
 
 def _ray(start, direction, travel=0.05) -> ApproachRay:
@@ -167,16 +152,14 @@ def test_travel_between_rays_never_touches_the_object_or_the_table(tmp_path: Pat
 
 def test_arm6_explores_a_shared_mesh(tmp_path: Path) -> None:
     """On the lock-step bench: six drive threads and the Arduino on two cores cannot keep a scaled clock."""
-    mesh_path = SHARED / "meshes" / "YcbMustardBottle.stl"
-    if not mesh_path.exists():
-        pytest.skip(f"{mesh_path} not present")
+    mesh_path = shared_mesh("YcbMustardBottle.stl")
     sim = _sim(str(mesh_path), bench="lockstep", arm="arm6")
     assert sim.object.position[0] == 0.32  # arm6's own [sim] table
     arm = load_arm("arm6")
     plan = spread_rays(object_in_base(sim), arm, 3)
     path, summary = _record(tmp_path, "arm6", sim, plan)
     # every ray the travel planner can reach ends in a contact (for one of these three it finds no straight
-    # travel: see the 100-contact numbers in the README)
+    # travel: see the 100-contact numbers in docs/benchmarks.md)
     assert summary.contacts == 3 - summary.unreachable >= 2 and summary.misses == 0 and summary.fault is None
     s = load_session(path)
     # the halt never pulls the pad back off a shallow contact: no make without a lasting tilt, no brief touch
@@ -287,9 +270,7 @@ def test_a_halt_keeps_the_pad_on_a_shallow_contact(tmp_path: Path) -> None:
     """A ray onto the bottle's shoulder (arm6, object at 0.25): halting at the reported position plus the
     braking distance put the set-point behind the pad, which the drives then pulled back off the surface
     after 43 ms. The halt leads by the state's age and a count, so the pad stays pressed until the retract."""
-    mesh_path = SHARED / "meshes" / "YcbMustardBottle.stl"
-    if not mesh_path.exists():
-        pytest.skip(f"{mesh_path} not present")
+    mesh_path = shared_mesh("YcbMustardBottle.stl")
     sim = load_sim_config(None, seed=0, overrides={"object": {"name": str(mesh_path), "position": [0.25, 0.0]}})
     arm = load_arm("arm6")
     spread = spread_rays(object_in_base(sim), arm, 100, 0)
@@ -298,3 +279,41 @@ def test_a_halt_keeps_the_pad_on_a_shallow_contact(tmp_path: Path) -> None:
     assert summary.contacts == 1
     gt = load_session(path).ground_truth
     assert len(gt.t_make) == 1 and gt.t_break[0] - gt.t_make[0] > 0.2
+
+
+class _AfterAMiss:
+    """A planner that looks at what the rays found: MISS first, and TOP only once MISS has missed."""
+
+    origin = "test planner"
+    planned = 2
+
+    def __init__(self) -> None:
+        self.seen: list[list[RayOutcome]] = []
+
+    def travel_height(self) -> float:
+        return 0.18
+
+    def next_ray(self, outcomes):
+        self.seen.append(list(outcomes))
+        if not outcomes:
+            return MISS
+        if len(outcomes) == 1 and outcomes[0].kind is Outcome.MISS:
+            return TOP
+        return None
+
+
+def test_a_planner_chooses_each_ray_from_the_outcomes_so_far(tmp_path: Path) -> None:
+    planner = _AfterAMiss()
+    path, summary = _record(tmp_path, "planar4", _sim(bench="lockstep"), planner)
+    assert (summary.contacts, summary.misses, summary.planned) == (1, 1, 2)
+    assert [len(s) for s in planner.seen] == [0, 1, 2]
+    miss, contact = planner.seen[-1]
+    assert (miss.kind, miss.index, contact.kind, contact.index) == (Outcome.MISS, 0, Outcome.CONTACT, 1)
+    start, end = miss.free_segment()  # the free air the pad crossed: the whole ray
+    np.testing.assert_allclose(start, MISS.start)
+    np.testing.assert_allclose(end, MISS.point(MISS.max_travel), atol=0.002)
+    np.testing.assert_allclose(contact.pad_position, TOP.point(contact.travelled), atol=1e-3)
+    s = load_session(path)
+    assert s.metadata["plan"] == {"origin": "test planner", "rays": "2"}
+    made = next(e for e in s.events if e.kind == "contact")
+    assert made.t == pytest.approx(contact.make_time, abs=1e-6) and made.fields["ray"] == 1

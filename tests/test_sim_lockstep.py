@@ -10,6 +10,7 @@ import can
 import canopen
 import numpy as np
 import pytest
+from support.joints import wait_reached
 
 from hapticli.config.arm import load_arm
 from hapticli.errors import HardwareError
@@ -128,7 +129,7 @@ def test_every_arm_sample_pairs_each_drives_position_with_its_velocity_of_the_sa
         bench.joints.subscribe(compare)
         bench.joints.enable()
         bench.joints.move_to(np.full(arm.dof, 0.3))
-        assert bench.joints.wait_reached(5.0)
+        assert wait_reached(bench.joints, arm, np.full(arm.dof, 0.3), bench.clock, 5.0)
     errors_arr = np.array(errors)
     resolution = max(1.0 / j.counts_per_radian for j in arm.joints)  # the velocity object's LSB
     assert len(errors_arr) > 20 and errors_arr.max() <= resolution

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import trimesh
+from support.shared import shared_mesh
 
 from hapticli.errors import InputError
 from hapticli.sim.objects import (
@@ -75,12 +74,8 @@ def test_stl_is_scaled_to_its_longest_side_and_set_on_the_table(tmp_path):
     assert object_mesh(str(path), 0.12).extents == pytest.approx([0.12, 0.04, 0.08])
 
 
-CRACKER_BOX = Path("/work/shared/meshes/YcbCrackerBox.stl")  # real YCB object, in metres
-
-
-@pytest.mark.skipif(not CRACKER_BOX.exists(), reason="the shared reference meshes are not on this machine")
 def test_shared_mesh_loads_watertight():
-    m = object_mesh(str(CRACKER_BOX), 0.15)
+    m = object_mesh(str(shared_mesh("YcbCrackerBox.stl")), 0.15)  # a real YCB object, in metres
     assert m.is_watertight
     assert max(m.extents) == pytest.approx(0.15)
     assert m.bounds[0][2] == pytest.approx(0.0, abs=1e-12)

@@ -190,13 +190,13 @@ def test_the_halfpipe_dent_gives_the_circle_normal_and_a_point_on_it(arm, angle_
 
 
 def test_cached_surface_queries_find_what_a_search_of_every_triangle_finds() -> None:
-    """_Surface keeps the triangles near the last query box; along a wandering path of segment and point
+    """Surface keeps the triangles near the last query box; along a wandering path of segment and point
     queries (boxes inside, across and outside the cached one) it must return exactly the brute-force sets."""
     from hapticli.sim.objects import object_mesh
-    from hapticli.sim.world import _Surface
+    from hapticli.sim.surface import Surface
 
     mesh = object_mesh("halfpipe")
-    surface = _Surface(mesh)
+    surface = Surface(mesh)
     rng = np.random.default_rng(3)
     lo_all, hi_all = mesh.bounds
     p = rng.uniform(lo_all, hi_all)
@@ -217,10 +217,10 @@ def test_segment_queries_agree_with_trimesh_and_never_slip_through_a_shared_edge
     from trimesh.ray.ray_triangle import RayMeshIntersector
 
     from hapticli.sim.objects import object_mesh
-    from hapticli.sim.world import _Surface
+    from hapticli.sim.surface import Surface
 
     mesh = object_mesh("halfpipe")
-    surface = _Surface(mesh)
+    surface = Surface(mesh)
     rng = np.random.default_rng(5)
     lo, hi = mesh.bounds
     origins = np.column_stack(
@@ -244,7 +244,7 @@ def test_segment_queries_agree_with_trimesh_and_never_slip_through_a_shared_edge
     top = box.faces[box.face_normals[:, 2] > 0.99]
     shared = np.intersect1d(top[0], top[1])  # the diagonal's two vertices
     assert len(shared) == 2
-    box_surface = _Surface(box)
+    box_surface = Surface(box)
     a, b = box.vertices[shared]
     for f in np.linspace(0.0, 1.0, 201)[1:-1]:
         for tilt in (-2e-16, 0.0, 1.7225464241988333e-16):  # what IK leaves of a vertical finger

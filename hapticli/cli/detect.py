@@ -79,7 +79,7 @@ def cmd(
         )
     write_contacts(output, contacts)
     if plot_path is not None:
-        from hapticli.detection.plot import plot_detection  # matplotlib only when asked for
+        from hapticli.plots.signals import plot_detection  # matplotlib only when asked for
 
         truth = s.ground_truth.t_make if s.ground_truth is not None else None
         plot_detection(detection, plot_path, truth)

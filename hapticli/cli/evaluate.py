@@ -174,7 +174,7 @@ def _write_figures(
 ) -> None:
     """The overlay figure and the error-coloured mesh, when asked for."""
     if plot is not None:
-        from hapticli.evaluation.plots import plot_overlay  # matplotlib only when a figure is asked for
+        from hapticli.plots.overlay import plot_overlay  # matplotlib only when a figure is asked for
 
         with atomic_output(plot) as tmp:
             plot_overlay(reconstruction, placed, result, tmp, plot.suffix.lower()[1:])

@@ -9,9 +9,10 @@ from hapticli.cli.common import setup_logging
 from hapticli.cli.detect import cmd as detect_cmd
 from hapticli.cli.evaluate import cmd as evaluate_cmd
 from hapticli.cli.firmware import firmware
+from hapticli.cli.info import info
 from hapticli.cli.reconstruct import reconstruct
 from hapticli.cli.record import cmd as record_cmd
-from hapticli.cli.session import info, recover
+from hapticli.cli.recover import recover
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

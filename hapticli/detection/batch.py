@@ -13,7 +13,7 @@ import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -34,7 +34,7 @@ from hapticli.detection.channels import (
     tip_poses,
     valid_samples,
 )
-from hapticli.detection.contacts import ContactEstimate, SampleGeometry, as_contacts, estimate_contact
+from hapticli.detection.estimate import ContactEstimate, SampleGeometry, as_contacts, estimate_contact
 from hapticli.detection.events import (
     ContactEvent,
     ContactInterval,
@@ -107,12 +107,9 @@ def detect(
     the frames' sequence numbers `seq` lost frames keep their slots), else the stamps are used as they are."""
     if not 0.0 <= min_confidence <= 1.0:
         raise InputError(f"--min-confidence must be within 0..1, got {min_confidence}")
-    valid = valid_samples(orientation, linear_acceleration)
-    if not valid.all():
-        log.info("%d IMU sample(s) without a fusion output (zero quaternion, NaN) left out", int((~valid).sum()))
-        t_imu, orientation, linear_acceleration = t_imu[valid], orientation[valid], linear_acceleration[valid]
-        angular_velocity = None if angular_velocity is None else angular_velocity[valid]
-        seq = None if seq is None else seq[valid]
+    t_imu, orientation, linear_acceleration, angular_velocity, seq = _with_fusion_output(
+        t_imu, orientation, linear_acceleration, angular_velocity, seq
+    )
     if len(t_imu) < 2 or len(t_joints) < 1:
         raise InputError(f"too few samples to detect contacts ({len(t_imu)} IMU, {len(t_joints)} joint)")
     timebase = None
@@ -121,6 +118,82 @@ def detect(
         order = np.argsort(t_imu, kind="stable")
         t_imu, orientation, linear_acceleration = t_imu[order], orientation[order], linear_acceleration[order]
         log.info(timebase.describe())
+    streams = _Streams(t_imu, orientation, linear_acceleration, t_joints, joint_position, joint_velocity)
+    found = _two_passes(arm, streams, overrides)
+    log.info(found.alignment.describe())
+    _log_thresholds(found)
+    samples = SampleGeometry(t_imu, found.R_sensor, found.channels.joint_speed > found.thresholds.still_speed)
+    estimates = [
+        e
+        for iv in found.intervals
+        if iv.confirmed and (e := estimate_contact(arm, iv, samples, t_joints, joint_position)) is not None
+    ]
+    kept = [e for e in estimates if e.confidence >= min_confidence]
+    counts = len(estimates), len(found.intervals), len(estimates) - len(kept), min_confidence
+    log.info("%d contact(s) confirmed of %d make event(s); %d below confidence %.2f", *counts)
+    return Detection(
+        channels=found.channels,
+        events=found.events,
+        intervals=found.intervals,
+        alignment=found.alignment,
+        thresholds=found.thresholds,
+        accel_noise=found.noise_a,
+        tilt_noise=found.noise_t,
+        estimates=estimates,
+        contacts=as_contacts(kept),
+        timebase=timebase,
+    )
+
+
+def _with_fusion_output(
+    t_imu: np.ndarray,
+    orientation: np.ndarray,
+    linear_acceleration: np.ndarray,
+    angular_velocity: np.ndarray | None,
+    seq: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """The IMU samples without those that have no fusion output (zero quaternion, NaN)."""
+    valid = valid_samples(orientation, linear_acceleration)
+    if valid.all():
+        return t_imu, orientation, linear_acceleration, angular_velocity, seq
+    log.info("%d IMU sample(s) without a fusion output (zero quaternion, NaN) left out", int((~valid).sum()))
+    return (
+        t_imu[valid],
+        orientation[valid],
+        linear_acceleration[valid],
+        None if angular_velocity is None else angular_velocity[valid],
+        None if seq is None else seq[valid],
+    )
+
+
+@dataclass(frozen=True)
+class _Pass:
+    """What one pass of the detector found."""
+
+    alignment: Alignment
+    R_sensor: np.ndarray
+    channels: Channels
+    noise_a: NoiseLevel
+    noise_t: NoiseLevel
+    thresholds: Thresholds
+    events: list[ContactEvent]
+    intervals: list[ContactInterval]
+
+
+class _Streams(NamedTuple):
+    """The samples detect() works on (usable IMU samples, time-ordered)."""
+
+    t_imu: np.ndarray
+    orientation: np.ndarray
+    linear_acceleration: np.ndarray
+    t_joints: np.ndarray
+    joint_position: np.ndarray
+    joint_velocity: np.ndarray
+
+
+def _two_passes(arm: ArmConfig, streams: _Streams, overrides: Mapping[str, float | None] | None) -> _Pass:
+    """Pass 1 over every sample, pass 2 with alignment and noise from pass 1's free air (module doc)."""
+    t_imu, orientation, linear_acceleration, t_joints, joint_position, joint_velocity = streams
     overrides = dict(overrides or {})
     poses = tip_poses(arm, interpolate_joints(t_joints, joint_position, t_imu))
     speed = joint_speed(interpolate_joints(t_joints, joint_velocity, t_imu))
@@ -132,7 +205,7 @@ def detect(
     if not known.all():
         log.info("%d IMU sample(s) in gaps of the joint states: no impact decided there", int((~known).sum()))
     free = np.ones(len(t_imu), dtype=bool)
-    result: tuple | None = None
+    result: _Pass | None = None
     for _ in range(2):
         alignment = estimate_alignment(orientation[free], poses.neutral[free])
         R_sensor = sensor_in_base(alignment.rotation, orientation)
@@ -144,40 +217,27 @@ def detect(
         )
         events = run_machine(thresholds, channels)
         intervals = intervals_from_events(events)
-        result = (alignment, R_sensor, channels, noise_a, noise_t, thresholds, events, intervals)
+        result = _Pass(alignment, R_sensor, channels, noise_a, noise_t, thresholds, events, intervals)
         nxt = free_air_mask(t_imu, intervals) & (contact <= thresholds.accel_make)
         if nxt.sum() < max(10, len(t_imu) // 10):
             break  # hardly any free air left: keep pass 1 (it used robust estimators over everything)
         free = nxt
-    alignment, R_sensor, channels, noise_a, noise_t, thresholds, events, intervals = result  # type: ignore[misc]
-    log.info(alignment.describe())
+    assert result is not None
+    return result
+
+
+def _log_thresholds(found: _Pass) -> None:
+    t, a, tilt = found.thresholds, found.noise_a, found.noise_t
     log.info(
         "thresholds: accel make %.3g m/s^2 (free-air median %.3g, sigma %.3g), tilt make %.2f / break %.2f deg "
         "(free-air median %.2f, sigma %.2f deg)",
-        thresholds.accel_make,
-        noise_a.median,
-        noise_a.sigma,
-        math.degrees(thresholds.tilt_make),
-        math.degrees(thresholds.tilt_break),
-        math.degrees(noise_t.median),
-        math.degrees(noise_t.sigma),
-    )
-    samples = SampleGeometry(t_imu, R_sensor, speed > thresholds.still_speed)
-    estimates = [
-        e
-        for iv in intervals
-        if iv.confirmed and (e := estimate_contact(arm, iv, samples, t_joints, joint_position)) is not None
-    ]
-    log.info(
-        "%d contact(s) confirmed of %d make event(s); %d below confidence %.2f",
-        len(estimates),
-        len(intervals),
-        sum(e.confidence < min_confidence for e in estimates),
-        min_confidence,
-    )
-    kept = [e for e in estimates if e.confidence >= min_confidence]
-    return Detection(
-        channels, events, intervals, alignment, thresholds, noise_a, noise_t, estimates, as_contacts(kept), timebase
+        t.accel_make,
+        a.median,
+        a.sigma,
+        math.degrees(t.tilt_make),
+        math.degrees(t.tilt_break),
+        math.degrees(tilt.median),
+        math.degrees(tilt.sigma),
     )
 
 

@@ -7,7 +7,7 @@ import trimesh
 
 from hapticli.errors import InputError
 from hapticli.evaluation.metrics import Directed, fscore, surface_metrics
-from hapticli.evaluation.profile import profile_metrics, section_polylines
+from hapticli.evaluation.profile import ProfileMetrics, profile_metrics, section_polylines
 from hapticli.evaluation.result import EvaluationResult, EvaluationSettings, MeshInfo
 from hapticli.evaluation.sampling import SurfaceSamples, sample_surface
 from hapticli.evaluation.volume import volumetric_iou
@@ -59,6 +59,26 @@ def _frame_warnings(reconstruction: MeshInfo, reference: MeshInfo, settings: Eva
     return warnings
 
 
+def _profile(
+    reconstruction: trimesh.Trimesh, reference: trimesh.Trimesh, ref_info: MeshInfo, settings: EvaluationSettings
+) -> tuple[ProfileMetrics | None, str | None]:
+    """The 2-D profile metrics in settings.plane (None, None without a plane; None and why when the
+    reconstruction does not cross it); InputError when the plane misses the reference."""
+    if settings.plane is None:
+        return None, None
+    ref_section = section_polylines(reference, settings.plane)
+    if not ref_section:
+        axis = settings.plane.axis
+        raise InputError(
+            f"the plane {settings.plane} does not cut the reference (its range there is "
+            f"{ref_info.bounds[0][axis]:.4g} .. {ref_info.bounds[1][axis]:.4g})"
+        )
+    rec_section = section_polylines(reconstruction, settings.plane)
+    if not rec_section:
+        return None, f"the reconstruction does not cross the plane {settings.plane}"
+    return profile_metrics(ref_section, rec_section, settings.plane, settings.profile_samples, settings.support), None
+
+
 def evaluate_meshes(
     reconstruction: trimesh.Trimesh,
     reference: trimesh.Trimesh,
@@ -90,24 +110,9 @@ def evaluate_meshes(
     if volume.reason:
         warnings.append(f"volumetric IoU not computed: {volume.reason}")
 
-    profile, profile_reason = None, None
-    if settings.plane is not None:
-        ref_section = section_polylines(reference, settings.plane)
-        if not ref_section:
-            axis = settings.plane.axis
-            raise InputError(
-                f"the plane {settings.plane} does not cut the reference (its range there is "
-                f"{ref_info.bounds[0][axis]:.4g} .. {ref_info.bounds[1][axis]:.4g})"
-            )
-        rec_section = section_polylines(reconstruction, settings.plane)
-        if rec_section:
-            profile = profile_metrics(
-                ref_section, rec_section, settings.plane, settings.profile_samples, settings.support
-            )
-        else:
-            profile_reason = f"the reconstruction does not cross the plane {settings.plane}"
-            warnings.append(f"profile metrics not computed: {profile_reason}")
-
+    profile, profile_reason = _profile(reconstruction, reference, ref_info, settings)
+    if profile_reason:
+        warnings.append(f"profile metrics not computed: {profile_reason}")
     return EvaluationResult(
         settings=settings,
         reconstruction=rec_info,

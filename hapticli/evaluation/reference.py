@@ -37,10 +37,6 @@ class Reference:
     table: HalfSpace | None = None
     arm_plane: AxisPlane | None = None
 
-    @property
-    def from_session(self) -> bool:
-        return self.table is not None
-
     def support(self, band: float = SUPPORT_BAND) -> SupportPlane | None:
         """The session's table as the support plane (None for a mesh file)."""
         return None if self.table is None else SupportPlane(self.table, band)

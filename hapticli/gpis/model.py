@@ -76,7 +76,7 @@ class SpherePrior:
     sphere through the contacts (Dragiev et al. 2011; yannickstorm/SurfaceConstruction's shape priors)
     is a far better guess for a compact object than zero, and decaying kernels (Matern, SE) need it,
     or the zero level would appear everywhere far from the data. Measured on 15 contacts: about half
-    the Chamfer error of a zero mean with the thin-plate kernel (README, accuracy table).
+    the Chamfer error of a zero mean with the thin-plate kernel (docs/accuracy.md).
     """
 
     centre: np.ndarray

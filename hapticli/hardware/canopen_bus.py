@@ -120,13 +120,9 @@ class CanOpenJointBus(JointBus):
         self._tpdo_t = np.full(j, np.nan)  # session time of each drive's last TPDO1
         self._tpdo_wall = np.full(j, np.nan)  # and its wall (monotonic) time
         self._tpdo_n = np.zeros(j, dtype=np.int64)
-        self._ack_n = np.zeros(j, dtype=np.int64)  # TPDO1 count when the last set-point was acknowledged
         self._fresh: set[tuple[int, int]] = set()  # (drive, TPDO number) in since the last arm sample
         self._sample: JointSample | None = None
-        self._sample_counts = self._counts.copy()  # encoder counts and TPDO counts behind self._sample
-        self._sample_tpdo_n = self._tpdo_n.copy()
         self._subscribers: list[Callable[[JointSample], None]] = []
-        self._targets = np.array([jt.zero_offset for jt in arm.joints], dtype=np.int64)
         self._fault: HardwareError | None = None
         self._halting: threading.Thread | None = None
         self.enabled = False
@@ -226,8 +222,6 @@ class CanOpenJointBus(JointBus):
             return None
         self._fresh.clear()
         self._sample = self._make_sample()
-        self._sample_counts = self._counts.copy()
-        self._sample_tpdo_n = self._tpdo_n.copy()
         return self._sample
 
     def _publish(self, sample: JointSample | None) -> None:
@@ -304,7 +298,6 @@ class CanOpenJointBus(JointBus):
                 self._configure_profile(node, joint)
                 node.nmt.state = "OPERATIONAL"
                 self._walk_to_enabled(i, node)
-                self._targets[i] = node.sdo[cia402.POSITION_ACTUAL].raw
         deadline = self.clock.now() + self.tpdo_timeout
         while True:  # until an arm sample shows every drive in Operation Enabled
             with self._lock:
@@ -344,30 +337,7 @@ class CanOpenJointBus(JointBus):
                         self._raise_fault(i, "no set-point acknowledge")
                         self._check()
                     time.sleep(0.001)
-                with self._lock:
-                    self._ack_n[i] = self._tpdo_n[i]
                 node.sdo[cia402.CONTROLWORD].raw = Command.ENABLE_OPERATION.value  # drop new set-point
-        self._targets = targets
-
-    def _reached(self) -> bool:
-        """Judged on the latest arm sample, so that latest() agrees once wait_reached returns True."""
-        with self._lock:
-            if self._sample is None:
-                return False
-            fresh = self._sample_tpdo_n > self._ack_n + 1  # skip a TPDO that may have been in flight at the ack
-            flag = (self._sample.statusword & cia402.SW_TARGET_REACHED) != 0
-            close = np.abs(self._sample_counts - self._targets) <= 2
-        return bool(np.all(fresh & flag & close))
-
-    def wait_reached(self, timeout: float) -> bool:
-        deadline = self.clock.now() + timeout
-        while True:
-            self._check()
-            if self._reached():
-                return True
-            if self.clock.now() > deadline:
-                return False
-            self.clock.sleep(self.period)
 
     def latest(self) -> JointSample:
         self._check()

@@ -29,10 +29,6 @@ class JointBus(ABC):
         """New set-points (rad), non-blocking; InputError naming the joint if one is outside its limits."""
 
     @abstractmethod
-    def wait_reached(self, timeout: float) -> bool:
-        """True once every drive reports target reached; False after `timeout` session seconds."""
-
-    @abstractmethod
     def latest(self) -> JointSample:
         """The last state the drives reported."""
 

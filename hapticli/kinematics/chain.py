@@ -309,6 +309,48 @@ def _projected_lm(res: _Residual, q0: np.ndarray, lo: np.ndarray, hi: np.ndarray
     return q
 
 
+def _checked_target(
+    arm: ArmConfig, p_target: np.ndarray, z_target: np.ndarray, tol_position: float, tol_angle: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The target position and unit finger direction; Unreachable for a malformed one or (planar arms) one
+    off the arm's plane."""
+    p_t = np.asarray(p_target, dtype=float)
+    z_t = np.asarray(z_target, dtype=float)
+    nz = float(np.linalg.norm(z_t))
+    bad = p_t.shape != (3,) or z_t.shape != (3,) or not np.isfinite(p_t).all()
+    if bad or not np.isfinite(nz) or nz < 1e-12:
+        raise Unreachable(f"bad target: position {p_target!r}, direction {z_target!r}")
+    z_t = z_t / nz
+    if arm.plane_normal is not None:
+        off_p = abs(float(arm.plane_normal @ p_t))
+        off_z = abs(float(arm.plane_normal @ z_t))
+        if off_p > tol_position or off_z > tol_angle:
+            raise Unreachable(
+                f"target {np.round(p_t, 4).tolist()} / direction {np.round(z_t, 3).tolist()} is not in the "
+                f"plane of the planar arm '{arm.name}' (normal {arm.plane_normal.tolist()})"
+            )
+    return p_t, z_t
+
+
+def _starts(
+    arm: ArmConfig, p_t: np.ndarray, z_t: np.ndarray, q0: np.ndarray | None, restarts: int, seed: int
+) -> list[np.ndarray]:
+    """Where the limit-clipped solves start: q0, the middle of the joint ranges (not for a local solve,
+    restarts=0 with a q0) and the `restarts` of SCREENED_STARTS seeded random joint vectors closest to the
+    target (one vectorised FK screens them all)."""
+    lo, hi = arm.lower, arm.upper
+    starts = [] if q0 is None else [np.clip(np.asarray(q0, dtype=float), lo, hi)]
+    if q0 is None or restarts > 0:
+        starts.append(0.5 * (lo + hi))
+    if restarts > 0:
+        pool = np.random.default_rng(seed).uniform(lo, hi, size=(max(SCREENED_STARTS, restarts), arm.dof))
+        R_pool, p_pool = forward(arm, pool)
+        cost = np.linalg.norm(p_pool - p_t, axis=1)
+        cost += DIRECTION_WEIGHT * np.linalg.norm(R_pool[:, :, 2] - z_t, axis=1)
+        starts.extend(pool[np.argsort(cost)[:restarts]])
+    return starts
+
+
 def inverse(
     arm: ArmConfig,
     p_target: np.ndarray,
@@ -327,40 +369,15 @@ def inverse(
     bounded least-squares solve from the best of those. With q0 and restarts=0 only q0 is tried (a local
     solve: following a path, a solution from elsewhere would be another branch).
     Raises Unreachable when none reaches the tolerances (m, rad)."""
-    p_t = np.asarray(p_target, dtype=float)
-    z_t = np.asarray(z_target, dtype=float)
-    nz = float(np.linalg.norm(z_t))
-    bad = p_t.shape != (3,) or z_t.shape != (3,) or not np.isfinite(p_t).all()
-    if bad or not np.isfinite(nz) or nz < 1e-12:
-        raise Unreachable(f"bad target: position {p_target!r}, direction {z_target!r}")
-    z_t = z_t / nz
-    if arm.plane_normal is not None:
-        off_p = abs(float(arm.plane_normal @ p_t))
-        off_z = abs(float(arm.plane_normal @ z_t))
-        if off_p > tol_position or off_z > tol_angle:
-            raise Unreachable(
-                f"target {np.round(p_t, 4).tolist()} / direction {np.round(z_t, 3).tolist()} is not in the "
-                f"plane of the planar arm '{arm.name}' (normal {arm.plane_normal.tolist()})"
-            )
+    p_t, z_t = _checked_target(arm, p_target, z_target, tol_position, tol_angle)
     lo, hi = arm.lower, arm.upper
     res = _Residual(arm, p_t, z_t)
     if q0 is not None:  # the usual case along a path: a few Gauss-Newton steps from the last solution
         q = _newton(arm, p_t, z_t, q0, tol_position, tol_angle)
         if q is not None:
             return q
-    rng = np.random.default_rng(seed)
-    starts = [] if q0 is None else [np.clip(np.asarray(q0, dtype=float), lo, hi)]
-    if q0 is None or restarts > 0:  # restarts=0 with a q0: a local solve near q0 only (path following)
-        starts.append(0.5 * (lo + hi))
-    # seeded random starts, the `restarts` closest to the target first (one vectorised FK screens many)
-    if restarts > 0:
-        pool = rng.uniform(lo, hi, size=(max(SCREENED_STARTS, restarts), arm.dof))
-        R_pool, p_pool = forward(arm, pool)
-        cost = np.linalg.norm(p_pool - p_t, axis=1)
-        cost += DIRECTION_WEIGHT * np.linalg.norm(R_pool[:, :, 2] - z_t, axis=1)
-        starts.extend(pool[np.argsort(cost)[:restarts]])
     best: tuple[float, np.ndarray] | None = None
-    for start in starts:
+    for start in _starts(arm, p_t, z_t, q0, restarts, seed):
         q = _projected_lm(res, start, lo, hi)
         e_pos, e_ang = res.errors(q)
         if e_pos <= tol_position and e_ang <= tol_angle:

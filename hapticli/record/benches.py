@@ -25,6 +25,7 @@ from hapticli.hardware.clock import Clock
 from hapticli.hardware.joints import JointBus
 from hapticli.hardware.sensor import SensorLink
 from hapticli.record.plan import Plan
+from hapticli.record.rays import RaySource
 from hapticli.record.recorder import Recorder
 from hapticli.record.settings import RecordSettings, RecordSummary
 from hapticli.record.spread import STANDOFF
@@ -33,14 +34,15 @@ from hapticli.record.streams import TruthSource
 from hapticli.session.writer import SessionWriter
 
 if TYPE_CHECKING:
+    from hapticli.sim.bench import SimulatedBench
     from hapticli.sim.config import SimConfig
 
 
 def session_metadata(
-    arm: ArmConfig, plan: Plan, settings: RecordSettings, sim: dict[str, str] | None = None
+    arm: ArmConfig, rays: RaySource, settings: RecordSettings, sim: dict[str, str] | None = None
 ) -> dict[str, dict[str, str]]:
-    """Metadata records: the arm file, the sensor mounting, the plan, the recorder settings (and the sim).
-    The tool version is added by the writer."""
+    """Metadata records: the arm file, the sensor mounting, the plan (a fixed one as its plan file), the
+    recorder settings (and the sim). The tool version is added by the writer."""
     s = arm.sensor
     records = {
         "arm": {"name": arm.name, "toml": arm.source},
@@ -52,9 +54,11 @@ def session_metadata(
             "mount_rpy": repr(s.mount_rpy.tolist()),
             "face_axis": repr(s.face_axis.tolist()),
         },
-        "plan": {"origin": plan.origin, "rays": str(len(plan.rays)), "toml": plan.to_toml()},
+        "plan": {"origin": rays.origin, "rays": str(rays.planned)},
         "record": {k: repr(v) for k, v in asdict(settings).items()},
     }
+    if isinstance(rays, Plan):
+        records["plan"]["toml"] = rays.to_toml()
     if sim is not None:
         records["sim"] = sim
     return records
@@ -66,7 +70,7 @@ def record_session(
     joints: JointBus,
     sensor: SensorLink,
     clock: Clock,
-    plan: Plan,
+    plan: RaySource,
     *,
     settings: RecordSettings | None = None,
     sim_metadata: dict[str, str] | None = None,
@@ -75,11 +79,11 @@ def record_session(
     stop: StopRequest | None = None,
     report: Callable[[str], None] | None = None,
 ) -> RecordSummary:
-    """Record `plan` into the session file at `path`; the summary says how it went (and carries a fault).
-    With a reference mesh (the simulated object) a plan without its own safe height travels over the
-    object's bounding box."""
+    """Record the rays of `plan` (a fixed Plan, or a planner choosing each ray from the outcomes so far) into
+    the session file at `path`; the summary says how it went (and carries a fault). With a reference mesh
+    (the simulated object) a Plan without its own safe height travels over the object's bounding box."""
     settings = settings or RecordSettings()
-    if reference_stl is not None:
+    if reference_stl is not None and isinstance(plan, Plan):
         reference = trimesh.load(trimesh.util.wrap_as_stream(reference_stl), file_type="stl")
         plan = plan.with_object(float(reference.bounds[1, 2]), STANDOFF)
     metadata = session_metadata(arm, plan, settings, sim_metadata)
@@ -101,17 +105,22 @@ def record_simulated(
     path: str | Path,
     arm: ArmConfig,
     sim: SimConfig,
-    mesh: trimesh.Trimesh,
-    plan: Plan,
+    mesh: trimesh.Trimesh | None,
+    plan: RaySource,
     *,
     stop: StopRequest | None = None,
     report: Callable[[str], None] | None = None,
+    during: Callable[[SimulatedBench], None] | None = None,
 ) -> RecordSummary:
-    """Record `plan` on the bench `sim` describes, with `mesh` (base frame) as the object, into `path`."""
+    """Record `plan` on the bench `sim` describes, with `mesh` (base frame; None: the sim file's object)
+    as the object, into `path`. `during` is handed the bench before the recording starts (to inject a fault
+    at some time, or to keep the world's full ground truth)."""
     from hapticli.sim.bench import simulated_bench  # the simulator only for simulated sessions
 
     settings = RecordSettings(retract_speed=sim.retract_speed)
     with simulated_bench(arm, sim, mesh=mesh) as bench:
+        if during is not None:
+            during(bench)
         return record_session(
             path,
             arm,

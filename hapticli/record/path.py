@@ -46,10 +46,6 @@ class JointPath:
     def length(self) -> float:
         return float(self.s[-1])
 
-    def index_at(self, s: float) -> int:
-        """Index of the last sample at or before s."""
-        return int(np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 1))
-
 
 @dataclass(frozen=True)
 class RayPath(JointPath):

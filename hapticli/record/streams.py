@@ -221,6 +221,7 @@ class RecordingStreams:
                 f"at t={e.t:.3f} s{channels_text(last)}" + (f", confirmed {e.confirmed}" if confirmed else ""),
                 e.t_decided,
                 at=e.t,
+                seen=self.clock.now(),  # when the recorder learned of it: the live detector's latency
                 **channels_fields(last),
                 **confirmed,
             )

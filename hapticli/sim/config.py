@@ -111,6 +111,50 @@ def _value(v: Any) -> str:
     return repr(v)
 
 
+def _pos(t: dict[str, Any], key: str, section: str, allow_zero: bool = False) -> float:
+    return _positive(get(t, key, section, float), f"{section}.{key}", allow_zero)
+
+
+def _object(t: dict[str, Any]) -> ObjectConfig:
+    obj = ObjectConfig(
+        name=get(t, "name", "object", str),
+        longest_side=_pos(t, "longest_side", "object"),
+        position=get_vector(t, "position", "object", 2),
+        yaw=np.radians(get(t, "yaw_deg", "object", float)),
+    )
+    if not np.isfinite(obj.position).all():
+        raise ConfigError("object.position: must be finite")
+    return obj
+
+
+def _spring(t: dict[str, Any]) -> SpringConfig:
+    return SpringConfig(
+        pad_radius=_pos(t, "pad_radius", "spring"),
+        max_compression=_pos(t, "max_compression", "spring"),
+        impact_gain=_pos(t, "impact_gain", "spring", allow_zero=True),
+        ringing_hz=_pos(t, "ringing_hz", "spring"),
+        ringing_decay_s=_pos(t, "ringing_decay_s", "spring"),
+        release_time_s=_pos(t, "release_time_s", "spring"),
+    )
+
+
+def _sensor(t: dict[str, Any]) -> SensorNoiseConfig:
+    sensor = SensorNoiseConfig(
+        rate_hz=_pos(t, "rate_hz", "sensor"),
+        yaw_offset=np.radians(get(t, "yaw_offset_deg", "sensor", float)),
+        orientation_noise=np.radians(_pos(t, "orientation_noise_deg", "sensor", allow_zero=True)),
+        orientation_noise_tau_s=_pos(t, "orientation_noise_tau_s", "sensor"),
+        accel_noise=_pos(t, "accel_noise", "sensor", allow_zero=True),
+        gyro_noise=np.radians(_pos(t, "gyro_noise_dps", "sensor", allow_zero=True)),
+        warmup_s=_pos(t, "warmup_s", "sensor", allow_zero=True),
+    )
+    if not 1.0 <= sensor.rate_hz <= 1000.0:
+        raise ConfigError(f"sensor.rate_hz: must be 1..1000, got {sensor.rate_hz}")
+    if not np.isfinite(sensor.yaw_offset):
+        raise ConfigError("sensor.yaw_offset_deg: must be finite")
+    return sensor
+
+
 def load_sim_config(
     path: str | Path | None = None,
     seed: int = 0,
@@ -132,53 +176,20 @@ def load_sim_config(
         table = _merge(table, overrides, "sim overrides")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"seed: must be a non-negative integer, got {seed!r}")
-    obj_t = get(table, "object", where, dict)
     arm_t = get(table, "arm", where, dict)
-    spr_t = get(table, "spring", where, dict)
-    sen_t = get(table, "sensor", where, dict)
     mot_t = get(table, "motion", where, dict)
-
-    def pos(t: dict[str, Any], key: str, section: str, allow_zero: bool = False) -> float:
-        return _positive(get(t, key, section, float), f"{section}.{key}", allow_zero)
-
-    obj = ObjectConfig(
-        name=get(obj_t, "name", "object", str),
-        longest_side=pos(obj_t, "longest_side", "object"),
-        position=get_vector(obj_t, "position", "object", 2),
-        yaw=np.radians(get(obj_t, "yaw_deg", "object", float)),
-    )
-    if not np.isfinite(obj.position).all():
-        raise ConfigError("object.position: must be finite")
-    spring = SpringConfig(
-        pad_radius=pos(spr_t, "pad_radius", "spring"),
-        max_compression=pos(spr_t, "max_compression", "spring"),
-        impact_gain=pos(spr_t, "impact_gain", "spring", allow_zero=True),
-        ringing_hz=pos(spr_t, "ringing_hz", "spring"),
-        ringing_decay_s=pos(spr_t, "ringing_decay_s", "spring"),
-        release_time_s=pos(spr_t, "release_time_s", "spring"),
-    )
-    sensor = SensorNoiseConfig(
-        rate_hz=pos(sen_t, "rate_hz", "sensor"),
-        yaw_offset=np.radians(get(sen_t, "yaw_offset_deg", "sensor", float)),
-        orientation_noise=np.radians(pos(sen_t, "orientation_noise_deg", "sensor", allow_zero=True)),
-        orientation_noise_tau_s=pos(sen_t, "orientation_noise_tau_s", "sensor"),
-        accel_noise=pos(sen_t, "accel_noise", "sensor", allow_zero=True),
-        gyro_noise=np.radians(pos(sen_t, "gyro_noise_dps", "sensor", allow_zero=True)),
-        warmup_s=pos(sen_t, "warmup_s", "sensor", allow_zero=True),
-    )
-    if not 1.0 <= sensor.rate_hz <= 1000.0:
-        raise ConfigError(f"sensor.rate_hz: must be 1..1000, got {sensor.rate_hz}")
-    if not np.isfinite(sensor.yaw_offset):
-        raise ConfigError("sensor.yaw_offset_deg: must be finite")
+    obj = _object(get(table, "object", where, dict))
+    spring = _spring(get(table, "spring", where, dict))
+    sensor = _sensor(get(table, "sensor", where, dict))
     return SimConfig(
         seed=seed,
-        time_scale=pos(table, "time_scale", where),
+        time_scale=_pos(table, "time_scale", where),
         lockstep=get(table, "lockstep", where, bool),
         object=obj,
-        link_length_error_std=pos(arm_t, "link_length_error_std", "arm", allow_zero=True),
+        link_length_error_std=_pos(arm_t, "link_length_error_std", "arm", allow_zero=True),
         spring=spring,
         sensor=sensor,
-        approach_speed=pos(mot_t, "approach_speed", "motion"),
-        retract_speed=pos(mot_t, "retract_speed", "motion"),
+        approach_speed=_pos(mot_t, "approach_speed", "motion"),
+        retract_speed=_pos(mot_t, "retract_speed", "motion"),
         source=_default_text() if path is None and not overrides and not arm_defaults else _dump(table),
     )

@@ -1,7 +1,7 @@
 """Objects of known shape for accuracy measurements: sized, touched with exact normals, scored.
 
-The accuracy tests (tests/test_gpis_accuracy.py) and benchmarks/accuracy.py run the same experiment (issue 2)
-through this one module, so a threshold in the tests and a number in the benchmark's table describe the same
+The accuracy tests (tests/test_gpis_accuracy.py) and benchmarks/accuracy.py run the same experiment through
+this one module, so a threshold in the tests and a number in the benchmark's table describe the same
 thing: analytic shapes from trimesh.creation and real meshes from shared/meshes, scaled to a longest side,
 touched at contacts sampled uniformly by area with the exact normal of the face each lies on, reconstructed,
 and scored with Chamfer-L1 against the true mesh.
@@ -9,11 +9,9 @@ and scored with Chamfer-L1 against the true mesh.
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import trimesh
@@ -23,9 +21,9 @@ from hapticli.evaluation.metrics import Directed, surface_metrics
 from hapticli.evaluation.sampling import SurfaceSamples, sample_surface
 from hapticli.io.meshes import load_mesh
 from hapticli.reconstruction import ReconstructOptions, reconstruct
+from support.shared import shared_mesh
 
-LONGEST_SIDE = 0.15  # m: a graspable object, the scale issue 2's thresholds are stated at
-SHARED_ENV = "HAPTICLI_SHARED"  # overrides where the shared/ folder (meshes/ inside) is
+LONGEST_SIDE = 0.15  # m: a graspable object, the scale the accuracy targets are stated at
 
 TORUS_MAJOR, TORUS_MINOR = 1.0, 0.4
 
@@ -58,7 +56,7 @@ class KnownShape:
     """A true surface at test scale, and what the positions-only baseline may know about its inside."""
 
     name: str
-    sharp: bool  # sharp edges (box, stairs...) vs smooth: issue 2 allows them twice the error
+    sharp: bool  # sharp edges (box, stairs...) vs smooth: the targets allow them twice the error
     mesh: trimesh.Trimesh  # centred on its bounding box, longest side `longest_side`
     interior: np.ndarray  # (k, 3) points inside for --no-normals; empty: the contacts' centroid
 
@@ -87,12 +85,6 @@ class Recovery:
         return len(self.mesh.split(only_watertight=False))
 
 
-def shared_dir(anchor: str | os.PathLike[str]) -> Path:
-    """$HAPTICLI_SHARED, else the shared/ folder beside the checkout of `anchor` (a file such as tests/x.py)."""
-    override = os.environ.get(SHARED_ENV)
-    return Path(override) if override else Path(anchor).resolve().parents[2] / "shared"
-
-
 def _normalised(mesh: trimesh.Trimesh, interior: np.ndarray, longest_side: float) -> tuple[trimesh.Trimesh, np.ndarray]:
     """Centre on the bounding box and scale uniformly to `longest_side` (the meshes come in mixed units)."""
     transform = trimesh.transformations.scale_matrix(longest_side / float(mesh.extents.max()))
@@ -102,17 +94,14 @@ def _normalised(mesh: trimesh.Trimesh, interior: np.ndarray, longest_side: float
     return placed, trimesh.transform_points(interior, transform) if len(interior) else interior
 
 
-def load_shape(name: str, shared: Path, longest_side: float = LONGEST_SIDE) -> KnownShape:
+def load_shape(name: str, longest_side: float = LONGEST_SIDE) -> KnownShape:
     """The shape called `name` (one of SHAPE_NAMES) at `longest_side`; real meshes come from shared/meshes."""
     if name in ANALYTIC:
         build, sharp = ANALYTIC[name]
         mesh, interior = build()
     elif name in MESH_FILES:
         file_name, sharp = MESH_FILES[name]
-        path = shared / "meshes" / file_name
-        if not path.is_file():
-            raise InputError(f"{path} not found (set {SHARED_ENV} to the folder that holds meshes/)")
-        mesh, interior = load_mesh(path), np.empty((0, 3))
+        mesh, interior = load_mesh(shared_mesh(file_name)), np.empty((0, 3))
     else:
         raise InputError(f"unknown shape '{name}' (choose {', '.join(SHAPE_NAMES)})")
     if not mesh.is_watertight:

@@ -1,0 +1,42 @@
+"""`hapticli recover BROKEN -o FIXED`: repair a session file whose recorder was killed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from hapticli.cli.common import handle_errors
+from hapticli.session.recover import recover as recover_file
+
+
+@click.command("recover")
+@click.argument("broken", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    "fixed",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="The repaired MCAP file to write.",
+)
+@click.option("-v", "--verbose", is_flag=True, help="Also list the saved messages per topic.")
+@handle_errors
+def recover(broken: Path, fixed: Path, verbose: bool) -> None:
+    """Rewrite every readable message of BROKEN.mcap (e.g. a killed recording) into a valid file."""
+    r = recover_file(broken, fixed)
+    if r.complete:
+        state = "the file had its footer"
+    elif r.bytes_kept == r.bytes_total:
+        state = "no footer; every record was readable"
+    else:
+        state = f"no footer; dropped the torn last {r.bytes_total - r.bytes_kept} of {r.bytes_total} bytes"
+    click.echo(
+        f"saved {r.total} messages, {r.metadata} metadata records, {r.attachments} attachments to {fixed} ({state})"
+    )
+    if r.torn_chunks or r.orphans:
+        click.echo(f"dropped {r.torn_chunks} corrupt chunks and {r.orphans} messages without a channel")
+    if verbose:
+        width = max([len(t) for t in r.messages] + [5])
+        for topic, n in sorted(r.messages.items()):
+            click.echo(f"  {topic:<{width}}  {n:>8}")
