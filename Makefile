@@ -41,21 +41,25 @@ test: $(VENV)/.installed
 	$(BIN)/ruff format --check hapticli tests benchmarks
 	$(BIN)/python -m pytest -q
 
-## bench: reconstruction cost and accuracy from 15 to 20,000 contacts (a table on stdout)
+## bench: reconstruction cost and accuracy from 15 to 20,000 contacts (a table on stdout and in docs/benchmarks.md)
 bench: $(VENV)/.installed
-	$(BIN)/python benchmarks/reconstruct.py
+	@mkdir -p $(OUT)
+	$(BIN)/python benchmarks/reconstruct.py > $(OUT)/reconstruct.md
+	$(BIN)/python benchmarks/doc_tables.py docs/benchmarks.md reconstruct < $(OUT)/reconstruct.md
 
-## accuracy: the GPIS accuracy table of the README (Chamfer-L1 with and without normals)
+## accuracy: the GPIS accuracy table (Chamfer-L1 with and without normals), also into docs/accuracy.md
 accuracy: $(VENV)/.installed
-	$(BIN)/python benchmarks/accuracy.py
+	@mkdir -p $(OUT)
+	$(BIN)/python benchmarks/accuracy.py > $(OUT)/accuracy.md
+	$(BIN)/python benchmarks/doc_tables.py docs/accuracy.md accuracy < $(OUT)/accuracy.md
 
 ## bench-hardware: frame rate, lost frames and TPDO rates of the emulated sensor and drives (60 s)
 bench-hardware: $(VENV)/.installed
 	$(BIN)/python benchmarks/hardware_rates.py --seconds 60
 
-## paper: the paper's study with numbers; writes $(OUT)/paper/ and updates the README's table
+## paper: the paper's study with numbers; writes $(OUT)/paper/ and updates the table in docs/paper.md
 paper: $(VENV)/.installed
-	$(BIN)/python benchmarks/paper.py --out $(OUT)/paper --readme README.md
+	$(BIN)/python benchmarks/paper.py --out $(OUT)/paper --doc docs/paper.md
 
 ## sample-data: regenerate sample_data/ (default simulated sessions, their contacts and reference meshes)
 sample-data: $(VENV)/.installed

@@ -1,4 +1,4 @@
-"""The paper's experiments with numbers: 'Stairs' and 'Halfpipe', GPIS with and without normals (issue 6).
+"""The paper's experiments with numbers: 'Stairs' and 'Halfpipe', GPIS with and without normals.
 
 For each object and seed a simulated session is recorded with the real recorder on the lock-step bench
 (`hapticli record --sim OBJ --lockstep`: the same recorder, CANopen and frame decoding as on the emulated
@@ -11,9 +11,9 @@ scored against the session's reference mesh: the 2-D profile in the arm's plane 
 for a planar arm) and the 3-D surface (table excluded). Sessions are cached in OUT/sessions, so a re-run
 only recomputes what is missing.
 
-    python benchmarks/paper.py --out out/paper [--seeds 10] [--more-seeds 3] [--jobs 2] [--readme README.md]
+    python benchmarks/paper.py --out out/paper [--seeds 10] [--more-seeds 3] [--jobs 2] [--doc docs/paper.md]
 
-Writes OUT/results.md (the table; with --readme also the README's block between its paper markers),
+Writes OUT/results.md (the table; with --doc also the page's block between its paper markers),
 OUT/results.json, OUT/fig4_stairs.png and OUT/fig5_halfpipe.png (like the paper's Figs. 4 and 5).
 """
 
@@ -50,6 +50,9 @@ from hapticli.session.events import Event
 from hapticli.session.reader import load_session
 from hapticli.sim.config import SimConfig, load_sim_config
 from hapticli.sim.world import object_in_base
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/ itself, when imported by the tests
+from doc_tables import replace_block
 
 OBJECTS = {obj: DEFAULT_CONTACTS[obj] for obj in ("stairs", "halfpipe")}  # the paper's contact counts
 MORE_CONTACTS = (30, 100)
@@ -212,17 +215,6 @@ def figure(run: dict, obj: str, path: Path, number: int) -> None:
     plt.close(fig)
 
 
-def update_readme(readme: Path, table: str) -> None:
-    """Replace the block between the README's paper markers with the new table."""
-    begin, end = "<!-- paper-table:begin -->", "<!-- paper-table:end -->"
-    text = readme.read_text()
-    if begin not in text or end not in text:
-        raise SystemExit(f"{readme}: no {begin} ... {end} block to update")
-    head, rest = text.split(begin, 1)
-    _, tail = rest.split(end, 1)
-    readme.write_text(f"{head}{begin}\n{table}\n{end}{tail}")
-
-
 def run(job: Job, sessions: Path, started: float) -> list[tuple[str, dict]]:
     """Record (unless cached) one session, detect its contacts, score them at each of the job's counts;
     a line on stderr per count."""
@@ -266,7 +258,7 @@ def main() -> None:
     ap.add_argument(
         "--jobs", type=int, default=os.cpu_count() or 1, help="sessions recorded and scored at once (one process each)"
     )
-    ap.add_argument("--readme", type=Path, help="update this README's paper table")
+    ap.add_argument("--doc", type=Path, help="update the paper table of this page (docs/paper.md)")
     ap.add_argument(
         "--more-contacts",
         default=",".join(map(str, MORE_CONTACTS)),
@@ -291,8 +283,8 @@ def main() -> None:
     )
     for number, (obj, default) in enumerate(OBJECTS.items(), start=4):
         figure(results[f"{obj}_{default}_0"], obj, args.out / f"fig{number}_{obj}.png", number)
-    if args.readme:
-        update_readme(args.readme, table)
+    if args.doc:
+        replace_block(args.doc, "paper-table", table)
     print(table)
     print(f"paper study: {time.perf_counter() - started:.0f} s; outputs in {args.out}/", file=sys.stderr)
 
