@@ -15,7 +15,7 @@ The RBF and GPyTorch fields are meshed exactly as hapticli's (the same grid arou
 coarse-to-fine sampling, marching cubes at 0 closed at the box, components no contact touches dropped), so
 differences come from the fields, not the meshing. Contacts are sampled uniformly by area with the exact face
 normals; "100 noisy" adds 1 mm (std per axis) to the positions and turns each normal by an angle of std 5 deg
-about a random perpendicular axis. Shapes: the accuracy table's seven (hapticli.evaluation.shapes) and four
+about a random perpendicular axis. Shapes: the accuracy table's seven (tests/support/shapes.py) and four
 procedural ones that no test uses, all at 0.15 m. Scores (Occupancy Networks, 100k samples per surface):
 Chamfer-L1 in % of the longest side, normal consistency, F-score at 1 % of the side, watertightness; time is
 each method's wall time over hapticli's on the same contacts in the same run (median over shapes).
@@ -46,9 +46,11 @@ import trimesh
 from hapticli.errors import HapticliError
 from hapticli.evaluation.metrics import Directed, fscore, surface_metrics
 from hapticli.evaluation.sampling import SurfaceSamples, sample_surface
-from hapticli.evaluation.shapes import LONGEST_SIDE, SHAPE_NAMES, load_shape, shared_dir
 from hapticli.meshing.surface import mesh_field
 from hapticli.reconstruction import ReconstructOptions, reconstruct
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the fixtures in tests/support
+from support.shapes import LONGEST_SIDE, SHAPE_NAMES, load_shape
 
 CONDITIONS = ("15", "50", "100", "100n", "1000", "10000")
 NOISE_POSITION, NOISE_ANGLE = 1e-3, np.radians(5.0)  # the "100 noisy" condition: 1 mm, 5 deg
@@ -88,7 +90,6 @@ class Shape:
 
 
 def load_shapes(names: list[str]) -> list[Shape]:
-    shared = shared_dir(Path(__file__))
     procedural = _procedural()
     shapes = []
     for name in names:
@@ -97,7 +98,7 @@ def load_shapes(names: list[str]) -> list[Shape]:
             mesh.apply_translation(-mesh.bounds.mean(axis=0))
             mesh.apply_scale(LONGEST_SIDE / float(mesh.extents.max()))
         else:
-            mesh = load_shape(name, shared).mesh
+            mesh = load_shape(name).mesh
         shapes.append(Shape(name, mesh))
     return shapes
 
