@@ -94,7 +94,7 @@ def _leaves(node) -> list[str]:
 
 
 def test_the_layout_names_only_topics_of_the_export_or_the_session(exported: dict[str, Path]) -> None:
-    shipped = json.loads(resources.files("hapticli.layouts").joinpath("session_results.json").read_text())
+    shipped = json.loads(resources.files("hapticli").joinpath("layouts", "session_results.json").read_text())
     assert json.loads(exported["layout"].read_text()) == shipped
     assert sorted(_leaves(shipped["layout"])) == sorted(shipped["configById"])
     available = set()

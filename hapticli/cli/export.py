@@ -81,7 +81,10 @@ def cmd(
     with atomic_output(output) as tmp:
         write_results(tmp, min(s.imu.t[0], s.joints.t[0]), contacts, mesh, trace)
     if layout_out is not None:
-        with atomic_output(layout_out) as tmp, resources.as_file(resources.files("hapticli.layouts") / LAYOUT) as src:
+        with (
+            atomic_output(layout_out) as tmp,
+            resources.as_file(resources.files("hapticli") / "layouts" / LAYOUT) as src,
+        ):
             shutil.copyfile(src, tmp)
     mesh_text = f", mesh of {len(mesh.faces)} triangles" if mesh is not None else ""
     progress(f"{output}: {len(contacts)} contacts{mesh_text}, detector channels of {len(ch.t)} samples")

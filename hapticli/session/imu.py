@@ -168,6 +168,32 @@ def _gravity_in_frame(path: Path, topic: str, acc_frame: np.ndarray, mode: str) 
     return up, mode == "included"
 
 
+def _matched(
+    path: Path, topic: str, msgs: list[Message], layout: tuple[str, ...], names: tuple[str, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities (NaN where left out) of `names` from messages that share one list of
+    names, `layout`; a joint of `names` missing from it is an error naming it."""
+    index = {n: i for i, n in enumerate(layout)}
+    missing = [n for n in names if n not in index]
+    if missing:
+        at = stamp_ns(msgs[0].msg.header.stamp) / 1e9
+        raise InputError(
+            f"{path}: {topic} has no joint {missing[0]!r} (of the arm's {', '.join(names)}); "
+            f"its message at {at:.3f} s names {', '.join(layout)}"
+        )
+    pos = [m.msg.position for m in msgs]
+    vel = [m.msg.velocity for m in msgs]
+    if any(len(p) != len(layout) for p in pos) or any(len(v) not in (0, len(layout)) for v in vel):
+        raise InputError(f"{path}: {topic}: a message's positions or velocities do not match its {len(layout)} names")
+    idx = [index[n] for n in names]
+    velocity = np.full((len(msgs), len(names)), np.nan)
+    given = [k for k, v in enumerate(vel) if len(v)]
+    if given:
+        rows = vel if len(given) == len(msgs) else [vel[k] for k in given]
+        velocity[given] = np.array(rows, float).reshape(len(given), len(layout))[:, idx]
+    return np.array(pos, float).reshape(len(msgs), len(layout))[:, idx], velocity
+
+
 def joint_arrays(
     path: Path, msgs: Sequence[Message], names: tuple[str, ...] | None
 ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
@@ -192,29 +218,9 @@ def joint_arrays(
     velocity = np.full((len(msgs), len(names)), np.nan)
     kept = np.zeros(len(msgs), dtype=bool)
     for layout, ks in layouts.items():
-        index = {n: i for i, n in enumerate(layout)}
-        if not any(n in index for n in names):
-            continue  # another publisher's joints
-        missing = [n for n in names if n not in index]
-        if missing:
-            at = stamp_ns(msgs[ks[0]].msg.header.stamp) / 1e9
-            raise InputError(
-                f"{path}: {topic} has no joint {missing[0]!r} (of the arm's {', '.join(names)}); "
-                f"its message at {at:.3f} s names {', '.join(layout)}"
-            )
-        pos = [msgs[k].msg.position for k in ks]
-        vel = [msgs[k].msg.velocity for k in ks]
-        if any(len(p) != len(layout) for p in pos) or any(len(v) not in (0, len(layout)) for v in vel):
-            raise InputError(
-                f"{path}: {topic}: a message's positions or velocities do not match its {len(layout)} names"
-            )
-        idx = [index[n] for n in names]
-        position[ks] = np.array(pos, float).reshape(len(ks), len(layout))[:, idx]
-        given = [k for k, v in zip(ks, vel, strict=True) if len(v)]
-        if given:
-            rows = vel if len(given) == len(ks) else [msgs[k].msg.velocity for k in given]
-            velocity[given] = np.array(rows, float).reshape(len(given), len(layout))[:, idx]
-        kept[ks] = True
+        if any(n in layout for n in names):  # else another publisher's joints
+            position[ks], velocity[ks] = _matched(path, topic, [msgs[k] for k in ks], layout, names)
+            kept[ks] = True
     if not kept.any():
         found = sorted({n for layout in layouts for n in layout})
         raise InputError(
