@@ -99,7 +99,7 @@ def recover(broken: str | os.PathLike[str], fixed: str | os.PathLike[str]) -> Re
             raise InputError(f"{src}: no readable MCAP header; nothing to recover")
         try:
             with atomic_output(fixed) as tmp, open(tmp, "wb") as out:
-                writer = Writer(out, compression=CompressionType.ZSTD)
+                writer = Writer(out, compression=CompressionType.ZSTD, enable_data_crcs=True)
                 writer.start(profile=first.profile, library=first.library)
                 _copy(records, f, _Copier(writer, result))
                 writer.finish()

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from hapticli.cli.main import cli
@@ -49,8 +50,6 @@ def _one_line_error(args: list[str]) -> str:
 
 def test_the_writer_stores_every_crc(recorded: Path) -> None:
     """What the checks rely on: chunk CRCs, the data section's and the summary's, all non-zero."""
-    from mcap.stream_reader import StreamReader
-
     with open(recorded, "rb") as f:
         records = list(StreamReader(f, emit_chunks=True).records)
     chunks = [r for r in records if type(r).__name__ == "Chunk"]
@@ -132,6 +131,9 @@ def test_recover_saves_the_intact_chunks_of_a_damaged_session(recorded: Path, tm
     assert result.torn_chunks == 1
     whole, saved = load_session(recorded), load_session(fixed)
     assert 0 < len(saved.imu.t) < len(whole.imu.t)
+    with open(fixed, "rb") as f:  # and the saved file is as protected as a recorded one
+        (data_end,) = [r for r in StreamReader(f).records if type(r).__name__ == "DataEnd"]
+    assert data_end.data_section_crc
 
 
 def test_a_damaged_metadata_record_is_refused(recorded: Path, tmp_path: Path) -> None:
