@@ -27,3 +27,16 @@ class HardwareError(HapticliError):
     """A drive, bus or sensor that fails, does not answer or reports a fault."""
 
     exit_code = 4
+
+
+class OutputError(HapticliError):
+    """An output that may not or cannot be written (an input of the same command, a full disk, no permission)."""
+
+    exit_code = 2
+
+
+class Terminated(BaseException):
+    """SIGTERM while an output is being written: raised so that the temporary file is removed on the way out
+    (a BaseException, like KeyboardInterrupt, so that no `except Exception` stops it)."""
+
+    exit_code = 143  # 128 + SIGTERM

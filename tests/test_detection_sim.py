@@ -244,11 +244,12 @@ def test_cli_writes_ply_csv_and_stdout_and_the_plot(rec, session_file, tmp_path)
     assert ((contacts.confidence > 0) & (contacts.confidence <= 1)).all()
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert _cli("detect", session_file, "-o", csv).exit_code == 0
-    assert csv.read_text().splitlines()[0] == "x,y,z,nx,ny,nz,t,confidence"
+    checksum, header = csv.read_text().splitlines()[:2]  # hapticli's files carry a CRC-32 comment line first
+    assert checksum.startswith("# hapticli crc32 ") and header == "x,y,z,nx,ny,nz,t,confidence"
     np.testing.assert_allclose(read_contacts(csv).points, contacts.points, atol=1e-8)
     stdout = _cli("detect", session_file, "-o", "-")
-    assert stdout.exit_code == 0 and stdout.stdout.splitlines()[0] == "x,y,z,nx,ny,nz,t,confidence"
-    assert len(stdout.stdout.splitlines()) == 1 + len(contacts)
+    assert stdout.exit_code == 0 and stdout.stdout.splitlines()[1] == "x,y,z,nx,ny,nz,t,confidence"
+    assert len(stdout.stdout.splitlines()) == 2 + len(contacts)
     # --min-confidence drops the contact whose pad rested on its rim
     strict = tmp_path / "strict.csv"
     assert _cli("detect", session_file, "-o", strict, "--min-confidence", "0.5").exit_code == 0

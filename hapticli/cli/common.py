@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import functools
 import logging
+import os
+import signal
 import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
 
 import click
 
-from hapticli.errors import HapticliError
+from hapticli.errors import HapticliError, OutputError, Terminated
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -29,7 +31,8 @@ def setup_logging(verbosity: int, quiet: bool) -> None:
 
 
 def handle_errors(func: F) -> F:
-    """Run a command body; a HapticliError becomes 'error: ...' on stderr and its exit code."""
+    """Run a command body; a HapticliError becomes 'error: ...' on stderr and its exit code. An OSError that
+    no layer named (they name the file they write, see hapticli.io.outputs) is one line all the same."""
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -38,9 +41,19 @@ def handle_errors(func: F) -> F:
         except HapticliError as exc:
             click.echo(f"error: {exc}", err=True)
             sys.exit(exc.exit_code)
+        except BrokenPipeError:  # the reader of stdout went away (`| head`): nothing to say to anyone
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            sys.exit(128 + signal.SIGPIPE)
+        except OSError as exc:
+            name = f"{exc.filename}: " if exc.filename else ""
+            click.echo(f"error: {name}{exc.strerror or exc}", err=True)
+            sys.exit(OutputError.exit_code)
         except KeyboardInterrupt:
             click.echo("error: interrupted", err=True)
             sys.exit(130)
+        except Terminated:
+            click.echo("error: terminated (SIGTERM)", err=True)
+            sys.exit(Terminated.exit_code)
 
     return wrapper  # type: ignore[return-value]
 

@@ -1,48 +1,35 @@
 """Oriented contacts on disk: PLY (x y z nx ny nz t confidence) and CSV with a header.
 
 PLY is what MeshLab, CloudCompare and Open3D read; CSV is for shell pipelines. Readers accept ASCII and
-binary PLY with any extra vertex properties (kept in `extra`, ignored by reconstruction), and CSV whose
-header names at least x,y,z,nx,ny,nz. Units are metres, the frame is the robot's base frame.
+binary PLY with the vertex element anywhere among others and any extra vertex properties (kept in `extra`,
+ignored by reconstruction), and CSV whose header names at least x,y,z,nx,ny,nz; normals may also be named
+normal_x, normal_y, normal_z (PCL, Open3D). They refuse what does not add up (hapticli.io.ply's rules, a
+column named twice, a row of the wrong length, a value that is not finite, a confidence outside 0..1) and,
+in files hapticli wrote, any byte changed or cut (hapticli.io.checksum). Units are metres, the frame is
+the robot's base frame.
 """
 
 from __future__ import annotations
 
 import csv
-import io
 import logging
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
 
 import numpy as np
 
 from hapticli.errors import InputError
+from hapticli.io import ply
 from hapticli.io.atomic import atomic_output
+from hapticli.io.checksum import comment_lines, sealed, verify
+from hapticli.io.outputs import CONTACT_SUFFIXES
 
 log = logging.getLogger(__name__)
 
 REQUIRED = ("x", "y", "z", "nx", "ny", "nz")
 OPTIONAL = ("t", "confidence")
-
-_PLY_TYPES = {
-    "char": "i1",
-    "int8": "i1",
-    "uchar": "u1",
-    "uint8": "u1",
-    "short": "i2",
-    "int16": "i2",
-    "ushort": "u2",
-    "uint16": "u2",
-    "int": "i4",
-    "int32": "i4",
-    "uint": "u4",
-    "uint32": "u4",
-    "float": "f4",
-    "float32": "f4",
-    "double": "f8",
-    "float64": "f8",
-}
+ALIASES = {"normal_x": "nx", "normal_y": "ny", "normal_z": "nz"}
 
 
 @dataclass
@@ -73,13 +60,30 @@ class Contacts:
         )
 
 
+def _canonical(names: list[str], where: str) -> list[str]:
+    """Column names with the normals' aliases replaced; a column named twice (either way) is an error."""
+    out = [ALIASES.get(n, n) for n in names]
+    for i, name in enumerate(out):
+        if name in out[:i]:
+            first = names[out.index(name)]
+            raise InputError(f"{where}: column {name} given twice ({first!r} and {names[i]!r})")
+    return out
+
+
 def _from_columns(columns: dict[str, np.ndarray], where: str) -> Contacts:
     missing = [c for c in REQUIRED if c not in columns]
     if missing:
         raise InputError(
             f"{where}: missing column(s) {','.join(missing)} (found {','.join(columns) or 'none'}; "
-            f"need {','.join(REQUIRED)})"
+            f"need {','.join(REQUIRED)}; normals may be named normal_x,normal_y,normal_z)"
         )
+    for name in REQUIRED + OPTIONAL:
+        if name in columns and not np.isfinite(columns[name]).all():
+            rows = np.flatnonzero(~np.isfinite(columns[name]))
+            raise InputError(f"{where}: {name} is NaN or infinite in contact(s) {_rows(rows)}")
+    if "confidence" in columns and ((columns["confidence"] < 0) | (columns["confidence"] > 1)).any():
+        rows = np.flatnonzero((columns["confidence"] < 0) | (columns["confidence"] > 1))
+        raise InputError(f"{where}: confidence outside 0..1 in contact(s) {_rows(rows)}")
     points = np.column_stack([columns[c] for c in REQUIRED[:3]]).astype(float)
     normals = np.column_stack([columns[c] for c in REQUIRED[3:]]).astype(float)
     extra = {k: np.asarray(v, dtype=float) for k, v in columns.items() if k not in REQUIRED + OPTIONAL}
@@ -95,69 +99,46 @@ def _from_columns(columns: dict[str, np.ndarray], where: str) -> Contacts:
 
 
 def _read_ply(data: bytes, where: str) -> Contacts:
-    end = data.find(b"end_header")
-    if end < 0:
-        raise InputError(f"{where}: PLY header has no end_header")
-    body_start = data.index(b"\n", end) + 1
-    lines = data[:end].decode("ascii", errors="replace").splitlines()
-    fmt = None
-    elements: list[tuple[str, int, list[tuple[str, str]]]] = []
-    for line in lines[1:]:
-        words = line.split()
-        if not words or words[0] in ("comment", "obj_info"):
-            continue
-        if words[0] == "format":
-            fmt = words[1]
-        elif words[0] == "element":
-            elements.append((words[1], int(words[2]), []))
-        elif words[0] == "property":
-            if not elements:
-                raise InputError(f"{where}: PLY property before any element")
-            if words[1] == "list":
-                elements[-1][2].append((words[-1], "list"))
-            elif words[1] in _PLY_TYPES:
-                elements[-1][2].append((words[2], _PLY_TYPES[words[1]]))
-            else:
-                raise InputError(f"{where}: unknown PLY property type '{words[1]}'")
-    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
-        raise InputError(f"{where}: unknown PLY format '{fmt}'")
-    if not elements or elements[0][0] != "vertex":
-        raise InputError(f"{where}: PLY has no vertex element first")
-    _, count, props = elements[0]
-    if any(kind == "list" for _, kind in props):
+    header = ply.parse_header(data, where)
+    verify(data, header.comments, where)
+    vertex = next((e for e in header.elements if e.name == "vertex"), None)
+    if vertex is None:
+        found = ", ".join(e.name for e in header.elements) or "none"
+        raise InputError(f"{where}: PLY has no vertex element (elements: {found})")
+    if not vertex.scalar:
         raise InputError(f"{where}: PLY vertex element has list properties; expected scalar x y z nx ny nz")
-    body = data[body_start:]
-    if fmt == "ascii":
-        text = [line.split() for line in body.decode("ascii", errors="replace").splitlines() if line.strip()]
-        if len(text) < count or any(len(words) < len(props) for words in text[:count]):
-            raise InputError(f"{where}: PLY says {count} vertices but the body holds fewer")
-        try:
-            rows = np.array([[float(v) for v in words[: len(props)]] for words in text[:count]], dtype=float)
-        except ValueError as exc:
-            raise InputError(f"{where}: bad number in PLY body: {exc}") from None
-        rows = rows.reshape(count, len(props))
-        columns = {name: rows[:, i] for i, (name, _) in enumerate(props)}
-    else:
-        endian = "<" if fmt == "binary_little_endian" else ">"
-        dtype = np.dtype([(name, endian + kind) for name, kind in props])
-        if len(body) < dtype.itemsize * count:
-            raise InputError(f"{where}: PLY says {count} vertices but the file is truncated")
-        arr = np.frombuffer(body, dtype=dtype, count=count)
-        columns = {name: arr[name].astype(float) for name, _ in props}
-    return _from_columns(columns, where)
+    columns = ply.read_elements(data, header, where)["vertex"]
+    names = _canonical(list(columns), where)
+    return _from_columns(dict(zip(names, columns.values(), strict=True)), where)
 
 
-def _read_csv(text: str, where: str) -> Contacts:
-    rows = list(csv.reader(line for line in io.StringIO(text) if line.strip() and not line.startswith("#")))
-    if not rows:
-        raise InputError(f"{where}: empty file")
-    header = [h.strip().lower() for h in rows[0]]
-    if not any(h in REQUIRED for h in header):
-        raise InputError(f"{where}: CSV needs a header naming {','.join(REQUIRED)}, got '{','.join(rows[0])}'")
+def _read_csv(data: bytes, where: str) -> Contacts:
+    verify(data, comment_lines(data, b"#"), where)
     try:
-        values = np.array([[float(v) for v in row] for row in rows[1:]], dtype=float).reshape(-1, len(header))
-    except ValueError as exc:
-        raise InputError(f"{where}: bad CSV row: {exc}") from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{where}: not a PLY or CSV contacts file") from None
+    if not text.endswith("\n"):
+        raise InputError(f"{where}: the last line has no newline (truncated?)")
+    numbered = [(i, line) for i, line in enumerate(text.splitlines(), 1) if line.strip() and line[0] != "#"]
+    if not numbered:
+        raise InputError(f"{where}: no header line (only comments)")
+    try:  # line by line: a quote must not join lines into one field
+        rows = [next(csv.reader([line], strict=True)) for _, line in numbered]
+    except csv.Error as exc:
+        raise InputError(f"{where}: bad CSV line ({exc})") from None
+    header = [h.strip().lower() for h in rows[0]]
+    if not any(ALIASES.get(h, h) in REQUIRED for h in header):
+        raise InputError(f"{where}: CSV needs a header naming {','.join(REQUIRED)}, got '{','.join(rows[0])}'")
+    header = _canonical(header, where)
+    values = np.empty((len(rows) - 1, len(header)))
+    for k, ((number, _), row) in enumerate(zip(numbered[1:], rows[1:], strict=True)):
+        if len(row) != len(header):
+            raise InputError(f"{where}: line {number} has {len(row)} values, the header names {len(header)} columns")
+        try:
+            values[k] = [float(v) for v in row]
+        except ValueError as exc:
+            raise InputError(f"{where}: bad CSV row at line {number}: {exc}") from None
     return _from_columns({h: values[:, i] for i, h in enumerate(header)}, where)
 
 
@@ -175,11 +156,7 @@ def read_contacts(path: str | Path) -> Contacts:
         raise InputError(f"{where}: empty file")
     if data.startswith(b"ply"):
         return _read_ply(data, where)
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise InputError(f"{where}: not a PLY or CSV contacts file") from None
-    return _read_csv(text, where)
+    return _read_csv(data, where)
 
 
 def _columns(contacts: Contacts) -> dict[str, np.ndarray]:
@@ -192,36 +169,37 @@ def _columns(contacts: Contacts) -> dict[str, np.ndarray]:
     return cols
 
 
-def write_contacts_csv(stream: IO[str], contacts: Contacts) -> None:
+def contacts_csv(contacts: Contacts) -> bytes:
+    """The CSV file's bytes: a checksum line, the header, a row per contact."""
     cols = _columns(contacts)
-    stream.write(",".join(cols) + "\n")
-    for row in np.column_stack(list(cols.values())) if len(contacts) else []:
-        stream.write(",".join(f"{v:.9g}" for v in row) + "\n")
+    rows = np.column_stack(list(cols.values())) if len(contacts) else []
+    lines = [",".join(cols)] + [",".join(f"{v:.9g}" for v in row) for row in rows]
+    return sealed("#", b"", ("\n".join(lines) + "\n").encode())
+
+
+def contacts_ply(contacts: Contacts) -> bytes:
+    """The binary little-endian PLY file's bytes (doubles), with a checksum line in its header."""
+    cols = _columns(contacts)
+    header = ["comment hapticli oriented contacts (metres)", f"element vertex {len(contacts)}"]
+    header += [f"property double {name}" for name in cols]
+    header.append("end_header\n")
+    body = np.column_stack(list(cols.values())).astype("<f8") if len(contacts) else np.empty(0, "<f8")
+    return sealed("comment", b"ply\nformat binary_little_endian 1.0\n", "\n".join(header).encode() + body.tobytes())
 
 
 def write_contacts(path: str | Path, contacts: Contacts) -> None:
-    """Binary little-endian PLY (doubles), or CSV when the name ends in .csv, or CSV on stdout for '-'."""
+    """Binary little-endian PLY for .ply, CSV for .csv, CSV on stdout for '-'."""
     if str(path) == "-":
-        write_contacts_csv(sys.stdout, contacts)
+        sys.stdout.flush()
+        sys.stdout.buffer.write(contacts_csv(contacts))
+        sys.stdout.buffer.flush()
         return
+    suffix = Path(path).suffix.lower()
+    if suffix not in CONTACT_SUFFIXES:
+        raise InputError(f"{path}: contacts are written as {' or '.join(CONTACT_SUFFIXES)}, not {suffix or '...'}")
+    data = contacts_csv(contacts) if suffix == ".csv" else contacts_ply(contacts)
     with atomic_output(path) as tmp:
-        if str(path).lower().endswith(".csv"):
-            with open(tmp, "w", encoding="utf-8", newline="") as f:
-                write_contacts_csv(f, contacts)
-            return
-        cols = _columns(contacts)
-        header = [
-            "ply",
-            "format binary_little_endian 1.0",
-            "comment hapticli oriented contacts (metres)",
-            f"element vertex {len(contacts)}",
-        ]
-        header += [f"property double {name}" for name in cols]
-        header.append("end_header\n")
-        body = np.column_stack(list(cols.values())).astype("<f8") if len(contacts) else np.empty(0, "<f8")
-        with open(tmp, "wb") as f:
-            f.write("\n".join(header).encode("ascii"))
-            f.write(body.tobytes())
+        tmp.write_bytes(data)
 
 
 def clean_contacts(contacts: Contacts, where: str, merge_tol: float = 1e-9) -> Contacts:

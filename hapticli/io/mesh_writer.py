@@ -9,15 +9,14 @@ import trimesh
 
 from hapticli.errors import InputError
 from hapticli.io.atomic import atomic_output
-
-MESH_FORMATS = (".stl", ".ply")
+from hapticli.io.outputs import MESH_SUFFIXES
 
 
 def check_mesh_path(path: str | Path) -> str:
     """The output format from the file name; fail before any work is done if it is unknown."""
     suffix = Path(path).suffix.lower()
-    if suffix not in MESH_FORMATS:
-        raise InputError(f"{path}: unknown mesh format '{suffix}' (use .stl or .ply)")
+    if suffix not in MESH_SUFFIXES:
+        raise InputError(f"{path}: unknown mesh format '{suffix}' (use {', '.join(MESH_SUFFIXES)})")
     return suffix[1:]
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,8 @@ def load_mesh(path: str | os.PathLike[str]) -> trimesh.Trimesh:
 
 def mesh_from_bytes(data: bytes, file_type: str, name: str) -> trimesh.Trimesh:
     """Parse mesh bytes (e.g. a session's reference.stl attachment); `name` is what errors call the source."""
+    if file_type == "stl":
+        _check_stl(data, name)
     try:
         loaded = trimesh.load(io.BytesIO(data), file_type=file_type, process=True)
     except Exception as exc:  # trimesh's parsers raise anything from ValueError to struct.error
@@ -45,3 +48,18 @@ def mesh_from_bytes(data: bytes, file_type: str, name: str) -> trimesh.Trimesh:
     if loaded.area <= 0.0:
         raise InputError(f"{name}: the mesh has zero surface area (all triangles degenerate)")
     return loaded
+
+
+def _check_stl(data: bytes, name: str) -> None:
+    """Binary STL (80-byte header, triangle count, 50 bytes per triangle) or ASCII text: trimesh takes
+    anything of the wrong size for ASCII and guesses its encoding, so garbage is refused here first."""
+    count = struct.unpack_from("<I", data, 80)[0] if len(data) >= 84 else None
+    if count is not None and len(data) == 84 + 50 * count:
+        return
+    try:
+        text = data.decode("ascii")
+    except UnicodeDecodeError:
+        size = f"{len(data)} bytes is not a binary STL's size" + ("" if count is None else f" for {count} triangles")
+        raise InputError(f"{name}: not an STL file ({size}, and not ASCII text)") from None
+    if not text.lstrip().lower().startswith("solid"):
+        raise InputError(f"{name}: not an STL file (not a binary STL's size, and ASCII STL starts with 'solid')")
