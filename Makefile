@@ -18,7 +18,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 ## demo: the simulated pipeline end to end (record, detect, reconstruct with and without normals, evaluate)
 demo: $(VENV)/.installed
 	@mkdir -p $(OUT)
-	$(BIN)/hapticli record --sim stairs --seed 0 -o $(OUT)/stairs.mcap
+	$(BIN)/hapticli record --sim stairs --seed 0 --force -o $(OUT)/stairs.mcap
 	$(BIN)/hapticli detect $(OUT)/stairs.mcap -o $(OUT)/stairs_contacts.ply --plot $(OUT)/stairs_signals.png
 	$(BIN)/hapticli reconstruct $(OUT)/stairs_contacts.ply -o $(OUT)/stairs.stl --depth $(DEPTH) \
 		--contour $(OUT)/stairs_contour.png
@@ -60,7 +60,7 @@ paper: $(VENV)/.installed
 ## sample-data: regenerate sample_data/ (default simulated sessions, their contacts and reference meshes)
 sample-data: $(VENV)/.installed
 	for obj in stairs halfpipe; do \
-		$(BIN)/hapticli record --sim $$obj --seed 0 -o sample_data/$$obj.mcap && \
+		$(BIN)/hapticli record --sim $$obj --seed 0 --force -o sample_data/$$obj.mcap && \
 		$(BIN)/hapticli detect sample_data/$$obj.mcap -o sample_data/$${obj}_contacts.ply && \
 		$(BIN)/hapticli info sample_data/$$obj.mcap --reference sample_data/$$obj.stl > /dev/null || exit 1; \
 	done

@@ -100,7 +100,20 @@ def record(out_dir: Path, seeds: list[int], arm6_contacts: int, realtime: bool) 
     paths = []
     for obj, arm, n, seed in jobs:
         path = out_dir / f"{obj}_{arm}_seed{seed}{'_realtime' if realtime else ''}.mcap"
-        cmd = [sys.executable, "-m", "hapticli", "-q", "record", "--sim", obj, "--seed", str(seed), "-o", str(path)]
+        cmd = [
+            sys.executable,
+            "-m",
+            "hapticli",
+            "-q",
+            "record",
+            "--sim",
+            obj,
+            "--seed",
+            str(seed),
+            "--force",
+            "-o",
+            str(path),
+        ]
         cmd += ["--realtime"] if realtime else ["--lockstep"]
         cmd += [] if arm == "planar4" else ["--arm", arm]
         cmd += [] if n is None else ["--contacts", str(n)]

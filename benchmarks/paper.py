@@ -82,7 +82,7 @@ def record(path: Path, arm: ArmConfig, sim: SimConfig, mesh: trimesh.Trimesh, pl
     if path.exists():
         return
     partial = path.with_suffix(".partial")
-    summary = record_simulated(partial, arm, sim, mesh, plan)
+    summary = record_simulated(partial, arm, sim, mesh, plan, replace=True)  # an interrupted run's partial
     if summary.fault is not None:
         raise summary.fault
     partial.replace(path)

@@ -40,6 +40,7 @@ def record(out: Path, bench: str, obj: str, arm: str, contacts: int | None, seed
         f"--{bench}",
         "--seed",
         str(seed),
+        "--force",
         "-o",
         str(path),
     ]

@@ -98,8 +98,9 @@ def test_sigkill_mid_write_loses_at_most_the_last_second(tmp_path: Path) -> None
 
 
 def _chunked_session(path: Path, chunks: int, per_chunk: int) -> list[tuple[int, int]]:
-    """A complete session whose chunks hold `per_chunk` IMU frames each; (offset, length) of each chunk."""
-    with SessionWriter(path, {"arm": {"name": "planar4"}}) as w:
+    """A complete session whose chunks hold `per_chunk` IMU frames each; (offset, length) of each chunk (the
+    writer's own flushes, every FLUSH_PERIOD of session time, are put off beyond the session's end)."""
+    with SessionWriter(path, {"arm": {"name": "planar4"}}, flush_period=3600.0) as w:
         for i in range(chunks * per_chunk):
             w.write_imu(_imu_frame(i))
             if (i + 1) % per_chunk == 0:

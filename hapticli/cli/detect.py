@@ -10,6 +10,7 @@ import click
 from hapticli.cli.common import handle_errors, progress
 from hapticli.detection.batch import detect_session
 from hapticli.io.contacts import write_contacts
+from hapticli.io.outputs import CONTACT_SUFFIXES, FIGURE_SUFFIXES, Output, check_outputs
 from hapticli.session.reader import load_session
 
 log = logging.getLogger(__name__)
@@ -44,7 +45,7 @@ def _radians(value: float | None) -> float | None:
 @click.option(
     "--plot",
     "plot_path",
-    type=click.Path(dir_okay=False),
+    type=click.Path(),
     metavar="FIG.png",
     help="Also draw both channels with the make/break instants (paper Fig. 6).",
 )
@@ -61,6 +62,9 @@ def cmd(
     plot_path: str | None,
 ) -> None:
     """Detect contacts in SESSION and write them as an oriented point cloud."""
+    check_outputs(
+        [Output("-o", output, CONTACT_SUFFIXES, stream=True), Output("--plot", plot_path, FIGURE_SUFFIXES)], [session]
+    )
     s = load_session(session, require=("imu", "joints"))
     overrides = {
         "accel_make": accel_threshold,

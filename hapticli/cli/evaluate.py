@@ -22,9 +22,10 @@ from hapticli.evaluation.support import AxisPlane, SupportPlane
 from hapticli.io.atomic import atomic_output
 from hapticli.io.mesh_writer import save_mesh
 from hapticli.io.meshes import load_mesh, mesh_from_bytes
+from hapticli.io.outputs import FIGURE_SUFFIXES, Output, check_outputs
 from hapticli.meshing.surface import HalfSpace
 
-FIGURE_FORMATS = (".png", ".svg", ".pdf")
+ERROR_MESH_SUFFIXES = (".ply",)  # STL cannot hold colours
 
 
 def parse_transform(text: str) -> np.ndarray:
@@ -123,10 +124,10 @@ def load_reference(path: Path) -> Reference:
     help="Section plane for 2-D profile metrics, e.g. 'y=0' (default for a planar session: the arm's).",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
-@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), help="Overlay figure (.png, .svg or .pdf).")
+@click.option("--plot", type=click.Path(path_type=Path), help="Overlay figure (.png, .svg or .pdf).")
 @click.option(
     "--error-mesh",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),
     help="PLY of MESH coloured by distance to the reference (and a 'distance' vertex property).",
 )
 @handle_errors
@@ -159,10 +160,10 @@ def cmd(
     tau_relative = parse_fraction(tau_rel_text, "--tau-relative")
     transform = parse_transform(transform_text) if transform_text is not None else None
     plane = AxisPlane.from_half_space(section_plane) if section_plane is not None else None
-    if plot is not None and plot.suffix.lower() not in FIGURE_FORMATS:
-        raise InputError(f"--plot: {plot} must end in {', '.join(FIGURE_FORMATS)}")
-    if error_mesh is not None and error_mesh.suffix.lower() != ".ply":
-        raise InputError(f"--error-mesh: {error_mesh} must be a .ply file (STL cannot hold colours)")
+    check_outputs(
+        [Output("--plot", plot, FIGURE_SUFFIXES), Output("--error-mesh", error_mesh, ERROR_MESH_SUFFIXES)],
+        [mesh, reference],
+    )
 
     reconstruction = load_mesh(mesh)
     ref = load_reference(reference)

@@ -10,6 +10,7 @@ import click
 from hapticli.cli.common import handle_errors, progress
 from hapticli.errors import InputError
 from hapticli.io.atomic import atomic_output
+from hapticli.io.outputs import Output, check_outputs
 
 SKETCH = "hapticli_bno055"
 
@@ -28,6 +29,7 @@ def firmware(directory: Path, force: bool) -> None:
         raise InputError(f"{existing[0]} exists (use --force to overwrite)")
     if directory.exists() and not directory.is_dir():
         raise InputError(f"{directory} is not a directory")
+    check_outputs(Output("DIRECTORY", target / f.name, (Path(f.name).suffix,)) for f in files)
     for f in files:
         with atomic_output(target / f.name) as tmp:
             tmp.write_bytes(f.read_bytes())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 
 import click
@@ -36,6 +37,17 @@ def parse_fraction(text: str, what: str) -> float:
     if not 0.0 < value <= 1.0:
         raise InputError(f"{what}: {text!r} must lie in (0, 100%]")
     return value
+
+
+class FiniteFloat(click.FloatRange):
+    """A float in a range that is also finite: click's FloatRange lets `nan` through (every comparison with
+    it is false) and `inf` past an open end."""
+
+    def convert(self, value, param, ctx):  # type: ignore[override]
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return number
 
 
 class Vector3(click.ParamType):

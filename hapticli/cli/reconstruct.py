@@ -14,6 +14,7 @@ from hapticli.errors import InputError
 from hapticli.gpis.kernels import KERNELS
 from hapticli.gpis.model import PRIORS
 from hapticli.io.mesh_writer import check_mesh_path, save_mesh
+from hapticli.io.outputs import FIGURE_SUFFIXES, MESH_SUFFIXES, Output, check_outputs
 from hapticli.reconstruction import DENSE_LIMIT, METHODS, ReconstructOptions
 from hapticli.reconstruction import reconstruct as run_reconstruct
 
@@ -69,11 +70,12 @@ from hapticli.reconstruction import reconstruct as run_reconstruct
 @handle_errors
 def reconstruct(input_path: str, output: str, contour_path: str | None, **kw) -> None:
     """Reconstruct a watertight mesh from oriented contacts (PLY or CSV; '-' reads CSV from stdin)."""
+    check_outputs(
+        [Output("-o", output, MESH_SUFFIXES), Output("--contour", contour_path, FIGURE_SUFFIXES)], [input_path]
+    )
     fmt = check_mesh_path(output)
     if kw["variance"] and fmt != "ply":
         raise InputError("--variance is written as a vertex property: use a .ply output")
-    if contour_path and not contour_path.lower().endswith((".png", ".svg")):
-        raise InputError(f"{contour_path}: --contour writes .png or .svg")
     for name in ("margin", "value_noise", "normal_noise"):
         if kw[name] <= 0:
             raise InputError(f"--{name.replace('_', '-')} must be positive, got {kw[name]}")

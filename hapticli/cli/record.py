@@ -9,8 +9,10 @@ from pathlib import Path
 import click
 
 from hapticli.cli.common import handle_errors, progress
-from hapticli.config.arm import ArmConfig, load_arm
+from hapticli.cli.options import FiniteFloat
+from hapticli.config.arm import SHIPPED_ARMS, ArmConfig, load_arm
 from hapticli.errors import InputError
+from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_new_file, check_outputs
 from hapticli.record.plan import DEFAULT_APPROACH_SPEED, Plan, load_plan
 from hapticli.record.recorder import RecordSummary
 from hapticli.record.session import record_session
@@ -43,7 +45,10 @@ def _plan(
 
 
 def _finish(output: str, summary: RecordSummary) -> None:
-    click.echo(f"{output}: {summary.line()}")
+    if not summary.imu_samples and not summary.joint_samples:
+        click.echo(f"{output}: not written: nothing was recorded ({summary.line()})")
+    else:
+        click.echo(f"{output}: {summary.line()}")
     if summary.fault is not None:
         raise summary.fault
     if summary.stopped:
@@ -56,7 +61,7 @@ def _finish(output: str, summary: RecordSummary) -> None:
     "-o",
     "--output",
     required=True,
-    type=click.Path(dir_okay=False),
+    type=click.Path(),
     help="Session file to write (MCAP, ROS 2 profile).",
 )
 @click.option(
@@ -98,12 +103,13 @@ def _finish(output: str, summary: RecordSummary) -> None:
 )
 @click.option(
     "--time-scale",
-    type=float,
+    type=FiniteFloat(min=0, min_open=True),
     help="Real-time bench: simulated seconds per wall second (implies --realtime; default: the sim file's).",
 )
 @click.option("--can-interface", help="python-can interface, instead of the arm file's.")
 @click.option("--can-channel", help="CAN channel, instead of the arm file's.")
 @click.option("--port", help="Serial port (any pyserial URL) of the sensor, instead of the arm file's.")
+@click.option("--force", is_flag=True, help="Replace OUTPUT if it exists (once the new session holds a sample).")
 @handle_errors
 def cmd(
     output: str,
@@ -119,6 +125,7 @@ def cmd(
     can_interface: str | None,
     can_channel: str | None,
     port: str | None,
+    force: bool,
 ) -> None:
     """Drive the arm along approach rays, stop on contact, record everything to OUTPUT.
 
@@ -127,14 +134,17 @@ def cmd(
                 hapticli record --sim part.stl --arm arm6 --contacts 100 -o session.mcap
     real arm:   hapticli record --arm my_arm.toml --plan plan.toml -o session.mcap
     """
+    inputs = [arm_name if arm_name not in SHIPPED_ARMS else None, plan_path, sim_config, sim_object, object_stl]
+    check_outputs([Output("-o", output, SESSION_SUFFIXES)], inputs)
+    check_new_file(output, replace=force)
     arm = load_arm(arm_name)
     stop = StopRequest()
     if sim_object is not None:
-        _record_sim(output, arm, sim_object, plan_path, contacts, sim_config, seed, time_scale, lockstep, stop)
+        _record_sim(output, arm, sim_object, plan_path, contacts, sim_config, seed, time_scale, lockstep, stop, force)
     else:
         if sim_config is not None or time_scale is not None or lockstep is not None:
             raise InputError("--sim-config, --time-scale and --lockstep/--realtime need --sim OBJECT")
-        _record_real(output, arm, plan_path, contacts, object_stl, seed, can_interface, can_channel, port, stop)
+        _record_real(output, arm, plan_path, contacts, object_stl, seed, can_interface, can_channel, port, stop, force)
 
 
 def _record_sim(
@@ -148,6 +158,7 @@ def _record_sim(
     time_scale: float | None,
     lockstep: bool | None,
     stop: StopRequest,
+    force: bool,
 ) -> None:
     from hapticli.sim.config import load_sim_config
     from hapticli.sim.session import record_simulated
@@ -171,7 +182,7 @@ def _record_sim(
         f"({'lock-step' if sim.lockstep else f'time scale {sim.time_scale:g}'}, seed {seed})"
     )
     with stop_on_signals(stop):
-        summary = record_simulated(output, arm, sim, mesh, plan, stop=stop, report=progress)
+        summary = record_simulated(output, arm, sim, mesh, plan, stop=stop, report=progress, replace=force)
     _finish(output, summary)
 
 
@@ -186,6 +197,7 @@ def _record_real(
     can_channel: str | None,
     port: str | None,
     stop: StopRequest,
+    force: bool,
 ) -> None:
     from hapticli.hardware.canopen_bus import CanOpenJointBus
     from hapticli.hardware.clock import WallClock
@@ -216,7 +228,9 @@ def _record_real(
         joints = CanOpenJointBus(arm, None, clock)
         try:
             with stop_on_signals(stop):
-                summary = record_session(output, arm, joints, sensor, clock, plan, stop=stop, report=progress)
+                summary = record_session(
+                    output, arm, joints, sensor, clock, plan, stop=stop, report=progress, replace=force
+                )
         finally:
             joints.close()
     finally:

@@ -11,6 +11,7 @@ import click
 from hapticli.cli.common import handle_errors
 from hapticli.errors import InputError
 from hapticli.io.atomic import atomic_output
+from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_outputs
 from hapticli.session.reader import load_session, read_reference_mesh
 from hapticli.session.recover import recover as recover_file
 from hapticli.session.schema import PARTS
@@ -29,6 +30,11 @@ def _print_summary(s: SessionSummary) -> None:
     click.echo(f"duration    {s.duration:.3f} s   ({_utc(s.start)} .. {_utc(s.end)})")
     share = 100.0 * s.lost_frames / (s.imu_frames + s.lost_frames) if s.imu_frames else 0.0
     click.echo(f"lost frames {s.lost_frames} of {s.imu_frames + s.lost_frames} IMU frames ({share:.2f} %)")
+    if s.duplicate_frames or s.reordered_frames or s.device_resets:
+        click.echo(
+            f"            {s.duplicate_frames} duplicate, {s.reordered_frames} reordered frames, "
+            f"{s.device_resets} device reset(s)"
+        )
     width = max([len(t.topic) for t in s.topics] + [5])
     twidth = max([len(t.msgtype) for t in s.topics] + [4])
     click.echo(f"\n{'topic':<{width}}  {'type':<{twidth}}  {'messages':>8}  {'rate/Hz':>8}")
@@ -57,12 +63,13 @@ def _print_summary(s: SessionSummary) -> None:
 @click.option(
     "--reference",
     "reference_out",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),
     help="Also write the session's reference mesh (its reference.stl attachment) to this STL file.",
 )
 @handle_errors
 def info(session: Path, as_json: bool, require: str, reference_out: Path | None) -> None:
     """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION.mcap."""
+    check_outputs([Output("--reference", reference_out, (".stl",))], [session])
     summary = summarize(session)
     if reference_out is not None:
         data = read_reference_mesh(session)
@@ -89,13 +96,14 @@ def info(session: Path, as_json: bool, require: str, reference_out: Path | None)
     "--output",
     "fixed",
     required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),
     help="The repaired MCAP file to write.",
 )
 @click.option("-v", "--verbose", is_flag=True, help="Also list the saved messages per topic.")
 @handle_errors
 def recover(broken: Path, fixed: Path, verbose: bool) -> None:
     """Rewrite every readable message of BROKEN.mcap (e.g. a killed recording) into a valid file."""
+    check_outputs([Output("-o", fixed, SESSION_SUFFIXES)], [broken])
     r = recover_file(broken, fixed)
     if r.complete:
         state = "the file had its footer"

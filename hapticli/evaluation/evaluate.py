@@ -11,9 +11,13 @@ from hapticli.evaluation.profile import profile_metrics, section_polylines
 from hapticli.evaluation.result import EvaluationResult, EvaluationSettings, MeshInfo
 from hapticli.evaluation.sampling import SurfaceSamples, sample_surface
 from hapticli.evaluation.volume import volumetric_iou
+from hapticli.memory import check_memory
 
 # Longest sides further apart than this factor look like a unit mix-up (mm vs m is 1000).
 SCALE_WARNING_RATIO = 10.0
+# Peak memory per surface sample of an evaluation (samples on both meshes, their normals, two k-d trees and
+# the distances): 216-232 bytes measured at 1e6 and 3e6 samples (peak RSS slope), with a margin.
+BYTES_PER_SAMPLE = 320
 
 
 def check_transform(matrix: np.ndarray) -> np.ndarray:
@@ -66,6 +70,7 @@ def evaluate_meshes(
     names: tuple[str, str] = ("reconstruction", "reference"),
 ) -> EvaluationResult:
     """Score `reconstruction` against `reference` (moved by settings.reference_transform first)."""
+    check_memory(BYTES_PER_SAMPLE * settings.samples, f"samples: {settings.samples} surface samples")
     reference = place_reference(reference, settings.reference_transform)
     rec_info, ref_info = MeshInfo.of(reconstruction, names[0]), MeshInfo.of(reference, names[1])
     warnings = _frame_warnings(rec_info, ref_info, settings)

@@ -151,10 +151,12 @@ class InPlaceOutput:
         if self._lock is None:
             return
         try:
-            with output_errors(self.path):
-                self.file.close()
-            if keep:
-                self.keep()
+            try:
+                with output_errors(self.path):
+                    self.file.close()
+            finally:  # what could be written is kept even if the last of it could not
+                if keep:
+                    self.keep()
         finally:
             if not self.kept:
                 self._part.unlink(missing_ok=True)

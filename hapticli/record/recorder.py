@@ -34,7 +34,7 @@ import numpy as np
 from hapticli.config.arm import ArmConfig
 from hapticli.detection.events import EventKind
 from hapticli.detection.streaming import StreamingDetector
-from hapticli.errors import HardwareError
+from hapticli.errors import HardwareError, OutputError
 from hapticli.hardware.clock import Clock
 from hapticli.hardware.joints import JointBus, JointSample
 from hapticli.hardware.sensor import ImuSample, SensorLink
@@ -233,12 +233,17 @@ class Recorder:
             summary.fault = exc
             self._event("fault", str(exc))
             self._halt_quietly()
+        except OutputError:  # the session cannot be written (a full disk): stop the arm, then report it
+            self._halt_quietly()
+            raise
         finally:
-            self._finish_streams()
+            with contextlib.suppress(OutputError):  # a writer that failed says so again at the next write
+                self._finish_streams()
         refresh()
         summary.imu_samples, summary.joint_samples = self._imu_count, self._joint_count
-        summary.lost_frames = self.sensor.stats.lost
-        self._event("end", f"{summary.line()}; {summary.imu_samples} IMU samples, {summary.lost_frames} lost frames")
+        frames = self.sensor.stats.sequence
+        summary.lost_frames = frames.lost
+        self._event("end", f"{summary.line()}; {summary.imu_samples} IMU samples, {frames}")
         return summary
 
     def _warm_up(self) -> None:
@@ -498,13 +503,18 @@ class Recorder:
         """Raise what the recording thread met, or a stop request (a second one even when not allowed)."""
         if self._fault is not None:
             raise self._fault
+        if isinstance(self._error, OutputError):
+            raise self._error
         if self._error is not None:
             raise RuntimeError("recording thread failed") from self._error
         if self.stop.requested and (allow_stop or self.stop.urgent):
             raise _Stopped
 
     def _event(self, kind: str, text: str) -> None:
-        self.writer.write_event(self.clock.now(), kind, text)
+        # a writer that failed (a full disk) raises again from every later write and from close(); here,
+        # on the way to stopping the arm, it must not stand in the way
+        with contextlib.suppress(OutputError):
+            self.writer.write_event(self.clock.now(), kind, text)
 
     # -- the recording thread ------------------------------------------------------------------------
 

@@ -65,16 +65,18 @@ def record_session(
     reference_stl: bytes | None = None,
     stop: StopRequest | None = None,
     report: Callable[[str], None] | None = None,
+    replace: bool = False,
 ) -> RecordSummary:
     """Record `plan` into the session file at `path`; the summary says how it went (and carries a fault).
     With a reference mesh (the simulated object) a plan without its own safe height travels over the
-    object's bounding box."""
+    object's bounding box. An existing file at `path` is refused unless `replace`, and replaced only by a
+    session that recorded samples: a run that fails before its first one leaves it untouched."""
     settings = settings or RecordSettings()
     if reference_stl is not None:
         reference = trimesh.load(trimesh.util.wrap_as_stream(reference_stl), file_type="stl")
         plan = plan.with_object(float(reference.bounds[1, 2]), STANDOFF)
     metadata = session_metadata(arm, plan, settings, sim_metadata)
-    with SessionWriter(path, metadata) as writer:
+    with SessionWriter(path, metadata, replace=replace) as writer:
         if reference_stl is not None:
             writer.attach_reference(reference_stl)
         # fixed thresholds for guarded moves (the detector's documented defaults): thresholds derived from a
@@ -85,4 +87,6 @@ def record_session(
         recorder = Recorder(
             arm, joints, sensor, writer, clock, detector, settings=settings, truth=truth, stop=stop, report=report
         )
-        return recorder.run(plan)
+        summary = recorder.run(plan)
+        writer.close(keep=writer.samples)
+        return summary

@@ -1,17 +1,24 @@
-"""SessionWriter: the recorder's MCAP (ROS 2 profile) output, safe against a killed process.
+"""SessionWriter: the recorder's MCAP (ROS 2 profile) output, safe against a killed process and a full disk.
 
 mcap's writer keeps the open chunk in memory, so a recorder killed with SIGKILL would lose everything
-since the last full chunk. A background thread therefore closes the chunk and flushes the file every
-`flush_period` wall-clock seconds (default 0.5 s) and fsyncs it, so that at most about that much is lost;
-`hapticli recover` rewrites what is on disk into a valid file. One lock serialises every write, because
-the recorder writes from its joint, sensor and plan threads.
+since the last full chunk. The chunk is therefore closed and handed to the OS whenever the messages
+written since the last flush span `flush_period` seconds of *session* time (FLUSH_PERIOD): the lock-step
+bench runs several times faster than real time, so a wall-clock period would lose several session
+seconds there. A background thread fsyncs the file every FSYNC_PERIOD wall seconds (and flushes what a
+quiet stream left open). A killed recorder so loses at most FLUSH_PERIOD of session time, and `hapticli
+recover` rewrites what is on disk into a valid file. One lock serialises every write, because the
+recorder writes from its joint, sensor and plan threads.
 
-The file is written in place (not through atomic_output): a recording that fails half-way keeps every
-message already recorded, and a killed one leaves a file that `recover` can repair.
+The file is written in place (hapticli.io.outputs.InPlaceOutput), not through atomic_output: under a
+hidden name until it holds a first sample, then at its own name, so that a recording that fails half-way
+keeps every message already recorded and a killed one leaves a file that `recover` can repair, while one
+that fails before its first sample leaves an existing file untouched. After a write error (a full disk)
+nothing more is written, not even the footer: the file ends where the disk did, and `recover` saves it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
@@ -26,12 +33,15 @@ from mcap.writer import CompressionType
 from mcap_ros2.writer import Writer as Ros2Writer
 
 from hapticli import __version__
-from hapticli.errors import HapticliError, InputError
+from hapticli.errors import OutputError
+from hapticli.io.outputs import InPlaceOutput
 from hapticli.session import cdr, schema
 from hapticli.session.schema import Topic, stamp, to_ns
 
-FLUSH_PERIOD = 0.5  # s of wall-clock time between flushes: the most a killed recorder loses (plus a flush)
+FLUSH_PERIOD = 0.25  # s of session time a chunk spans at most: what a killed recorder can lose
+FSYNC_PERIOD = 0.5  # s of wall-clock time between fsyncs (and flushes of a stream gone quiet)
 CHUNK_SIZE = 256 * 1024  # bytes; a chunk is also closed by every periodic flush
+SAMPLE_TOPICS = frozenset({schema.IMU.name, schema.JOINT_STATES.name})  # what makes a session worth keeping
 
 
 class ImuSampleLike(Protocol):
@@ -67,17 +77,18 @@ class SessionWriter:
         metadata: dict[str, dict[str, str]],
         flush_period: float = FLUSH_PERIOD,
         fsync: bool = True,
+        replace: bool = False,
     ) -> None:
+        """`flush_period` in session seconds; `replace`: an existing file at `path` may be replaced (it is
+        only once this session holds a sample)."""
         self.path = Path(path)
         records = {"hapticli": {"version": __version__}, **metadata}
         for name, record in records.items():
             bad = [k for k, v in record.items() if not isinstance(k, str) or not isinstance(v, str)]
             if bad:
                 raise ValueError(f"metadata {name!r}: keys and values must be strings, not {bad}")
-        try:
-            self._file = open(self.path, "wb")  # noqa: SIM115 (closed in close())
-        except OSError as exc:
-            raise InputError(f"cannot create session file {self.path}: {exc.strerror}") from None
+        self._output = InPlaceOutput(self.path, replace)
+        self._file = self._output.file
         self._ros = Ros2Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         # mcap_ros2's Writer has no flush(); the mcap Writer it wraps has (closes the chunk, flushes the file)
         self._mcap = self._ros._writer
@@ -86,7 +97,10 @@ class SessionWriter:
         self._counts: Counter[str] = Counter()
         self._dirty = False
         self._closed = False
-        self._failure: OSError | None = None  # a write error met by the flush thread, raised on the next call
+        self._failure: OSError | OutputError | None = None  # the first write error; nothing is written after it
+        self._flush_ns = round(flush_period * 1e9)
+        self._opened_ns: int | None = None  # stamp of the open chunk's first message (None: no open chunk)
+        self._samples = False  # a sample was written: the session is worth keeping
         self._calibration: tuple[int, ...] | None = None
         self._marker_id = 0
         self._fsync = fsync
@@ -98,12 +112,10 @@ class SessionWriter:
                 self._ros.add_metadata(name, record)
             self._flush()
         except OSError as exc:
-            self._file.close()
+            self._output.close(keep=False)
             raise self._disk_error(exc) from None
         self._stop = threading.Event()
-        self._flusher = threading.Thread(
-            target=self._flush_loop, args=(flush_period,), name="session-flush", daemon=True
-        )
+        self._flusher = threading.Thread(target=self._flush_loop, name="session-flush", daemon=True)
         self._flusher.start()
 
     # -- the recorder's calls ------------------------------------------------------------------------------
@@ -180,17 +192,25 @@ class SessionWriter:
         now = time.time_ns()
         with self._lock:
             self._check_open()
-            self._ros.add_attachment(now, now, schema.REFERENCE_ATTACHMENT, "model/stl", bytes(stl_bytes))
+            try:
+                self._ros.add_attachment(now, now, schema.REFERENCE_ATTACHMENT, "model/stl", bytes(stl_bytes))
+            except OSError as exc:
+                raise self._failed(exc) from None
             self._dirty = True
 
     def flush(self) -> None:
-        """Close the open chunk and hand everything to the OS now (the flush thread does this regularly)."""
+        """Close the open chunk and hand everything to the OS now (writing does this regularly)."""
         with self._lock:
             self._check_open()
             try:
                 self._flush()
             except OSError as exc:
-                raise self._disk_error(exc) from None
+                raise self._failed(exc) from None
+
+    @property
+    def samples(self) -> bool:
+        """Whether a sample (IMU frame or joint state) was written: what makes a session worth keeping."""
+        return self._samples
 
     @property
     def counts(self) -> dict[str, int]:
@@ -200,23 +220,29 @@ class SessionWriter:
 
     # -- life cycle ----------------------------------------------------------------------------------------
 
-    def close(self) -> None:
-        """Write the summary and footer; idempotent."""
+    def close(self, keep: bool = True) -> None:
+        """Write the summary and footer and put the file at its name; idempotent. `keep=False` (nothing
+        worth keeping was recorded) removes the file instead and leaves an existing one untouched. After a
+        write error no footer is written; the file is kept if it holds samples."""
         if self._closed:
             return
         self._stop.set()
         self._flusher.join()
         with self._lock:
             self._closed = True
+            keep = keep and (self._failure is None or self._samples)
             try:
-                self._ros.finish()
-                self._file.flush()
-                if self._fsync:
-                    os.fsync(self._file.fileno())
+                if keep and self._failure is None:
+                    self._ros.finish()
+                    self._file.flush()
+                    if self._fsync:
+                        os.fsync(self._file.fileno())
             except OSError as exc:
-                raise self._disk_error(exc) from None
+                self._failure = exc
             finally:
-                self._file.close()
+                self._output.close(keep=keep)
+            if self._failure is not None:
+                raise self._disk_error(self._failure)
 
     def __enter__(self) -> SessionWriter:
         return self
@@ -224,12 +250,28 @@ class SessionWriter:
     def __exit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
-        self.close()
+        if exc is None:
+            self.close()
+            return
+        with contextlib.suppress(OutputError):  # the error that ends the block is the one to report
+            self.close(keep=self._samples)
 
     # -- internals -----------------------------------------------------------------------------------------
 
-    def _disk_error(self, exc: OSError) -> HapticliError:
-        return HapticliError(f"cannot write session file {self.path}: {exc.strerror or exc}")
+    def _disk_error(self, exc: OSError | OutputError) -> OutputError:
+        reason = exc.strerror or str(exc) if isinstance(exc, OSError) else str(exc)
+        if not self._samples:
+            return OutputError(f"cannot write session file {self.path}: {reason}; nothing was recorded")
+        return OutputError(
+            f"cannot write session file {self.path}: {reason}; it keeps what was recorded until then: "
+            f"`hapticli recover {self.path} -o FIXED.mcap` saves it"
+        )
+
+    def _failed(self, exc: OSError | OutputError) -> OutputError:
+        """Remember the first write error (nothing is written after it) and make it one line."""
+        if self._failure is None:
+            self._failure = exc
+        return self._disk_error(self._failure)
 
     def _check_open(self) -> None:
         if self._closed:
@@ -243,6 +285,8 @@ class SessionWriter:
         topics it encodes; no topic goes both ways). Caller holds the lock."""
         self._check_open()
         try:
+            if self._opened_ns is not None and ns - self._opened_ns >= self._flush_ns:
+                self._flush()  # before, not after: the messages of one sample (one stamp) share a chunk
             if isinstance(msg, bytes):
                 channel = self._channels.get(topic.name)
                 if channel is None:
@@ -253,27 +297,40 @@ class SessionWriter:
                 self._ros.write_message(
                     topic.name, self._schemas[topic.msgtype], msg, log_time=ns, publish_time=ns, sequence=sequence
                 )
-        except OSError as exc:  # disk full, file system gone: the caller stops the arm and reports it
-            raise self._disk_error(exc) from None
-        self._counts[topic.name] += 1
-        self._dirty = True
+            self._counts[topic.name] += 1
+            self._dirty = True
+            self._samples = self._samples or topic.name in SAMPLE_TOPICS
+            if self._opened_ns is None:
+                self._opened_ns = ns
+        except (OSError, OutputError) as exc:  # disk full, file system gone: the caller stops the arm, reports it
+            raise self._failed(exc) from None
 
     def _flush(self) -> None:
+        """Close the chunk, hand it to the OS, and put the file at its name once it holds a sample."""
         self._mcap.flush()
         self._dirty = False
+        self._opened_ns = None
+        if self._samples:
+            self._output.keep()
 
-    def _flush_loop(self, period: float) -> None:
-        try:
-            while not self._stop.wait(period):
-                with self._lock:
-                    if self._closed or not self._dirty:
-                        continue
-                    self._flush()
-                if self._fsync:  # outside the lock: the disk's latency must not stall the recorder's threads
-                    os.fsync(self._file.fileno())
-        except OSError as exc:
+    def _flush_loop(self) -> None:
+        while not self._stop.wait(FSYNC_PERIOD):
             with self._lock:
-                self._failure = exc
+                if self._closed or self._failure is not None:
+                    return
+                try:
+                    if self._dirty:
+                        self._flush()
+                except (OSError, OutputError) as exc:
+                    self._failure = exc
+                    return
+            if self._fsync:  # outside the lock: the disk's latency must not stall the recorder's threads
+                try:
+                    os.fsync(self._file.fileno())
+                except OSError as exc:
+                    with self._lock:
+                        self._failure = self._failure or exc
+                    return
 
 
 def _calibration_msg(ns: int, calibration: tuple[int, ...]) -> dict[str, Any]:

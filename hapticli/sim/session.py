@@ -29,8 +29,10 @@ def record_simulated(
     *,
     stop: StopRequest | None = None,
     report: Callable[[str], None] | None = None,
+    replace: bool = False,
 ) -> RecordSummary:
-    """Record `plan` on the bench `sim` describes, with `mesh` (base frame) as the object, into `path`."""
+    """Record `plan` on the bench `sim` describes, with `mesh` (base frame) as the object, into `path`
+    (an existing file there only if `replace`, see record_session)."""
     settings = RecordSettings(retract_speed=sim.retract_speed)
     with simulated_bench(arm, sim, mesh=mesh) as bench:
         return record_session(
@@ -46,4 +48,5 @@ def record_simulated(
             reference_stl=bench.reference_stl(),
             stop=stop,
             report=report,
+            replace=replace,
         )
