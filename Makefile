@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 OUT    ?= out
 DEPTH  ?= 0.08   # the simulated objects' depth across the planar arm's plane (it cannot see it)
 
-.PHONY: demo test bench accuracy bench-hardware paper sample-data clean
+.PHONY: demo test bench accuracy peers bench-hardware paper sample-data clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -41,21 +41,33 @@ test: $(VENV)/.installed
 	$(BIN)/ruff format --check hapticli tests benchmarks
 	$(BIN)/python -m pytest -q
 
-## bench: reconstruction cost and accuracy from 15 to 20,000 contacts (a table on stdout)
+## bench: reconstruction cost and accuracy from 15 to 20,000 contacts (a table on stdout and in docs/benchmarks.md)
 bench: $(VENV)/.installed
-	$(BIN)/python benchmarks/reconstruct.py
+	@mkdir -p $(OUT)
+	$(BIN)/python benchmarks/reconstruct.py > $(OUT)/reconstruct.md
+	$(BIN)/python benchmarks/doc_tables.py docs/benchmarks.md reconstruct < $(OUT)/reconstruct.md
 
-## accuracy: the GPIS accuracy table of the README (Chamfer-L1 with and without normals)
+## accuracy: the GPIS accuracy table (Chamfer-L1 with and without normals), also into docs/accuracy.md
 accuracy: $(VENV)/.installed
-	$(BIN)/python benchmarks/accuracy.py
+	@mkdir -p $(OUT)
+	$(BIN)/python benchmarks/accuracy.py > $(OUT)/accuracy.md
+	$(BIN)/python benchmarks/doc_tables.py docs/accuracy.md accuracy < $(OUT)/accuracy.md
+
+## peers: hapticli against Open3D Poisson, the Carr RBF and GPyTorch, side by side (about an hour on 2 cores)
+$(VENV)/.peers: pyproject.toml $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet -e '.[test,peers]'
+	touch $@
+
+peers: $(VENV)/.peers
+	nice $(BIN)/python benchmarks/peers.py
 
 ## bench-hardware: frame rate, lost frames and TPDO rates of the emulated sensor and drives (60 s)
 bench-hardware: $(VENV)/.installed
 	$(BIN)/python benchmarks/hardware_rates.py --seconds 60
 
-## paper: the paper's study with numbers; writes $(OUT)/paper/ and updates the README's table
+## paper: the paper's study with numbers; writes $(OUT)/paper/ and updates the table in docs/paper.md
 paper: $(VENV)/.installed
-	$(BIN)/python benchmarks/paper.py --out $(OUT)/paper --readme README.md
+	$(BIN)/python benchmarks/paper.py --out $(OUT)/paper --doc docs/paper.md
 
 ## sample-data: regenerate sample_data/ (default simulated sessions, their contacts and reference meshes)
 sample-data: $(VENV)/.installed

@@ -1,6 +1,6 @@
 """How much session time a SIGKILLed recorder loses, on both simulated benches.
 
-A child process records the default stairs plan (`record --sim stairs` wiring) and prints its bench's
+A child process records the default stairs plan (as `record --sim stairs` does) and prints its bench's
 session clock every 2 ms of wall time. Once that clock has run a random 5-60 s, the child is frozen
 (SIGSTOP), the clock lines already printed are read (the last one is the session time at the freeze, less
 at most 2 ms of wall time), the child is killed (SIGKILL), and `hapticli recover` saves what is on disk.
@@ -33,10 +33,8 @@ REPORT_PERIOD = 0.002  # s of wall time between the child's clock lines
 CHILD = """
 import sys, threading, time
 from hapticli.config.arm import load_arm
-from hapticli.record.recorder import RecordSettings
-from hapticli.record.session import record_session
+from hapticli.record.benches import record_simulated
 from hapticli.record.spread import spread_rays
-from hapticli.sim.bench import simulated_bench
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.world import object_in_base
 
@@ -45,20 +43,18 @@ arm = load_arm("planar4")
 sim = load_sim_config(None, seed=seed, overrides={"object": {"name": "stairs"}, "lockstep": lockstep},
                       arm_defaults=arm.sim_defaults)
 mesh = object_in_base(sim)
-plan = spread_rays(mesh, arm, 15, seed, sim.approach_speed)
 recording = threading.Event()
-with simulated_bench(arm, sim, mesh=mesh) as bench:
-    def report():
-        while not recording.is_set():
-            print(repr(bench.clock.now()), flush=True)
-            time.sleep(period)
-        print("end", flush=True)
-    threading.Thread(target=report, daemon=True).start()
-    record_session(path, arm, bench.joints, bench.sensor, bench.clock, plan,
-                   settings=RecordSettings(retract_speed=sim.retract_speed), sim_metadata=bench.metadata(),
-                   truth=bench.truth, reference_stl=bench.reference_stl())
-    recording.set()
-    time.sleep(60)  # wait to be killed: the parent measures a recorder that was still recording
+
+def report(bench):
+    while not recording.is_set():
+        print(repr(bench.clock.now()), flush=True)
+        time.sleep(period)
+    print("end", flush=True)
+
+record_simulated(path, arm, sim, mesh, spread_rays(mesh, arm, 15, seed, sim.approach_speed),
+                 during=lambda bench: threading.Thread(target=report, args=(bench,), daemon=True).start())
+recording.set()
+time.sleep(60)  # wait to be killed: the parent measures a recorder that was still recording
 """
 
 

@@ -1,4 +1,4 @@
-"""The paper's experiments with numbers: 'Stairs' and 'Halfpipe', GPIS with and without normals (issue 6).
+"""The paper's experiments with numbers: 'Stairs' and 'Halfpipe', GPIS with and without normals.
 
 For each object and seed a simulated session is recorded with the real recorder on the lock-step bench
 (`hapticli record --sim OBJ --lockstep`: the same recorder, CANopen and frame decoding as on the emulated
@@ -11,9 +11,9 @@ scored against the session's reference mesh: the 2-D profile in the arm's plane 
 for a planar arm) and the 3-D surface (table excluded). Sessions are cached in OUT/sessions, so a re-run
 only recomputes what is missing.
 
-    python benchmarks/paper.py --out out/paper [--seeds 10] [--more-seeds 3] [--jobs 2] [--readme README.md]
+    python benchmarks/paper.py --out out/paper [--seeds 10] [--more-seeds 3] [--jobs 2] [--doc docs/paper.md]
 
-Writes OUT/results.md (the table; with --readme also the README's block between its paper markers),
+Writes OUT/results.md (the table; with --doc also the page's block between its paper markers),
 OUT/results.json, OUT/fig4_stairs.png and OUT/fig5_halfpipe.png (like the paper's Figs. 4 and 5).
 """
 
@@ -39,23 +39,23 @@ from hapticli.config.arm import ArmConfig, load_arm
 from hapticli.detection.batch import detect_contacts
 from hapticli.evaluation.evaluate import evaluate_meshes
 from hapticli.evaluation.profile import section_polylines
+from hapticli.evaluation.reference import Reference, session_reference
 from hapticli.evaluation.result import EvaluationSettings
-from hapticli.evaluation.support import AxisPlane, SupportPlane
 from hapticli.io.contacts import Contacts, clean_contacts
-from hapticli.io.meshes import mesh_from_bytes
-from hapticli.meshing.surface import HalfSpace
 from hapticli.reconstruction import ReconstructOptions, reconstruct
+from hapticli.record.benches import record_simulated
 from hapticli.record.plan import Plan
 from hapticli.record.spread import DEFAULT_CONTACTS, spread_rays
+from hapticli.session.events import Event
 from hapticli.session.reader import load_session
 from hapticli.sim.config import SimConfig, load_sim_config
-from hapticli.sim.session import record_simulated
 from hapticli.sim.world import object_in_base
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/ itself, when imported by the tests
+from doc_tables import replace_block
 
 OBJECTS = {obj: DEFAULT_CONTACTS[obj] for obj in ("stairs", "halfpipe")}  # the paper's contact counts
 MORE_CONTACTS = (30, 100)
-ARM_PLANE = AxisPlane(1, 0.0)  # planar4 works in y = 0
-TABLE = SupportPlane(HalfSpace(np.array([0.0, 0.0, 1.0]), 0.0), band=1e-3)
 METRICS = [  # (key, label, scale, unit)
     ("profile_chamfer", "profile Chamfer-L1", 1e3, "mm"),
     ("profile_hausdorff", "profile Hausdorff", 1e3, "mm"),
@@ -97,19 +97,21 @@ def nested_rays(session_plan: Plan, smaller: Plan) -> np.ndarray:
     return np.array(sorted(index))
 
 
-def contact_rays(events: list[tuple[float, str, str]], t: np.ndarray) -> np.ndarray:
-    """The ray each contact time belongs to: the one whose 'approach' event ("ray i: ...") came last
-    before it (-1 before the first)."""
-    approaches = [(t_e, int(text.split()[1].rstrip(":"))) for t_e, kind, text in events if kind == "approach"]
+def contact_rays(events: list[Event], t: np.ndarray) -> np.ndarray:
+    """The ray each contact time belongs to: the one whose 'approach' event came last before it (-1 before
+    the first)."""
+    approaches = [(e.t, int(e.fields["ray"])) for e in events if e.kind == "approach"]
     times = np.array([a[0] for a in approaches])
     rays = np.array([a[1] for a in approaches] + [-1])
     return rays[np.searchsorted(times, t, side="right") - 1]
 
 
-def evaluate(contacts: Contacts, reference: trimesh.Trimesh) -> dict:
-    """Reconstruct with and without normals, evaluate; metrics per method."""
+def evaluate(contacts: Contacts, ref: Reference) -> dict:
+    """Reconstruct with and without normals, evaluate against the session's reference (its table and the
+    arm's plane as `hapticli evaluate` takes them); metrics per method."""
+    reference = ref.mesh
     depth = float(np.ptp(reference.vertices[:, 1]))
-    settings = EvaluationSettings(samples=50_000, seed=0, tau=2e-3, support=TABLE, plane=ARM_PLANE)
+    settings = EvaluationSettings(samples=50_000, seed=0, tau=2e-3, support=ref.support(), plane=ref.arm_plane)
     out: dict = {"contacts": len(contacts)}
     for normals in (True, False):
         rec = reconstruct(
@@ -127,7 +129,7 @@ def evaluate(contacts: Contacts, reference: trimesh.Trimesh) -> dict:
         }
     out["points"] = contacts.points[:, [0, 2]].tolist()
     out["normals"] = contacts.normals[:, [0, 2]].tolist()
-    out["section"] = [p.tolist() for p in section_polylines(reference, ARM_PLANE)]
+    out["section"] = [p.tolist() for p in section_polylines(reference, ref.arm_plane)]
     return out
 
 
@@ -213,17 +215,6 @@ def figure(run: dict, obj: str, path: Path, number: int) -> None:
     plt.close(fig)
 
 
-def update_readme(readme: Path, table: str) -> None:
-    """Replace the block between the README's paper markers with the new table."""
-    begin, end = "<!-- paper-table:begin -->", "<!-- paper-table:end -->"
-    text = readme.read_text()
-    if begin not in text or end not in text:
-        raise SystemExit(f"{readme}: no {begin} ... {end} block to update")
-    head, rest = text.split(begin, 1)
-    _, tail = rest.split(end, 1)
-    readme.write_text(f"{head}{begin}\n{table}\n{end}{tail}")
-
-
 def run(job: Job, sessions: Path, started: float) -> list[tuple[str, dict]]:
     """Record (unless cached) one session, detect its contacts, score them at each of the job's counts;
     a line on stderr per count."""
@@ -233,7 +224,7 @@ def run(job: Job, sessions: Path, started: float) -> list[tuple[str, dict]]:
     plan = spread_rays(mesh, arm, n, s, sim.approach_speed)
     record(path, arm, sim, mesh, plan)
     session = load_session(path, require=("imu", "joints"))
-    reference = mesh_from_bytes(session.reference_mesh, "stl", f"{path} (reference.stl)")
+    reference = session_reference(session)
     contacts = clean_contacts(detect_contacts(session), str(path))
     out = []
     for count in counts:
@@ -267,7 +258,7 @@ def main() -> None:
     ap.add_argument(
         "--jobs", type=int, default=os.cpu_count() or 1, help="sessions recorded and scored at once (one process each)"
     )
-    ap.add_argument("--readme", type=Path, help="update this README's paper table")
+    ap.add_argument("--doc", type=Path, help="update the paper table of this page (docs/paper.md)")
     ap.add_argument(
         "--more-contacts",
         default=",".join(map(str, MORE_CONTACTS)),
@@ -292,8 +283,8 @@ def main() -> None:
     )
     for number, (obj, default) in enumerate(OBJECTS.items(), start=4):
         figure(results[f"{obj}_{default}_0"], obj, args.out / f"fig{number}_{obj}.png", number)
-    if args.readme:
-        update_readme(args.readme, table)
+    if args.doc:
+        replace_block(args.doc, "paper-table", table)
     print(table)
     print(f"paper study: {time.perf_counter() - started:.0f} s; outputs in {args.out}/", file=sys.stderr)
 

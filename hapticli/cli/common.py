@@ -39,7 +39,7 @@ def handle_errors(func: F) -> F:
         try:
             return func(*args, **kwargs)
         except HapticliError as exc:
-            click.echo(f"error: {exc}", err=True)
+            click.echo(f"error: {exc.renamed(flag_of)}", err=True)
             sys.exit(exc.exit_code)
         except BrokenPipeError:  # the reader of stdout went away (`| head`): nothing to say to anyone
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
@@ -56,6 +56,15 @@ def handle_errors(func: F) -> F:
             sys.exit(Terminated.exit_code)
 
     return wrapper  # type: ignore[return-value]
+
+
+def flag_of(name: str) -> str:
+    """The running command's flag for a library parameter name (`value_noise` -> `--value-noise`)."""
+    ctx = click.get_current_context(silent=True)
+    for param in ctx.command.params if ctx else ():
+        if param.name == name and isinstance(param, click.Option):
+            return max(param.opts, key=len)
+    return name
 
 
 def progress(message: str) -> None:

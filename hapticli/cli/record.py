@@ -13,9 +13,9 @@ from hapticli.cli.options import FiniteFloat
 from hapticli.config.arm import SHIPPED_ARMS, ArmConfig, load_arm
 from hapticli.errors import InputError
 from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_new_file, check_outputs
+from hapticli.record.benches import record_session
 from hapticli.record.plan import DEFAULT_APPROACH_SPEED, Plan, load_plan
-from hapticli.record.recorder import RecordSummary
-from hapticli.record.session import record_session
+from hapticli.record.settings import RecordSummary
 from hapticli.record.spread import DEFAULT_CONTACTS, STANDOFF, spread_rays
 from hapticli.record.stopping import StopRequest, stop_on_signals
 
@@ -160,8 +160,8 @@ def _record_sim(
     stop: StopRequest,
     force: bool,
 ) -> None:
+    from hapticli.record.benches import record_simulated
     from hapticli.sim.config import load_sim_config
-    from hapticli.sim.session import record_simulated
     from hapticli.sim.world import object_in_base
 
     overrides: dict = {"object": {"name": sim_object}}
@@ -223,16 +223,10 @@ def _record_real(
     progress(
         f"record: {len(plan.rays)} rays with arm {arm.name} on {bus.interface}:{bus.channel}, sensor {arm.sensor.port}"
     )
-    sensor = SerialSensorLink(arm.sensor.port, arm.sensor.baudrate, clock)
-    try:
-        joints = CanOpenJointBus(arm, None, clock)
-        try:
-            with stop_on_signals(stop):
-                summary = record_session(
-                    output, arm, joints, sensor, clock, plan, stop=stop, report=progress, replace=force
-                )
-        finally:
-            joints.close()
-    finally:
-        sensor.close()
+    with (
+        SerialSensorLink(arm.sensor.port, arm.sensor.baudrate, clock) as sensor,
+        CanOpenJointBus(arm, None, clock) as joints,
+        stop_on_signals(stop),
+    ):
+        summary = record_session(output, arm, joints, sensor, clock, plan, stop=stop, report=progress, replace=force)
     _finish(output, summary)

@@ -9,14 +9,13 @@ internals (case 12).
 from __future__ import annotations
 
 import os
-import resource
 import shutil
 import signal
 import time
 from pathlib import Path
 
 import pytest
-from as_user import SAMPLE, cli, command, finished, hidden_files, one_error
+from as_user import SAMPLE, cli, command, finished, hidden_files, no_space, one_error
 
 
 def _inputs(tmp_path: Path) -> dict[str, Path]:
@@ -105,20 +104,10 @@ def test_an_output_that_cannot_be_written_is_one_line(
     assert sorted(tmp_path.rglob("*")) == before  # nothing written, no temporary file left
 
 
-def _no_space(limit: int):
-    """A process whose files cannot grow past `limit` bytes: writes fail as on a full disk (EFBIG)."""
-
-    def limit_files() -> None:
-        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
-
-    return limit_files
-
-
 def test_a_full_disk_while_writing_an_output_is_one_line_and_leaves_nothing(tmp_path: Path) -> None:
     paths = _inputs(tmp_path)
     out = tmp_path / "out" / "c.csv"
-    outcome = finished(command("detect", paths["session"], "-o", out, preexec_fn=_no_space(100)))
+    outcome = finished(command("detect", paths["session"], "-o", out, preexec_fn=no_space(100)))
     one_error(outcome, str(out), "File too large")
     assert not out.exists() and hidden_files(out.parent) == []
 

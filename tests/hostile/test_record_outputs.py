@@ -7,7 +7,6 @@ disk while recording) and 11 (a SIGKILLed recorder loses at most 0.5 s of sessio
 from __future__ import annotations
 
 import importlib.util
-import resource
 import shutil
 import signal
 import time
@@ -16,7 +15,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from as_user import REPO, SAMPLE, cli, command, finished, hidden_files, one_error
+from as_user import REPO, SAMPLE, cli, command, finished, hidden_files, no_space, one_error
 
 from hapticli.session.reader import load_session
 from hapticli.session.recover import recover
@@ -93,19 +92,9 @@ def test_record_does_not_write_through_a_symlink(tmp_path: Path, force: bool) ->
     assert target.read_bytes() == before and link.is_symlink()
 
 
-def _no_space(limit: int):
-    """A process whose files cannot grow past `limit` bytes: writes fail as on a full disk (EFBIG)."""
-
-    def limit_files() -> None:
-        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
-
-    return limit_files
-
-
 def test_a_full_disk_while_recording_is_one_line_and_the_part_written_is_recoverable(tmp_path: Path) -> None:
     out = tmp_path / "s.mcap"
-    outcome = finished(command("record", "--sim", "stairs", "-o", out, preexec_fn=_no_space(400_000)))
+    outcome = finished(command("record", "--sim", "stairs", "-o", out, preexec_fn=no_space(400_000)))
     one_error(outcome, str(out), "File too large", "hapticli recover")
     fixed = tmp_path / "fixed.mcap"
     saved = recover(out, fixed)
