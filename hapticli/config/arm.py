@@ -4,7 +4,10 @@ One TOML file describes a real arm completely, so that `record` can drive it and
 forward kinematics from a session alone (the file's text is stored in the session's metadata).
 Kinematics are URDF-like: each joint has a fixed origin (xyz, rpy) in its parent's frame and rotates
 about `axis` by its angle; the tip (fingertip frame) follows the last joint. The fingertip frame's +z
-is the finger's pointing direction. See hapticli/arms/planar4.toml for a documented example.
+is the finger's pointing direction. See hapticli/arms/planar4.toml for a documented example. Instead of
+the geometry, an arm file may name a URDF and its base and tip links ([urdf], config/urdf.py); the joints
+then only give their drive parameters (limits and velocity default to the URDF's): see
+hapticli/arms/planar4_urdf.toml.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from hapticli.config.toml import check_keys, get, get_vector, in_range, read_toml
+from hapticli.config.urdf import URDF_KEYS, ChainJoint, arm_chain, check_joint_order
 from hapticli.errors import ConfigError
 
 SHIPPED_ARMS = ("planar4", "arm6")
@@ -25,7 +29,7 @@ SHIPPED_ARMS = ("planar4", "arm6")
 # The keys each table of an arm file may have; any other key is refused as a typo (with the closest of
 # these). A new key of the format is added here and read in parse_arm, _joint or _sensor.
 KEYS = {
-    "arm": ("name", "plane_normal", "home", "bus", "joints", "tip", "sensor", "sim"),
+    "arm": ("name", "plane_normal", "home", "bus", "joints", "tip", "sensor", "sim", "urdf"),
     "bus": ("interface", "channel", "bitrate", "config_file", "tpdo_period_ms"),
     "joints": (
         "name",
@@ -42,6 +46,7 @@ KEYS = {
     ),
     "tip": ("origin_xyz", "origin_rpy"),
     "sensor": ("port", "baudrate", "spring_length", "max_bend_deg", "mount_rpy", "face_axis"),
+    "urdf": URDF_KEYS,
 }
 INT32 = (-(2**31), 2**31 - 1)  # CiA 402 positions are INTEGER32
 
@@ -105,6 +110,7 @@ class ArmConfig:
     # stretched-out zero pose is singular for inverse kinematics)
     sim_defaults: dict  # the arm file's [sim] table: sim-file keys for this arm's simulated bench (e.g.
     # where the object stands), applied before a sim file's own
+    urdf: str | None = None  # the URDF's text, when the geometry comes from one (for session metadata)
 
     @property
     def dof(self) -> int:
@@ -138,12 +144,21 @@ def _positive(t: dict[str, Any], key: str, where: str, kind: type = float, defau
     return in_range(get(t, key, where, kind, default), f"{where}.{key}", 0, open_low=True)
 
 
-def _joint(t: Any, where: str) -> JointConfig:
+def _joint(t: Any, where: str, link: ChainJoint | None = None) -> JointConfig:
+    """One [[joints]] entry; with `link` (its URDF joint) the geometry and default limits come from there."""
     if not isinstance(t, dict):
         raise ConfigError(f"{where}: expected a table, got {t!r}")
     check_keys(t, KEYS["joints"], where)
-    lower = get(t, "lower", where, float)
-    upper = get(t, "upper", where, float)
+    if link is not None:
+        for key in ("origin_xyz", "origin_rpy", "axis"):
+            if key in t:
+                raise ConfigError(f"{where}.{key}: joint '{link.name}' takes its geometry from the URDF")
+
+    def from_urdf(value: Any) -> Any:
+        return ... if value is None else value  # no URDF value: the key is required
+
+    lower = get(t, "lower", where, float, from_urdf(link and link.lower))
+    upper = get(t, "upper", where, float, from_urdf(link and link.upper))
     if not lower < upper:
         raise ConfigError(f"{where}: lower limit {lower} must be below upper limit {upper}")
     node_id = get(t, "node_id", where, int)
@@ -156,11 +171,11 @@ def _joint(t: Any, where: str) -> JointConfig:
         zero_offset=int(in_range(get(t, "zero_offset", where, int, 0), f"{where}.zero_offset", *INT32)),
         lower=lower,
         upper=upper,
-        max_velocity=_positive(t, "max_velocity", where),
+        max_velocity=_positive(t, "max_velocity", where, float, from_urdf(link and link.velocity)),
         max_acceleration=_positive(t, "max_acceleration", where),
-        origin_xyz=get_vector(t, "origin_xyz", where, 3, [0.0, 0.0, 0.0]),
-        origin_rpy=get_vector(t, "origin_rpy", where, 3, [0.0, 0.0, 0.0]),
-        axis=_unit(get_vector(t, "axis", where, 3), f"{where}.axis"),
+        origin_xyz=link.origin_xyz if link else get_vector(t, "origin_xyz", where, 3, [0.0, 0.0, 0.0]),
+        origin_rpy=link.origin_rpy if link else get_vector(t, "origin_rpy", where, 3, [0.0, 0.0, 0.0]),
+        axis=link.axis if link else _unit(get_vector(t, "axis", where, 3), f"{where}.axis"),
     )
 
 
@@ -191,18 +206,33 @@ def _sensor(table: dict[str, Any], where: str) -> SensorConfig:
     )
 
 
-def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
-    """Build an ArmConfig from a parsed TOML table (`where` names the file in errors)."""
+def parse_arm(
+    table: dict[str, Any], source: str, where: str, base_dir: Path | None = None, urdf_text: str | None = None
+) -> ArmConfig:
+    """Build an ArmConfig from a parsed TOML table (`where` names the file in errors; a [urdf] file is
+    found relative to `base_dir`, or given as `urdf_text`)."""
     check_keys(table, KEYS["arm"], where)
     bus = _bus(table, where)
     joints_t = get(table, "joints", where, list)
     if not joints_t:
         raise ConfigError(f"{where}: the arm has no joints")
-    joints = tuple(_joint(j, f"{where}: joints[{i}]") for i, j in enumerate(joints_t))
+    chain = None
+    if "urdf" in table:
+        urdf_t, urdf_w = _table(table, "urdf", where)
+        chain, urdf_text = arm_chain(urdf_t, urdf_w, base_dir, urdf_text)
+        names = [j.get("name") if isinstance(j, dict) else None for j in joints_t]
+        check_joint_order(names, chain, where)
+        if "tip" in table:
+            raise ConfigError(f"{where}: [tip]: the fingertip frame is the URDF's urdf.tip_link")
+    else:
+        urdf_text = None
+    joints = tuple(
+        _joint(j, f"{where}: joints[{i}]", chain.joints[i] if chain else None) for i, j in enumerate(joints_t)
+    )
     ids = [j.node_id for j in joints]
     if len(set(ids)) != len(ids):
         raise ConfigError(f"{where}: node ids must be distinct, got {ids}")
-    tip_t, tip_w = _table(table, "tip", where)
+    tip_t, tip_w = _table(table, "tip", where) if chain is None else ({}, "")
     plane = None
     if "plane_normal" in table:
         plane = _unit(get_vector(table, "plane_normal", where, 3), f"{where}: plane_normal")
@@ -217,8 +247,8 @@ def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
         name=get(table, "name", where, str),
         bus=bus,
         joints=joints,
-        tip_xyz=get_vector(tip_t, "origin_xyz", tip_w, 3),
-        tip_rpy=get_vector(tip_t, "origin_rpy", tip_w, 3, [0.0, 0.0, 0.0]),
+        tip_xyz=chain.tip_xyz if chain else get_vector(tip_t, "origin_xyz", tip_w, 3),
+        tip_rpy=chain.tip_rpy if chain else get_vector(tip_t, "origin_rpy", tip_w, 3, [0.0, 0.0, 0.0]),
         sensor=_sensor(table, where),
         plane_normal=None
         if plane is None
@@ -226,6 +256,7 @@ def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
         source=source,
         home=home,
         sim_defaults=get(table, "sim", where, dict, {}),
+        urdf=urdf_text,
     )
 
 
@@ -235,13 +266,13 @@ def load_arm(name_or_path: str | Path) -> ArmConfig:
         text = resources.files("hapticli.arms").joinpath(f"{name_or_path}.toml").read_text(encoding="utf-8")
         return arm_from_text(text, str(name_or_path))
     table, text = read_toml(name_or_path)
-    return parse_arm(table, text, str(name_or_path))
+    return parse_arm(table, text, str(name_or_path), base_dir=Path(name_or_path).parent)
 
 
-def arm_from_text(text: str, where: str = "arm metadata") -> ArmConfig:
-    """An arm from TOML text (a shipped arm, or the text stored in a session)."""
+def arm_from_text(text: str, where: str = "arm metadata", urdf_text: str | None = None) -> ArmConfig:
+    """An arm from TOML text (a shipped arm, or the text stored in a session with its URDF's)."""
     try:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{where}: TOML error: {exc}") from None
-    return parse_arm(table, text, where)
+    return parse_arm(table, text, where, urdf_text=urdf_text)

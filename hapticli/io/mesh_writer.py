@@ -1,4 +1,6 @@
-"""Writing meshes: binary STL, or PLY (with per-vertex properties such as the GPIS variance)."""
+"""Writing meshes: binary STL, PLY (with per-vertex properties such as the GPIS variance), OBJ or GLB, in
+the coordinates given (hapticli's: metres, the robot's base frame, z up; glTF viewers assume y up, and a
+GLB keeps hapticli's z-up coordinates so that every format holds the same numbers)."""
 
 from __future__ import annotations
 
@@ -23,6 +25,8 @@ def check_mesh_path(path: str | Path) -> str:
 def save_mesh(path: str | Path, mesh: trimesh.Trimesh, vertex_properties: dict[str, np.ndarray] | None = None) -> None:
     fmt = check_mesh_path(path)
     mesh = mesh.copy()
+    if vertex_properties and fmt != "ply":
+        raise InputError(f"{path}: per-vertex properties ({', '.join(vertex_properties)}) need a .ply file")
     for name, values in (vertex_properties or {}).items():
         mesh.vertex_attributes[name] = np.asarray(values, dtype=float)
     with atomic_output(path) as tmp:

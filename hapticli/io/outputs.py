@@ -25,7 +25,7 @@ from hapticli.errors import OutputError
 from hapticli.io.atomic import output_errors
 
 CONTACT_SUFFIXES = (".ply", ".csv")
-MESH_SUFFIXES = (".stl", ".ply")
+MESH_SUFFIXES = (".stl", ".ply", ".obj", ".glb")
 FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
 SESSION_SUFFIXES = (".mcap",)
 
