@@ -108,4 +108,4 @@ def test_record_takes_a_urdf_arm_and_the_session_keeps_its_urdf(tmp_path: Path) 
     q = np.random.default_rng(2).uniform(arm.lower, arm.upper, (50, arm.dof))
     assert np.abs(forward(arm, q)[1] - forward(load_arm("planar4"), q)[1]).max() <= 1e-9
     detected = CliRunner().invoke(cli, ["detect", str(path), "-o", "-"])
-    assert detected.exit_code == 0 and len(detected.stdout.splitlines()) == 3  # header + 2 contacts
+    assert detected.exit_code == 0 and len(detected.stdout.splitlines()) == 4  # checksum, header, 2 contacts

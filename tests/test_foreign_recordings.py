@@ -69,7 +69,8 @@ def rewrite(
 def contacts_of(*args: str) -> np.ndarray:
     result = run("detect", *args, "-o", "-")
     assert result.exit_code == 0, result.stderr
-    return np.loadtxt(result.stdout.splitlines()[1:], delimiter=",").reshape(-1, 8)
+    # below hapticli's checksum comment line and the header
+    return np.loadtxt(result.stdout.splitlines()[2:], delimiter=",").reshape(-1, 8)
 
 
 def assert_same_contacts(a: np.ndarray, b: np.ndarray) -> None:

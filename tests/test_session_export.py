@@ -109,7 +109,8 @@ def test_the_layout_names_only_topics_of_the_export_or_the_session(exported: dic
 def test_export_takes_a_contacts_file_and_refuses_bad_outputs(exported: dict[str, Path], tmp_path: Path) -> None:
     contacts = read_contacts(exported["contacts"]).subset(np.array([0]))
     one = tmp_path / "one.csv"
-    one.write_text("x,y,z,nx,ny,nz\n" + ",".join(f"{v:.9g}" for v in [*contacts.points[0], *contacts.normals[0]]))
+    row = ",".join(f"{v:.9g}" for v in [*contacts.points[0], *contacts.normals[0]])
+    one.write_text(f"x,y,z,nx,ny,nz\n{row}\n")
     out = tmp_path / "r.mcap"
     assert run("export", str(exported["session"]), "--contacts", str(one), "-o", str(out)).exit_code == 0
     with open(out, "rb") as f:
@@ -117,6 +118,6 @@ def test_export_takes_a_contacts_file_and_refuses_bad_outputs(exported: dict[str
     topics = {c.id: c.topic for c in summary.channels.values()}
     counts = {topics[k]: v for k, v in summary.statistics.channel_message_counts.items()}
     assert counts["/hapticli/contacts"] == 1 and "/hapticli/mesh" not in counts
-    for output, message in ((exported["session"], "one of the inputs"), (tmp_path / "r.json", "writes an MCAP")):
+    for output, message in ((exported["session"], "is the input"), (tmp_path / "r.json", "(use .mcap)")):
         result = run("export", str(exported["session"]), "-o", str(output))
         assert result.exit_code == 2 and message in result.stderr and result.stderr.count("\n") == 1

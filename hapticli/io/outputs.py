@@ -8,7 +8,8 @@
   (InPlaceOutput), and never through a symbolic link.
 - Any OSError becomes one OutputError line naming the file (exit 2).
 
-A command lists its outputs and inputs once: `check_outputs([Output("-o", path, CONTACTS)], [session])`.
+A command lists its outputs and inputs once, before any work:
+`check_outputs([Output("-o", path, CONTACT_SUFFIXES, stream=True)], [session])`.
 """
 
 from __future__ import annotations
