@@ -244,12 +244,11 @@ class SessionWriter:
     # -- internals -----------------------------------------------------------------------------------------
 
     def _disk_error(self, exc: OSError | OutputError) -> OutputError:
-        reason = exc.strerror or str(exc) if isinstance(exc, OSError) else str(exc)
+        what = exc if isinstance(exc, OutputError) else f"cannot write session file {self.path}: {exc.strerror or exc}"
         if not self._samples:
-            return OutputError(f"cannot write session file {self.path}: {reason}; nothing was recorded")
+            return OutputError(f"{what}; nothing was recorded")
         return OutputError(
-            f"cannot write session file {self.path}: {reason}; it keeps what was recorded until then: "
-            f"`hapticli recover {self.path} -o FIXED.mcap` saves it"
+            f"{what}; it keeps what was recorded until then: `hapticli recover {self.path} -o FIXED.mcap` saves it"
         )
 
     def _failed(self, exc: OSError | OutputError) -> OutputError:

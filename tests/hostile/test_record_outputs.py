@@ -75,10 +75,10 @@ def test_a_record_that_fails_at_start_leaves_the_output_as_it_was(session: Path,
         "-o",
         out,
     )
-    one_error(outcome, "no answer", code=4)
-    assert "nothing was recorded" in outcome.stdout
     assert session.read_bytes() == before and out.exists() == existing
     assert hidden_files(session.parent) == []
+    one_error(outcome, "no answer", code=4)
+    assert "nothing was recorded" in outcome.stdout
 
 
 @pytest.mark.parametrize("force", [False, True])
