@@ -5,7 +5,7 @@ simulation adds its truth source, reference mesh and 'sim' metadata. record_simu
 sim file describes and records on it: `hapticli record --sim` and the paper study (many sessions in one
 process) both record through it, so a study's session is exactly what the command writes for the same
 seed. The file is written in place (SessionWriter): a run that is stopped or meets a hardware fault still
-ends with a complete, readable file of everything recorded.
+ends with a complete, readable file of everything recorded; one that recorded no sample leaves none.
 """
 
 from __future__ import annotations
@@ -78,16 +78,19 @@ def record_session(
     reference_stl: bytes | None = None,
     stop: StopRequest | None = None,
     report: Callable[[str], None] | None = None,
+    replace: bool = False,
 ) -> RecordSummary:
     """Record the rays of `plan` (a fixed Plan, or a planner choosing each ray from the outcomes so far) into
     the session file at `path`; the summary says how it went (and carries a fault). With a reference mesh
-    (the simulated object) a Plan without its own safe height travels over the object's bounding box."""
+    (the simulated object) a Plan without its own safe height travels over the object's bounding box. An
+    existing file at `path` is refused unless `replace`, and replaced only by a session that recorded
+    samples: a run that fails before its first one leaves it untouched."""
     settings = settings or RecordSettings()
     if reference_stl is not None and isinstance(plan, Plan):
         reference = trimesh.load(trimesh.util.wrap_as_stream(reference_stl), file_type="stl")
         plan = plan.with_object(float(reference.bounds[1, 2]), STANDOFF)
     metadata = session_metadata(arm, plan, settings, sim_metadata)
-    with SessionWriter(path, metadata) as writer:
+    with SessionWriter(path, metadata, replace=replace) as writer:
         if reference_stl is not None:
             writer.attach_reference(reference_stl)
         # fixed thresholds for guarded moves (the detector's documented defaults): thresholds derived from a
@@ -98,7 +101,9 @@ def record_session(
         recorder = Recorder(
             arm, joints, sensor, writer, clock, detector, settings=settings, truth=truth, stop=stop, report=report
         )
-        return recorder.run(plan)
+        summary = recorder.run(plan)
+        writer.close(keep=writer.samples)
+        return summary
 
 
 def record_simulated(
@@ -111,10 +116,12 @@ def record_simulated(
     stop: StopRequest | None = None,
     report: Callable[[str], None] | None = None,
     during: Callable[[SimulatedBench], None] | None = None,
+    replace: bool = False,
 ) -> RecordSummary:
     """Record `plan` on the bench `sim` describes, with `mesh` (base frame; None: the sim file's object)
-    as the object, into `path`. `during` is handed the bench before the recording starts (to inject a fault
-    at some time, or to keep the world's full ground truth)."""
+    as the object, into `path` (an existing file there only if `replace`, see record_session). `during` is
+    handed the bench before the recording starts (to inject a fault at some time, or to keep the world's
+    full ground truth)."""
     from hapticli.sim.bench import simulated_bench  # the simulator only for simulated sessions
 
     settings = RecordSettings(retract_speed=sim.retract_speed)
@@ -134,4 +141,5 @@ def record_simulated(
             reference_stl=bench.reference_stl(),
             stop=stop,
             report=report,
+            replace=replace,
         )

@@ -6,11 +6,13 @@ Every ray event has the field `ray` (its number in the session); the detector's 
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
 
 from hapticli.detection.streaming import ChannelSample
+from hapticli.errors import OutputError
 from hapticli.hardware.clock import Clock
 from hapticli.session.writer import SessionWriter
 
@@ -33,4 +35,7 @@ class EventLog:
         self.clock = clock
 
     def __call__(self, kind: str, text: str, t: float | None = None, **fields: Any) -> None:
-        self.writer.write_event(self.clock.now() if t is None else t, kind, text, fields)
+        # a writer that failed (a full disk) raises again from every later write and from close(); here, on
+        # the way to stopping the arm, it must not stand in the way
+        with contextlib.suppress(OutputError):
+            self.writer.write_event(self.clock.now() if t is None else t, kind, text, fields)

@@ -20,7 +20,7 @@ from dataclasses import asdict, fields
 
 from hapticli.config.arm import ArmConfig
 from hapticli.detection.streaming import StreamingDetector
-from hapticli.errors import HardwareError
+from hapticli.errors import HardwareError, OutputError
 from hapticli.hardware.clock import Clock
 from hapticli.hardware.joints import JointBus
 from hapticli.hardware.sensor import SensorLink
@@ -91,11 +91,17 @@ class Recorder:
                 summary.fault = exc
                 events("fault", str(exc))
                 motion.quick_stop()
+            except OutputError:  # the session cannot be written (a full disk): stop the arm, then report it
+                motion.quick_stop()
+                raise
         refresh()
         summary.imu_samples, summary.joint_samples = streams.imu_count, streams.joint_count
-        summary.lost_frames = self.sensor.stats.lost
-        text = f"{summary.line()}; {summary.imu_samples} IMU samples, {summary.lost_frames} lost frames"
-        events("end", text, **{f.name: getattr(summary, f.name) for f in fields(summary) if f.name != "fault"})
+        frames = self.sensor.stats.sequence
+        summary.lost_frames = frames.lost
+        text = f"{summary.line()}; {summary.imu_samples} IMU samples, {frames}"
+        counts = {"duplicate_frames": frames.duplicates, "reordered_frames": frames.reordered, "resets": frames.resets}
+        totals = {f.name: getattr(summary, f.name) for f in fields(summary) if f.name != "fault"}
+        events("end", text, **totals, **counts)
         return summary
 
     def _warm_up(self, motion: Motion, streams: RecordingStreams) -> None:
