@@ -419,6 +419,11 @@ def main() -> None:
     )
     parser.add_argument("--json", type=Path, help="also write every trial to this file")
     parser.add_argument("--from-json", type=Path, help="print the tables of an earlier run instead of running")
+    parser.add_argument(
+        "--reuse",
+        type=Path,
+        help="take the trials of methods not run now from this earlier --json (e.g. rerun hapticli after a change)",
+    )
     args = parser.parse_args()
     for peer, n in args.limit:
         if peer not in LIMITS:
@@ -445,7 +450,15 @@ def main() -> None:
                     print(f"  {trial.status}", file=sys.stderr, flush=True)
         if args.json:
             args.json.write_text(json.dumps([asdict(t) for t in trials]))
-    print(report(trials, args.conditions, args.methods, args.shapes))
+    methods = args.methods
+    if args.reuse:
+        done = {(t.shape, t.condition, t.method) for t in trials}
+        earlier = [Trial(**t) for t in json.loads(args.reuse.read_text())]
+        trials += [t for t in earlier if (t.shape, t.condition, t.method) not in done and t.shape in args.shapes]
+        methods = [m for m in METHODS if any(t.method == m for t in trials)]
+        if args.json:
+            args.json.write_text(json.dumps([asdict(t) for t in trials]))
+    print(report(trials, args.conditions, methods, args.shapes))
 
 
 if __name__ == "__main__":

@@ -16,20 +16,28 @@ import trimesh
 from hapticli.errors import InputError
 from hapticli.gpis.hyper import Hyper, check_choice, check_positive, option
 from hapticli.gpis.local import LocalGPIS, fit_local
-from hapticli.gpis.model import GPISModel, dense_bytes, fit
+from hapticli.gpis.model import GPISModel, dense_bytes, diameter, fit, loo_value_residuals
+from hapticli.gpis.select import NoiseSelection, with_selected_noise
 from hapticli.meshing.grid import Grid, Progress
 from hapticli.meshing.planar import Plane, contour_field, extrude, fit_plane, is_planar
+from hapticli.meshing.sharp import sharpen
 from hapticli.meshing.surface import HalfSpace, box_around, mesh_field
 
 log = logging.getLogger(__name__)
 
 METHODS = ("auto", "dense", "local")
+HYPER_MODES = ("auto", "fixed")
 DENSE_LIMIT = 2500  # contacts: a dense fit of 10^4 unknowns takes seconds; beyond, local experts are faster
 MEMORY_SHARE = 0.8  # of the available memory that one reconstruction may plan to use
 # measured (fit_local on 10^4 contacts of a sphere, the stairs, the mustard bottle): 86-118 kB of expert
 # factors per contact; grid: sample_near_surface + marching cubes peaked at 22-23 B per node
 LOCAL_BYTES_PER_CONTACT = 160_000
 GRID_BYTES_PER_NODE = 32
+# planar faces for sharp features (measured on issue 14's shapes: 5 deg and 1 mm at 0.15 m sharpened the box
+# to its sampling floor; 10 deg and 2 mm already flattened the mustard bottle's curved sides)
+FACE_ANGLE = np.radians(5.0)
+FACE_TOLERANCE = 0.005  # of the contacts' diameter
+OUTLIER_SIGMAS, OUTLIER_FLOOR, OUTLIER_SHARE, OUTLIER_MIN_CONTACTS = 6.0, 0.02, 0.05, 30
 
 
 @dataclass
@@ -44,6 +52,13 @@ class ReconstructOptions:
     planar: bool | None = None  # None: detect
     depth: float | None = option(None, "Extrusion depth of a planar profile [m] (default: half its extent).")
     variance: bool = False
+    sharp: bool = True  # creases where contacts show planar faces (meshing/sharp.py)
+    hyper_mode: str = option(
+        "fixed",
+        "auto: value and normal noise from the contacts (marginal likelihood); fixed: as given.",
+        HYPER_MODES,
+        flag="--hyper",
+    )
     method: str = option(
         "auto",
         f"dense: one exact GP; local: blended local experts (for many contacts); auto: dense up to {DENSE_LIMIT}.",
@@ -54,6 +69,7 @@ class ReconstructOptions:
         """Every value finite and in range; errors name the parameter (`resolution`), not a CLI flag."""
         self.hyper.check()
         check_choice("method", self.method, METHODS)
+        check_choice("hyper_mode", self.hyper_mode, HYPER_MODES)
         if not isinstance(self.resolution, int | np.integer) or self.resolution < 8:
             raise InputError.naming(f"{{resolution}} must be an integer >= 8, got {self.resolution}")
         check_positive("depth", self.depth, optional=True)
@@ -75,6 +91,9 @@ class Reconstruction:
     normals2d: np.ndarray | None = None
     evaluated: int = 0  # grid nodes evaluated exactly
     variance: np.ndarray | None = None  # per mesh vertex
+    hyper: Hyper | None = None  # the values the model was fitted with
+    noise: NoiseSelection | None = None  # what hyper_mode 'auto' learned (None: fixed)
+    outliers: np.ndarray = field(default_factory=lambda: np.empty(0, int))  # indices of dropped contacts
 
 
 def choose_method(n_contacts: int, dim: int, with_normals: bool, method: str) -> str:
@@ -106,15 +125,75 @@ def check_memory(points: np.ndarray, opts: ReconstructOptions, method: str) -> N
     )
 
 
+def choose_hyper(
+    points: np.ndarray, normals: np.ndarray, opts: ReconstructOptions
+) -> tuple[Hyper, NoiseSelection | None]:
+    """The hyperparameters to fit with: as given, or (hyper_mode 'auto', with normals) the noise learned."""
+    if opts.hyper_mode == "fixed" or not opts.normals:
+        return opts.hyper, None
+    hyper, noise = with_selected_noise(points, normals, opts.hyper)
+    log.info(
+        "noise from the contacts (marginal likelihood of %d): positions %.3g, normal components %.3g%s",
+        noise.contacts,
+        noise.value_noise,
+        noise.normal_noise,
+        f" ({noise.note})" if noise.note else "",
+    )
+    return hyper, noise
+
+
 def fit_model(
-    points: np.ndarray, normals: np.ndarray, opts: ReconstructOptions, interior: np.ndarray | None
+    points: np.ndarray,
+    normals: np.ndarray,
+    opts: ReconstructOptions,
+    interior: np.ndarray | None,
+    hyper: Hyper | None = None,
 ) -> GPISModel | LocalGPIS:
+    """The GPIS of the contacts, dense or local experts (`hyper`: instead of opts.hyper)."""
+    hyper = opts.hyper if hyper is None else hyper
     method = choose_method(len(points), points.shape[1], opts.normals, opts.method)
     check_memory(points, opts, method)
     log.info("GPIS method: %s (%d contacts)", method, len(points))
     if method == "local":
-        return fit_local(points, normals if opts.normals else None, opts.hyper)
-    return fit(points, normals if opts.normals else None, interior=interior, **vars(opts.hyper))
+        return fit_local(points, normals if opts.normals else None, hyper)
+    return fit(points, normals if opts.normals else None, interior=interior, **vars(hyper))
+
+
+def fit_robust(
+    points: np.ndarray, normals: np.ndarray, opts: ReconstructOptions, interior: np.ndarray | None, hyper: Hyper
+) -> tuple[GPISModel | LocalGPIS, np.ndarray]:
+    """The fit, with outlying contacts (a false make) dropped and the rest refitted: a contact whose
+    leave-one-out residual (how far the other contacts put the surface from it) exceeds OUTLIER_SIGMAS
+    robust standard deviations of all residuals, and OUTLIER_FLOOR of the size plus 3 x the position
+    noise; a dropped contact that the refitted surface passes within that limit is taken back. Dense fits
+    with normals of at least OUTLIER_MIN_CONTACTS only (where the rest can speak for a contact), at most
+    OUTLIER_SHARE of them. Returns the model and the dropped contacts' indices."""
+    model = fit_model(points, normals, opts, interior, hyper)
+    if not (isinstance(model, GPISModel) and opts.normals and len(points) >= OUTLIER_MIN_CONTACTS):
+        return model, np.empty(0, int)
+    r = np.abs(loo_value_residuals(model))
+    spread = 1.4826 * float(np.median(r))
+    limit = max(OUTLIER_SIGMAS * spread, OUTLIER_FLOOR * diameter(points) + 3.0 * hyper.value_noise)
+    worst = np.argsort(-r)[: int(OUTLIER_SHARE * len(points))]
+    dropped = np.sort(worst[r[worst] > limit])
+    if not len(dropped):
+        return model, dropped
+    model = fit_model(np.delete(points, dropped, 0), np.delete(normals, dropped, 0), opts, interior, hyper)
+    masked = np.abs(model(points[dropped])) <= limit  # a good contact that an outlier next to it had pulled
+    if masked.any():
+        dropped = dropped[~masked]
+        model = fit_model(np.delete(points, dropped, 0), np.delete(normals, dropped, 0), opts, interior, hyper)
+    log.warning("dropped %d outlying contact(s) (leave-one-out residual > %.3g): %s", len(dropped), limit, dropped)
+    return model, dropped
+
+
+def sharpen_mesh(mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray) -> trimesh.Trimesh:
+    """Creases from planar faces of contacts (meshing/sharp.py): faces agree on their normals within
+    FACE_ANGLE and on their plane within FACE_TOLERANCE of the size. Fixed, not from the learned noise:
+    the likelihood's noise also absorbs where the smooth prior misfits a box, which would hide its faces."""
+    sharpened, moved = sharpen(mesh, points, normals, FACE_ANGLE, FACE_TOLERANCE * diameter(points))
+    log.info("sharp features: %d vertices moved onto planar faces", moved)
+    return sharpened
 
 
 def reconstruct(
@@ -125,13 +204,19 @@ def reconstruct(
     planar = is_planar(points) if opts.planar is None else opts.planar
     interior = np.array(opts.interior) if opts.interior else None
     if not planar:
-        model = fit_model(points, normals, opts, interior)
-        mesh, _, evaluated = mesh_field(model, points, opts.resolution, opts.support, progress)
-        return _with_variance(Reconstruction(mesh, model, evaluated=evaluated), opts)
+        hyper, noise = choose_hyper(points, normals, opts)
+        model, dropped = fit_robust(points, normals, opts, interior, hyper)
+        kept = np.setdiff1d(np.arange(len(points)), dropped)
+        mesh, _, evaluated = mesh_field(model, points[kept], opts.resolution, opts.support, progress)
+        if opts.sharp and opts.normals:
+            mesh = sharpen_mesh(mesh, points[kept], normals[kept])
+        rec = Reconstruction(mesh, model, evaluated=evaluated, hyper=hyper, noise=noise, outliers=dropped)
+        return _with_variance(rec, opts)
     plane = fit_plane(points)
     log.info("planar contacts: reconstructing a 2-D profile in the plane with normal %s", np.round(plane.normal, 3))
     p2, n2 = plane.to_plane(points), plane.vectors_to_plane(normals)
-    model = fit_model(p2, n2, opts, None if interior is None else plane.to_plane(interior))
+    hyper, noise = choose_hyper(p2, n2, opts)
+    model, dropped = fit_robust(p2, n2, opts, None if interior is None else plane.to_plane(interior), hyper)
     field2d = model
     if opts.support is not None:
         n_in = np.array([opts.support.normal @ plane.e1, opts.support.normal @ plane.e2])
@@ -145,7 +230,7 @@ def reconstruct(
     contours, _ = contour_field(field2d, p2, opts.resolution, progress)
     extent = float(np.ptp(np.vstack(contours), axis=0).max())
     mesh = extrude(contours, plane, opts.depth if opts.depth else 0.5 * extent)
-    rec = Reconstruction(mesh, model, plane, contours, p2, n2)
+    rec = Reconstruction(mesh, model, plane, contours, p2, n2, hyper=hyper, noise=noise, outliers=dropped)
     return _with_variance(rec, opts)
 
 

@@ -8,6 +8,7 @@ from collections.abc import Callable
 
 import click
 import numpy as np
+from click.core import ParameterSource
 
 from hapticli.cli.common import handle_errors, log, progress
 from hapticli.cli.inputs import load_contacts
@@ -20,17 +21,20 @@ from hapticli.reconstruction import reconstruct as run_reconstruct
 
 
 def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable], Callable]:
-    """Click options for these fields of a dataclass: flag, type, default, help and choices all read from it."""
+    """Click options for these fields of a dataclass: flag, type, default, help and choices all read from it.
+    Choices are checked by the dataclass's own check (one 'error:' line), not by click's usage error."""
     by_name = {f.name: f for f in dataclasses.fields(cls)}
 
     def add(command: Callable) -> Callable:
         for name in reversed(names):
             f = by_name[name]
             choices = f.metadata["choices"]
-            kind = click.Choice(choices) if choices else int if f.type == "int" else float
+            kind = str if choices else int if f.type == "int" else float
             command = click.option(
-                "--" + name.replace("_", "-"),
+                f.metadata["flag"] or "--" + name.replace("_", "-"),
+                name,
                 type=kind,
+                metavar=f"[{'|'.join(choices)}]" if choices else None,
                 default=f.default,
                 show_default=f.default is not None,
                 help=f.metadata["help"],
@@ -50,7 +54,7 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
     help="Use the measured normals (GPIS with gradients), or positions only (the paper's baseline).",
 )
 @dataclass_options(Hyper, ("kernel",))
-@dataclass_options(ReconstructOptions, ("method",))
+@dataclass_options(ReconstructOptions, ("method", "hyper_mode"))
 @dataclass_options(Hyper, ("prior", "margin", "length_scale", "value_noise", "normal_noise"))
 @click.option(
     "--interior",
@@ -66,6 +70,12 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
 @dataclass_options(ReconstructOptions, ("depth",))
 @click.option("--contour", "contour_path", help="Draw the planar contour, contacts and normals (.png or .svg).")
 @click.option("--variance", is_flag=True, help="Write the posterior variance per vertex (needs a .ply output).")
+@click.option(
+    "--sharp/--no-sharp",
+    default=ReconstructOptions.sharp,
+    show_default=True,
+    help="Sharp edges and corners where contacts show planar faces.",
+)
 @handle_errors
 def reconstruct(input_path: str, output: str, contour_path: str | None, **kw) -> None:
     """Reconstruct a watertight mesh from oriented contacts (PLY or CSV; '-' reads CSV from stdin)."""
@@ -74,6 +84,10 @@ def reconstruct(input_path: str, output: str, contour_path: str | None, **kw) ->
         raise InputError("--variance is written as a vertex property: use a .ply output")
     if contour_path and not contour_path.lower().endswith((".png", ".svg")):
         raise InputError(f"{contour_path}: --contour writes .png or .svg")
+    ctx = click.get_current_context()
+    given = [n for n in ("value_noise", "normal_noise") if ctx.get_parameter_source(n) == ParameterSource.COMMANDLINE]
+    if given and ctx.get_parameter_source("hyper_mode") == ParameterSource.DEFAULT:
+        kw["hyper_mode"] = "fixed"  # noise given on the command line is used, not learned
     hyper = Hyper(**{f.name: kw.pop(f.name) for f in dataclasses.fields(Hyper)})
     opts = ReconstructOptions(hyper=hyper, **{**kw, "interior": list(kw["interior"])})
     opts.check()

@@ -22,9 +22,10 @@ MIN_SAFE_MARGIN = 1.25  # below this the thin-plate covariance was indefinite in
 PRIORS = ("sphere", "none")
 
 
-def option(default: Any, help: str, choices: tuple[str, ...] | None = None) -> Any:
-    """A dataclass field that is also a command-line option (help text, and the choices of a string)."""
-    return dataclasses.field(default=default, metadata={"help": help, "choices": choices})
+def option(default: Any, help: str, choices: tuple[str, ...] | None = None, flag: str | None = None) -> Any:
+    """A dataclass field that is also a command-line option (help text, the choices of a string, and the
+    flag where it is not the field's name)."""
+    return dataclasses.field(default=default, metadata={"help": help, "choices": choices, "flag": flag})
 
 
 def check_positive(name: str, value: float | None, optional: bool = False) -> None:

@@ -184,6 +184,22 @@ class GPISModel:
         return np.vstack([fn(xn[i : i + rows]) for i in range(0, len(xn), rows)])
 
 
+def loo_value_residuals(model: GPISModel) -> np.ndarray:
+    """Leave-one-contact-out residual of f at every contact (input units): f predicted there by all the
+    other contacts (values and normals), minus its observed 0 -- about how far the rest of the data puts
+    the surface from it. Closed form from one inverse (Rasmussen & Williams 5.4.2, in blocks of a value
+    and its gradient): r_b = (K^-1)_bb^-1 alpha_b. Needs a fit with normals (Xg is Xv)."""
+    n, D = model.Xv.shape
+    inverse, info = scipy.linalg.lapack.dpotri(model.factor, lower=1)
+    if info != 0:
+        raise NumericalError("the GPIS covariance cannot be inverted for the outlier test")
+    index = np.column_stack([np.arange(n), n + D * np.arange(n)[:, None] + np.arange(D)])  # (n, D + 1)
+    full = np.tril(inverse) + np.tril(inverse, -1).T
+    blocks = full[index[:, :, None], index[:, None, :]]  # (n, D + 1, D + 1)
+    r = np.linalg.solve(blocks, model.alpha[index][:, :, None])[:, 0, 0]
+    return -model.frame.value_scale * r
+
+
 def _distances(x: np.ndarray, X: np.ndarray) -> np.ndarray:
     r2 = np.einsum("ij,ij->i", x, x)[:, None] + np.einsum("ij,ij->i", X, X)[None, :] - 2.0 * (x @ X.T)
     return np.sqrt(np.maximum(r2, 0.0, out=r2), out=r2)

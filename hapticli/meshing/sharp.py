@@ -1,0 +1,216 @@
+"""Sharp edges and corners from contacts whose normals disagree (issue 14).
+
+A smooth implicit function rounds every crease of a box by about the contact spacing. Where touch shows
+flat faces, it knows more: contacts that agree on their normal (within the normal noise) and lie on one
+plane (within the position noise), spread over an area, are one planar face. Two such faces near a
+mesh vertex meet at a crease, convex or concave as each face's contacts lie behind or in front of the
+other's plane; the surface there is max (convex) or min (concave) of the two plane distances, the
+piecewise-linear model of feature-sensitive extraction (Kobbelt et al. 2001, "Feature sensitive surface
+extraction from volume data"; Ohtake et al. 2003 MPU's edge and corner functions). Mesh vertices near
+planar faces are moved onto that model along the active plane's normal; elsewhere (curved surfaces, where
+neighbouring normals turn) nothing changes. Moving vertices keeps the mesh's connectivity, so a
+watertight mesh stays watertight.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, cKDTree
+
+NEIGHBOURS = 8  # contacts linked into faces
+VERTEX_NEIGHBOURS = 16  # contacts seen by each vertex: enough to meet all three faces at a corner
+MIN_FACE_CONTACTS = 3
+REACH, MOVE = 5.0, 1.5  # vertices within REACH contact spacings of a face, moved at most MOVE spacings
+MIN_RATE = 0.3  # a face is met along a vertex normal only where their cosine is at least this
+ALIGNED = 0.7  # cosine above which a vertex is projected onto a face its normal does not meet near by
+LONE_ALIGNED = 0.9  # a vertex near one face alone moves onto it only inside its hull, its normal this close
+CREASE_ANGLE = np.radians(20.0)  # faces whose normals differ by less are one smooth surface, not a crease
+
+
+@dataclass(frozen=True)
+class PlanarFaces:
+    """Planar faces found among the contacts: label per contact (-1: on no face), unit normal and offset."""
+
+    label: np.ndarray  # (N,) int
+    normal: np.ndarray  # (F, 3)
+    offset: np.ndarray  # (F,) plane: normal . x = offset
+    centroid: np.ndarray  # (F, 3)
+    hulls: list[np.ndarray]  # per face: (h, 4) half-spaces a . x <= b of its contacts' hull, as [a, -b]
+
+    def distance(self, x: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        """Signed distance of points x (m, 3) to the planes of faces (m, k): (m, k)."""
+        return np.einsum("mj,mkj->mk", x, self.normal[faces]) - self.offset[faces]
+
+    def within(self, x: np.ndarray, face: np.ndarray, margin: float) -> np.ndarray:
+        """Whether points x (m, 3), projected on their face's plane, lie inside its contacts' hull grown
+        by `margin` (a face's plane is only known where it was touched)."""
+        inside = np.zeros(len(x), bool)
+        for f in np.unique(face):
+            rows = face == f
+            h = self.hulls[f]
+            inside[rows] = (x[rows] @ h[:, :3].T + h[:, 3]).max(axis=1) <= margin
+        return inside
+
+
+def planar_faces(points: np.ndarray, normals: np.ndarray, angle: float, tol: float, spread: float) -> PlanarFaces:
+    """Group contacts into planar faces: neighbours linked when their normals agree within `angle` and
+    each lies within `tol` of the other's tangent plane; a group counts when it has MIN_FACE_CONTACTS and
+    spreads over at least `spread` in both in-plane directions (a line of contacts along a cylinder's side
+    agrees on the normal too, but shows no flat area)."""
+    n = len(points)
+    k = min(NEIGHBOURS, n - 1)
+    _, nb = cKDTree(points).query(points, k=k + 1)
+    i, j = np.repeat(np.arange(n), k), nb[:, 1:].ravel()
+    d = points[j] - points[i]
+    link = (np.einsum("ij,ij->i", normals[i], normals[j]) >= np.cos(angle)) & (
+        np.maximum(np.abs(np.einsum("ij,ij->i", normals[i], d)), np.abs(np.einsum("ij,ij->i", normals[j], d))) <= tol
+    )
+    _, group = connected_components(coo_matrix((np.ones(link.sum()), (i[link], j[link])), shape=(n, n)))
+    label = np.full(n, -1)
+    normal, offset, centroid, hulls = [], [], [], []
+    for g in np.unique(group):
+        members = np.flatnonzero(group == g)
+        if len(members) < MIN_FACE_CONTACTS:
+            continue
+        m = normals[members].sum(axis=0)
+        m /= np.linalg.norm(m)
+        c = points[members].mean(axis=0)
+        in_plane = (points[members] - c) - np.outer((points[members] - c) @ m, m)
+        widths = np.linalg.svd(in_plane, compute_uv=False)[:2] / np.sqrt(len(members))
+        if widths[1] < spread:
+            continue
+        label[members] = len(normal)
+        normal.append(m)
+        offset.append(float(m @ c))
+        centroid.append(c)
+        hulls.append(_in_plane_hull(points[members], m))
+    return PlanarFaces(
+        label, np.array(normal).reshape(-1, 3), np.array(offset), np.array(centroid).reshape(-1, 3), hulls
+    )
+
+
+def _in_plane_hull(points: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """The 2-D hull of points on a plane, as 3-D half-spaces (rows [a, c]: a . x + c <= 0 inside; a is
+    in the plane, so the test ignores the distance from the plane)."""
+    e1 = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(normal, e1)
+    eq = ConvexHull(np.column_stack([points @ e1, points @ e2])).equations  # [a2, c]: a2 . uv + c <= 0
+    return np.column_stack([np.outer(eq[:, 0], e1) + np.outer(eq[:, 1], e2), eq[:, 2]])
+
+
+def _crease_step(faces: PlanarFaces, v: np.ndarray, m: np.ndarray, cand: np.ndarray, limit: float) -> np.ndarray:
+    """Displacements (k, 3) of vertices v (k, 3) with mesh normals m onto their faces' model (cand (k, 3):
+    faces, -1 where fewer; at least one). Every pair of faces convex (each face's contacts behind the
+    other's plane): the model is the max of the plane distances (an edge, or a corner of three); every
+    pair concave: the min; mixed (a convex and a concave crease meeting): the first two faces alone.
+    Along the normal, not onto the nearest plane, so that the vertices of a rounded edge spread over both
+    faces up to the crease instead of leaving a gap there; where the normal only grazes the faces, onto
+    the active plane if the normal agrees with it, else not at all."""
+    valid = cand >= 0
+    c = np.maximum(cand, 0)
+    convex = np.ones(len(v), bool)
+    concave = np.ones(len(v), bool)
+    for a, b in ((0, 1), (0, 2), (1, 2)):
+        both = valid[:, a] & valid[:, b]
+        behind = faces.distance(faces.centroid[c[:, b]], c[:, a, None])[:, 0]
+        behind += faces.distance(faces.centroid[c[:, a]], c[:, b, None])[:, 0]
+        convex &= ~both | (behind < 0)
+        concave &= ~both | (behind > 0)
+    mixed = ~convex & ~concave
+    valid[mixed, 2] = False
+    use_max = convex | (mixed & (faces.distance(faces.centroid[c[:, 1]], c[:, :1])[:, 0] < 0))
+    d = faces.distance(v, c)  # (k, 3) plane distances at the vertex, and their rates along the normal:
+    rate = np.einsum("mj,mkj->mk", m, faces.normal[c])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        roots = np.where(valid & (rate >= MIN_RATE), -d / rate, np.inf)  # where each plane is met
+    at = d[:, None, :] + roots[:, :, None] * rate[:, None, :]  # (k, root, face): every plane at every root
+    with np.errstate(invalid="ignore"):
+        model = np.where(use_max[:, None], np.where(valid[:, None], at, -np.inf).max(axis=2), 0.0)
+        model = np.where(use_max[:, None], model, np.where(valid[:, None], at, np.inf).min(axis=2))
+        ok = np.isfinite(roots) & (np.abs(model) <= 1e-9 + 1e-6 * np.abs(d).max(axis=1, keepdims=True))
+    roots = np.where(ok, roots, np.inf)
+    rows = np.arange(len(v))
+    step = roots[rows, np.abs(roots).argmin(axis=1)]
+    active = np.where(use_max, np.where(valid, d, -np.inf).argmax(axis=1), np.where(valid, d, np.inf).argmin(axis=1))
+    along = np.abs(step) <= limit
+    aligned = rate[rows, active] >= ALIGNED
+    project = -d[rows, active, None] * faces.normal[c[rows, active]]
+    return np.where(along[:, None], np.where(along, step, 0.0)[:, None] * m, np.where(aligned[:, None], project, 0.0))
+
+
+def _line_distance(faces: PlanarFaces, v: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of points v (m, 3) from the line where the planes of faces a and b (m,) meet (inf: parallel)."""
+    cos = np.einsum("ij,ij->i", faces.normal[a], faces.normal[b])
+    da, db = faces.distance(v, a[:, None])[:, 0], faces.distance(v, b[:, None])[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d2 = (da * da - 2.0 * cos * da * db + db * db) / (1.0 - cos * cos)
+    return np.sqrt(np.where(np.isfinite(d2) & (d2 >= 0), d2, np.inf))
+
+
+def _crease_faces(faces: PlanarFaces, v: np.ndarray, lab: np.ndarray, reach: float) -> np.ndarray:
+    """Per vertex, up to three faces among its nearest contacts' (nearest first), each at a crease angle
+    from those before it and meeting the first one's plane within `reach`; -1 where there are fewer."""
+    cand = np.full((len(lab), 3), -1)
+    cand[:, 0] = lab[:, 0]
+    for col in range(1, lab.shape[1]):
+        f = lab[:, col]
+        ok = (f >= 0) & (cand[:, 0] >= 0)
+        fs = np.maximum(f, 0)
+        for prev in range(3):
+            seen = cand[:, prev] >= 0
+            cos = np.einsum("ij,ij->i", faces.normal[fs], faces.normal[np.maximum(cand[:, prev], 0)])
+            ok &= ~seen | (cos < np.cos(CREASE_ANGLE))
+        ok &= _line_distance(faces, v, np.maximum(cand[:, 0], 0), fs) <= reach
+        slot = (cand >= 0).sum(axis=1)
+        put = ok & (slot < 3)
+        cand[put, slot[put]] = f[put]
+    return cand
+
+
+def _snap_corners(faces: PlanarFaces, v: np.ndarray, rows: np.ndarray, cand: np.ndarray, reach: float) -> None:
+    """Put the nearest vertex exactly on each corner where three faces' planes meet (in place): moving
+    vertices along their normals fills a corner's neighbourhood but rarely lands one on the point."""
+    triple = cand[:, 2] >= 0
+    for key in np.unique(np.sort(cand[triple], axis=1), axis=0):
+        n = faces.normal[key]
+        if abs(np.linalg.det(n)) < 0.1:  # three nearly coplanar normals meet nowhere definite
+            continue
+        corner = np.linalg.solve(n, faces.offset[key])
+        group = rows[triple][(np.sort(cand[triple], axis=1) == key).all(axis=1)]
+        nearest = group[np.argmin(np.linalg.norm(v[group] - corner, axis=1))]
+        if np.linalg.norm(v[nearest] - corner) <= reach:
+            v[nearest] = corner
+
+
+def sharpen(
+    mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, angle: float, tol: float
+) -> tuple[trimesh.Trimesh, int]:
+    """Move the vertices near planar faces onto the faces' piecewise-linear model; returns the mesh and
+    how many vertices moved. `angle` and `tol`: how far normals and positions of one face may scatter."""
+    spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
+    faces = planar_faces(points, normals, angle, tol, spread=0.5 * spacing)
+    if not len(faces.normal):
+        return mesh, 0
+    reach = REACH * spacing
+    dist, nb = cKDTree(points).query(mesh.vertices, k=min(VERTEX_NEIGHBOURS, len(points)), distance_upper_bound=reach)
+    lab = np.where(np.isfinite(dist), faces.label[np.minimum(nb, len(points) - 1)], -1)
+    near = lab[:, 0] >= 0  # the nearest contact lies on a planar face: not a curved region
+    v, m = mesh.vertices[near], mesh.vertex_normals[near]
+    cand = _crease_faces(faces, v, lab[near], reach)
+    single = cand[:, 1] < 0
+    lone_ok = faces.within(v, cand[:, 0], 0.0) & (np.einsum("ij,ij->i", m, faces.normal[cand[:, 0]]) >= LONE_ALIGNED)
+    keep = ~single | lone_ok
+    step = _crease_step(faces, v, m, cand, MOVE * spacing)
+    step[~keep] = 0.0
+    moved = mesh.vertices.copy()
+    moved[near] += step
+    _snap_corners(faces, moved, np.flatnonzero(near), cand, spacing)
+    out = mesh.copy()
+    out.vertices = moved
+    return out, int(np.count_nonzero(np.abs(step).max(axis=1) > 0))

@@ -1,0 +1,97 @@
+"""Issue 14's behaviours of the reconstruction: noise learned from the data, an outlying contact ignored,
+sharp edges from planar faces, and new options' bad values refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from click.testing import CliRunner
+
+from hapticli.cli.main import cli
+from hapticli.gpis.hyper import Hyper
+from hapticli.gpis.select import select_noise
+from hapticli.io.contacts import Contacts, write_contacts
+from hapticli.reconstruction import ReconstructOptions, reconstruct
+
+RADIUS = 0.07
+
+
+def _sphere(n: int, value_noise: float = 0.0, normal_noise: float = 0.0, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    normals = u + rng.normal(0.0, normal_noise, u.shape)
+    return RADIUS * u + rng.normal(0.0, value_noise, u.shape), normals / np.linalg.norm(normals, axis=1)[:, None]
+
+
+@pytest.mark.parametrize(("value_noise", "normal_noise"), [(0.5e-3, 0.02), (2e-3, 0.05)])
+def test_noise_selection_recovers_a_known_noise_level(value_noise, normal_noise):
+    points, normals = _sphere(300, value_noise, normal_noise)
+    chosen = select_noise(points, normals, Hyper())
+    assert chosen.value_noise == pytest.approx(value_noise, rel=0.25)
+    # normalising removes the radial part of the noise: 2 of 3 components remain
+    assert chosen.normal_noise == pytest.approx(normal_noise * np.sqrt(2 / 3), rel=0.35)
+    assert not chosen.note
+
+
+def test_noise_selection_guards_against_no_noise_at_all():
+    points, normals = _sphere(100)
+    chosen = select_noise(points, normals, Hyper())
+    assert chosen.note  # clipped to the guard's range, not a zero noise
+    assert chosen.value_noise > 0 and chosen.normal_noise > 0
+
+
+def test_hyper_auto_reports_what_it_chose():
+    points, normals = _sphere(80, 1e-3, 0.03)
+    rec = reconstruct(points, normals, ReconstructOptions(resolution=32, hyper_mode="auto"))
+    assert rec.noise is not None and rec.noise.value_noise == pytest.approx(1e-3, rel=0.5)
+    assert rec.hyper.value_noise == pytest.approx(rec.noise.fit_value_noise)
+    assert reconstruct(points, normals, ReconstructOptions(resolution=32)).noise is None
+
+
+def _radial_error(mesh: trimesh.Trimesh, direction: np.ndarray) -> float:
+    """Distance from the true sphere where the mesh crosses the ray from the centre along direction."""
+    hits, _, _ = mesh.ray.intersects_location([np.zeros(3)], [direction])
+    return float(np.abs(np.linalg.norm(hits, axis=1) - RADIUS).max())
+
+
+def test_a_planted_outlier_does_not_move_the_surface_more_than_its_noise():
+    points, normals = _sphere(100, 1e-3, 0.02)
+    where = normals[0]
+    clean = reconstruct(points, normals, ReconstructOptions(resolution=64)).mesh
+    planted = np.vstack([points, (RADIUS + 0.015) * where]), np.vstack([normals, where])  # a false make 15 mm out
+    rec = reconstruct(*planted, ReconstructOptions(resolution=64))
+    assert list(rec.outliers) == [100]
+    assert _radial_error(rec.mesh, where) <= _radial_error(clean, where) + 1e-3  # within the 1 mm noise
+
+
+def _cube_contacts(n: int, side: float = 0.1):
+    mesh = trimesh.creation.box(extents=(side, side, side))
+    points, face = trimesh.sample.sample_surface_even(mesh, n, seed=4)
+    return mesh, points, mesh.face_normals[face]
+
+
+def test_sharp_features_keep_a_cubes_edges_within_a_millimetre():
+    cube, points, normals = _cube_contacts(60)
+    edges = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in np.linspace(-0.9, 0.9, 7)]) * 0.05
+    edges = np.vstack([edges, edges[:, [2, 0, 1]], edges[:, [1, 2, 0]]])  # points on all 12 edges
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * 0.05
+    for sharp, bound in ((True, 1e-3), (False, None)):
+        mesh = reconstruct(points, normals, ReconstructOptions(sharp=sharp)).mesh
+        gap = trimesh.proximity.closest_point(mesh, np.vstack([edges, corners]))[1]
+        if sharp:
+            assert mesh.is_watertight
+            assert gap.max() <= bound, f"edges and corners up to {1e3 * gap.max():.2f} mm from the surface"
+        else:
+            assert gap.max() > 2e-3  # without it the smooth field rounds them: the test can fail
+
+
+@pytest.mark.parametrize(("args", "flag"), [(["--hyper", "learn"], "--hyper"), (["--method", "fast"], "--method")])
+def test_bad_choice_is_one_line_exit_2(tmp_path, args, flag):
+    points, normals = _sphere(30)
+    src = tmp_path / "c.ply"
+    write_contacts(src, Contacts(points, normals))
+    r = CliRunner().invoke(cli, ["reconstruct", str(src), "-o", str(tmp_path / "m.stl"), *args])
+    assert r.exit_code == 2 and r.output.count("\n") == 1 and r.output.startswith("error:"), r.output
+    assert flag in r.output and not (tmp_path / "m.stl").exists()
