@@ -69,11 +69,11 @@ def test_a_planted_outlier_does_not_move_the_surface_more_than_its_noise():
 def _cube_contacts(n: int, side: float = 0.1):
     mesh = trimesh.creation.box(extents=(side, side, side))
     points, face = trimesh.sample.sample_surface_even(mesh, n, seed=4)
-    return mesh, points, mesh.face_normals[face]
+    return points, mesh.face_normals[face]
 
 
 def test_sharp_features_keep_a_cubes_edges_within_a_millimetre():
-    cube, points, normals = _cube_contacts(60)
+    points, normals = _cube_contacts(60)
     edges = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in np.linspace(-0.9, 0.9, 7)]) * 0.05
     edges = np.vstack([edges, edges[:, [2, 0, 1]], edges[:, [1, 2, 0]]])  # points on all 12 edges
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * 0.05

@@ -80,6 +80,9 @@ def planar_faces(points: np.ndarray, normals: np.ndarray, angle: float, tol: flo
         m = normals[members].sum(axis=0)
         m /= np.linalg.norm(m)
         c = points[members].mean(axis=0)
+        # linked pairs chain around a finely sampled curved surface: the whole group must be one plane
+        if np.abs((points[members] - c) @ m).max() > tol or (normals[members] @ m).min() < np.cos(angle):
+            continue
         in_plane = (points[members] - c) - np.outer((points[members] - c) @ m, m)
         widths = np.linalg.svd(in_plane, compute_uv=False)[:2] / np.sqrt(len(members))
         if widths[1] < spread:
