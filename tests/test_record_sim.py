@@ -20,19 +20,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from support.shared import shared_mesh
 
 from hapticli.config.arm import load_arm
 from hapticli.errors import HardwareError
+from hapticli.record.benches import record_simulated
 from hapticli.record.plan import ApproachRay, Plan
-from hapticli.record.session import record_session
+from hapticli.record.rays import Outcome, RayOutcome
 from hapticli.record.spread import spread_rays
 from hapticli.session.reader import load_session
-from hapticli.sim.bench import simulated_bench
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.world import object_in_base
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("HAPTICLI_SHARED", Path(__file__).resolve().parents[2] / "shared"))
 TIME_SCALE = 2.0  # below the ~2.5 this 2-core machine sustains, for margin when other tests run too
 TILT = np.radians(18.0)
 
@@ -50,23 +50,8 @@ def _sim(obj: str = "stairs", seed: int = 0, bench: str = "emulated", arm: str =
 
 
 def _record(tmp_path: Path, arm_name: str, sim, plan: Plan, name: str = "s.mcap", during=None):
-    arm = load_arm(arm_name)
     path = tmp_path / name
-    with simulated_bench(arm, sim) as bench:
-        if during is not None:
-            during(bench)
-        summary = record_session(
-            path,
-            arm,
-            bench.joints,
-            bench.sensor,
-            bench.clock,
-            plan,
-            sim_metadata=bench.metadata(),
-            truth=bench.truth,
-            reference_stl=bench.reference_stl(),
-        )
-    return path, summary
+    return path, record_simulated(path, load_arm(arm_name), sim, None, plan, during=during)
 
 
 def _ray(start, direction, travel=0.05) -> ApproachRay:
@@ -90,11 +75,11 @@ def _true_contacts_of_recorded(s) -> list[tuple[np.ndarray, np.ndarray]]:
     gt = s.ground_truth
     assert gt is not None
     out = []
-    for t, kind, text in s.events:
-        if kind == "contact":
-            gap = np.maximum(gt.t_make - t, 0.0) + np.maximum(t - gt.t_break, 0.0)
+    for e in s.events:
+        if e.kind == "contact":
+            gap = np.maximum(gt.t_make - e.t, 0.0) + np.maximum(e.t - gt.t_break, 0.0)
             k = int(np.argmin(gap))
-            assert gap[k] <= 0.1, f"{text}: no true contact within 0.1 s of its make"
+            assert gap[k] <= 0.1, f"{e.text}: no true contact within 0.1 s of its make"
             out.append((gt.point[k], gt.normal[k]))
     return out
 
@@ -108,10 +93,18 @@ def test_contact_miss_and_unreachable_recorded_and_read_back(tmp_path: Path, ben
     assert summary.fault is None and not summary.stopped
 
     s = load_session(path)
-    kinds = [kind for _, kind, _ in s.events]
+    kinds = [e.kind for e in s.events]
     for kind in ("start", "ready", "contact", "miss", "unreachable", "end"):
         assert kind in kinds
     assert any(kind == "detector_make" for kind in kinds)
+    # the outcomes as fields: which ray, where the pad stopped, why a ray was not tried
+    outcome = {e.kind: e.fields for e in s.events if e.kind in ("contact", "miss", "unreachable")}
+    assert [outcome[k]["ray"] for k in ("contact", "miss", "unreachable")] == [0, 1, 2]
+    contact = next(e for e in s.events if e.kind == "contact")
+    assert contact.fields["t_make"] == contact.t and contact.fields["tilt"] > np.radians(6.0)
+    np.testing.assert_allclose(contact.fields["pad_position"], TOP.point(contact.fields["travelled"]), atol=1e-3)
+    assert outcome["miss"]["travelled"] == pytest.approx(MISS.max_travel, abs=0.002)
+    assert "reach" in outcome["unreachable"]["reason"]
     # the recorder stopped on a true contact on the top, where the ray aims, with the top's normal
     ((point, normal),) = _true_contacts_of_recorded(s)
     np.testing.assert_allclose(point, [0.25, 0.0, 0.10], atol=0.006)
@@ -134,11 +127,11 @@ def _travel_touches(s) -> list[np.ndarray]:
     """True touches that began outside every ray's approach (from its 'approach' event to its 'retracted'
     event): the pad hitting the object or the table in travel."""
     windows, start = [], None
-    for t, kind, _ in s.events:
-        if kind == "approach":
-            start = t
-        elif kind == "retracted" and start is not None:
-            windows.append((start, t))
+    for e in s.events:
+        if e.kind == "approach":
+            start = e.t
+        elif e.kind == "retracted" and start is not None:
+            windows.append((start, e.t))
             start = None
     gt = s.ground_truth
     assert gt is not None
@@ -151,7 +144,7 @@ def test_travel_between_rays_never_touches_the_object_or_the_table(tmp_path: Pat
     path, summary = _record(tmp_path, "planar4", _sim(bench=bench), plan)
     assert summary.unreachable == 0 and summary.fault is None
     s = load_session(path)
-    assert [k for _, k, _ in s.events].count("approach") == 3
+    assert [e.kind for e in s.events].count("approach") == 3
     assert _travel_touches(s) == []
     assert summary.contacts == 3
     assert float(s.metadata["plan"]["toml"].split("safe_height = ")[1].split()[0]) > 0.10 + 0.03
@@ -159,20 +152,18 @@ def test_travel_between_rays_never_touches_the_object_or_the_table(tmp_path: Pat
 
 def test_arm6_explores_a_shared_mesh(tmp_path: Path) -> None:
     """On the lock-step bench: six drive threads and the Arduino on two cores cannot keep a scaled clock."""
-    mesh_path = SHARED / "meshes" / "YcbMustardBottle.stl"
-    if not mesh_path.exists():
-        pytest.skip(f"{mesh_path} not present")
+    mesh_path = shared_mesh("YcbMustardBottle.stl")
     sim = _sim(str(mesh_path), bench="lockstep", arm="arm6")
     assert sim.object.position[0] == 0.32  # arm6's own [sim] table
     arm = load_arm("arm6")
     plan = spread_rays(object_in_base(sim), arm, 3)
     path, summary = _record(tmp_path, "arm6", sim, plan)
     # every ray the travel planner can reach ends in a contact (for one of these three it finds no straight
-    # travel: see the 100-contact numbers in the README)
+    # travel: see the 100-contact numbers in docs/benchmarks.md)
     assert summary.contacts == 3 - summary.unreachable >= 2 and summary.misses == 0 and summary.fault is None
     s = load_session(path)
     # the halt never pulls the pad back off a shallow contact: no make without a lasting tilt, no brief touch
-    assert not [text for _, kind, text in s.events if kind == "unconfirmed"]
+    assert not [e.text for e in s.events if e.kind == "unconfirmed"]
     assert np.all(s.ground_truth.t_break - s.ground_truth.t_make > 0.08)
     assert len(s.joints.names) == 6
     reference = trimesh.load(trimesh.util.wrap_as_stream(s.reference_mesh), file_type="stl")
@@ -194,7 +185,7 @@ def test_drive_fault_stops_the_arm_and_keeps_the_session(tmp_path: Path, bench: 
     assert isinstance(summary.fault, HardwareError)
     assert "node 2" in str(summary.fault)
     s = load_session(path)
-    assert any(kind == "fault" for _, kind, _ in s.events)
+    assert any(e.kind == "fault" for e in s.events)
     assert len(s.joints.t) > 100 and len(s.imu.t) > 100
 
 
@@ -208,8 +199,8 @@ def test_same_seed_gives_the_same_contacts(tmp_path: Path) -> None:
         np.testing.assert_allclose(pa, pb, atol=0.0015)  # where the pad touched, to sampling jitter
         np.testing.assert_allclose(na, nb, atol=1e-9)
     assert sessions[0].metadata["sim"] == sessions[1].metadata["sim"]  # the same true arm, noise, object
-    contacts = [[text.split(":")[0] for _, kind, text in s.events if kind == "contact"] for s in sessions]
-    assert contacts[0] == contacts[1] == ["ray 0"]
+    contacts = [[e.fields["ray"] for e in s.events if e.kind == "contact"] for s in sessions]
+    assert contacts[0] == contacts[1] == [0]
 
 
 @pytest.mark.parametrize("bench", [["--time-scale", str(TIME_SCALE)], ["--lockstep"]], ids=BENCHES)
@@ -237,7 +228,7 @@ def test_sigint_during_a_move_leaves_a_complete_session(tmp_path: Path, bench: l
     assert proc.returncode == 130, err
     assert "stopped by SIGINT" in err
     s = load_session(out)
-    kinds = [kind for _, kind, _ in s.events]
+    kinds = [e.kind for e in s.events]
     assert "stopped" in kinds and "end" in kinds
     assert kinds.count("contact") >= 1
 
@@ -255,7 +246,7 @@ def test_lockstep_same_seed_gives_the_same_session_sample_for_sample(tmp_path: P
     np.testing.assert_array_equal(a.imu.linear_acceleration, b.imu.linear_acceleration)
     np.testing.assert_array_equal(a.joints.t, b.joints.t)
     np.testing.assert_array_equal(a.joints.position, b.joints.position)
-    events = [[(kind, text) for _, kind, text in s.events if kind != "end"] for s in sessions]  # 'end': wall time
+    events = [[(e.kind, e.text, e.fields) for e in s.events if e.kind != "end"] for s in sessions]  # 'end': wall time
     assert events[0] == events[1]
 
 
@@ -270,7 +261,7 @@ def test_lockstep_sensor_unplugged_stops_the_arm_and_keeps_the_session(tmp_path:
     assert isinstance(summary.fault, HardwareError)
     assert "connection lost" in str(summary.fault)
     s = load_session(path)
-    assert any(kind == "fault" for _, kind, _ in s.events)
+    assert any(e.kind == "fault" for e in s.events)
     assert 400 < len(s.imu.t) <= 501  # 100 Hz for 5 simulated seconds, nothing after the cable was pulled
     assert s.imu.t[-1] - s.imu.t[0] <= 5.0 + 1e-6
 
@@ -279,9 +270,7 @@ def test_a_halt_keeps_the_pad_on_a_shallow_contact(tmp_path: Path) -> None:
     """A ray onto the bottle's shoulder (arm6, object at 0.25): halting at the reported position plus the
     braking distance put the set-point behind the pad, which the drives then pulled back off the surface
     after 43 ms. The halt leads by the state's age and a count, so the pad stays pressed until the retract."""
-    mesh_path = SHARED / "meshes" / "YcbMustardBottle.stl"
-    if not mesh_path.exists():
-        pytest.skip(f"{mesh_path} not present")
+    mesh_path = shared_mesh("YcbMustardBottle.stl")
     sim = load_sim_config(None, seed=0, overrides={"object": {"name": str(mesh_path), "position": [0.25, 0.0]}})
     arm = load_arm("arm6")
     spread = spread_rays(object_in_base(sim), arm, 100, 0)
@@ -290,3 +279,41 @@ def test_a_halt_keeps_the_pad_on_a_shallow_contact(tmp_path: Path) -> None:
     assert summary.contacts == 1
     gt = load_session(path).ground_truth
     assert len(gt.t_make) == 1 and gt.t_break[0] - gt.t_make[0] > 0.2
+
+
+class _AfterAMiss:
+    """A planner that looks at what the rays found: MISS first, and TOP only once MISS has missed."""
+
+    origin = "test planner"
+    planned = 2
+
+    def __init__(self) -> None:
+        self.seen: list[list[RayOutcome]] = []
+
+    def travel_height(self) -> float:
+        return 0.18
+
+    def next_ray(self, outcomes):
+        self.seen.append(list(outcomes))
+        if not outcomes:
+            return MISS
+        if len(outcomes) == 1 and outcomes[0].kind is Outcome.MISS:
+            return TOP
+        return None
+
+
+def test_a_planner_chooses_each_ray_from_the_outcomes_so_far(tmp_path: Path) -> None:
+    planner = _AfterAMiss()
+    path, summary = _record(tmp_path, "planar4", _sim(bench="lockstep"), planner)
+    assert (summary.contacts, summary.misses, summary.planned) == (1, 1, 2)
+    assert [len(s) for s in planner.seen] == [0, 1, 2]
+    miss, contact = planner.seen[-1]
+    assert (miss.kind, miss.index, contact.kind, contact.index) == (Outcome.MISS, 0, Outcome.CONTACT, 1)
+    start, end = miss.free_segment()  # the free air the pad crossed: the whole ray
+    np.testing.assert_allclose(start, MISS.start)
+    np.testing.assert_allclose(end, MISS.point(MISS.max_travel), atol=0.002)
+    np.testing.assert_allclose(contact.pad_position, TOP.point(contact.travelled), atol=1e-3)
+    s = load_session(path)
+    assert s.metadata["plan"] == {"origin": "test planner", "rays": "2"}
+    made = next(e for e in s.events if e.kind == "contact")
+    assert made.t == pytest.approx(contact.make_time, abs=1e-6) and made.fields["ray"] == 1

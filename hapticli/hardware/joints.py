@@ -8,20 +8,13 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass
+from typing import Self
 
 import numpy as np
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import InputError
-
-
-@dataclass(frozen=True)
-class JointSample:
-    t: float  # session clock (s), when the drives' state arrived
-    position: np.ndarray  # (J,) rad
-    velocity: np.ndarray  # (J,) rad/s
-    statusword: np.ndarray  # (J,) CiA 402 statuswords
+from hapticli.samples import JointSample
 
 
 class JointBus(ABC):
@@ -34,10 +27,6 @@ class JointBus(ABC):
     @abstractmethod
     def move_to(self, q: np.ndarray, velocity: np.ndarray | None = None) -> None:
         """New set-points (rad), non-blocking; InputError naming the joint if one is outside its limits."""
-
-    @abstractmethod
-    def wait_reached(self, timeout: float) -> bool:
-        """True once every drive reports target reached; False after `timeout` session seconds."""
 
     @abstractmethod
     def latest(self) -> JointSample:
@@ -56,6 +45,12 @@ class JointBus(ABC):
     @abstractmethod
     def close(self) -> None:
         """Quick stop and disable if enabled, then release the bus."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def check_targets(arm: ArmConfig, q: np.ndarray, velocity: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
