@@ -53,13 +53,16 @@ accuracy: $(VENV)/.installed
 	$(BIN)/python benchmarks/accuracy.py > $(OUT)/accuracy.md
 	$(BIN)/python benchmarks/doc_tables.py docs/accuracy.md accuracy < $(OUT)/accuracy.md
 
-## peers: hapticli against Open3D Poisson, the Carr RBF and GPyTorch, side by side (about an hour on 2 cores)
+## peers: hapticli against Open3D Poisson, the Carr RBF and GPyTorch, side by side, also into docs/peers.md
+## (an hour or more on 2 cores)
 $(VENV)/.peers: pyproject.toml $(VENV)/.installed
 	$(BIN)/python -m pip install --quiet -e '.[test,peers]'
 	touch $@
 
 peers: $(VENV)/.peers
-	nice $(BIN)/python benchmarks/peers.py
+	@mkdir -p $(OUT)
+	nice $(BIN)/python benchmarks/peers.py --json $(OUT)/peers.json > $(OUT)/peers.md
+	$(BIN)/python benchmarks/doc_tables.py docs/peers.md peers < $(OUT)/peers.md
 
 ## bench-hardware: frame rate, lost frames and TPDO rates of the emulated sensor and drives (60 s)
 bench-hardware: $(VENV)/.installed

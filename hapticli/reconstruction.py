@@ -130,6 +130,7 @@ def choose_hyper(
 ) -> tuple[Hyper, NoiseSelection | None]:
     """The hyperparameters to fit with: as given, or (hyper_mode 'auto', with normals) the noise learned."""
     if opts.hyper_mode == "fixed" or not opts.normals:
+        log.info("GPIS hyperparameters (fixed): %s", opts.hyper)
         return opts.hyper, None
     hyper, noise = with_selected_noise(points, normals, opts.hyper)
     log.info(
@@ -139,6 +140,7 @@ def choose_hyper(
         noise.normal_noise,
         f" ({noise.note})" if noise.note else "",
     )
+    log.info("GPIS hyperparameters (fitted with): %s", hyper)
     return hyper, noise
 
 

@@ -7,9 +7,10 @@ mesh vertex meet at a crease, convex or concave as each face's contacts lie behi
 other's plane; the surface there is max (convex) or min (concave) of the two plane distances, the
 piecewise-linear model of feature-sensitive extraction (Kobbelt et al. 2001, "Feature sensitive surface
 extraction from volume data"; Ohtake et al. 2003 MPU's edge and corner functions). Mesh vertices near
-planar faces are moved onto that model along the active plane's normal; elsewhere (curved surfaces, where
-neighbouring normals turn) nothing changes. Moving vertices keeps the mesh's connectivity, so a
-watertight mesh stays watertight.
+planar faces are moved onto that model along their own normals, and the nearest vertex of each corner onto
+the corner (as dual contouring places it); a vertex near one face alone only inside the hull of that face's
+contacts. Elsewhere (curved surfaces, where neighbouring normals turn) nothing changes. Moving vertices keeps
+the mesh's connectivity, so a watertight mesh stays watertight.
 """
 
 from __future__ import annotations
@@ -46,14 +47,14 @@ class PlanarFaces:
         """Signed distance of points x (m, 3) to the planes of faces (m, k): (m, k)."""
         return np.einsum("mj,mkj->mk", x, self.normal[faces]) - self.offset[faces]
 
-    def within(self, x: np.ndarray, face: np.ndarray, margin: float) -> np.ndarray:
-        """Whether points x (m, 3), projected on their face's plane, lie inside its contacts' hull grown
-        by `margin` (a face's plane is only known where it was touched)."""
+    def within(self, x: np.ndarray, face: np.ndarray) -> np.ndarray:
+        """Whether points x (m, 3), projected on their face's plane, lie inside its contacts' hull (a
+        face's plane is only known where it was touched)."""
         inside = np.zeros(len(x), bool)
         for f in np.unique(face):
             rows = face == f
             h = self.hulls[f]
-            inside[rows] = (x[rows] @ h[:, :3].T + h[:, 3]).max(axis=1) <= margin
+            inside[rows] = (x[rows] @ h[:, :3].T + h[:, 3]).max(axis=1) <= 0.0
         return inside
 
 
@@ -207,7 +208,7 @@ def sharpen(
     v, m = mesh.vertices[near], mesh.vertex_normals[near]
     cand = _crease_faces(faces, v, lab[near], reach)
     single = cand[:, 1] < 0
-    lone_ok = faces.within(v, cand[:, 0], 0.0) & (np.einsum("ij,ij->i", m, faces.normal[cand[:, 0]]) >= LONE_ALIGNED)
+    lone_ok = faces.within(v, cand[:, 0]) & (np.einsum("ij,ij->i", m, faces.normal[cand[:, 0]]) >= LONE_ALIGNED)
     keep = ~single | lone_ok
     step = _crease_step(faces, v, m, cand, MOVE * spacing)
     step[~keep] = 0.0
