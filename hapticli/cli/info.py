@@ -26,8 +26,11 @@ def _print_summary(s: SessionSummary) -> None:
     click.echo(f"file        {s.path}")
     click.echo(f"profile     {s.profile}   (written by {s.library})")
     click.echo(f"duration    {s.duration:.3f} s   ({_utc(s.start)} .. {_utc(s.end)})")
-    share = 100.0 * s.lost_frames / (s.imu_frames + s.lost_frames) if s.imu_frames else 0.0
-    click.echo(f"lost frames {s.lost_frames} of {s.imu_frames + s.lost_frames} IMU frames ({share:.2f} %)")
+    if s.lost_frames is None:
+        click.echo("lost frames unknown (the recording has no BNO055 frame sequence numbers)")
+    else:
+        share = 100.0 * s.lost_frames / (s.imu_frames + s.lost_frames) if s.imu_frames else 0.0
+        click.echo(f"lost frames {s.lost_frames} of {s.imu_frames + s.lost_frames} IMU frames ({share:.2f} %)")
     width = max([len(t.topic) for t in s.topics] + [5])
     twidth = max([len(t.msgtype) for t in s.topics] + [4])
     click.echo(f"\n{'topic':<{width}}  {'type':<{twidth}}  {'messages':>8}  {'rate/Hz':>8}")
@@ -45,7 +48,7 @@ def _print_summary(s: SessionSummary) -> None:
 
 
 @click.command("info")
-@click.argument("session", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("session", type=click.Path(path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (full metadata values).")
 @click.option(
     "--require",
@@ -61,7 +64,8 @@ def _print_summary(s: SessionSummary) -> None:
 )
 @handle_errors
 def info(session: Path, as_json: bool, require: str, reference_out: Path | None) -> None:
-    """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION.mcap."""
+    """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION (a hapticli
+    session, any MCAP file, a ROS 2 bag directory or .db3, a ROS 1 .bag)."""
     summary = summarize(session)
     if reference_out is not None:
         data = read_reference_mesh(session)

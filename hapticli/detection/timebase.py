@@ -13,7 +13,9 @@ back into place), (2) the grid's one free offset is the shift that makes the mea
 (gyro, sensor frame) agree best with the one forward kinematics gives from the joint states (the sensor
 hangs in its neutral pose in free air; transit moves start and stop sharply, which pins the shift down
 to a few milliseconds).
-Stamps already regular come back unchanged but for that shift.
+Stamps already regular come back unchanged but for that shift. An IMU without frame sequence numbers (any
+other robot's sensor_msgs/Imu, a session converted to a ROS bag) gets its slots from the stamps' own
+spacing instead (sample_clock.sample_period, regular_grid).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hapticli.config.arm import ArmConfig
-from hapticli.hardware.sample_clock import FRAME_PERIOD, regular_grid
+from hapticli.hardware.sample_clock import FRAME_PERIOD, regular_grid, sample_period
 from hapticli.kinematics.chain import forward
 from hapticli.kinematics.spring import mount_rotation
 
@@ -103,7 +105,7 @@ def rebuild_imu_times(
 ) -> tuple[np.ndarray, Timebase]:
     """IMU times on the sensor's regular sample clock, shifted onto the joint states' clock (the caller
     re-sorts if reordered frames make them non-monotonic)."""
-    grid, steps = regular_grid(t_imu, seq)
+    grid, steps = regular_grid(t_imu, seq, sample_period(np.asarray(t_imu, float), seq))
     rate = predicted_body_rate(arm, joint_position, joint_velocity)
     # the rebuilt gyro sample at grid time g really happened at g + shift on the joints' clock
     shift, informative = estimate_shift(grid, gyro, np.asarray(t_joints, float), rate)

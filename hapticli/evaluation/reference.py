@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import trimesh
 
-from hapticli.config.arm import ArmConfig, arm_from_text
+from hapticli.config.arm import ArmConfig
 from hapticli.errors import InputError
 from hapticli.evaluation.support import AxisPlane, SupportPlane
 from hapticli.io.meshes import load_mesh, mesh_from_bytes
@@ -50,23 +50,31 @@ def arm_plane(arm: ArmConfig) -> AxisPlane | None:
     return AxisPlane.from_half_space(HalfSpace(normal, 0.0))
 
 
-def _from_session(stl: bytes | None, arm_text: str | None, name: str) -> Reference:
+def _from_session(stl: bytes | None, metadata: dict[str, dict[str, str]], name: str) -> Reference:
+    from hapticli.session.reader import metadata_arm
+
     if stl is None:
-        raise InputError(f"{name}: the session has no reference.stl attachment; pass the reference mesh file")
-    plane = None if arm_text is None else arm_plane(arm_from_text(arm_text, f"{name}: arm metadata"))
+        raise InputError(
+            f"{name}: the recording has no reference.stl attachment (hapticli's simulated sessions carry one, "
+            "ROS bags cannot): pass the reference mesh file"
+        )
+    arm = metadata_arm(metadata, name)
+    plane = None if arm is None else arm_plane(arm)
     return Reference(mesh_from_bytes(stl, "stl", f"{name} (reference.stl)"), SESSION_TABLE, plane)
 
 
 def session_reference(session: Session) -> Reference:
     """The reference of a loaded session."""
-    return _from_session(session.reference_mesh, session.metadata.get("arm", {}).get("toml"), str(session.path))
+    return _from_session(session.reference_mesh, session.metadata, str(session.path))
 
 
 def load_reference(path: str | os.PathLike[str]) -> Reference:
-    """A reference mesh file, or the reference of a session .mcap (read without decoding its messages)."""
+    """A reference mesh file, or the reference of a recording (read without decoding its messages)."""
+    from hapticli.session.recording import is_recording_path
+
     path = Path(path)
-    if path.suffix.lower() != ".mcap":
+    if not is_recording_path(path):
         return Reference(load_mesh(path))
     from hapticli.session.reader import read_metadata, read_reference_mesh
 
-    return _from_session(read_reference_mesh(path), read_metadata(path).get("arm", {}).get("toml"), str(path))
+    return _from_session(read_reference_mesh(path), read_metadata(path), str(path))

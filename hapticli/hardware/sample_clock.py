@@ -138,11 +138,24 @@ class FrameClock:
         return self._t
 
 
+def sample_period(t: np.ndarray, seq: np.ndarray | None) -> float:
+    """An IMU's sample period: the BNO055's with frame sequence numbers, else the stamps' median spacing
+    (another robot's sensor_msgs/Imu, which has no frame counter and its own rate)."""
+    if seq is not None or len(t) < 2:
+        return FRAME_PERIOD
+    spacing = float(np.median(np.diff(t)))
+    return spacing if spacing > 0 else FRAME_PERIOD
+
+
 def regular_grid(t: np.ndarray, seq: np.ndarray | None = None, period: float = FRAME_PERIOD) -> tuple[np.ndarray, int]:
     """Sample times on a regular grid from the first stamp, one period per frame of the sequence numbers
-    (one per sample without them), and the number of stamp steps that this removes."""
+    (without them, the slots the stamps' spacing gives: a gap of k periods holds k - 1 lost samples, at
+    least one slot per sample), and the number of stamp steps that this removes."""
     t = np.asarray(t, dtype=float)
-    index = np.arange(len(t)) if seq is None else unwrap_sequence(seq)
+    if seq is None:
+        index = np.concatenate([[0], np.cumsum(np.maximum(1, np.rint(np.diff(t) / period)))]).astype(np.int64)
+    else:
+        index = unwrap_sequence(seq)
     grid = t[0] + period * index
     steps = int(np.count_nonzero(np.abs(np.diff(t) - np.diff(grid)) > STEP_TOLERANCE * period))
     return grid, steps

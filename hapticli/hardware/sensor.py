@@ -27,6 +27,7 @@ from hapticli.hardware.bno055_frame import (
 )
 from hapticli.hardware.clock import Clock
 from hapticli.hardware.sample_clock import DeviceClockFit
+from hapticli.hardware.sequence import SequenceCounts
 from hapticli.samples import ImuSample
 
 __all__ = ["FrameStream", "RawRegisters", "SensorLink", "SensorStats", "SerialSensorLink"]
@@ -35,8 +36,12 @@ __all__ = ["FrameStream", "RawRegisters", "SensorLink", "SensorStats", "SerialSe
 @dataclass(frozen=True)
 class SensorStats:
     frames: int  # good frames decoded
-    lost: int  # missing sequence numbers (includes CRC-dropped frames)
     crc_errors: int
+    sequence: SequenceCounts  # lost (includes CRC-dropped frames), duplicate, reordered frames, resets
+
+    @property
+    def lost(self) -> int:
+        return self.sequence.lost
 
 
 class SensorLink(ABC):
@@ -95,7 +100,7 @@ class FrameStream:
     @property
     def stats(self) -> SensorStats:
         d = self._decoder
-        return SensorStats(frames=d.frames, lost=d.lost, crc_errors=d.crc_errors)
+        return SensorStats(frames=d.frames, crc_errors=d.crc_errors, sequence=d.sequence)
 
 
 # Longest single blocking read: read(timeout) loops over these rather than changing the port's timeout,

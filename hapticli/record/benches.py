@@ -45,7 +45,7 @@ def session_metadata(
     recorder settings (and the sim). The tool version is added by the writer."""
     s = arm.sensor
     records = {
-        "arm": {"name": arm.name, "toml": arm.source},
+        "arm": {"name": arm.name, "toml": arm.source, **({"urdf": arm.urdf} if arm.urdf is not None else {})},
         "sensor": {
             "port": s.port,
             "baudrate": str(s.baudrate),

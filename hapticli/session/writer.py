@@ -22,14 +22,13 @@ from types import TracebackType
 from typing import Any
 
 import numpy as np
-from mcap.writer import CompressionType
-from mcap_ros2.writer import Writer as Ros2Writer
 
 from hapticli import __version__
 from hapticli.errors import HapticliError, InputError
 from hapticli.samples import ImuSample
 from hapticli.session import cdr, schema
 from hapticli.session.events import Fields, encode_message
+from hapticli.session.ros2_mcap import Ros2Mcap
 from hapticli.session.schema import Topic, stamp, to_ns
 
 FLUSH_PERIOD = 0.5  # s of wall-clock time between flushes: the most a killed recorder loses (plus a flush)
@@ -68,10 +67,6 @@ class SessionWriter:
             self._file = open(self.path, "wb")  # noqa: SIM115 (closed in close())
         except OSError as exc:
             raise InputError(f"cannot create session file {self.path}: {exc.strerror}") from None
-        self._ros = Ros2Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-        # mcap_ros2's Writer has no flush(); the mcap Writer it wraps has (closes the chunk, flushes the file)
-        self._mcap = self._ros._writer
-        self._channels: dict[str, int] = {}  # topics written pre-encoded (see _write)
         self._lock = threading.Lock()
         self._counts: Counter[str] = Counter()
         self._dirty = False
@@ -81,11 +76,10 @@ class SessionWriter:
         self._marker_id = 0
         self._fsync = fsync
         try:
-            self._schemas = {
-                t.msgtype: self._ros.register_msgdef(t.msgtype, schema.msgdef(t.msgtype)) for t in schema.TOPICS
-            }
+            self._out = Ros2Mcap(self._file, CHUNK_SIZE, dict.fromkeys(t.msgtype for t in schema.TOPICS))
+            self._mcap = self._out.mcap  # mcap's Writer: its flush() closes the chunk and flushes the file
             for name, record in records.items():
-                self._ros.add_metadata(name, record)
+                self._mcap.add_metadata(name, record)
             self._flush()
         except OSError as exc:
             self._file.close()
@@ -171,7 +165,7 @@ class SessionWriter:
         now = time.time_ns()
         with self._lock:
             self._check_open()
-            self._ros.add_attachment(now, now, schema.REFERENCE_ATTACHMENT, "model/stl", bytes(stl_bytes))
+            self._mcap.add_attachment(now, now, schema.REFERENCE_ATTACHMENT, "model/stl", bytes(stl_bytes))
             self._dirty = True
 
     def flush(self) -> None:
@@ -200,7 +194,7 @@ class SessionWriter:
         with self._lock:
             self._closed = True
             try:
-                self._ros.finish()
+                self._mcap.finish()
                 self._file.flush()
                 if self._fsync:
                     os.fsync(self._file.fileno())
@@ -230,20 +224,10 @@ class SessionWriter:
 
     def _write(self, topic: Topic, msg: dict[str, Any] | bytes, ns: int, sequence: int = 0) -> None:
         """One message: a dict for mcap_ros2 to encode from its definition, or bytes already CDR-encoded
-        (session/cdr.py) for a channel of our own registration (mcap_ros2 registers the channels of the
-        topics it encodes; no topic goes both ways). Caller holds the lock."""
+        (session/cdr.py). Caller holds the lock."""
         self._check_open()
         try:
-            if isinstance(msg, bytes):
-                channel = self._channels.get(topic.name)
-                if channel is None:
-                    channel = self._mcap.register_channel(topic.name, "cdr", self._schemas[topic.msgtype].id)
-                    self._channels[topic.name] = channel
-                self._mcap.add_message(channel, log_time=ns, data=msg, publish_time=ns, sequence=sequence)
-            else:
-                self._ros.write_message(
-                    topic.name, self._schemas[topic.msgtype], msg, log_time=ns, publish_time=ns, sequence=sequence
-                )
+            self._out.write(topic, msg, ns, sequence)
         except OSError as exc:  # disk full, file system gone: the caller stops the arm and reports it
             raise self._disk_error(exc) from None
         self._counts[topic.name] += 1
