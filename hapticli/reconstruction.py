@@ -37,7 +37,7 @@ GRID_BYTES_PER_NODE = 32
 # to its sampling floor; 10 deg and 2 mm already flattened the mustard bottle's curved sides)
 FACE_ANGLE = np.radians(5.0)
 FACE_TOLERANCE = 0.005  # of the contacts' diameter
-OUTLIER_SIGMAS, OUTLIER_FLOOR, OUTLIER_SHARE, OUTLIER_MIN_CONTACTS = 6.0, 0.03, 0.05, 30
+OUTLIER_SIGMAS, OUTLIER_FLOOR, OUTLIER_SHARE, OUTLIER_MIN_CONTACTS = 6.0, 0.05, 0.05, 80
 
 
 @dataclass
