@@ -362,7 +362,7 @@ def best_peer_ratio(trials: list[Trial], condition: str, methods: list[str]) -> 
         ok = [t.chamfer for t in trials if t.method == m and t.condition == condition and t.status == "ok"]
         if ok:
             med[m] = _median(ok)
-    peers = {m: v for m, v in med.items() if m != "hapticli"}
+    peers = {m: v for m, v in med.items() if not m.startswith("hapticli")}
     if "hapticli" not in med or not peers:
         return "–"
     best = min(peers, key=peers.get)
