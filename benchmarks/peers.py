@@ -362,7 +362,7 @@ def best_peer_ratio(trials: list[Trial], condition: str, methods: list[str]) -> 
         ok = [t.chamfer for t in trials if t.method == m and t.condition == condition and t.status == "ok"]
         if ok:
             med[m] = _median(ok)
-    peers = {m: v for m, v in med.items() if m != "hapticli"}
+    peers = {m: v for m, v in med.items() if not m.startswith("hapticli")}
     if "hapticli" not in med or not peers:
         return "–"
     best = min(peers, key=peers.get)
@@ -420,6 +420,11 @@ def main() -> None:
     )
     parser.add_argument("--json", type=Path, help="also write every trial to this file")
     parser.add_argument("--from-json", type=Path, help="print the tables of an earlier run instead of running")
+    parser.add_argument(
+        "--reuse",
+        type=Path,
+        help="take the trials of methods not run now from this earlier --json (e.g. rerun hapticli after a change)",
+    )
     args = parser.parse_args()
     for peer, n in args.limit:
         if peer not in LIMITS:
@@ -446,7 +451,15 @@ def main() -> None:
                     print(f"  {trial.status}", file=sys.stderr, flush=True)
         if args.json:
             args.json.write_text(json.dumps([asdict(t) for t in trials]))
-    print(report(trials, args.conditions, args.methods, args.shapes))
+    methods = args.methods
+    if args.reuse:
+        done = {(t.shape, t.condition, t.method) for t in trials}
+        earlier = [Trial(**t) for t in json.loads(args.reuse.read_text())]
+        trials += [t for t in earlier if (t.shape, t.condition, t.method) not in done and t.shape in args.shapes]
+        methods = [m for m in METHODS if any(t.method == m for t in trials)]
+        if args.json:
+            args.json.write_text(json.dumps([asdict(t) for t in trials]))
+    print(report(trials, args.conditions, methods, args.shapes))
 
 
 if __name__ == "__main__":

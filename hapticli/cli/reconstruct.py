@@ -22,17 +22,20 @@ from hapticli.reconstruction import reconstruct as run_reconstruct
 
 
 def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable], Callable]:
-    """Click options for these fields of a dataclass: flag, type, default, help and choices all read from it."""
+    """Click options for these fields of a dataclass: flag, type, default, help and choices all read from it.
+    Choices are checked by the dataclass's own check (one 'error:' line), not by click's usage error."""
     by_name = {f.name: f for f in dataclasses.fields(cls)}
 
     def add(command: Callable) -> Callable:
         for name in reversed(names):
             f = by_name[name]
             choices = f.metadata["choices"]
-            kind = click.Choice(choices) if choices else int if f.type == "int" else float
+            kind = str if choices else int if f.type == "int" else float
             command = click.option(
-                "--" + name.replace("_", "-"),
+                f.metadata["flag"] or "--" + name.replace("_", "-"),
+                name,
                 type=kind,
+                metavar=f"[{'|'.join(choices)}]" if choices else None,
                 default=f.default,
                 show_default=f.default is not None,
                 help=f.metadata["help"],
@@ -57,7 +60,7 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
     help="Use the measured normals (GPIS with gradients), or positions only (the paper's baseline).",
 )
 @dataclass_options(Hyper, ("kernel",))
-@dataclass_options(ReconstructOptions, ("method",))
+@dataclass_options(ReconstructOptions, ("method", "hyper_mode"))
 @dataclass_options(Hyper, ("prior", "margin", "length_scale", "value_noise", "normal_noise"))
 @click.option(
     "--interior",
@@ -73,6 +76,12 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
 @dataclass_options(ReconstructOptions, ("depth",))
 @click.option("--contour", "contour_path", help="Draw the planar contour, contacts and normals (.png or .svg).")
 @click.option("--variance", is_flag=True, help="Write the posterior variance per vertex (needs a .ply output).")
+@click.option(
+    "--sharp/--no-sharp",
+    default=ReconstructOptions.sharp,
+    show_default=True,
+    help="Sharp edges and corners where contacts show planar faces.",
+)
 @recording_options
 @handle_errors
 def reconstruct(
