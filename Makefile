@@ -53,9 +53,10 @@ accuracy: $(VENV)/.installed
 bench-hardware: $(VENV)/.installed
 	$(BIN)/python benchmarks/hardware_rates.py --seconds 60
 
-## paper: the paper's study with numbers; writes $(OUT)/paper/ and updates the README's table
+## paper: the paper's study (studies/paper.toml) on a local Dask cluster; writes $(OUT)/paper/, updates the table
 paper: $(VENV)/.installed
-	$(BIN)/python benchmarks/paper.py --out $(OUT)/paper --readme README.md
+	$(BIN)/hapticli study studies/paper.toml -o $(OUT)/paper
+	$(BIN)/python benchmarks/paper.py $(OUT)/paper --update README.md
 
 ## sample-data: regenerate sample_data/ (default simulated sessions, their contacts and reference meshes)
 sample-data: $(VENV)/.installed

@@ -12,7 +12,7 @@ import trimesh
 from click.testing import CliRunner
 
 from hapticli.cli.main import cli
-from hapticli.cli.options import parse_fraction, parse_length
+from hapticli.config.values import parse_fraction, parse_length
 from hapticli.errors import InputError
 from hapticli.evaluation.evaluate import evaluate_meshes
 from hapticli.evaluation.result import EvaluationSettings

@@ -11,8 +11,9 @@ import numpy as np
 import trimesh
 
 from hapticli.cli.common import handle_errors, log, progress
-from hapticli.cli.options import Plane, parse_fraction, parse_length
+from hapticli.cli.options import Plane
 from hapticli.config.arm import arm_from_text
+from hapticli.config.values import parse_fraction, parse_length
 from hapticli.errors import InputError
 from hapticli.evaluation.error_mesh import COLORMAP, coloured_error_mesh, vertex_distances
 from hapticli.evaluation.evaluate import check_transform, evaluate_meshes, place_reference

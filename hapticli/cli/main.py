@@ -12,6 +12,7 @@ from hapticli.cli.firmware import firmware
 from hapticli.cli.reconstruct import reconstruct
 from hapticli.cli.record import cmd as record_cmd
 from hapticli.cli.session import info, recover
+from hapticli.cli.study import cmd as study_cmd
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -33,6 +34,7 @@ cli.add_command(recover)
 cli.add_command(firmware)
 cli.add_command(evaluate_cmd)
 cli.add_command(record_cmd)
+cli.add_command(study_cmd)
 
 
 def main() -> None:

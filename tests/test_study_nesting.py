@@ -1,42 +1,27 @@
-"""The paper study's nested rows (benchmarks/paper.py): which rays of a session belong to a smaller plan,
-and which ray each detected contact was made on."""
+"""Nested cells (a study's `nested = true`): which rays of a session belong to a smaller spread plan, and
+which ray each detected contact was made on."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
-import pytest
 
 from hapticli.config.arm import load_arm
 from hapticli.record.spread import spread_rays
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.world import object_in_base
-
-PAPER = Path(__file__).resolve().parents[1] / "benchmarks" / "paper.py"
-
-
-@pytest.fixture(scope="module")
-def paper():
-    spec = importlib.util.spec_from_file_location("paper_study", PAPER)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["paper_study"] = module
-    spec.loader.exec_module(module)
-    return module
+from hapticli.study.nesting import contact_rays, nested_rays
 
 
-def test_nested_rays_are_the_session_plan_numbers_of_the_smaller_plans_rays(paper) -> None:
+def test_nested_rays_are_the_session_plan_numbers_of_the_smaller_plans_rays() -> None:
     arm = load_arm("planar4")
     mesh = object_in_base(load_sim_config(None, overrides={"object": {"name": "stairs"}}))
     big, small = spread_rays(mesh, arm, 40), spread_rays(mesh, arm, 12)
-    index = paper.nested_rays(big, small)
+    index = nested_rays(big, small)
     assert len(index) == 12 and np.all(np.diff(index) > 0)
     assert {tuple(big.rays[i].start) for i in index} == {tuple(r.start) for r in small.rays}
 
 
-def test_contacts_belong_to_the_ray_whose_approach_came_last_before_them(paper) -> None:
+def test_contacts_belong_to_the_ray_whose_approach_came_last_before_them() -> None:
     events = [
         (0.0, "start", "plan"),
         (1.0, "approach", "ray 0: at its start [0.1, 0.0, 0.1] m"),
@@ -46,4 +31,4 @@ def test_contacts_belong_to_the_ray_whose_approach_came_last_before_them(paper) 
         (9.0, "approach", "ray 3: at its start [0.3, 0.0, 0.1] m"),
     ]
     t = np.array([0.5, 1.0, 2.2, 4.5, 8.9, 9.5])
-    np.testing.assert_array_equal(paper.contact_rays(events, t), [-1, 0, 0, 2, 2, 3])
+    np.testing.assert_array_equal(contact_rays(events, t), [-1, 0, 0, 2, 2, 3])

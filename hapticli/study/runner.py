@@ -1,0 +1,193 @@
+"""Running a study's missing cells on Dask: a LocalCluster on this machine's cores, or any scheduler.
+
+The client submits one task per missing session, one detection per session and one score per cell
+(reconstruct + evaluate), with the longest sessions first; it watches them, prints progress on stderr
+and collects every cell's scores or its error. Cells whose scores are in the store are not submitted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import time
+import warnings
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+from hapticli.errors import InputError
+from hapticli.study.cells import Cell, input_files, study_cells
+from hapticli.study.file import Study
+from hapticli.study.stages import StageError, detect, record, score, scores_name
+from hapticli.study.store import Store, key_of
+
+Report = Callable[[str], None]
+PROGRESS_EVERY = 20.0  # s between progress lines while nothing fails
+FIRST = 1_000_000  # priority of detection and scoring over recording: finish what was recorded first
+
+
+@dataclass
+class StudyRun:
+    """Every cell with its scores record or its error, and what this run computed."""
+
+    cells: list[Cell]
+    scores: dict[str, dict[str, Any]] = field(default_factory=dict)  # by cell id
+    errors: dict[str, str] = field(default_factory=dict)  # by cell id: "stage: message"
+    cached: int = 0  # cells whose scores were already in the store
+    seconds: float = 0.0
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
+    """A client of the scheduler at `scheduler`, or of a LocalCluster with `workers` processes of one
+    thread each (default: one per core)."""
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        with client:
+            yield client
+        return
+    n = workers or os.cpu_count() or 1
+    with warnings.catch_warnings():  # "port 8787 is in use": the dashboard's address is reported anyway
+        warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, silence_logs=logging.ERROR)
+    with cluster, Client(cluster) as client:
+        yield client
+
+
+def _submit(client: Any, cells: list[Cell], store: Store) -> dict[str, Any]:
+    """Futures of the cells' score tasks by score key (and their sessions' and detections' tasks)."""
+    sessions: dict[str, Any] = {}
+    wanted: dict[str, dict[str, Any]] = {}  # session key -> contacts tasks by key
+    for cell in cells:
+        contacts = cell.score.contacts
+        wanted.setdefault(contacts.session.key, {})[contacts.key] = contacts
+        sessions[contacts.session.key] = contacts.session
+    recorded, detected = {}, {}
+    for key, session in sessions.items():
+        recorded[key] = client.submit(record, session, store, key=f"record-{key}", priority=session.rays)
+        tasks = list(wanted[key].values())
+        detected[key] = client.submit(
+            detect,
+            session,
+            tasks,
+            store,
+            recorded[key],
+            key=f"detect-{key}-{key_of({'contacts': sorted(wanted[key])})[:8]}",
+            priority=FIRST + session.rays,
+        )
+    futures = {}
+    for cell in cells:
+        task, session_key = cell.score, cell.score.contacts.session.key
+        if task.key not in futures:
+            futures[task.key] = client.submit(
+                score,
+                task,
+                store,
+                recorded[session_key],
+                detected[session_key],
+                key=f"score-{task.key}",
+                priority=FIRST + cell.score.contacts.session.rays,
+            )
+    return futures
+
+
+def _error_text(exc: BaseException) -> str:
+    if isinstance(exc, StageError):
+        return str(exc)
+    first = (str(exc).strip().splitlines() or [""])[0]
+    return f"{type(exc).__name__}: {first}"[:400]
+
+
+def _duration(seconds: float) -> str:
+    minutes, s = divmod(round(seconds), 60)
+    return f"{minutes} min {s} s" if minutes else f"{s} s"
+
+
+class _Progress:
+    """Cells done, running and failed, and the time left (from the work done, weighted by the rays of
+    each cell's session), on stderr."""
+
+    def __init__(self, cells: list[Cell], run: StudyRun, report: Report) -> None:
+        share: dict[str, int] = {}
+        for cell in cells:
+            key = cell.score.contacts.session.key
+            share[key] = share.get(key, 0) + 1
+        self.weight = {c.id: c.score.contacts.session.rays / share[c.score.contacts.session.key] + 1 for c in cells}
+        self.cells, self.run, self.report = cells, run, report
+        self.started = self.last = time.perf_counter()
+
+    def line(self, client: Any, finished: set[str]) -> None:
+        processing = {key for keys in client.processing().values() for key in keys}
+        sessions = {k.split("-", 1)[1] for k in processing if k.startswith(("record-", "score-"))}
+        running = sum(
+            c.id not in finished and (c.score.contacts.session.key in sessions or f"score-{c.score.key}" in processing)
+            for c in self.cells
+        )
+        done = sum(self.weight[c] for c in finished)
+        left = sum(self.weight.values()) - done
+        elapsed = time.perf_counter() - self.started
+        eta = f", about {_duration(elapsed * left / done)} left" if done and left else ""
+        failed = len(self.run.errors)
+        self.report(
+            f"study: {len(finished) - failed + self.run.cached}/{len(self.cells) + self.run.cached} cells done, "
+            f"{running} running, {failed} failed, {_duration(elapsed)}{eta}"
+        )
+        self.last = time.perf_counter()
+
+
+def _watch(client: Any, futures: dict[str, Any], cells: list[Cell], run: StudyRun, report: Report) -> None:
+    from distributed import wait
+
+    by_key: dict[str, list[Cell]] = {}
+    for cell in cells:
+        by_key.setdefault(cell.score.key, []).append(cell)
+    progress, finished = _Progress(cells, run, report), set()
+    pending = set(futures.values())
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=PROGRESS_EVERY, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        for future in done:
+            for cell in by_key[future.key.split("-")[1]]:
+                finished.add(cell.id)
+                if future.status == "finished":
+                    run.scores[cell.id] = future.result()
+                else:
+                    run.errors[cell.id] = _error_text(future.exception())
+                    report(f"study: {cell.id} failed: {run.errors[cell.id]}")
+        if time.perf_counter() - progress.last >= PROGRESS_EVERY or not pending:
+            progress.line(client, finished)
+
+
+def run_study(
+    study: Study, store: Store, scheduler: str | None = None, workers: int | None = None, report: Report = print
+) -> StudyRun:
+    """Every cell of the study: read from the store, or computed on Dask."""
+    started = time.perf_counter()
+    cells = study_cells(study)
+    run = StudyRun(cells)
+    store.check()
+    missing = []
+    for cell in cells:
+        made = store.read_json(scores_name(cell.score))
+        if made is None:
+            missing.append(cell)
+        else:
+            run.scores[cell.id] = made
+    run.cached = len(cells) - len(missing)
+    report(f"study {study.name}: {len(cells)} cells, {run.cached} in the store {store.url}, {len(missing)} to compute")
+    if missing:
+        for file in input_files(study):
+            store.put_input(file.path, file.stored)
+        with dask_client(scheduler, workers) as client:
+            report(f"study: Dask dashboard {client.dashboard_link}")
+            _watch(client, _submit(client, missing, store), missing, run, report)
+    run.seconds = time.perf_counter() - started
+    return run
