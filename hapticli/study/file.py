@@ -42,7 +42,7 @@ from hapticli.io.meshes import MESH_SUFFIXES
 from hapticli.record.plan import load_plan
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.objects import GENERATED, object_mesh
-from hapticli.study.options import DETECT, EVALUATE, RECONSTRUCT, checked, unknown_key
+from hapticli.study.options import DETECT, EVALUATE, checked, checked_variant, unknown_key
 
 GRID_KEYS = ("objects", "arms", "seeds", "contacts", "plans", "nested", "variants", "sim_config")
 TOP_KEYS = (*GRID_KEYS, "name", "variant", "detect", "evaluate", "summary", "grid")
@@ -255,7 +255,7 @@ def load_study(path: str | Path) -> Study:
     defined = table.get("variant", {"default": {}})
     if not isinstance(defined, dict) or not defined:
         raise ConfigError(f"{where}: [variant.NAME] tables expected")
-    variants = {name: checked(t, RECONSTRUCT, f"{where}: variant.{name}") for name, t in defined.items()}
+    variants = {name: checked_variant(t, f"{where}: variant.{name}") for name, t in defined.items()}
     evaluate = checked(table.get("evaluate", {}), EVALUATE, f"{where}: evaluate")
     defaults = {k: table[k] for k in GRID_KEYS if k in table}
     blocks = table.get("grid", [{}])

@@ -21,10 +21,9 @@ from hapticli.detection.thresholds import Thresholds
 from hapticli.errors import ConfigError, InputError
 from hapticli.evaluation.result import EvaluationSettings
 from hapticli.evaluation.support import AxisPlane, SupportPlane
-from hapticli.gpis.kernels import KERNELS
-from hapticli.gpis.model import PRIORS
+from hapticli.gpis.hyper import Hyper
 from hapticli.meshing.surface import HalfSpace
-from hapticli.reconstruction import METHODS, ReconstructOptions
+from hapticli.reconstruction import ReconstructOptions
 
 Check = Callable[[Any, str], Any]
 
@@ -118,21 +117,25 @@ def _fraction(value: Any, where: str) -> float:
         raise ConfigError(str(exc)) from None
 
 
+def _field_check(f: Any) -> Check:
+    """The check of a ReconstructOptions or Hyper field from its type and choices (lengths by name)."""
+    special = {
+        "support": _plane,
+        "interior": _points,
+        "depth": _length,
+        "length_scale": _length,
+        "value_noise": _length,
+    }
+    if f.name in special:
+        return special[f.name]
+    if f.metadata.get("choices"):
+        return _choice(f.metadata["choices"])
+    return {"bool": _of(bool), "bool | None": _of(bool), "int": _count(0)}.get(f.type, _number)
+
+
+# a variant's keys: the fields of ReconstructOptions, with Hyper's (kernel, margin, ...) beside them
 RECONSTRUCT: dict[str, Check] = {
-    "normals": _of(bool),
-    "kernel": _choice(KERNELS),
-    "prior": _choice(PRIORS),
-    "margin": _positive,
-    "length_scale": _length,
-    "value_noise": _length,
-    "normal_noise": _positive,
-    "interior": _points,
-    "resolution": _count(8),
-    "support": _plane,
-    "planar": _of(bool),
-    "depth": _length,
-    "variance": _of(bool),
-    "method": _choice(METHODS),
+    f.name: _field_check(f) for cls in (ReconstructOptions, Hyper) for f in fields(cls) if f.name != "hyper"
 }
 DETECT: dict[str, Check] = {f.name: _number for f in fields(Thresholds)} | {"min_confidence": _fraction}
 EVALUATE: dict[str, Check] = {
@@ -160,39 +163,54 @@ def checked(table: Any, schema: Mapping[str, Check], where: str) -> dict[str, An
 
 
 def reconstruct_plain(variant: Mapping[str, Any]) -> dict[str, Any]:
-    """Every ReconstructOptions field (defaults filled in) as plain data: two spellings of the same
-    options are one cache key."""
+    """Every ReconstructOptions and Hyper field (defaults filled in) as plain data: two spellings of the
+    same options are one cache key."""
     defaults = ReconstructOptions()
-    plain = {f.name: getattr(defaults, f.name) for f in fields(defaults)}
-    plain["support"] = None
-    plain["interior"] = []
-    return plain | dict(variant)
+    plain = {
+        name: getattr(defaults.hyper if name in Hyper.__dataclass_fields__ else defaults, name) for name in RECONSTRUCT
+    }
+    return plain | {"support": None, "interior": []} | dict(variant)
+
+
+def _half_space(plain: list[float]) -> HalfSpace:
+    return HalfSpace(np.array(plain[:3]), float(plain[3]))
 
 
 def reconstruct_options(plain: Mapping[str, Any]) -> ReconstructOptions:
     """ReconstructOptions from reconstruct_plain's data."""
-    support = plain["support"]
+    hyper = Hyper(**{name: plain[name] for name in Hyper.__dataclass_fields__})
+    rest = {k: v for k, v in plain.items() if k not in Hyper.__dataclass_fields__}
     return ReconstructOptions(
         **{
-            **plain,
-            "support": None if support is None else HalfSpace(np.array(support[:3]), float(support[3])),
+            **rest,
+            "hyper": hyper,
+            "support": None if plain["support"] is None else _half_space(plain["support"]),
             "interior": [np.array(p, dtype=float) for p in plain["interior"]],
         }
     )
+
+
+def checked_variant(table: Any, where: str) -> dict[str, Any]:
+    """A [variant.NAME] table checked by the library's own checks (ReconstructOptions.check)."""
+    variant = checked(table, RECONSTRUCT, where)
+    try:
+        reconstruct_options(reconstruct_plain(variant)).check()
+    except InputError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    return variant
 
 
 def evaluation_settings(plain: Mapping[str, Any], arm_plane: AxisPlane | None) -> EvaluationSettings:
     """EvaluationSettings for a session reference, with `hapticli evaluate`'s session defaults: the table
     z = 0 as support plane, the planar arm's plane as section plane."""
     given = EVALUATE_DEFAULTS | dict(plain)
-    support = given.get("support", [0.0, 0.0, 1.0, 0.0])
     plane = given.get("plane")
     return EvaluationSettings(
         samples=given["samples"],
         seed=given["seed"],
         tau=given.get("tau"),
         tau_relative=given["tau_relative"],
-        support=SupportPlane(HalfSpace(np.array(support[:3]), float(support[3])), given["support_band"]),
-        plane=arm_plane if plane is None else AxisPlane.from_half_space(HalfSpace(np.array(plane[:3]), plane[3])),
+        support=SupportPlane(_half_space(given.get("support", [0.0, 0.0, 1.0, 0.0])), given["support_band"]),
+        plane=arm_plane if plane is None else AxisPlane.from_half_space(_half_space(plane)),
         profile_samples=given.get("profile_samples", EvaluationSettings.profile_samples),
     )

@@ -101,7 +101,7 @@ def record(task: SessionTask, store: Store) -> dict[str, Any]:
     made = store.made(name)
     if made is not None:
         return made
-    from hapticli.sim.session import record_simulated
+    from hapticli.record.benches import record_simulated
 
     with _stage("record"):
         arm, sim, mesh, plan = bench_inputs(task, store)
