@@ -25,14 +25,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from hapticli.evaluation.profile import section_polylines
+from hapticli.evaluation.reference import load_reference
 from hapticli.evaluation.support import AxisPlane
 from hapticli.io.contacts import read_contacts
-from hapticli.io.meshes import load_mesh, mesh_from_bytes
-from hapticli.session.reader import read_reference_mesh
+from hapticli.io.meshes import load_mesh
 from hapticli.study.tables import groups, mean_sd_text
 
 PAPER_PLANS = {"stairs": 15, "halfpipe": 13}  # the paper's sessions: Figs. 4 and 5
-ARM_PLANE = AxisPlane(1, 0.0)  # planar4 works in y = 0
 METRICS = [  # (key in the study's rows, label in the table)
     ("profile.chamfer_l1", "profile Chamfer-L1 [mm]"),
     ("profile.hausdorff", "profile Hausdorff [mm]"),
@@ -70,14 +69,14 @@ def paper_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _sections(mesh) -> list[np.ndarray]:
-    return [np.asarray(p) * 100 for p in section_polylines(mesh, ARM_PLANE)]  # (x, z) in cm
+def _sections(mesh, plane: AxisPlane) -> list[np.ndarray]:
+    return [np.asarray(p) * 100 for p in section_polylines(mesh, plane)]  # (x, z) in cm
 
 
 def figure(cells: dict[str, dict], store: Path, obj: str, path: Path, number: int) -> None:
     """Like the paper's Figs. 4/5: contacts, reconstruction without and with normals, overlay (cm)."""
     any_cell = cells["with"]
-    reference = mesh_from_bytes(read_reference_mesh(store / any_cell["session_file"]), "stl", "reference.stl")
+    reference = load_reference(store / any_cell["session_file"])  # its mesh and the arm's plane, y = 0
     contacts = read_contacts(store / any_cell["contacts_file"])
     p, n = contacts.points[:, [0, 2]] * 100, contacts.normals[:, [0, 2]]
     fig, axes = plt.subplots(1, 4, figsize=(16, 4), dpi=130, sharex=True, sharey=True)
@@ -88,7 +87,7 @@ def figure(cells: dict[str, dict], store: Path, obj: str, path: Path, number: in
         "(d) overlay: object and GPIS with normals",
     ]
     for i, (ax, title) in enumerate(zip(axes, titles, strict=True)):
-        for line in _sections(reference):
+        for line in _sections(reference.mesh, reference.arm_plane):
             if i in (0, 3):  # the actual object, as in the paper's photographs
                 ax.fill(line[:, 0], line[:, 1], color="0.85", zorder=0)
             ax.plot(line[:, 0], line[:, 1], "-", color="0.4", lw=1, zorder=1)
@@ -97,7 +96,7 @@ def figure(cells: dict[str, dict], store: Path, obj: str, path: Path, number: in
         ax.grid(True, alpha=0.3)
         ax.set_xlabel("x [cm]")
     for ax, variant in ((axes[1], "without"), (axes[2], "with"), (axes[3], "with")):
-        for line in _sections(load_mesh(store / cells[variant]["mesh_file"])):
+        for line in _sections(load_mesh(store / cells[variant]["mesh_file"]), reference.arm_plane):
             ax.plot(line[:, 0], line[:, 1], "-", color="tab:blue", lw=2, zorder=2)
     for ax in axes[:3]:
         ax.plot(p[:, 0], p[:, 1], "o", color="tab:red", ms=3, zorder=3)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from hapticli.record.plan import Plan
+from hapticli.session.events import Event
 
 
 def nested_rays(session_plan: Plan, smaller: Plan) -> np.ndarray:
@@ -19,10 +20,10 @@ def nested_rays(session_plan: Plan, smaller: Plan) -> np.ndarray:
     return np.array(sorted(index))
 
 
-def contact_rays(events: list[tuple[float, str, str]], t: np.ndarray) -> np.ndarray:
-    """The ray each contact time belongs to: the one whose 'approach' event ("ray i: ...") came last
+def contact_rays(events: list[Event], t: np.ndarray) -> np.ndarray:
+    """The ray each contact time belongs to: the one whose 'approach' event (its field `ray`) came last
     before it (-1 before the first)."""
-    approaches = [(t_e, int(text.split()[1].rstrip(":"))) for t_e, kind, text in events if kind == "approach"]
+    approaches = [(e.t, int(e.fields["ray"])) for e in events if e.kind == "approach"]
     times = np.array([a[0] for a in approaches])
     rays = np.array([a[1] for a in approaches] + [-1])
     return rays[np.searchsorted(times, t, side="right") - 1]

@@ -19,6 +19,7 @@ import numpy as np
 from hapticli.config.values import parse_fraction, parse_length, parse_plane
 from hapticli.detection.thresholds import Thresholds
 from hapticli.errors import ConfigError, InputError
+from hapticli.evaluation.reference import SUPPORT_BAND, Reference
 from hapticli.evaluation.result import EvaluationSettings
 from hapticli.evaluation.support import AxisPlane, SupportPlane
 from hapticli.gpis.hyper import Hyper
@@ -148,8 +149,8 @@ EVALUATE: dict[str, Check] = {
     "plane": _section,
     "profile_samples": _count(2),
 }
-# `hapticli evaluate`'s defaults for a session reference: its table z = 0 with a 1 mm band, 100k samples
-EVALUATE_DEFAULTS = {"samples": 100_000, "seed": 0, "tau_relative": 0.01, "support_band": 1e-3}
+# `hapticli evaluate`'s defaults: 100k samples, F-score at 1 % of the longest side, a 1 mm support band
+EVALUATE_DEFAULTS = {"samples": 100_000, "seed": 0, "tau_relative": 0.01, "support_band": SUPPORT_BAND}
 
 
 def checked(table: Any, schema: Mapping[str, Check], where: str) -> dict[str, Any]:
@@ -200,17 +201,17 @@ def checked_variant(table: Any, where: str) -> dict[str, Any]:
     return variant
 
 
-def evaluation_settings(plain: Mapping[str, Any], arm_plane: AxisPlane | None) -> EvaluationSettings:
-    """EvaluationSettings for a session reference, with `hapticli evaluate`'s session defaults: the table
-    z = 0 as support plane, the planar arm's plane as section plane."""
+def evaluation_settings(plain: Mapping[str, Any], reference: Reference) -> EvaluationSettings:
+    """EvaluationSettings against a session's reference, with `hapticli evaluate`'s session defaults: its
+    table as support plane, its planar arm's plane as section plane."""
     given = EVALUATE_DEFAULTS | dict(plain)
-    plane = given.get("plane")
+    plane, support = given.get("plane"), given.get("support")
     return EvaluationSettings(
         samples=given["samples"],
         seed=given["seed"],
         tau=given.get("tau"),
         tau_relative=given["tau_relative"],
-        support=SupportPlane(_half_space(given.get("support", [0.0, 0.0, 1.0, 0.0])), given["support_band"]),
-        plane=arm_plane if plane is None else AxisPlane.from_half_space(_half_space(plane)),
+        support=SupportPlane(reference.table if support is None else _half_space(support), given["support_band"]),
+        plane=reference.arm_plane if plane is None else AxisPlane.from_half_space(_half_space(plane)),
         profile_samples=given.get("profile_samples", EvaluationSettings.profile_samples),
     )

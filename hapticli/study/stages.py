@@ -198,8 +198,8 @@ def _reconstruct(task: ScoreTask, store: Store) -> dict[str, Any]:
 def score(task: ScoreTask, store: Store, session: dict, contacts: dict[str, dict]) -> dict[str, Any]:
     """Reconstruct (unless the mesh is in the store) and evaluate against the session's reference; the
     scores record: `evaluate --json`'s object, the stages' timings and the detection counts."""
-    from hapticli.cli.evaluate import load_reference
     from hapticli.evaluation.evaluate import evaluate_meshes
+    from hapticli.evaluation.reference import load_reference
     from hapticli.io.meshes import load_mesh
     from hapticli.study.options import evaluation_settings
 
@@ -211,7 +211,7 @@ def score(task: ScoreTask, store: Store, session: dict, contacts: dict[str, dict
     with _stage("evaluate"), store.reading(mesh_name(task)) as mesh_path:
         with store.reading(session_name(task.contacts.session)) as session_path:
             reference = load_reference(Path(session_path))
-        settings = evaluation_settings(task.evaluate, reference.arm_plane)
+        settings = evaluation_settings(task.evaluate, reference)
         started = time.perf_counter()
         result = evaluate_meshes(
             load_mesh(mesh_path), reference.mesh, settings, names=(mesh_name(task), session_name(task.contacts.session))
