@@ -91,3 +91,19 @@ def test_cache_keys_follow_the_inputs_and_nothing_else(tmp_path) -> None:
         a[2] != b[2] for a, b in zip(evaluated, base, strict=True)
     )
     assert all(a[0] != b[0] for a, b in zip(keys(GOOD.replace("[3]", "[4]")), base, strict=True))
+
+
+def test_a_mesh_object_is_known_by_its_content_not_its_path(tmp_path) -> None:
+    from hapticli.sim.objects import make_object
+
+    def session_keys(folder: Path) -> set[str]:
+        (folder / "s.toml").write_text(GOOD.replace('"stairs"', '"meshes/*.stl"'))
+        return {c.score.contacts.session.key for c in study_cells(load_study(folder / "s.toml"))}
+
+    for folder in ("a", "b"):
+        (tmp_path / folder / "meshes").mkdir(parents=True)
+    make_object("stairs").export(tmp_path / "a" / "meshes" / "part.stl")
+    (tmp_path / "b" / "meshes" / "part.stl").write_bytes((tmp_path / "a" / "meshes" / "part.stl").read_bytes())
+    assert session_keys(tmp_path / "a") == session_keys(tmp_path / "b")
+    make_object("halfpipe").export(tmp_path / "b" / "meshes" / "part.stl")
+    assert session_keys(tmp_path / "a").isdisjoint(session_keys(tmp_path / "b"))
