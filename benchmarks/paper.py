@@ -6,16 +6,17 @@ sessions); this script turns its rows into the paper's table (mean and standard 
 every metric, the nested rows starred) and figures like the paper's Figs. 4 and 5 (contacts, GPIS without
 and with normals, overlay; seed 0 of the paper's plans).
 
-    python benchmarks/paper.py out/paper [--update docs/paper.md]
+    python benchmarks/paper.py out/paper [--doc docs/paper.md]
 
-Writes OUT/results.md and OUT/fig4_stairs.png, OUT/fig5_halfpipe.png; with --update also the block
-between the file's paper-table markers.
+Writes OUT/results.md and OUT/fig4_stairs.png, OUT/fig5_halfpipe.png; with --doc also the page's block
+between its paper-table markers.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -31,6 +32,9 @@ from hapticli.io.contacts import read_contacts
 from hapticli.io.meshes import load_mesh
 from hapticli.study.tables import groups, mean_sd_text
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # benchmarks/ itself
+from doc_tables import replace_block
+
 PAPER_PLANS = {"stairs": 15, "halfpipe": 13}  # the paper's sessions: Figs. 4 and 5
 METRICS = [  # (key in the study's rows, label in the table)
     ("profile.chamfer_l1", "profile Chamfer-L1 [mm]"),
@@ -40,7 +44,6 @@ METRICS = [  # (key in the study's rows, label in the table)
     ("surface.normal_consistency", "normal consistency"),
     ("volume.iou", "volumetric IoU"),
 ]
-BEGIN, END = "<!-- paper-table:begin -->", "<!-- paper-table:end -->"
 
 
 def paper_table(rows: list[dict]) -> str:
@@ -108,21 +111,11 @@ def figure(cells: dict[str, dict], store: Path, obj: str, path: Path, number: in
     plt.close(fig)
 
 
-def update_block(path: Path, table: str) -> None:
-    """Replace the block between the file's paper markers with the new table."""
-    text = path.read_text()
-    if BEGIN not in text or END not in text:
-        raise SystemExit(f"{path}: no {BEGIN} ... {END} block to update")
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    path.write_text(f"{head}{BEGIN}\n{table}\n{END}{tail}")
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("study", type=Path, help="the paper study's output folder (hapticli study ... -o)")
     ap.add_argument("--store", type=Path, help="its artefact store, a directory (default: STUDY/store)")
-    ap.add_argument("--update", type=Path, help="rewrite this file's paper table (README.md or docs/paper.md)")
+    ap.add_argument("--doc", type=Path, help="update the paper table of this page (docs/paper.md)")
     args = ap.parse_args()
     rows = [json.loads(line) for line in (args.study / "rows.jsonl").read_text().splitlines()]
     failed = [r["cell"] for r in rows if r["status"] != "ok"]
@@ -138,8 +131,8 @@ def main() -> None:
             if r["object"] == obj and r["contacts"] == count and r["seed"] == 0 and r["nested_in"] is None
         }
         figure(cells, store, obj, args.study / f"fig{number}_{obj}.png", number)
-    if args.update:
-        update_block(args.update, table)
+    if args.doc:
+        replace_block(args.doc, "paper-table", table)
     print(table)
 
 

@@ -36,6 +36,6 @@ class Plane(click.ParamType):
         if isinstance(value, HalfSpace):
             return value
         try:
-            return parse_plane(str(value), "plane")
+            return HalfSpace(*parse_plane(str(value), "plane"))
         except InputError:
             self.fail(f"'{value}' is not a plane like 'z=0' or 'nx,ny,nz,d'", param, ctx)

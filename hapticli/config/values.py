@@ -10,7 +10,6 @@ import re
 import numpy as np
 
 from hapticli.errors import InputError
-from hapticli.meshing.surface import HalfSpace
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -40,9 +39,9 @@ def parse_fraction(text: str, what: str) -> float:
     return value
 
 
-def parse_plane(text: str, what: str) -> HalfSpace:
-    """A plane as a half-space: 'z=0' (axis = offset, the kept side is the positive one, '-z=0' the
-    negative) or 'nx,ny,nz,d' (n . x >= d, n normalised)."""
+def parse_plane(text: str, what: str) -> tuple[np.ndarray, float]:
+    """A plane as the half-space n . x >= d, (unit n, d): 'z=0' (axis = offset, the kept side is the
+    positive one, '-z=0' the negative) or 'nx,ny,nz,d' (n normalised)."""
     body = str(text).replace(" ", "").lower()
     bad = InputError(f"{what}: '{text}' is not a plane like 'z=0' or 'nx,ny,nz,d'")
     m = re.fullmatch(r"(-?)([xyz])=(.+)", body)
@@ -50,11 +49,11 @@ def parse_plane(text: str, what: str) -> HalfSpace:
         if m:
             normal = np.zeros(3)
             normal[_AXES[m.group(2)]] = -1.0 if m.group(1) else 1.0
-            return HalfSpace(normal, float(m.group(3)) * normal[_AXES[m.group(2)]])
+            return normal, float(m.group(3)) * normal[_AXES[m.group(2)]]
         parts = [float(p) for p in body.split(",")]
     except ValueError:
         raise bad from None
     if len(parts) != 4 or not np.all(np.isfinite(parts)) or np.linalg.norm(parts[:3]) == 0:
         raise bad
     n = np.array(parts[:3])
-    return HalfSpace(n / np.linalg.norm(n), parts[3] / np.linalg.norm(n))
+    return n / np.linalg.norm(n), parts[3] / np.linalg.norm(n)

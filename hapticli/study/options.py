@@ -63,10 +63,10 @@ def _plane(value: Any, where: str) -> list[float]:
     if not isinstance(value, str):
         raise ConfigError(f"{where}: expected a plane like 'z=0', got {value!r}")
     try:
-        h = parse_plane(value, where)
+        normal, offset = parse_plane(value, where)
     except InputError as exc:
         raise ConfigError(str(exc)) from None
-    return [*h.normal.tolist(), float(h.offset)]
+    return [*normal.tolist(), float(offset)]
 
 
 def _section(value: Any, where: str) -> list[float]:
