@@ -49,7 +49,7 @@ LABELS = ("cell", "object", "seed", "variant", "session_file", "contacts_file", 
 def _cluster(**config) -> LocalCluster:
     with dask.config.set(config):
         return LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, silence_logs=logging.ERROR, dashboard_address=":0"
+            n_workers=2, threads_per_worker=1, processes=True, silence_logs=logging.CRITICAL, dashboard_address=":0"
         )
 
 

@@ -8,14 +8,24 @@ evaluation settings: the mesh and the scores). Cells that share a session share 
 
 from __future__ import annotations
 
+import functools
+import hashlib
 from dataclasses import dataclass
 from typing import Any
 
 from hapticli import __version__
+from hapticli.errors import ConfigError
 from hapticli.record.plan import load_plan
+from hapticli.sim.config import load_sim_config
 from hapticli.study.file import Grid, InputFile, Source, Study
 from hapticli.study.options import reconstruct_plain
 from hapticli.study.store import key_of
+
+
+@functools.cache
+def default_bench() -> str:
+    """The hash of the simulated bench's defaults (the shipped sim file): an input of every session too."""
+    return hashlib.sha256(load_sim_config().source.encode()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -39,12 +49,13 @@ class SessionTask:
             "version": __version__,
             "object": self.object.identity,
             "arm": self.arm.identity,
+            "bench": default_bench(),
             "sim_config": None if self.sim_config is None else self.sim_config.sha256,
             "plan": plan,
             "seed": self.seed,
         }
 
-    @property
+    @functools.cached_property
     def key(self) -> str:
         return key_of(self.made_from)
 
@@ -57,7 +68,7 @@ class ContactsTask:
     detect: dict[str, Any]
     rays_of: int | None  # nested: the contacts on the rays an n-ray spread plan shares with the session's
 
-    @property
+    @functools.cached_property
     def key(self) -> str:
         return key_of(
             {
@@ -78,12 +89,12 @@ class ScoreTask:
     reconstruct: dict[str, Any]  # every ReconstructOptions field, as plain data
     evaluate: dict[str, Any]
 
-    @property
+    @functools.cached_property
     def mesh_key(self) -> str:
         made_from = {"artefact": "mesh", "version": __version__, "contacts": self.contacts.key}
         return key_of(made_from | {"reconstruct": self.reconstruct})
 
-    @property
+    @functools.cached_property
     def key(self) -> str:
         made_from = {"artefact": "scores", "version": __version__, "mesh": self.mesh_key}
         return key_of(made_from | {"evaluate": self.evaluate})
@@ -95,6 +106,7 @@ class Cell:
 
     object: str
     arm: str
+    sim: str  # the sim file's name, or "" for the default bench
     plan: str  # the plan file's name, or "" for a spread plan
     contacts: int  # rays planned (for a nested cell: of the smaller plan)
     nested_in: int | None  # the larger session a nested cell was scored in
@@ -105,7 +117,8 @@ class Cell:
     @property
     def id(self) -> str:
         plan = self.plan or f"{self.contacts}{'' if self.nested_in is None else f'-of-{self.nested_in}'}"
-        return f"{self.object}/{self.arm}/{plan}/seed{self.seed}/{self.variant}"
+        bench = f"{self.arm}+{self.sim}" if self.sim else self.arm
+        return f"{self.object}/{bench}/{plan}/seed{self.seed}/{self.variant}"
 
     @property
     def labels(self) -> dict[str, Any]:
@@ -113,6 +126,7 @@ class Cell:
             "cell": self.id,
             "object": self.object,
             "arm": self.arm,
+            "sim": self.sim,
             "plan": self.plan,
             "contacts": self.contacts,
             "nested_in": self.nested_in,
@@ -123,6 +137,7 @@ class Cell:
 
 def _grid_cells(study: Study, grid: Grid) -> list[Cell]:
     cells = []
+    sim = "" if grid.sim_config is None else grid.sim_config.path.name
     for obj in grid.objects:
         for arm in grid.arms:
             for seed in grid.seeds:
@@ -146,16 +161,21 @@ def _grid_cells(study: Study, grid: Grid) -> list[Cell]:
                 for label, rays, nested_in, contacts in sets:
                     for name in grid.variants:
                         score = ScoreTask(contacts, reconstruct_plain(study.variants[name]), study.evaluate)
-                        cells.append(Cell(obj.label, arm.label, label, rays, nested_in, seed, name, score))
+                        cells.append(Cell(obj.label, arm.label, sim, label, rays, nested_in, seed, name, score))
     return cells
 
 
 def study_cells(study: Study) -> list[Cell]:
-    """Every cell of the study once, in the study file's order."""
+    """Every cell of the study once, in the study file's order (grids that overlap share their cells)."""
     seen: dict[str, Cell] = {}
     for grid in study.grids:
         for cell in _grid_cells(study, grid):
-            seen.setdefault(cell.id, cell)
+            other = seen.setdefault(cell.id, cell)
+            if other.score.key != cell.score.key:
+                raise ConfigError(
+                    f"{study.path}: two different cells are named {cell.id} (objects, arms, plans or sim "
+                    "files of the same file name in different folders?): rename one"
+                )
     return list(seen.values())
 
 

@@ -1,27 +1,8 @@
 """The study file: which objects, arms, plans, seeds and reconstruction variants, and how to score them.
 
-    name = "my-study"                 # optional; default: the file's name
-    arms = ["planar4"]                # defaults for every [[grid]] below (any grid key may stand here)
-    seeds = 3                         # 3 seeds: 0, 1, 2; or a list [0, 5, 7]
-
-    [variant.with]                    # reconstruction variants: ReconstructOptions fields
-    normals = true
-    [variant.without]
-    normals = false
-
-    [detect]                          # detection thresholds (Thresholds fields) and min_confidence
-    [evaluate]                        # samples, seed, tau = "2mm", tau_relative, support, support_band, plane
-    [summary]                         # metrics = ["surface.chamfer_l1", ...], plot = "profile.chamfer_l1"
-
-    [[grid]]                          # one block of the grid: every combination of its lists
-    objects = ["stairs", "parts/*.stl"]   # sim names, or mesh files (globs; relative to this file)
-    contacts = [15, 30, 100]          # spread plans of so many rays (`record --contacts N`)
-    plans = ["plans/top.toml"]        # and/or plan files (`record --plan`)
-    nested = true                     # score the smaller counts on the largest session's rays
-    variants = ["with"]               # default: every variant
-    sim_config = "bench.toml"         # optional sim file (`record --sim-config`)
-
-Without [[grid]] the top level is the one grid. Unknown keys, unknown objects and empty grids are errors.
+The format is described, with an example, in docs/study.md. Without [[grid]] the top level is the one grid;
+top-level grid keys are the defaults of every [[grid]]. Unknown keys, unknown objects and empty grids are
+errors, before any work; so is every file the study names that cannot be read.
 """
 
 from __future__ import annotations
@@ -66,7 +47,7 @@ class InputFile:
 
     @classmethod
     def of(cls, path: Path) -> InputFile:
-        return cls(path, hashlib.sha256(path.read_bytes()).hexdigest())
+        return cls(path, _sha256(path.read_bytes()))
 
     @property
     def stored(self) -> str:
@@ -81,10 +62,17 @@ class Source:
     label: str
     name: str | None = None  # shipped name ('stairs', 'planar4'), None for a file
     file: InputFile | None = None
+    shipped_sha256: str = ""  # what a shipped name stands for: its arm file, its generated mesh
 
     @property
     def identity(self) -> dict[str, str]:
-        return {"name": self.name} if self.file is None else {"sha256": self.file.sha256}
+        if self.file is None:
+            return {"name": str(self.name), "sha256": self.shipped_sha256}
+        return {"sha256": self.file.sha256}
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -138,7 +126,8 @@ def _objects(value: Any, base: Path, where: str) -> tuple[Source, ...]:
     out = []
     for text in _list(value, str, where):
         if text in GENERATED:
-            out.append(Source(text, name=text))
+            mesh = object_mesh(text)
+            out.append(Source(text, name=text, shipped_sha256=_sha256(mesh.vertices.tobytes() + mesh.faces.tobytes())))
             continue
         paths = sorted(p for p in glob.glob(str(base / text)) if Path(p).suffix.lower() in MESH_SUFFIXES)
         if not paths:
@@ -162,7 +151,7 @@ def _arms(value: Any, base: Path, where: str) -> tuple[Source, ...]:
     out = []
     for text in _list(value, str, where):
         if text in SHIPPED_ARMS:
-            out.append(Source(text, name=text))
+            out.append(Source(text, name=text, shipped_sha256=_sha256(load_arm(text).source.encode())))
             continue
         file = _file(text, base, where)
         load_arm(file.path)  # a bad arm file fails here, before any work

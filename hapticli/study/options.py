@@ -87,15 +87,6 @@ def _of(kind: type) -> Check:
     return check
 
 
-def _choice(choices: tuple[str, ...]) -> Check:
-    def check(value: Any, where: str) -> str:
-        if value not in choices:
-            raise ConfigError(f"{where}: {value!r} is not one of {', '.join(choices)}")
-        return value
-
-    return check
-
-
 def _count(least: int) -> Check:
     def check(value: Any, where: str) -> int:
         if isinstance(value, bool) or not isinstance(value, int) or value < least:
@@ -119,7 +110,8 @@ def _fraction(value: Any, where: str) -> float:
 
 
 def _field_check(f: Any) -> Check:
-    """The check of a ReconstructOptions or Hyper field from its type and choices (lengths by name)."""
+    """The type check of a ReconstructOptions or Hyper field (lengths and planes by name); the values are
+    checked by ReconstructOptions.check, the library's own."""
     special = {
         "support": _plane,
         "interior": _points,
@@ -129,9 +121,7 @@ def _field_check(f: Any) -> Check:
     }
     if f.name in special:
         return special[f.name]
-    if f.metadata.get("choices"):
-        return _choice(f.metadata["choices"])
-    return {"bool": _of(bool), "bool | None": _of(bool), "int": _count(0)}.get(f.type, _number)
+    return {"bool": _of(bool), "bool | None": _of(bool), "int": _count(0), "str": _of(str)}.get(f.type, _number)
 
 
 # a variant's keys: the fields of ReconstructOptions, with Hyper's (kernel, margin, ...) beside them
@@ -149,8 +139,6 @@ EVALUATE: dict[str, Check] = {
     "plane": _section,
     "profile_samples": _count(2),
 }
-# `hapticli evaluate`'s defaults: 100k samples, F-score at 1 % of the longest side, a 1 mm support band
-EVALUATE_DEFAULTS = {"samples": 100_000, "seed": 0, "tau_relative": 0.01, "support_band": SUPPORT_BAND}
 
 
 def checked(table: Any, schema: Mapping[str, Check], where: str) -> dict[str, Any]:
@@ -204,14 +192,10 @@ def checked_variant(table: Any, where: str) -> dict[str, Any]:
 def evaluation_settings(plain: Mapping[str, Any], reference: Reference) -> EvaluationSettings:
     """EvaluationSettings against a session's reference, with `hapticli evaluate`'s session defaults: its
     table as support plane, its planar arm's plane as section plane."""
-    given = EVALUATE_DEFAULTS | dict(plain)
-    plane, support = given.get("plane"), given.get("support")
+    plane, support = plain.get("plane"), plain.get("support")
+    band = plain.get("support_band", SUPPORT_BAND)
     return EvaluationSettings(
-        samples=given["samples"],
-        seed=given["seed"],
-        tau=given.get("tau"),
-        tau_relative=given["tau_relative"],
-        support=SupportPlane(reference.table if support is None else _half_space(support), given["support_band"]),
+        **{k: plain[k] for k in ("samples", "seed", "tau", "tau_relative", "profile_samples") if k in plain},
+        support=SupportPlane(reference.table if support is None else _half_space(support), band),
         plane=reference.arm_plane if plane is None else AxisPlane.from_half_space(_half_space(plane)),
-        profile_samples=given.get("profile_samples", EvaluationSettings.profile_samples),
     )

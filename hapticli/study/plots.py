@@ -18,7 +18,7 @@ MARKERS = "osD^vP*X"
 def _line_label(labels: dict[str, Any], normals: bool, arms: int) -> str:
     text = f"{labels['variant']} ({'normals' if normals else 'no normals'})"
     if arms > 1:
-        text += f", {labels['arm']}"
+        text += f", {labels['arm']}" + (f" ({labels['sim']})" if labels["sim"] else "")
     return text + (f", plan {labels['plan']}" if labels["plan"] else "")
 
 
@@ -46,7 +46,7 @@ def plot_error_vs_contacts(rows: list[dict[str, Any]], metric: str, path: Path) 
     import matplotlib.pyplot as plt
 
     normals = {r["variant"]: r["normals"] for r in rows}
-    arms = len({r["arm"] for r in rows})
+    arms = len({(r["arm"], r["sim"]) for r in rows})
     panels: dict[str, dict[str, list[Group]]] = {}
     for g in groups(rows):
         label = _line_label(g.labels, normals[g.labels["variant"]], arms)

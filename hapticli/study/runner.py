@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
 import time
 import warnings
 from collections.abc import Callable, Iterator
@@ -42,6 +43,7 @@ class StudyRun:
 def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
     """A client of the scheduler at `scheduler`, or of a LocalCluster with `workers` processes of one
     thread each (default: one per core)."""
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -53,9 +55,16 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
             yield client
         return
     n = workers or os.cpu_count() or 1
-    with warnings.catch_warnings():  # "port 8787 is in use": the dashboard's address is reported anyway
-        warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, silence_logs=logging.ERROR)
+    # the workers ignore Ctrl-C (they inherit an ignored SIGINT): the client stops them, without a
+    # traceback from each; a worker holds only the task it runs (saturation 1: a lost worker loses no
+    # queue, and "running" means running); "port 8787 is in use": the dashboard's address is reported anyway
+    interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with warnings.catch_warnings(), dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+            warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, silence_logs=logging.CRITICAL)
+    finally:
+        signal.signal(signal.SIGINT, interrupt)
     with cluster, Client(cluster) as client:
         yield client
 
@@ -110,8 +119,8 @@ def _duration(seconds: float) -> str:
 
 
 class _Progress:
-    """Cells done, running and failed, and the time left (from the work done, weighted by the rays of
-    each cell's session), on stderr."""
+    """Cells done, running and failed, and the time left (from the work done so far, a cell weighted by
+    its share of its session's rays, a running one counted half done), on stderr."""
 
     def __init__(self, cells: list[Cell], run: StudyRun, report: Report) -> None:
         share: dict[str, int] = {}
@@ -123,20 +132,20 @@ class _Progress:
         self.started = self.last = time.perf_counter()
 
     def line(self, client: Any, finished: set[str]) -> None:
-        processing = {key for keys in client.processing().values() for key in keys}
-        sessions = {k.split("-", 1)[1] for k in processing if k.startswith(("record-", "score-"))}
-        running = sum(
-            c.id not in finished and (c.score.contacts.session.key in sessions or f"score-{c.score.key}" in processing)
+        busy = {key.split("-")[1] for keys in client.processing().values() for key in keys}  # session, score keys
+        running = {
+            c.id
             for c in self.cells
-        )
-        done = sum(self.weight[c] for c in finished)
+            if c.id not in finished and (c.score.contacts.session.key in busy or c.score.key in busy)
+        }
+        done = sum(self.weight[c] for c in finished) + 0.5 * sum(self.weight[c] for c in running)
         left = sum(self.weight.values()) - done
         elapsed = time.perf_counter() - self.started
         eta = f", about {_duration(elapsed * left / done)} left" if done and left else ""
         failed = len(self.run.errors)
         self.report(
             f"study: {len(finished) - failed + self.run.cached}/{len(self.cells) + self.run.cached} cells done, "
-            f"{running} running, {failed} failed, {_duration(elapsed)}{eta}"
+            f"{len(running)} running, {failed} failed, {_duration(elapsed)}{eta}"
         )
         self.last = time.perf_counter()
 

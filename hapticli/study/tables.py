@@ -16,7 +16,7 @@ from hapticli.io.atomic import atomic_output
 from hapticli.study.runner import StudyRun
 from hapticli.study.stages import contacts_name, mesh_name, session_name
 
-GROUP = ("object", "arm", "plan", "contacts", "nested_in", "variant")  # a summary row: all but the seed
+GROUP = ("object", "arm", "sim", "plan", "contacts", "nested_in", "variant")  # a summary row: all but the seed
 
 
 def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -159,8 +159,9 @@ def summary_markdown(rows: list[dict[str, Any]], metrics: tuple[str, ...]) -> st
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for g in groups(rows):
         seeds = f"{len(g.rows)}" + (f" ({g.failed} failed)" if g.failed else "")
-        cells = [g.labels["object"], g.labels["arm"], g.labels["plan"] or "spread", contacts_text(g.labels)]
-        cells += [g.labels["variant"], seeds, f"{g.detected:.1f}"]
+        arm = g.labels["arm"] + (f" ({g.labels['sim']})" if g.labels["sim"] else "")
+        cells = [g.labels["object"], arm, g.labels["plan"] or "spread", contacts_text(g.labels)]
+        cells += [g.labels["variant"], seeds, f"{g.detected:.1f}" if g.rows else "n/a"]
         cells += [mean_sd_text(g.mean_sd(m)) for m in metrics]
         lines.append("| " + " | ".join(map(str, cells)) + " |")
     if any(r["nested_in"] is not None for r in rows):
