@@ -50,7 +50,7 @@ def parse_transform(text: str) -> np.ndarray:
 
 @click.command("evaluate")
 @click.argument("mesh", type=click.Path(dir_okay=False, path_type=Path))
-@click.argument("reference", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("reference", type=click.Path(path_type=Path))
 @click.option(
     "--samples",
     type=click.IntRange(min=1),
@@ -114,7 +114,7 @@ def cmd(
     plot: Path | None,
     error_mesh: Path | None,
 ) -> None:
-    """Score MESH against REFERENCE (a mesh file, or a session .mcap with a reference.stl attachment).
+    """Score MESH against REFERENCE (a mesh file, or a session with a reference.stl attachment).
 
     Chamfer-L1/L2, normal consistency and IoU as Occupancy Networks define them, F-score, sample-based
     Hausdorff, and 2-D profile metrics in --plane. Distances are in mesh units (metres by convention).

@@ -12,6 +12,7 @@ import numpy as np
 from hapticli.cli.common import handle_errors, log, progress
 from hapticli.cli.inputs import load_contacts
 from hapticli.cli.options import Plane, Vector3
+from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.errors import InputError
 from hapticli.gpis.hyper import Hyper
 from hapticli.io.mesh_writer import check_mesh_path, save_mesh
@@ -42,7 +43,12 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
 
 @click.command()
 @click.argument("input_path", metavar="INPUT")
-@click.option("-o", "--output", required=True, help="Output mesh: .stl (binary) or .ply.")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    help="Output mesh: .stl (binary), .ply, .obj or .glb; metres, in the contacts' (the robot base's) frame.",
+)
 @click.option(
     "--normals/--no-normals",
     default=ReconstructOptions.normals,
@@ -66,9 +72,20 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
 @dataclass_options(ReconstructOptions, ("depth",))
 @click.option("--contour", "contour_path", help="Draw the planar contour, contacts and normals (.png or .svg).")
 @click.option("--variance", is_flag=True, help="Write the posterior variance per vertex (needs a .ply output).")
+@recording_options
 @handle_errors
-def reconstruct(input_path: str, output: str, contour_path: str | None, **kw) -> None:
-    """Reconstruct a watertight mesh from oriented contacts (PLY or CSV; '-' reads CSV from stdin)."""
+def reconstruct(
+    input_path: str,
+    output: str,
+    contour_path: str | None,
+    arm_name: str | None,
+    imu_topic: str | None,
+    joints_topic: str,
+    gravity: str,
+    **kw,
+) -> None:
+    """Reconstruct a watertight mesh from oriented contacts (PLY or CSV; '-' reads CSV from stdin), or from
+    a recording (detection runs first; the recording options are detect's)."""
     fmt = check_mesh_path(output)
     if kw["variance"] and fmt != "ply":
         raise InputError("--variance is written as a vertex property: use a .ply output")
@@ -77,7 +94,7 @@ def reconstruct(input_path: str, output: str, contour_path: str | None, **kw) ->
     hyper = Hyper(**{f.name: kw.pop(f.name) for f in dataclasses.fields(Hyper)})
     opts = ReconstructOptions(hyper=hyper, **{**kw, "interior": list(kw["interior"])})
     opts.check()
-    contacts = load_contacts(input_path)
+    contacts = load_contacts(input_path, recording_choice(arm_name, imu_topic, joints_topic, gravity))
     started = time.perf_counter()
     progress(f"reconstructing from {len(contacts)} contacts ({'with' if opts.normals else 'without'} normals)")
     result = run_reconstruct(

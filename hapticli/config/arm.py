@@ -4,7 +4,10 @@ One TOML file describes a real arm completely, so that `record` can drive it and
 forward kinematics from a session alone (the file's text is stored in the session's metadata).
 Kinematics are URDF-like: each joint has a fixed origin (xyz, rpy) in its parent's frame and rotates
 about `axis` by its angle; the tip (fingertip frame) follows the last joint. The fingertip frame's +z
-is the finger's pointing direction. See hapticli/arms/planar4.toml for a documented example.
+is the finger's pointing direction. See hapticli/arms/planar4.toml for a documented example. Instead of
+the geometry, an arm file may name a URDF and its base and tip links ([urdf], config/urdf.py); the joints
+then only give their drive parameters (limits and velocity default to the URDF's): see
+hapticli/arms/planar4_urdf.toml.
 """
 
 from __future__ import annotations
@@ -17,10 +20,35 @@ from typing import Any
 
 import numpy as np
 
-from hapticli.config.toml import get, get_vector, read_toml
+from hapticli.config.toml import check_keys, get, get_vector, in_range, read_toml
+from hapticli.config.urdf import URDF_KEYS, ChainJoint, arm_chain, check_joint_order
 from hapticli.errors import ConfigError
 
 SHIPPED_ARMS = ("planar4", "arm6")
+
+# The keys each table of an arm file may have; any other key is refused as a typo (with the closest of
+# these). A new key of the format is added here and read in parse_arm, _joint or _sensor.
+KEYS = {
+    "arm": ("name", "plane_normal", "home", "bus", "joints", "tip", "sensor", "sim", "urdf"),
+    "bus": ("interface", "channel", "bitrate", "config_file", "tpdo_period_ms"),
+    "joints": (
+        "name",
+        "node_id",
+        "counts_per_radian",
+        "zero_offset",
+        "lower",
+        "upper",
+        "max_velocity",
+        "max_acceleration",
+        "origin_xyz",
+        "origin_rpy",
+        "axis",
+    ),
+    "tip": ("origin_xyz", "origin_rpy"),
+    "sensor": ("port", "baudrate", "spring_length", "max_bend_deg", "mount_rpy", "face_axis"),
+    "urdf": URDF_KEYS,
+}
+INT32 = (-(2**31), 2**31 - 1)  # CiA 402 positions are INTEGER32
 
 
 @dataclass(frozen=True)
@@ -82,6 +110,7 @@ class ArmConfig:
     # stretched-out zero pose is singular for inverse kinematics)
     sim_defaults: dict  # the arm file's [sim] table: sim-file keys for this arm's simulated bench (e.g.
     # where the object stands), applied before a sim file's own
+    urdf: str | None = None  # the URDF's text, when the geometry comes from one (for session metadata)
 
     @property
     def dof(self) -> int:
@@ -103,65 +132,110 @@ def _unit(v: np.ndarray, where: str) -> np.ndarray:
     return v / n
 
 
-def _joint(t: dict[str, Any], i: int) -> JointConfig:
-    w = f"joints[{i}]"
-    lower = get(t, "lower", w, float)
-    upper = get(t, "upper", w, float)
+def _table(table: dict[str, Any], key: str, where: str, default: Any = ...) -> tuple[dict[str, Any], str]:
+    """A sub-table with its allowed keys checked, and the `where` that names it in errors."""
+    sub = get(table, key, where, dict, default)
+    inner = f"{where}: {key}"
+    check_keys(sub, KEYS[key], inner)
+    return sub, inner
+
+
+def _positive(t: dict[str, Any], key: str, where: str, kind: type = float, default: Any = ...) -> Any:
+    return in_range(get(t, key, where, kind, default), f"{where}.{key}", 0, open_low=True)
+
+
+def _joint(t: Any, where: str, link: ChainJoint | None = None) -> JointConfig:
+    """One [[joints]] entry; with `link` (its URDF joint) the geometry and default limits come from there."""
+    if not isinstance(t, dict):
+        raise ConfigError(f"{where}: expected a table, got {t!r}")
+    check_keys(t, KEYS["joints"], where)
+    if link is not None:
+        for key in ("origin_xyz", "origin_rpy", "axis"):
+            if key in t:
+                raise ConfigError(f"{where}.{key}: joint '{link.name}' takes its geometry from the URDF")
+
+    def from_urdf(value: Any) -> Any:
+        return ... if value is None else value  # no URDF value: the key is required
+
+    lower = get(t, "lower", where, float, from_urdf(link and link.lower))
+    upper = get(t, "upper", where, float, from_urdf(link and link.upper))
     if not lower < upper:
-        raise ConfigError(f"{w}: lower limit {lower} must be below upper limit {upper}")
-    joint = JointConfig(
-        name=get(t, "name", w, str),
-        node_id=get(t, "node_id", w, int),
-        counts_per_radian=get(t, "counts_per_radian", w, float),
-        zero_offset=get(t, "zero_offset", w, int, 0),
+        raise ConfigError(f"{where}: lower limit {lower} must be below upper limit {upper}")
+    node_id = get(t, "node_id", where, int)
+    if not 1 <= node_id <= 127:
+        raise ConfigError(f"{where}.node_id: CANopen node ids are 1..127, got {node_id}")
+    return JointConfig(
+        name=get(t, "name", where, str),
+        node_id=node_id,
+        counts_per_radian=_positive(t, "counts_per_radian", where),
+        zero_offset=int(in_range(get(t, "zero_offset", where, int, 0), f"{where}.zero_offset", *INT32)),
         lower=lower,
         upper=upper,
-        max_velocity=get(t, "max_velocity", w, float),
-        max_acceleration=get(t, "max_acceleration", w, float),
-        origin_xyz=get_vector(t, "origin_xyz", w, 3, [0.0, 0.0, 0.0]),
-        origin_rpy=get_vector(t, "origin_rpy", w, 3, [0.0, 0.0, 0.0]),
-        axis=_unit(get_vector(t, "axis", w, 3), f"{w}.axis"),
+        max_velocity=_positive(t, "max_velocity", where, float, from_urdf(link and link.velocity)),
+        max_acceleration=_positive(t, "max_acceleration", where),
+        origin_xyz=link.origin_xyz if link else get_vector(t, "origin_xyz", where, 3, [0.0, 0.0, 0.0]),
+        origin_rpy=link.origin_rpy if link else get_vector(t, "origin_rpy", where, 3, [0.0, 0.0, 0.0]),
+        axis=link.axis if link else _unit(get_vector(t, "axis", where, 3), f"{where}.axis"),
     )
-    if not 1 <= joint.node_id <= 127:
-        raise ConfigError(f"{w}.node_id: CANopen node ids are 1..127, got {joint.node_id}")
-    for key in ("counts_per_radian", "max_velocity", "max_acceleration"):
-        if getattr(joint, key) <= 0:
-            raise ConfigError(f"{w}.{key}: must be positive")
-    return joint
 
 
-def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
-    """Build an ArmConfig from a parsed TOML table (`where` names the file in errors)."""
-    bus_t = get(table, "bus", where, dict, {})
+def _bus(table: dict[str, Any], where: str) -> BusConfig:
+    t, w = _table(table, "bus", where, {})
+    channel = get(t, "channel", w, (str, int), None)
     bus = BusConfig(
-        interface=get(bus_t, "interface", "bus", str, None),
-        channel=get(bus_t, "channel", "bus", (str, int), None),
-        bitrate=get(bus_t, "bitrate", "bus", int, None),
-        config_file=get(bus_t, "config_file", "bus", str, None),
-        tpdo_period_ms=get(bus_t, "tpdo_period_ms", "bus", int, 10),
+        interface=get(t, "interface", w, str, None),
+        channel=None if channel is None else str(channel),
+        bitrate=_positive(t, "bitrate", w, int, None) if "bitrate" in t else None,
+        config_file=get(t, "config_file", w, str, None),
+        tpdo_period_ms=get(t, "tpdo_period_ms", w, int, 10),
     )
-    if bus.channel is not None:
-        bus = BusConfig(bus.interface, str(bus.channel), bus.bitrate, bus.config_file, bus.tpdo_period_ms)
     if not 1 <= bus.tpdo_period_ms <= 20:
-        raise ConfigError(f"{where}: bus.tpdo_period_ms must be 1..20 (50 Hz or faster)")
+        raise ConfigError(f"{w}.tpdo_period_ms: must be 1..20 (50 Hz or faster), got {bus.tpdo_period_ms}")
+    return bus
+
+
+def _sensor(table: dict[str, Any], where: str) -> SensorConfig:
+    t, w = _table(table, "sensor", where)
+    return SensorConfig(
+        port=get(t, "port", w, str, "/dev/ttyACM0"),
+        baudrate=_positive(t, "baudrate", w, int, 1_000_000),
+        spring_length=_positive(t, "spring_length", w),
+        max_bend=np.radians(in_range(get(t, "max_bend_deg", w, float), f"{w}.max_bend_deg", 0, 90, open_low=True)),
+        mount_rpy=get_vector(t, "mount_rpy", w, 3, [0.0, 0.0, 0.0]),
+        face_axis=_unit(get_vector(t, "face_axis", w, 3, [0.0, 0.0, 1.0]), f"{w}.face_axis"),
+    )
+
+
+def parse_arm(
+    table: dict[str, Any], source: str, where: str, base_dir: Path | None = None, urdf_text: str | None = None
+) -> ArmConfig:
+    """Build an ArmConfig from a parsed TOML table (`where` names the file in errors; a [urdf] file is
+    found relative to `base_dir`, or given as `urdf_text`)."""
+    check_keys(table, KEYS["arm"], where)
+    bus = _bus(table, where)
     joints_t = get(table, "joints", where, list)
     if not joints_t:
         raise ConfigError(f"{where}: the arm has no joints")
-    joints = tuple(_joint(j, i) for i, j in enumerate(joints_t))
+    chain = None
+    if "urdf" in table:
+        urdf_t, urdf_w = _table(table, "urdf", where)
+        chain, urdf_text = arm_chain(urdf_t, urdf_w, base_dir, urdf_text)
+        names = [j.get("name") if isinstance(j, dict) else None for j in joints_t]
+        check_joint_order(names, chain, where)
+        if "tip" in table:
+            raise ConfigError(f"{where}: [tip]: the fingertip frame is the URDF's urdf.tip_link")
+    else:
+        urdf_text = None
+    joints = tuple(
+        _joint(j, f"{where}: joints[{i}]", chain.joints[i] if chain else None) for i, j in enumerate(joints_t)
+    )
     ids = [j.node_id for j in joints]
     if len(set(ids)) != len(ids):
         raise ConfigError(f"{where}: node ids must be distinct, got {ids}")
-    tip_t = get(table, "tip", where, dict)
-    sensor_t = get(table, "sensor", where, dict)
-    sensor = SensorConfig(
-        port=get(sensor_t, "port", "sensor", str, "/dev/ttyACM0"),
-        baudrate=get(sensor_t, "baudrate", "sensor", int, 1_000_000),
-        spring_length=get(sensor_t, "spring_length", "sensor", float),
-        max_bend=np.radians(get(sensor_t, "max_bend_deg", "sensor", float)),
-        mount_rpy=get_vector(sensor_t, "mount_rpy", "sensor", 3, [0.0, 0.0, 0.0]),
-        face_axis=_unit(get_vector(sensor_t, "face_axis", "sensor", 3, [0.0, 0.0, 1.0]), "sensor.face_axis"),
-    )
-    plane = get(table, "plane_normal", where, list, None)
+    tip_t, tip_w = _table(table, "tip", where) if chain is None else ({}, "")
+    plane = None
+    if "plane_normal" in table:
+        plane = _unit(get_vector(table, "plane_normal", where, 3), f"{where}: plane_normal")
     home = get_vector(table, "home", where, len(joints), [0.0] * len(joints))
     for joint, angle in zip(joints, home, strict=True):
         if not joint.lower <= angle <= joint.upper:
@@ -173,13 +247,16 @@ def parse_arm(table: dict[str, Any], source: str, where: str) -> ArmConfig:
         name=get(table, "name", where, str),
         bus=bus,
         joints=joints,
-        tip_xyz=get_vector(tip_t, "origin_xyz", "tip", 3),
-        tip_rpy=get_vector(tip_t, "origin_rpy", "tip", 3, [0.0, 0.0, 0.0]),
-        sensor=sensor,
-        plane_normal=None if plane is None else _unit(get_vector(table, "plane_normal", where, 3), "plane_normal"),
+        tip_xyz=chain.tip_xyz if chain else get_vector(tip_t, "origin_xyz", tip_w, 3),
+        tip_rpy=chain.tip_rpy if chain else get_vector(tip_t, "origin_rpy", tip_w, 3, [0.0, 0.0, 0.0]),
+        sensor=_sensor(table, where),
+        plane_normal=None
+        if plane is None
+        else _unit(get_vector(table, "plane_normal", where, 3), f"{where}: plane_normal"),
         source=source,
         home=home,
         sim_defaults=get(table, "sim", where, dict, {}),
+        urdf=urdf_text,
     )
 
 
@@ -189,13 +266,13 @@ def load_arm(name_or_path: str | Path) -> ArmConfig:
         text = resources.files("hapticli.arms").joinpath(f"{name_or_path}.toml").read_text(encoding="utf-8")
         return arm_from_text(text, str(name_or_path))
     table, text = read_toml(name_or_path)
-    return parse_arm(table, text, str(name_or_path))
+    return parse_arm(table, text, str(name_or_path), base_dir=Path(name_or_path).parent)
 
 
-def arm_from_text(text: str, where: str = "arm metadata") -> ArmConfig:
-    """An arm from TOML text (a shipped arm, or the text stored in a session)."""
+def arm_from_text(text: str, where: str = "arm metadata", urdf_text: str | None = None) -> ArmConfig:
+    """An arm from TOML text (a shipped arm, or the text stored in a session with its URDF's)."""
     try:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{where}: TOML error: {exc}") from None
-    return parse_arm(table, text, where)
+    return parse_arm(table, text, where, urdf_text=urdf_text)
