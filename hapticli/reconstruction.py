@@ -17,6 +17,7 @@ from hapticli.errors import InputError
 from hapticli.gpis.hyper import Hyper, check_choice, check_positive, option
 from hapticli.gpis.local import LocalGPIS, fit_local
 from hapticli.gpis.model import GPISModel, dense_bytes, fit
+from hapticli.memory import GIB, MEMORY_SHARE, memory_limit
 from hapticli.meshing.grid import Grid, Progress
 from hapticli.meshing.planar import Plane, contour_field, extrude, fit_plane, is_planar
 from hapticli.meshing.surface import HalfSpace, box_around, mesh_field
@@ -25,7 +26,6 @@ log = logging.getLogger(__name__)
 
 METHODS = ("auto", "dense", "local")
 DENSE_LIMIT = 2500  # contacts: a dense fit of 10^4 unknowns takes seconds; beyond, local experts are faster
-MEMORY_SHARE = 0.8  # of the available memory that one reconstruction may plan to use
 # measured (fit_local on 10^4 contacts of a sphere, the stairs, the mustard bottle): 86-118 kB of expert
 # factors per contact; grid: sample_near_surface + marching cubes peaked at 22-23 B per node
 LOCAL_BYTES_PER_CONTACT = 160_000
@@ -94,14 +94,13 @@ def check_memory(points: np.ndarray, opts: ReconstructOptions, method: str) -> N
     model = dense_bytes(n, dim, opts.normals) if method == "dense" else n * LOCAL_BYTES_PER_CONTACT
     lo, hi = box_around(points, opts.support if dim == 3 else None)
     grid = GRID_BYTES_PER_NODE * float(np.prod(Grid.around(lo, hi, opts.resolution).shape, dtype=float))
-    limit = MEMORY_SHARE * psutil.virtual_memory().available
+    limit = memory_limit()
     if model + grid <= limit:
         return
-    gib = 2.0**30
-    what = f"{{resolution}} {opts.resolution} (grid {grid / gib:.3g} GiB)" if grid > model else f"{n} contacts"
+    what = f"{{resolution}} {opts.resolution} (grid {grid / GIB:.3g} GiB)" if grid > model else f"{n} contacts"
     raise InputError.naming(
-        f"{what}: the reconstruction needs about {(model + grid) / gib:.3g} GiB "
-        f"({method} model {model / gib:.3g} GiB), more than the {limit / gib:.3g} GiB it may use "
+        f"{what}: the reconstruction needs about {(model + grid) / GIB:.3g} GiB "
+        f"({method} model {model / GIB:.3g} GiB), more than the {limit / GIB:.3g} GiB it may use "
         f"({MEMORY_SHARE:.0%} of the available memory)"
     )
 

@@ -11,6 +11,7 @@ from hapticli.cli.common import handle_errors, progress
 from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.detection.batch import detect_session
 from hapticli.io.contacts import write_contacts
+from hapticli.io.outputs import CONTACT_SUFFIXES, FIGURE_SUFFIXES, Output, check_outputs
 from hapticli.session.reader import load_session
 
 log = logging.getLogger(__name__)
@@ -45,7 +46,7 @@ def _radians(value: float | None) -> float | None:
 @click.option(
     "--plot",
     "plot_path",
-    type=click.Path(dir_okay=False),
+    type=click.Path(),
     metavar="FIG.png",
     help="Also draw both channels with the make/break instants (paper Fig. 6).",
 )
@@ -71,6 +72,10 @@ def cmd(
     SESSION: a hapticli session, or any recording with a sensor_msgs/Imu and sensor_msgs/JointState (MCAP,
     a ROS 2 bag directory or its .db3, a ROS 1 .bag); give --arm for one without hapticli's metadata.
     """
+    check_outputs(
+        [Output("-o", output, CONTACT_SUFFIXES, stream=True), Output("--plot", plot_path, FIGURE_SUFFIXES)],
+        [session, arm_name],
+    )
     choice = recording_choice(arm_name, imu_topic, joints_topic, gravity)
     s = load_session(session, require=("imu", "joints"), choice=choice.topics)
     overrides = {

@@ -10,17 +10,15 @@ import click
 
 from hapticli.cli.common import handle_errors, progress
 from hapticli.cli.recording import recording_choice, recording_options
-from hapticli.errors import InputError
 from hapticli.io.atomic import atomic_output
+from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_outputs
 
 LAYOUT = "session_results.json"  # in hapticli/layouts/
 
 
 @click.command("export")
 @click.argument("session", type=click.Path(path_type=Path))
-@click.option(
-    "-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Results file (.mcap)."
-)
+@click.option("-o", "--output", required=True, type=click.Path(path_type=Path), help="Results file (.mcap).")
 @click.option(
     "--contacts",
     "contacts_path",
@@ -36,7 +34,7 @@ LAYOUT = "session_results.json"  # in hapticli/layouts/
 @click.option(
     "--layout",
     "layout_out",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),
     help="Also write the Foxglove layout that shows SESSION and the results together (.json).",
 )
 @recording_options
@@ -62,11 +60,10 @@ def cmd(
     from hapticli.session.export import DetectorTrace, write_results
     from hapticli.session.reader import load_session
 
-    if output.suffix.lower() != ".mcap":
-        raise InputError(f"{output}: export writes an MCAP file (.mcap)")
-    inputs = [p for p in (session, contacts_path, mesh_path) if p is not None]
-    if any(output.resolve() == p.resolve() for p in inputs):
-        raise InputError(f"{output}: the output is one of the inputs")
+    check_outputs(
+        [Output("-o", output, SESSION_SUFFIXES), Output("--layout", layout_out, (".json",))],
+        [session, contacts_path, mesh_path, arm_name],
+    )
     choice = recording_choice(arm_name, imu_topic, joints_topic, gravity)
     mesh = load_mesh(mesh_path) if mesh_path is not None else None
     s = load_session(session, require=("imu", "joints"), choice=choice.topics)

@@ -11,6 +11,7 @@ import click
 from hapticli.cli.common import handle_errors
 from hapticli.errors import InputError
 from hapticli.io.atomic import atomic_output
+from hapticli.io.outputs import Output, check_outputs
 from hapticli.session.reader import load_session, read_reference_mesh
 from hapticli.session.schema import PARTS
 from hapticli.session.summary import SessionSummary, summarize
@@ -31,6 +32,11 @@ def _print_summary(s: SessionSummary) -> None:
     else:
         share = 100.0 * s.lost_frames / (s.imu_frames + s.lost_frames) if s.imu_frames else 0.0
         click.echo(f"lost frames {s.lost_frames} of {s.imu_frames + s.lost_frames} IMU frames ({share:.2f} %)")
+    if s.duplicate_frames or s.reordered_frames or s.device_resets:
+        click.echo(
+            f"            {s.duplicate_frames} duplicate, {s.reordered_frames} reordered frames, "
+            f"{s.device_resets} device reset(s)"
+        )
     width = max([len(t.topic) for t in s.topics] + [5])
     twidth = max([len(t.msgtype) for t in s.topics] + [4])
     click.echo(f"\n{'topic':<{width}}  {'type':<{twidth}}  {'messages':>8}  {'rate/Hz':>8}")
@@ -59,13 +65,14 @@ def _print_summary(s: SessionSummary) -> None:
 @click.option(
     "--reference",
     "reference_out",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),
     help="Also write the session's reference mesh (its reference.stl attachment) to this STL file.",
 )
 @handle_errors
 def info(session: Path, as_json: bool, require: str, reference_out: Path | None) -> None:
     """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION (a hapticli
     session, any MCAP file, a ROS 2 bag directory or .db3, a ROS 1 .bag)."""
+    check_outputs([Output("--reference", reference_out, (".stl",))], [session])
     summary = summarize(session)
     if reference_out is not None:
         data = read_reference_mesh(session)

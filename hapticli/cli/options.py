@@ -2,12 +2,25 @@
 
 from __future__ import annotations
 
+import math
+
 import click
 import numpy as np
 
 from hapticli.config.values import parse_plane
 from hapticli.errors import InputError
 from hapticli.meshing.surface import HalfSpace
+
+
+class FiniteFloat(click.FloatRange):
+    """A float in a range that is also finite: click's FloatRange lets `nan` through (every comparison with
+    it is false) and `inf` past an open end."""
+
+    def convert(self, value, param, ctx):  # type: ignore[override]
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return number
 
 
 class Vector3(click.ParamType):

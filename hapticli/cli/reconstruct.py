@@ -16,6 +16,7 @@ from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.errors import InputError
 from hapticli.gpis.hyper import Hyper
 from hapticli.io.mesh_writer import check_mesh_path, save_mesh
+from hapticli.io.outputs import FIGURE_SUFFIXES, MESH_SUFFIXES, Output, check_outputs
 from hapticli.reconstruction import ReconstructOptions
 from hapticli.reconstruction import reconstruct as run_reconstruct
 
@@ -86,11 +87,13 @@ def reconstruct(
 ) -> None:
     """Reconstruct a watertight mesh from oriented contacts (PLY or CSV; '-' reads CSV from stdin), or from
     a recording (detection runs first; the recording options are detect's)."""
+    check_outputs(
+        [Output("-o", output, MESH_SUFFIXES), Output("--contour", contour_path, FIGURE_SUFFIXES)],
+        [input_path, arm_name],
+    )
     fmt = check_mesh_path(output)
     if kw["variance"] and fmt != "ply":
         raise InputError("--variance is written as a vertex property: use a .ply output")
-    if contour_path and not contour_path.lower().endswith((".png", ".svg")):
-        raise InputError(f"{contour_path}: --contour writes .png or .svg")
     hyper = Hyper(**{f.name: kw.pop(f.name) for f in dataclasses.fields(Hyper)})
     opts = ReconstructOptions(hyper=hyper, **{**kw, "interior": list(kw["interior"])})
     opts.check()

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from hapticli.cli.common import handle_errors
+from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_outputs
 from hapticli.session.recover import recover as recover_file
 
 
@@ -17,13 +18,14 @@ from hapticli.session.recover import recover as recover_file
     "--output",
     "fixed",
     required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),
     help="The repaired MCAP file to write.",
 )
 @click.option("-v", "--verbose", is_flag=True, help="Also list the saved messages per topic.")
 @handle_errors
 def recover(broken: Path, fixed: Path, verbose: bool) -> None:
     """Rewrite every readable message of BROKEN.mcap (e.g. a killed recording) into a valid file."""
+    check_outputs([Output("-o", fixed, SESSION_SUFFIXES)], [broken])
     r = recover_file(broken, fixed)
     if r.complete:
         state = "the file had its footer"

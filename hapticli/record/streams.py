@@ -23,7 +23,7 @@ from hapticli.config.arm import ArmConfig
 from hapticli.detection.events import ContactEvent, EventKind
 from hapticli.detection.streaming import ChannelSample, StreamingDetector
 from hapticli.detection.thresholds import robust_noise
-from hapticli.errors import HardwareError
+from hapticli.errors import HardwareError, OutputError
 from hapticli.hardware.clock import Clock
 from hapticli.hardware.joints import JointBus
 from hapticli.hardware.sensor import SensorLink
@@ -136,13 +136,14 @@ class RecordingStreams:
         self._quit.set()
         if self._thread is not None:
             self._thread.join()
-        with contextlib.suppress(HardwareError):
-            self._drain(self.sensor.read(0.0))
-        self._drain([])
-        self.detector.finish()
-        if self.truth is not None:
-            for t_make, t_break, point, normal in self.truth.finish():
-                self.writer.write_ground_truth(t_make, t_break, point, normal)
+        with contextlib.suppress(OutputError):  # a writer that failed says so again when it is closed
+            with contextlib.suppress(HardwareError):
+                self._drain(self.sensor.read(0.0))
+            self._drain([])
+            self.detector.finish()
+            if self.truth is not None:
+                for t_make, t_break, point, normal in self.truth.finish():
+                    self.writer.write_ground_truth(t_make, t_break, point, normal)
 
     @property
     def latest(self) -> ChannelSample | None:
@@ -153,6 +154,8 @@ class RecordingStreams:
         """Raise what the recording thread met: a hardware fault, or a bug (which must not pass silently)."""
         if self._fault is not None:
             raise self._fault
+        if isinstance(self._error, OutputError):  # the session cannot be written: not a bug
+            raise self._error
         if self._error is not None:
             raise RuntimeError("recording thread failed") from self._error
 

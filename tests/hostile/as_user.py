@@ -8,8 +8,11 @@ checks what every refusal must look like: one `error: ...` line, no traceback.
 from __future__ import annotations
 
 import os
+import resource
+import signal
 import subprocess
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,3 +74,14 @@ def one_error(outcome: Outcome, *words: str, code: int = 2) -> str:
 def hidden_files(directory: Path) -> list[str]:
     """Temporary files an interrupted writer could have left (.NAME.*.part and the like)."""
     return sorted(p.name for p in directory.iterdir() if p.name.startswith("."))
+
+
+def no_space(limit: int) -> Callable[[], None]:
+    """For a child process (preexec_fn): its files cannot grow past `limit` bytes, so that writes fail as on
+    a full disk (EFBIG, the same OSError path as ENOSPC)."""
+
+    def limit_files() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return limit_files
