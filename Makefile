@@ -68,9 +68,10 @@ peers: $(VENV)/.peers
 bench-hardware: $(VENV)/.installed
 	$(BIN)/python benchmarks/hardware_rates.py --seconds 60
 
-## paper: the paper's study with numbers; writes $(OUT)/paper/ and updates the table in docs/paper.md
+## paper: the paper's study (studies/paper.toml) on a local Dask cluster; writes $(OUT)/paper/, the table in docs/paper.md
 paper: $(VENV)/.installed
-	$(BIN)/python benchmarks/paper.py --out $(OUT)/paper --doc docs/paper.md
+	$(BIN)/hapticli study studies/paper.toml -o $(OUT)/paper
+	$(BIN)/python benchmarks/paper.py $(OUT)/paper --doc docs/paper.md
 
 ## sample-data: regenerate sample_data/ (default simulated sessions, their contacts and reference meshes)
 sample-data: $(VENV)/.installed

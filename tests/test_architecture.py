@@ -20,6 +20,7 @@ MAX_FUNCTION_LINES = 60
 LAYERS: list[tuple[str, ...]] = [
     ("__main__",),
     ("cli",),
+    ("study",),
     ("plots",),
     ("record",),
     ("detection", "evaluation"),

@@ -12,8 +12,8 @@ import trimesh
 from click.testing import CliRunner
 
 from hapticli.cli.main import cli
-from hapticli.cli.options import parse_fraction, parse_length
 from hapticli.config.arm import load_arm
+from hapticli.config.values import parse_fraction, parse_length
 from hapticli.errors import InputError
 from hapticli.evaluation.evaluate import evaluate_meshes
 from hapticli.evaluation.reference import arm_plane, load_reference, session_reference

@@ -14,6 +14,7 @@ from hapticli.cli.info import info
 from hapticli.cli.reconstruct import reconstruct
 from hapticli.cli.record import cmd as record_cmd
 from hapticli.cli.recover import recover
+from hapticli.cli.study import cmd as study_cmd
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -36,6 +37,7 @@ cli.add_command(firmware)
 cli.add_command(evaluate_cmd)
 cli.add_command(record_cmd)
 cli.add_command(export_cmd)
+cli.add_command(study_cmd)
 
 
 def main() -> None:
