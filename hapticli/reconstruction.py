@@ -14,7 +14,7 @@ import psutil
 import trimesh
 
 from hapticli.errors import InputError
-from hapticli.gpis.hyper import Hyper, check_choice, check_positive, option
+from hapticli.gpis.hyper import Hyper, check_choice
 from hapticli.gpis.local import LocalGPIS, fit_local
 from hapticli.gpis.model import GPISModel, dense_bytes, diameter, fit, loo_value_residuals
 from hapticli.gpis.select import NoiseSelection, with_selected_noise
@@ -23,12 +23,10 @@ from hapticli.meshing.grid import Grid, Progress
 from hapticli.meshing.planar import Plane, contour_field, extrude, fit_plane, is_planar
 from hapticli.meshing.sharp import sharpen
 from hapticli.meshing.surface import HalfSpace, box_around, mesh_field
+from hapticli.reconstruction_options import DENSE_LIMIT, METHODS, ReconstructOptions
 
 log = logging.getLogger(__name__)
 
-METHODS = ("auto", "dense", "local")
-HYPER_MODES = ("auto", "fixed")
-DENSE_LIMIT = 2500  # contacts: a dense fit of 10^4 unknowns takes seconds; beyond, local experts are faster
 # measured (fit_local on 10^4 contacts of a sphere, the stairs, the mustard bottle): 86-118 kB of expert
 # factors per contact; grid: sample_near_surface + marching cubes peaked at 22-23 B per node
 LOCAL_BYTES_PER_CONTACT = 160_000
@@ -38,47 +36,6 @@ GRID_BYTES_PER_NODE = 32
 FACE_ANGLE = np.radians(5.0)
 FACE_TOLERANCE = 0.005  # of the contacts' diameter
 OUTLIER_SIGMAS, OUTLIER_FLOOR, OUTLIER_SHARE, OUTLIER_MIN_CONTACTS = 6.0, 0.05, 0.05, 80
-
-
-@dataclass
-class ReconstructOptions:
-    """Everything a reconstruction depends on besides the contacts (the CLI's options are built from it)."""
-
-    normals: bool = True
-    hyper: Hyper = field(default_factory=Hyper)
-    interior: list[np.ndarray] = field(default_factory=list)
-    resolution: int = option(128, "Grid cells along the longest side.")
-    support: HalfSpace | None = None
-    planar: bool | None = None  # None: detect
-    depth: float | None = option(None, "Extrusion depth of a planar profile [m] (default: half its extent).")
-    variance: bool = False
-    sharp: bool = True  # creases where contacts show planar faces (meshing/sharp.py)
-    hyper_mode: str = option(
-        "fixed",
-        "auto: value and normal noise from the contacts (marginal likelihood); fixed: as given.",
-        HYPER_MODES,
-        flag="--hyper",
-    )
-    method: str = option(
-        "auto",
-        f"dense: one exact GP; local: blended local experts (for many contacts); auto: dense up to {DENSE_LIMIT}.",
-        METHODS,
-    )
-
-    def check(self) -> None:
-        """Every value finite and in range; errors name the parameter (`resolution`), not a CLI flag."""
-        self.hyper.check()
-        check_choice("method", self.method, METHODS)
-        check_choice("hyper_mode", self.hyper_mode, HYPER_MODES)
-        if not isinstance(self.resolution, int | np.integer) or self.resolution < 8:
-            raise InputError.naming(f"{{resolution}} must be an integer >= 8, got {self.resolution}")
-        check_positive("depth", self.depth, optional=True)
-        if any(not np.isfinite(p).all() for p in self.interior):
-            raise InputError.naming("{interior} must be finite points")
-        if self.support is not None and not (
-            np.isfinite(self.support.normal).all() and np.isfinite(self.support.offset)
-        ):
-            raise InputError.naming("{support} must be a finite plane")
 
 
 @dataclass

@@ -25,6 +25,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("record",),
     ("detection", "evaluation"),
     ("reconstruction",),
+    ("reconstruction_options",),  # the options without the numerical stack (`reconstruct --help`)
     ("gpis", "meshing"),
     ("session",),
     ("sim",),

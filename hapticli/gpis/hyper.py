@@ -14,18 +14,22 @@ from dataclasses import dataclass
 from typing import Any
 
 from hapticli.errors import InputError
-from hapticli.gpis.kernels import KERNELS
 
 log = logging.getLogger(__name__)
 
 MIN_SAFE_MARGIN = 1.25  # below this the thin-plate covariance was indefinite in GPIS.md's measurements
 PRIORS = ("sphere", "none")
+KERNELS = ("thin-plate", "matern52", "squared-exponential")  # gpis/kernels.py implements them
 
 
-def option(default: Any, help: str, choices: tuple[str, ...] | None = None, flag: str | None = None) -> Any:
-    """A dataclass field that is also a command-line option (help text, the choices of a string, and the
-    flag where it is not the field's name)."""
-    return dataclasses.field(default=default, metadata={"help": help, "choices": choices, "flag": flag})
+def option(
+    default: Any, help: str, choices: tuple[str, ...] | None = None, flag: str | None = None, length: bool = False
+) -> Any:
+    """A dataclass field that is also a command-line option (help text, the choices of a string, the flag
+    where it is not the field's name, and whether it is a length in metres, which the CLI reads with units)."""
+    return dataclasses.field(
+        default=default, metadata={"help": help, "choices": choices, "flag": flag, "length": length}
+    )
 
 
 def check_positive(name: str, value: float | None, optional: bool = False) -> None:
@@ -49,8 +53,8 @@ class Hyper:
     margin: float = option(
         1.5, f"Thin-plate R as a multiple of the largest distance between observations (>= {MIN_SAFE_MARGIN} is safe)."
     )
-    length_scale: float | None = option(None, "Length scale of matern52/squared-exponential [m].")
-    value_noise: float = option(1e-3, "Std of contact positions [m].")
+    length_scale: float | None = option(None, "Length scale of matern52/squared-exponential [m].", length=True)
+    value_noise: float = option(1e-3, "Std of contact positions [m].", length=True)
     normal_noise: float = option(0.05, "Std of each normal component.")
     prior: str = option("sphere", "Prior mean: a sphere through the contacts, or zero (the paper's choice).", PRIORS)
 

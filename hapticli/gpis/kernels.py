@@ -108,6 +108,3 @@ class Matern52(Kernel):
     def psi2(self, r: np.ndarray) -> np.ndarray:
         a = np.sqrt(5.0) * r / self.l
         return self.s2 * 25.0 / (3.0 * self.l**4) * np.exp(-a)
-
-
-KERNELS = ("thin-plate", "matern52", "squared-exponential")

@@ -24,8 +24,8 @@ from threadpoolctl import threadpool_limits
 
 from hapticli.errors import InputError, NumericalError
 from hapticli.gpis import covariance
-from hapticli.gpis.hyper import Hyper
-from hapticli.gpis.kernels import KERNELS, Kernel, Matern52, SquaredExponential, ThinPlate
+from hapticli.gpis.hyper import KERNELS, Hyper
+from hapticli.gpis.kernels import Kernel, Matern52, SquaredExponential, ThinPlate
 
 log = logging.getLogger(__name__)
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,20 +33,9 @@ log = logging.getLogger(__name__)
 IMU_TYPE = schema.IMU.msgtype
 JOINTS_TYPE = schema.JOINT_STATES.msgtype
 STANDARD_GRAVITY = 9.80665  # m/s^2
-GRAVITY_MODES = ("auto", "included", "removed")
 VERTICAL_TOLERANCE = math.radians(10.0)  # a median gravity this close to the frame's +-z is taken as exact
 # median acceleration magnitudes (m/s^2, in the orientation's frame) that tell the two conventions apart
 INCLUDED_ABOVE, REMOVED_BELOW = 0.7 * STANDARD_GRAVITY, 0.3 * STANDARD_GRAVITY
-
-
-@dataclass(frozen=True)
-class TopicChoice:
-    """Which topics of a recording hold the IMU and the joint states, and how to read them."""
-
-    imu: str | None = None  # a sensor_msgs/Imu topic; None: the recording's only one
-    joints: str = schema.JOINT_STATES.name
-    joint_names: tuple[str, ...] | None = None  # pick these joints out of larger joint states
-    gravity: str = "auto"  # the acceleration: auto (told from the data), included (REP 145) or removed
 
 
 def choose_imu_topic(path: Path, topics: dict[str, TopicInfo], wanted: str | None) -> str | None:

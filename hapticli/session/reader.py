@@ -21,8 +21,8 @@ from hapticli.errors import InputError
 from hapticli.hardware.sequence import count_sequence
 from hapticli.session import imu as imu_topics
 from hapticli.session import schema
+from hapticli.session.choice import GRAVITY_MODES, TopicChoice
 from hapticli.session.events import Event, decode_message
-from hapticli.session.imu import TopicChoice
 from hapticli.session.recording import Message, Recording, open_recording
 from hapticli.session.schema import stamp_ns
 
@@ -198,8 +198,8 @@ def load_session(
     unknown = [r for r in require if r not in schema.PARTS]
     if unknown:
         raise ValueError(f"unknown session parts {unknown}; known: {sorted(schema.PARTS)}")
-    if choice.gravity not in imu_topics.GRAVITY_MODES:
-        raise ValueError(f"gravity must be one of {imu_topics.GRAVITY_MODES}, not {choice.gravity!r}")
+    if choice.gravity not in GRAVITY_MODES:
+        raise ValueError(f"gravity must be one of {GRAVITY_MODES}, not {choice.gravity!r}")
     with open_recording(p) as rec:
         imu = imu_topics.choose_imu_topic(p, rec.topics, choice.imu)
         _check_parts(rec, require, imu, choice.joints)
