@@ -15,8 +15,16 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
+# the numba kernels, compiled once at install (a one-contact session recorded and detected calls every one
+# of them) and cached by numba in __pycache__/, so that the demo does not spend its first minute compiling
+KERNEL_SOURCES := $(shell grep -rl --include='*.py' 'from numba import' hapticli)
+$(VENV)/.kernels: $(VENV)/.installed $(KERNEL_SOURCES)
+	$(BIN)/hapticli record --sim stairs --contacts 1 --force -o $(VENV)/kernels.mcap
+	$(BIN)/hapticli detect $(VENV)/kernels.mcap -o $(VENV)/kernels.ply
+	touch $@
+
 ## demo: the simulated pipeline end to end (record, detect, reconstruct with and without normals, evaluate)
-demo: $(VENV)/.installed
+demo: $(VENV)/.kernels
 	@mkdir -p $(OUT)
 	$(BIN)/hapticli record --sim stairs --seed 0 --force -o $(OUT)/stairs.mcap
 	$(BIN)/hapticli detect $(OUT)/stairs.mcap -o $(OUT)/stairs_contacts.ply --plot $(OUT)/stairs_signals.png

@@ -216,7 +216,7 @@ def test_bad_inputs_give_one_line_errors(meshes: tuple[Path, Path], tmp_path: Pa
         ((rec, tmp_path / "points.ply"), "not a triangle mesh|empty"),
         ((tmp_path / "mesh.xyz", ref), "not a mesh file"),
         ((rec, ref, "--tau", "two"), "not a length"),
-        ((rec, ref, "--tau", "0"), "must be positive"),
+        ((rec, ref, "--tau", "0"), r"Invalid value for '--tau': 0.0 is not in the range x>0"),
         ((rec, ref, "--plane", "1,1,0,0"), "must be axis-aligned"),
         ((rec, ref, "--error-mesh", tmp_path / "err.stl"), r"\(use \.ply\)"),
         ((rec, ref, "--plot", tmp_path / "fig.jpeg"), r"\(use \.png, \.svg, \.pdf\)"),
@@ -230,9 +230,9 @@ def test_bad_inputs_give_one_line_errors(meshes: tuple[Path, Path], tmp_path: Pa
         assert code == 2, (args, err)
         assert re.search(message, error_line(err)), (args, err)
         assert out == ""
-    # click's own usage errors (a malformed option value) are one line too, exit 2.
+    # click's own usage errors (a malformed option value) are one `error:` line too, exit 2.
     code, out, err = run(rec, ref, "--support-plane", "q=1", "--plot", tmp_path / "fig.png")
-    assert code == 2 and "Invalid value for '--support-plane'" in err and "Traceback" not in err
+    assert code == 2 and "Invalid value for '--support-plane'" in error_line(err)
     assert not (tmp_path / "fig.png").exists()
 
 

@@ -1,13 +1,15 @@
-"""What every command shares: logging set-up and turning library errors into one-line messages."""
+"""What every command shares: -v/-q and logging, turning library errors into one-line messages and exit
+codes, progress lines."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import os
 import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
 import click
@@ -28,6 +30,39 @@ def setup_logging(verbosity: int, quiet: bool) -> None:
     root.handlers[:] = [handler]
     root.setLevel(level)
     root.propagate = False
+
+
+def _set_verbosity(ctx: click.Context, param: click.Parameter, value: int | bool) -> None:
+    """-v and -q count wherever they are given (`hapticli -v detect -v` is -vv): the totals live on the root
+    context, and every occurrence sets logging up again from them."""
+    totals = ctx.find_root().meta.setdefault("hapticli.verbosity", {"verbose": 0, "quiet": False})
+    if param.name == "verbose":
+        totals["verbose"] += int(value)
+    else:
+        totals["quiet"] = totals["quiet"] or bool(value)
+    setup_logging(totals["verbose"], totals["quiet"])
+
+
+def with_verbosity(command: click.Command) -> click.Command:
+    """Give a command (the group, and every subcommand) -v/--verbose and -q/--quiet, once."""
+    if not any(p.name == "verbose" for p in command.params):
+        command.params += [
+            click.Option(
+                ["-v", "--verbose"],
+                count=True,
+                expose_value=False,
+                callback=_set_verbosity,
+                help="More detail on stderr (-v info, -vv debug).",
+            ),
+            click.Option(
+                ["-q", "--quiet"],
+                is_flag=True,
+                expose_value=False,
+                callback=_set_verbosity,
+                help="Only errors on stderr.",
+            ),
+        ]
+    return command
 
 
 def handle_errors(func: F) -> F:
@@ -56,6 +91,24 @@ def handle_errors(func: F) -> F:
             sys.exit(Terminated.exit_code)
 
     return wrapper  # type: ignore[return-value]
+
+
+class OneLineUsageError(click.UsageError):
+    """A usage error (a malformed option value, a missing argument) shown as every hapticli error is: one
+    `error: ...` line on stderr, exit 2 (click's own show prints the usage and a hint around it)."""
+
+    def show(self, file: Any = None) -> None:
+        click.echo(f"error: {self.format_message()}", err=True)
+
+
+@contextlib.contextmanager
+def one_line_usage_errors() -> Iterator[None]:
+    try:
+        yield
+    except click.UsageError as exc:
+        if isinstance(exc, OneLineUsageError):
+            raise
+        raise OneLineUsageError(exc.format_message(), exc.ctx) from None
 
 
 def flag_of(name: str) -> str:

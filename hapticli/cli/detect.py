@@ -9,10 +9,7 @@ import click
 
 from hapticli.cli.common import handle_errors, progress
 from hapticli.cli.recording import recording_choice, recording_options
-from hapticli.detection.batch import detect_session
-from hapticli.io.contacts import write_contacts
 from hapticli.io.outputs import CONTACT_SUFFIXES, FIGURE_SUFFIXES, Output, check_outputs
-from hapticli.session.reader import load_session
 
 log = logging.getLogger(__name__)
 
@@ -72,6 +69,10 @@ def cmd(
     SESSION: a hapticli session, or any recording with a sensor_msgs/Imu and sensor_msgs/JointState (MCAP,
     a ROS 2 bag directory or its .db3, a ROS 1 .bag); give --arm for one without hapticli's metadata.
     """
+    from hapticli.detection.batch import detect_session
+    from hapticli.io.contacts import write_contacts
+    from hapticli.session.reader import load_session
+
     check_outputs(
         [Output("-o", output, CONTACT_SUFFIXES, stream=True), Output("--plot", plot_path, FIGURE_SUFFIXES)],
         [session, arm_name],

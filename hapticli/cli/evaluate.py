@@ -4,32 +4,34 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
-import numpy as np
-import trimesh
 
 from hapticli.cli.common import handle_errors, log, progress
-from hapticli.cli.options import Plane
-from hapticli.config.values import parse_fraction, parse_length
+from hapticli.cli.options import Length, Plane
+from hapticli.config.values import parse_fraction
 from hapticli.errors import InputError
-from hapticli.evaluation.error_mesh import COLORMAP, coloured_error_mesh, vertex_distances
-from hapticli.evaluation.evaluate import check_transform, evaluate_meshes, place_reference
-from hapticli.evaluation.reference import Reference, load_reference
-from hapticli.evaluation.report import format_table
-from hapticli.evaluation.result import EvaluationResult, EvaluationSettings
-from hapticli.evaluation.support import AxisPlane, SupportPlane
-from hapticli.io.atomic import atomic_output
-from hapticli.io.mesh_writer import save_mesh
-from hapticli.io.meshes import load_mesh
 from hapticli.io.outputs import FIGURE_SUFFIXES, Output, check_outputs
-from hapticli.meshing.surface import HalfSpace
+
+if TYPE_CHECKING:  # the evaluation and its numerical stack are imported when the command runs
+    import numpy as np
+    import trimesh
+
+    from hapticli.evaluation.reference import Reference
+    from hapticli.evaluation.result import EvaluationResult
+    from hapticli.evaluation.support import AxisPlane
+    from hapticli.meshing.surface import HalfSpace
 
 ERROR_MESH_SUFFIXES = (".ply",)  # STL cannot hold colours
 
 
 def parse_transform(text: str) -> np.ndarray:
     """A 4x4 from a .npy or whitespace text file, or from 16 comma-separated numbers (row-major)."""
+    import numpy as np
+
+    from hapticli.evaluation.evaluate import check_transform
+
     path = Path(text)
     if path.is_file():
         try:
@@ -60,7 +62,7 @@ def parse_transform(text: str) -> np.ndarray:
     help="Surface samples on each mesh.",
 )
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the surface sampling.")
-@click.option("--tau", "tau_text", help="Absolute F-score threshold: '2mm', '0.5cm', '0.002' (metres).")
+@click.option("--tau", type=Length(min=0, min_open=True), help="Absolute F-score threshold (default: --tau-relative).")
 @click.option(
     "--tau-relative",
     "tau_rel_text",
@@ -76,7 +78,8 @@ def parse_transform(text: str) -> np.ndarray:
 )
 @click.option(
     "--support-band",
-    "band_text",
+    "band",
+    type=Length(min=0),
     default="1mm",
     show_default=True,
     help="Thickness above the support plane that also counts as untouchable.",
@@ -105,10 +108,10 @@ def cmd(
     reference: Path,
     samples: int,
     seed: int,
-    tau_text: str | None,
+    tau: float | None,
     tau_rel_text: str,
     support_plane: HalfSpace | None,
-    band_text: str,
+    band: float,
     transform_text: str | None,
     section_plane: HalfSpace | None,
     as_json: bool,
@@ -120,12 +123,13 @@ def cmd(
     Chamfer-L1/L2, normal consistency and IoU as Occupancy Networks define them, F-score, sample-based
     Hausdorff, and 2-D profile metrics in --plane. Distances are in mesh units (metres by convention).
     """
-    tau = parse_length(tau_text, "--tau") if tau_text is not None else None
-    if tau is not None and tau <= 0:
-        raise InputError(f"--tau: {tau_text!r} must be positive")
-    band = parse_length(band_text, "--support-band")
-    if band < 0:
-        raise InputError(f"--support-band: {band_text!r} must not be negative")
+    from hapticli.evaluation.evaluate import evaluate_meshes, place_reference
+    from hapticli.evaluation.reference import load_reference
+    from hapticli.evaluation.report import format_table
+    from hapticli.evaluation.result import EvaluationSettings
+    from hapticli.evaluation.support import AxisPlane, SupportPlane
+    from hapticli.io.meshes import load_mesh
+
     tau_relative = parse_fraction(tau_rel_text, "--tau-relative")
     transform = parse_transform(transform_text) if transform_text is not None else None
     plane = AxisPlane.from_half_space(section_plane) if section_plane is not None else None
@@ -175,6 +179,10 @@ def _write_figures(
     error_mesh: Path | None,
 ) -> None:
     """The overlay figure and the error-coloured mesh, when asked for."""
+    from hapticli.evaluation.error_mesh import COLORMAP, coloured_error_mesh, vertex_distances
+    from hapticli.io.atomic import atomic_output
+    from hapticli.io.mesh_writer import save_mesh
+
     if plot is not None:
         from hapticli.plots.overlay import plot_overlay  # matplotlib only when a figure is asked for
 

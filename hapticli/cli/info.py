@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -12,9 +13,10 @@ from hapticli.cli.common import handle_errors
 from hapticli.errors import InputError
 from hapticli.io.atomic import atomic_output
 from hapticli.io.outputs import Output, check_outputs
-from hapticli.session.reader import load_session, read_reference_mesh
 from hapticli.session.schema import PARTS
-from hapticli.session.summary import SessionSummary, summarize
+
+if TYPE_CHECKING:
+    from hapticli.session.summary import SessionSummary
 
 LONG_VALUE = 60  # metadata values longer than this (arm TOML text) are shown by their size only
 
@@ -72,6 +74,9 @@ def _print_summary(s: SessionSummary) -> None:
 def info(session: Path, as_json: bool, require: str, reference_out: Path | None) -> None:
     """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION (a hapticli
     session, any MCAP file, a ROS 2 bag directory or .db3, a ROS 1 .bag)."""
+    from hapticli.session.reader import load_session, read_reference_mesh
+    from hapticli.session.summary import summarize
+
     check_outputs([Output("--reference", reference_out, (".stl",))], [session])
     summary = summarize(session)
     if reference_out is not None:

@@ -1,43 +1,67 @@
-"""`hapticli`: the command group. Each subcommand lives in its own module under hapticli/cli/."""
+"""`hapticli`: the command group. Each subcommand lives in its own module under hapticli/cli/, imported only
+when the command line names it (or `--help` lists it).
+
+A command module imports only click and light hapticli modules at import time; the numerical stack (numpy,
+scipy, trimesh, numba, mcap) is imported inside the command's body. So `--version`, `--help`, every
+`COMMAND --help` and shell completion start as fast as Python and click do
+(tests/test_cli_startup.py checks what they import, benchmarks/startup.py times them).
+"""
 
 from __future__ import annotations
+
+import importlib
 
 import click
 
 from hapticli import __version__
-from hapticli.cli.common import setup_logging
-from hapticli.cli.detect import cmd as detect_cmd
-from hapticli.cli.evaluate import cmd as evaluate_cmd
-from hapticli.cli.export import cmd as export_cmd
-from hapticli.cli.firmware import firmware
-from hapticli.cli.info import info
-from hapticli.cli.reconstruct import reconstruct
-from hapticli.cli.record import cmd as record_cmd
-from hapticli.cli.recover import recover
-from hapticli.cli.study import cmd as study_cmd
+from hapticli.cli.common import one_line_usage_errors, with_verbosity
+from hapticli.cli.kernels import announce_kernel_compilation
+
+# name -> "module:attribute" of the click command, in the order `--help` lists them (the pipeline first)
+COMMANDS = {
+    "record": "hapticli.cli.record:cmd",
+    "detect": "hapticli.cli.detect:cmd",
+    "reconstruct": "hapticli.cli.reconstruct:reconstruct",
+    "evaluate": "hapticli.cli.evaluate:cmd",
+    "info": "hapticli.cli.info:info",
+    "export": "hapticli.cli.export:cmd",
+    "recover": "hapticli.cli.recover:recover",
+    "study": "hapticli.cli.study:cmd",
+    "firmware": "hapticli.cli.firmware:firmware",
+}
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class LazyGroup(click.Group):
+    """A group whose commands are imported from COMMANDS when they are looked up, and whose usage errors
+    (its own and its commands') are one `error:` line."""
+
+    def make_context(self, *args, **kwargs) -> click.Context:  # type: ignore[override]
+        with one_line_usage_errors():
+            return super().make_context(*args, **kwargs)
+
+    def invoke(self, ctx: click.Context):  # type: ignore[override]
+        with one_line_usage_errors():
+            return super().invoke(ctx)
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return list(COMMANDS)
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name not in COMMANDS:
+            return None
+        module, _, attribute = COMMANDS[cmd_name].partition(":")
+        return with_verbosity(getattr(importlib.import_module(module), attribute))
+
+
+@with_verbosity
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="hapticli")
-@click.option("-v", "--verbose", count=True, help="More detail on stderr (-v info, -vv debug).")
-@click.option("-q", "--quiet", is_flag=True, help="Only errors on stderr.")
-def cli(verbose: int, quiet: bool) -> None:
+def cli() -> None:
     """Tactile shape exploration with an IMU-on-a-spring fingertip sensor.
 
     record -> session.mcap -> detect -> contacts.ply -> reconstruct -> mesh.stl -> evaluate
     """
-    setup_logging(verbose, quiet)
-
-
-cli.add_command(detect_cmd)
-cli.add_command(reconstruct)
-cli.add_command(info)
-cli.add_command(recover)
-cli.add_command(firmware)
-cli.add_command(evaluate_cmd)
-cli.add_command(record_cmd)
-cli.add_command(export_cmd)
-cli.add_command(study_cmd)
+    announce_kernel_compilation()  # a command runs (not --help, --version or completion)
 
 
 def main() -> None:

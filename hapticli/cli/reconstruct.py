@@ -7,35 +7,39 @@ import time
 from collections.abc import Callable
 
 import click
-import numpy as np
 
 from hapticli.cli.common import handle_errors, log, progress
-from hapticli.cli.inputs import load_contacts
-from hapticli.cli.options import Plane, Vector3
+from hapticli.cli.options import FiniteFloat, Length, Plane, Point
 from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.errors import InputError
 from hapticli.gpis.hyper import Hyper
-from hapticli.io.mesh_writer import check_mesh_path, save_mesh
 from hapticli.io.outputs import FIGURE_SUFFIXES, MESH_SUFFIXES, Output, check_outputs
-from hapticli.reconstruction import ReconstructOptions
-from hapticli.reconstruction import reconstruct as run_reconstruct
+from hapticli.reconstruction_options import ReconstructOptions
 
 
 def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable], Callable]:
-    """Click options for these fields of a dataclass: flag, type, default, help and choices all read from it.
-    Choices are checked by the dataclass's own check (one 'error:' line), not by click's usage error."""
+    """Click options for these fields of a dataclass: flag, type, default, help and choices all read from it
+    (a length field takes units)."""
     by_name = {f.name: f for f in dataclasses.fields(cls)}
 
     def add(command: Callable) -> Callable:
         for name in reversed(names):
             f = by_name[name]
             choices = f.metadata["choices"]
-            kind = str if choices else int if f.type == "int" else float
+            kind = (
+                click.Choice(choices)
+                if choices
+                else int
+                if f.type == "int"
+                else Length()
+                if f.metadata["length"]
+                else FiniteFloat()
+            )
             command = click.option(
                 f.metadata["flag"] or "--" + name.replace("_", "-"),
                 name,
                 type=kind,
-                metavar=f"[{'|'.join(choices)}]" if choices else None,
+                metavar="N" if kind is int else None,
                 default=f.default,
                 show_default=f.default is not None,
                 help=f.metadata["help"],
@@ -64,7 +68,7 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
 @dataclass_options(Hyper, ("prior", "margin", "length_scale", "value_noise", "normal_noise"))
 @click.option(
     "--interior",
-    type=Vector3(),
+    type=Point(),
     multiple=True,
     help="Interior point (f = -1) for --no-normals; repeatable. Default: the contacts' centroid.",
 )
@@ -96,6 +100,12 @@ def reconstruct(
 ) -> None:
     """Reconstruct a watertight mesh from oriented contacts (PLY or CSV; '-' reads CSV from stdin), or from
     a recording (detection runs first; the recording options are detect's)."""
+    import numpy as np
+
+    from hapticli.cli.inputs import load_contacts
+    from hapticli.io.mesh_writer import check_mesh_path, save_mesh
+    from hapticli.reconstruction import reconstruct as run_reconstruct
+
     check_outputs(
         [Output("-o", output, MESH_SUFFIXES), Output("--contour", contour_path, FIGURE_SUFFIXES)],
         [input_path, arm_name],

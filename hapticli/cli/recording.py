@@ -5,13 +5,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
-from hapticli.config.arm import ArmConfig, load_arm
-from hapticli.session.imu import GRAVITY_MODES, TopicChoice
+from hapticli.session.choice import GRAVITY_MODES, TopicChoice
 from hapticli.session.schema import JOINT_STATES
+
+if TYPE_CHECKING:
+    from hapticli.config.arm import ArmConfig
 
 
 def recording_options(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -58,6 +60,8 @@ class RecordingChoice:
 
 def recording_choice(arm_name: str | None, imu_topic: str | None, joints_topic: str, gravity: str) -> RecordingChoice:
     """What the options say (the arm file loaded: a bad one fails before the recording is read)."""
+    from hapticli.config.arm import load_arm
+
     arm = load_arm(arm_name) if arm_name is not None else None
     names = tuple(j.name for j in arm.joints) if arm is not None else None
     return RecordingChoice(arm, TopicChoice(imu=imu_topic, joints=joints_topic, joint_names=names, gravity=gravity))

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import click
 
-from hapticli.cli.common import handle_errors
+from hapticli.cli.common import handle_errors, log
 from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_outputs
-from hapticli.session.recover import recover as recover_file
 
 
 @click.command("recover")
@@ -21,10 +21,12 @@ from hapticli.session.recover import recover as recover_file
     type=click.Path(path_type=Path),
     help="The repaired MCAP file to write.",
 )
-@click.option("-v", "--verbose", is_flag=True, help="Also list the saved messages per topic.")
 @handle_errors
-def recover(broken: Path, fixed: Path, verbose: bool) -> None:
-    """Rewrite every readable message of BROKEN.mcap (e.g. a killed recording) into a valid file."""
+def recover(broken: Path, fixed: Path) -> None:
+    """Rewrite every readable message of BROKEN.mcap (e.g. a killed recording) into a valid file (-v also
+    lists the saved messages per topic)."""
+    from hapticli.session.recover import recover as recover_file
+
     check_outputs([Output("-o", fixed, SESSION_SUFFIXES)], [broken])
     r = recover_file(broken, fixed)
     if r.complete:
@@ -38,7 +40,7 @@ def recover(broken: Path, fixed: Path, verbose: bool) -> None:
     )
     if r.torn_chunks or r.orphans:
         click.echo(f"dropped {r.torn_chunks} corrupt chunks and {r.orphans} messages without a channel")
-    if verbose:
+    if log.isEnabledFor(logging.INFO):
         width = max([len(t) for t in r.messages] + [5])
         for topic, n in sorted(r.messages.items()):
             click.echo(f"  {topic:<{width}}  {n:>8}")
