@@ -9,7 +9,7 @@ from __future__ import annotations
 from hapticli.cli.common import progress
 from hapticli.cli.recording import RecordingChoice
 from hapticli.io.contacts import Contacts, clean_contacts, read_contacts
-from hapticli.session.imu import TopicChoice
+from hapticli.session.choice import TopicChoice
 from hapticli.session.recording import is_recording_path
 
 
