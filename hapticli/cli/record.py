@@ -5,19 +5,20 @@ from __future__ import annotations
 import dataclasses
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from hapticli.cli.common import handle_errors, progress
 from hapticli.cli.options import FiniteFloat
-from hapticli.config.arm import SHIPPED_ARMS, ArmConfig, load_arm
 from hapticli.errors import InputError
 from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_new_file, check_outputs
-from hapticli.record.benches import record_session
-from hapticli.record.plan import DEFAULT_APPROACH_SPEED, Plan, load_plan
 from hapticli.record.settings import RecordSummary
-from hapticli.record.spread import DEFAULT_CONTACTS, STANDOFF, spread_rays
 from hapticli.record.stopping import StopRequest, stop_on_signals
+
+if TYPE_CHECKING:  # the recorder and its numerical stack are imported when a recording starts
+    from hapticli.config.arm import ArmConfig
+    from hapticli.record.plan import Plan
 
 
 def _plan(
@@ -29,6 +30,9 @@ def _plan(
     seed: int,
     speed: float,
 ) -> Plan:
+    from hapticli.record.plan import load_plan
+    from hapticli.record.spread import STANDOFF, spread_rays
+
     if plan_path is not None and contacts is not None:
         raise InputError("give either --plan or --contacts, not both")
     if plan_path is not None:
@@ -134,6 +138,8 @@ def cmd(
                 hapticli record --sim part.stl --arm arm6 --contacts 100 -o session.mcap
     real arm:   hapticli record --arm my_arm.toml --plan plan.toml -o session.mcap
     """
+    from hapticli.config.arm import SHIPPED_ARMS, load_arm
+
     inputs = [arm_name if arm_name not in SHIPPED_ARMS else None, plan_path, sim_config, sim_object, object_stl]
     check_outputs([Output("-o", output, SESSION_SUFFIXES)], inputs)
     check_new_file(output, replace=force)
@@ -161,6 +167,7 @@ def _record_sim(
     force: bool,
 ) -> None:
     from hapticli.record.benches import record_simulated
+    from hapticli.record.spread import DEFAULT_CONTACTS
     from hapticli.sim.config import load_sim_config
     from hapticli.sim.world import object_in_base
 
@@ -202,6 +209,8 @@ def _record_real(
     from hapticli.hardware.canopen_bus import CanOpenJointBus
     from hapticli.hardware.clock import WallClock
     from hapticli.hardware.sensor import SerialSensorLink
+    from hapticli.record.benches import record_session
+    from hapticli.record.plan import DEFAULT_APPROACH_SPEED
 
     def rough_model():
         import trimesh
