@@ -85,7 +85,7 @@ def handle_errors(func: F) -> F:
             sys.exit(OutputError.exit_code)
         except KeyboardInterrupt:
             click.echo("error: interrupted", err=True)
-            sys.exit(130)
+            sys.exit(signal_exit_code("SIGINT"))
         except Terminated:
             click.echo("error: terminated (SIGTERM)", err=True)
             sys.exit(Terminated.exit_code)
@@ -109,6 +109,12 @@ def one_line_usage_errors() -> Iterator[None]:
         if isinstance(exc, OneLineUsageError):
             raise
         raise OneLineUsageError(exc.format_message(), exc.ctx) from None
+
+
+def signal_exit_code(name: str) -> int:
+    """The shell's exit code for a process stopped by the signal `name` ('SIGTERM' -> 143, 'SIGINT' -> 130);
+    1 for a stop that no signal asked for."""
+    return 128 + signal.Signals[name].value if name in signal.Signals.__members__ else 1
 
 
 def flag_of(name: str) -> str:

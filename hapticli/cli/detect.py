@@ -8,6 +8,7 @@ import math
 import click
 
 from hapticli.cli.common import handle_errors, progress
+from hapticli.cli.options import FiniteFloat, file_metavar
 from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.io.outputs import CONTACT_SUFFIXES, FIGURE_SUFFIXES, Output, check_outputs
 
@@ -25,6 +26,7 @@ def _radians(value: float | None) -> float | None:
     "--output",
     default="-",
     show_default=True,
+    metavar=file_metavar("CONTACTS", CONTACT_SUFFIXES, stream=True),
     help="Contacts file: .ply (x y z nx ny nz t confidence), .csv, or - for CSV on stdout.",
 )
 @click.option(
@@ -38,13 +40,18 @@ def _radians(value: float | None) -> float | None:
 @click.option("--min-duration", type=float, metavar="S", help="Shortest real contact (default 0.08 s).")
 @click.option("--break-hold", type=float, metavar="S", help="Release must last this long (default 0.03 s).")
 @click.option(
-    "--min-confidence", type=float, default=0.0, show_default=True, help="Drop contacts below this confidence (0..1)."
+    "--min-confidence",
+    type=FiniteFloat(0.0, 1.0),
+    metavar="C",
+    default=0.0,
+    show_default=True,
+    help="Drop contacts below this confidence.",
 )
 @click.option(
     "--plot",
     "plot_path",
     type=click.Path(),
-    metavar="FIG.png",
+    metavar=file_metavar("FIG", FIGURE_SUFFIXES),
     help="Also draw both channels with the make/break instants (paper Fig. 6).",
 )
 @recording_options

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import click
 
 from hapticli.cli.common import handle_errors, log, progress
-from hapticli.cli.options import Length, Plane
+from hapticli.cli.options import Length, Plane, file_metavar
 from hapticli.config.values import parse_fraction
 from hapticli.errors import InputError
 from hapticli.io.outputs import FIGURE_SUFFIXES, Output, check_outputs
@@ -57,15 +57,19 @@ def parse_transform(text: str) -> np.ndarray:
 @click.option(
     "--samples",
     type=click.IntRange(min=1),
+    metavar="N",
     default=100_000,
     show_default=True,
     help="Surface samples on each mesh.",
 )
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the surface sampling.")
+@click.option(
+    "--seed", type=click.IntRange(min=0), metavar="N", default=0, show_default=True, help="Seed of the sampling."
+)
 @click.option("--tau", type=Length(min=0, min_open=True), help="Absolute F-score threshold (default: --tau-relative).")
 @click.option(
     "--tau-relative",
     "tau_rel_text",
+    metavar="FRACTION",
     default="1%",
     show_default=True,
     help="F-score threshold as a fraction of the reference's longest side.",
@@ -87,6 +91,7 @@ def parse_transform(text: str) -> np.ndarray:
 @click.option(
     "--reference-transform",
     "transform_text",
+    metavar="T.npy|T.txt|16 NUMBERS",
     help="4x4 reference -> mesh frame: a .npy/.txt file or 16 comma-separated numbers.",
 )
 @click.option(
@@ -96,10 +101,13 @@ def parse_transform(text: str) -> np.ndarray:
     help="Section plane for 2-D profile metrics, e.g. 'y=0' (default for a planar session: the arm's).",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
-@click.option("--plot", type=click.Path(path_type=Path), help="Overlay figure (.png, .svg or .pdf).")
+@click.option(
+    "--plot", type=click.Path(path_type=Path), metavar=file_metavar("FIG", FIGURE_SUFFIXES), help="Overlay figure."
+)
 @click.option(
     "--error-mesh",
     type=click.Path(path_type=Path),
+    metavar=file_metavar("ERRORS", ERROR_MESH_SUFFIXES),
     help="PLY of MESH coloured by distance to the reference (and a 'distance' vertex property).",
 )
 @handle_errors

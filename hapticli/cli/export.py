@@ -9,32 +9,43 @@ from pathlib import Path
 import click
 
 from hapticli.cli.common import handle_errors, progress
+from hapticli.cli.options import file_metavar
 from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.io.atomic import atomic_output
-from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_outputs
+from hapticli.io.outputs import CONTACT_SUFFIXES, MESH_SUFFIXES, SESSION_SUFFIXES, Output, check_outputs
 
 LAYOUT = "session_results.json"  # in hapticli/layouts/
 
 
 @click.command("export")
 @click.argument("session", type=click.Path(path_type=Path))
-@click.option("-o", "--output", required=True, type=click.Path(path_type=Path), help="Results file (.mcap).")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(path_type=Path),
+    metavar=file_metavar("RESULTS", SESSION_SUFFIXES),
+    help="Results file.",
+)
 @click.option(
     "--contacts",
     "contacts_path",
     type=click.Path(dir_okay=False, path_type=Path),
+    metavar=file_metavar("CONTACTS", CONTACT_SUFFIXES),
     help="Contacts file (PLY/CSV, metres, base frame) to show instead of those detected in SESSION.",
 )
 @click.option(
     "--mesh",
     "mesh_path",
     type=click.Path(dir_okay=False, path_type=Path),
+    metavar=file_metavar("MESH", MESH_SUFFIXES),
     help="Reconstructed mesh (STL, PLY, OBJ, GLB; metres, base frame) to show as a triangle list.",
 )
 @click.option(
     "--layout",
     "layout_out",
     type=click.Path(path_type=Path),
+    metavar="LAYOUT.json",
     help="Also write the Foxglove layout that shows SESSION and the results together (.json).",
 )
 @recording_options

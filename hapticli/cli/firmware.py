@@ -16,11 +16,11 @@ SKETCH = "hapticli_bno055"
 
 
 @click.command("firmware")
-@click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("directory", metavar="DIR", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--force", is_flag=True, help="Overwrite a sketch that is already there.")
 @handle_errors
 def firmware(directory: Path, force: bool) -> None:
-    """Write the Arduino sketch folder DIRECTORY/hapticli_bno055/ (board: Arduino Due, native USB port)."""
+    """Write the Arduino sketch folder DIR/hapticli_bno055/ (board: Arduino Due, native USB port)."""
     source = resources.files("hapticli.hardware").joinpath("firmware", SKETCH)
     target = directory / SKETCH
     files = sorted(f for f in source.iterdir() if f.is_file())
@@ -29,7 +29,7 @@ def firmware(directory: Path, force: bool) -> None:
         raise InputError(f"{existing[0]} exists (use --force to overwrite)")
     if directory.exists() and not directory.is_dir():
         raise InputError(f"{directory} is not a directory")
-    check_outputs(Output("DIRECTORY", target / f.name, (Path(f.name).suffix,)) for f in files)
+    check_outputs(Output("DIR", target / f.name, (Path(f.name).suffix,)) for f in files)
     for f in files:
         with atomic_output(target / f.name) as tmp:
             tmp.write_bytes(f.read_bytes())

@@ -68,6 +68,7 @@ def _print_summary(s: SessionSummary) -> None:
     "--reference",
     "reference_out",
     type=click.Path(path_type=Path),
+    metavar="REFERENCE.stl",
     help="Also write the session's reference mesh (its reference.stl attachment) to this STL file.",
 )
 @handle_errors

@@ -77,3 +77,9 @@ class Plane(click.ParamType):
             return HalfSpace(*parse_plane(str(value), "plane"))
         except InputError:
             self.fail(f"'{value}' is not a plane like 'z=0' or 'nx,ny,nz,d'", param, ctx)
+
+
+def file_metavar(stem: str, suffixes: tuple[str, ...], stream: bool = False) -> str:
+    """How every command shows a file option: what it holds and the formats it takes, '-' where it may be
+    a stream ('CONTACTS.ply|csv|-')."""
+    return f"{stem}.{'|'.join(s.lstrip('.') for s in suffixes)}" + ("|-" if stream else "")

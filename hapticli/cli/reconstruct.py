@@ -9,7 +9,7 @@ from collections.abc import Callable
 import click
 
 from hapticli.cli.common import handle_errors, log, progress
-from hapticli.cli.options import FiniteFloat, Length, Plane, Point
+from hapticli.cli.options import FiniteFloat, Length, Plane, Point, file_metavar
 from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.errors import InputError
 from hapticli.gpis.hyper import Hyper
@@ -55,6 +55,7 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
     "-o",
     "--output",
     required=True,
+    metavar=file_metavar("MESH", MESH_SUFFIXES),
     help="Output mesh: .stl (binary), .ply, .obj or .glb; metres, in the contacts' (the robot base's) frame.",
 )
 @click.option(
@@ -78,7 +79,12 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
     "--planar/--no-planar", default=None, help="Force or forbid the planar (2-D profile) path; default: detect."
 )
 @dataclass_options(ReconstructOptions, ("depth",))
-@click.option("--contour", "contour_path", help="Draw the planar contour, contacts and normals (.png or .svg).")
+@click.option(
+    "--contour",
+    "contour_path",
+    metavar=file_metavar("FIG", FIGURE_SUFFIXES),
+    help="Draw the planar contour, contacts and normals.",
+)
 @click.option("--variance", is_flag=True, help="Write the posterior variance per vertex (needs a .ply output).")
 @click.option(
     "--sharp/--no-sharp",

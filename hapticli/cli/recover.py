@@ -8,18 +8,20 @@ from pathlib import Path
 import click
 
 from hapticli.cli.common import handle_errors, log
+from hapticli.cli.options import file_metavar
 from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_outputs
 
 
 @click.command("recover")
-@click.argument("broken", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("broken", metavar="BROKEN.mcap", type=click.Path(dir_okay=False, path_type=Path))
 @click.option(
     "-o",
     "--output",
     "fixed",
     required=True,
     type=click.Path(path_type=Path),
-    help="The repaired MCAP file to write.",
+    metavar=file_metavar("FIXED", SESSION_SUFFIXES),
+    help="The repaired session file to write.",
 )
 @handle_errors
 def recover(broken: Path, fixed: Path) -> None:

@@ -17,6 +17,7 @@ from hapticli.cli.common import handle_errors, progress
     "--output",
     required=True,
     type=click.Path(file_okay=False, path_type=Path),
+    metavar="DIR",
     help="Folder for rows.csv, rows.jsonl, summary.md, summary.csv and the figure.",
 )
 @click.option(
@@ -33,6 +34,7 @@ from hapticli.cli.common import handle_errors, progress
 @click.option(
     "--workers",
     type=click.IntRange(min=1),
+    metavar="N",
     help="Local cluster: worker processes of one thread each (default: one per core).",
 )
 @handle_errors
