@@ -9,8 +9,8 @@ from typing import TYPE_CHECKING
 
 import click
 
-from hapticli.cli.common import handle_errors, progress
-from hapticli.cli.options import FiniteFloat
+from hapticli.cli.common import handle_errors, progress, signal_exit_code
+from hapticli.cli.options import FiniteFloat, file_metavar
 from hapticli.errors import InputError
 from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_new_file, check_outputs
 from hapticli.record.settings import RecordSummary
@@ -57,7 +57,7 @@ def _finish(output: str, summary: RecordSummary) -> None:
         raise summary.fault
     if summary.stopped:
         click.echo(f"error: stopped by {summary.stopped}; {output} holds everything recorded until then", err=True)
-        sys.exit(130)
+        sys.exit(signal_exit_code(summary.stopped))
 
 
 @click.command("record")
@@ -66,7 +66,8 @@ def _finish(output: str, summary: RecordSummary) -> None:
     "--output",
     required=True,
     type=click.Path(),
-    help="Session file to write (MCAP, ROS 2 profile).",
+    metavar=file_metavar("SESSION", SESSION_SUFFIXES),
+    help="Session file to write (MCAP, ROS 2 profile); not '-': a session is written in place as it is recorded.",
 )
 @click.option(
     "--sim",
@@ -82,10 +83,13 @@ def _finish(output: str, summary: RecordSummary) -> None:
     metavar="planar4|arm6|ARM.toml",
     help="Arm file (a shipped arm by name, or a path).",
 )
-@click.option("--plan", "plan_path", type=click.Path(dir_okay=False), help="Plan file: a TOML list of rays.")
+@click.option(
+    "--plan", "plan_path", type=click.Path(dir_okay=False), metavar="PLAN.toml", help="Plan file: a TOML list of rays."
+)
 @click.option(
     "--contacts",
     type=int,
+    metavar="N",
     help="Spread this many approach rays over the reachable surface "
     "(simulation default: 15 on stairs, 13 on halfpipe, as in the paper).",
 )
@@ -93,10 +97,11 @@ def _finish(output: str, summary: RecordSummary) -> None:
     "--object",
     "object_stl",
     type=click.Path(dir_okay=False),
+    metavar="OBJECT.stl",
     help="Real arm with --contacts: the object's rough model (STL, metres, in the base frame).",
 )
-@click.option("--sim-config", type=click.Path(dir_okay=False), help="Simulation parameters (TOML).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every simulated noise source.")
+@click.option("--sim-config", type=click.Path(dir_okay=False), metavar="SIM.toml", help="Simulation parameters (TOML).")
+@click.option("--seed", type=int, metavar="N", default=0, show_default=True, help="Seed of every simulated noise.")
 @click.option(
     "--lockstep/--realtime",
     "lockstep",
@@ -110,9 +115,9 @@ def _finish(output: str, summary: RecordSummary) -> None:
     type=FiniteFloat(min=0, min_open=True),
     help="Real-time bench: simulated seconds per wall second (implies --realtime; default: the sim file's).",
 )
-@click.option("--can-interface", help="python-can interface, instead of the arm file's.")
-@click.option("--can-channel", help="CAN channel, instead of the arm file's.")
-@click.option("--port", help="Serial port (any pyserial URL) of the sensor, instead of the arm file's.")
+@click.option("--can-interface", metavar="NAME", help="python-can interface, instead of the arm file's.")
+@click.option("--can-channel", metavar="CHANNEL", help="CAN channel, instead of the arm file's.")
+@click.option("--port", metavar="URL", help="Serial port (any pyserial URL) of the sensor, instead of the arm file's.")
 @click.option("--force", is_flag=True, help="Replace OUTPUT if it exists (once the new session holds a sample).")
 @handle_errors
 def cmd(
