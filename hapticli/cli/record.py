@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from hapticli.cli.common import handle_errors, progress, signal_exit_code
+from hapticli.cli.common import handle_errors, progress_for, signal_exit_code
 from hapticli.cli.options import FiniteFloat, file_metavar
 from hapticli.errors import InputError
 from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_new_file, check_outputs
@@ -189,12 +189,13 @@ def _record_sim(
     # plan before the bench is up: once the emulated Arduino sends, nothing may keep the reader waiting
     mesh = object_in_base(sim)
     plan = _plan(plan_path, contacts, lambda: mesh, arm, count, seed, sim.approach_speed)
-    progress(
+    report = progress_for(output)
+    report(
         f"record: {len(plan.rays)} rays on the simulated {sim_object} with arm {arm.name} "
         f"({'lock-step' if sim.lockstep else f'time scale {sim.time_scale:g}'}, seed {seed})"
     )
     with stop_on_signals(stop):
-        summary = record_simulated(output, arm, sim, mesh, plan, stop=stop, report=progress, replace=force)
+        summary = record_simulated(output, arm, sim, mesh, plan, stop=stop, report=report, replace=force)
     _finish(output, summary)
 
 
@@ -234,7 +235,8 @@ def _record_real(
     sensor_cfg = dataclasses.replace(arm.sensor, port=port or arm.sensor.port)
     arm = dataclasses.replace(arm, bus=bus, sensor=sensor_cfg)
     clock = WallClock()
-    progress(
+    report = progress_for(output)
+    report(
         f"record: {len(plan.rays)} rays with arm {arm.name} on {bus.interface}:{bus.channel}, sensor {arm.sensor.port}"
     )
     with (
@@ -242,5 +244,5 @@ def _record_real(
         CanOpenJointBus(arm, None, clock) as joints,
         stop_on_signals(stop),
     ):
-        summary = record_session(output, arm, joints, sensor, clock, plan, stop=stop, report=progress, replace=force)
+        summary = record_session(output, arm, joints, sensor, clock, plan, stop=stop, report=report, replace=force)
     _finish(output, summary)
