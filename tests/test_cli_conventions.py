@@ -197,3 +197,19 @@ def test_a_signal_stops_record_with_its_exit_code_and_a_complete_session(tmp_pat
     assert f"stopped by {sig.name}" in err
     kinds = [e.kind for e in load_session(out).events]  # readable: the footer and every CRC are there
     assert "stopped" in kinds and "end" in kinds and kinds.count("contact") >= 1
+
+
+def test_every_progress_line_names_the_file_it_is_about(tmp_path: Path) -> None:
+    """Several jobs on one terminal (`make -j`): each line starts with one of the command's files."""
+    session, mesh = SAMPLE / "stairs.mcap", tmp_path / "m.stl"
+    runs = [
+        ("detect", session, "-o", tmp_path / "c.ply"),
+        ("reconstruct", session, "-o", mesh, "--resolution", "32"),
+        ("evaluate", mesh, session, "--samples", "2000", "--plot", tmp_path / "o.png"),
+    ]
+    for args in runs:
+        result = run(*args)
+        assert result.exit_code == 0, result.stderr
+        files = [str(a) for a in args if isinstance(a, Path)]
+        lines = result.stderr.splitlines()
+        assert lines and all(line.startswith(tuple(f"{f}: " for f in files)) for line in lines), lines

@@ -130,3 +130,9 @@ def progress(message: str) -> None:
     """A progress line on stderr (results go to stdout or the named file)."""
     if log.isEnabledFor(logging.WARNING):
         click.echo(message, err=True)
+
+
+def progress_for(path: object) -> Callable[[str], None]:
+    """progress() whose lines all start with the file they are about, so that several jobs sharing a
+    terminal (`make -j`) can be told apart; a reporter for the library's callbacks (thread-safe: no state)."""
+    return lambda message: progress(f"{path}: {message}")

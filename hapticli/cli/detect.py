@@ -107,4 +107,4 @@ def cmd(
 
         truth = s.ground_truth.t_make if s.ground_truth is not None else None
         plot_detection(detection, plot_path, truth)
-    progress(f"{len(contacts)} contact(s) from {session}" + ("" if output == "-" else f" -> {output}"))
+    progress(f"{session}: {len(contacts)} contact(s)" + ("" if output == "-" else f" -> {output}"))

@@ -148,7 +148,7 @@ def cmd(
 
     reconstruction = load_mesh(mesh)
     ref = load_reference(reference)
-    support_plane, plane = _session_defaults(ref, support_plane, plane)
+    support_plane, plane = _session_defaults(ref, reference, support_plane, plane)
     settings = EvaluationSettings(
         samples=samples,
         seed=seed,
@@ -158,7 +158,7 @@ def cmd(
         reference_transform=transform,
         plane=plane,
     )
-    progress(f"evaluating {mesh} against {reference} ({samples} samples each)")
+    progress(f"{mesh}: evaluating against {reference} ({samples} samples each)")
     result = evaluate_meshes(reconstruction, ref.mesh, settings, names=(str(mesh), str(reference)))
     for warning in result.warnings:
         log.warning(warning)
@@ -167,15 +167,15 @@ def cmd(
 
 
 def _session_defaults(
-    ref: Reference, support_plane: HalfSpace | None, plane: AxisPlane | None
+    ref: Reference, reference: Path, support_plane: HalfSpace | None, plane: AxisPlane | None
 ) -> tuple[HalfSpace | None, AxisPlane | None]:
     """The support and profile planes not given: a session's table and its planar arm's plane."""
     if ref.table is not None and support_plane is None:
         support_plane = ref.table
-        progress("support plane z=0: the session's table (give --support-plane to override)")
+        progress(f"{reference}: support plane z=0, the session's table (give --support-plane to override)")
     if plane is None and ref.arm_plane is not None:
         plane = ref.arm_plane
-        progress(f"profile plane {plane}: the session's planar arm (give --plane to override)")
+        progress(f"{reference}: profile plane {plane}, the session's planar arm (give --plane to override)")
     return support_plane, plane
 
 
@@ -196,9 +196,9 @@ def _write_figures(
 
         with atomic_output(plot) as tmp:
             plot_overlay(reconstruction, placed, result, tmp, plot.suffix.lower()[1:])
-        progress(f"overlay figure: {plot}")
+        progress(f"{plot}: overlay figure")
     if error_mesh is not None:
         distances = vertex_distances(reconstruction, placed)
         coloured, top = coloured_error_mesh(reconstruction, distances)
         save_mesh(error_mesh, coloured, {"distance": distances})
-        progress(f"error mesh: {error_mesh} ({COLORMAP} colours 0 .. {top:.4g}, vertex property 'distance')")
+        progress(f"{error_mesh}: error mesh ({COLORMAP} colours 0 .. {top:.4g}, vertex property 'distance')")

@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import click
 
-from hapticli.cli.common import handle_errors, log, progress
+from hapticli.cli.common import handle_errors, log, progress_for
 from hapticli.cli.options import FiniteFloat, Length, Plane, Point, file_metavar
 from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.errors import InputError
@@ -124,10 +124,9 @@ def reconstruct(
     opts.check()
     contacts = load_contacts(input_path, recording_choice(arm_name, imu_topic, joints_topic, gravity))
     started = time.perf_counter()
-    progress(f"reconstructing from {len(contacts)} contacts ({'with' if opts.normals else 'without'} normals)")
-    result = run_reconstruct(
-        contacts.points, contacts.normals, opts, lambda i, n: progress(f"  grid refinement {i}/{n}")
-    )
+    report = progress_for(output)
+    report(f"reconstructing from {len(contacts)} contacts ({'with' if opts.normals else 'without'} normals)")
+    result = run_reconstruct(contacts.points, contacts.normals, opts, lambda i, n: report(f"grid refinement {i}/{n}"))
     if contour_path and result.contours is None:
         raise InputError("--contour needs planar contacts (all in one plane)")
     save_mesh(output, result.mesh, {"variance": result.variance} if result.variance is not None else None)

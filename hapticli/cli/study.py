@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from hapticli.cli.common import handle_errors, progress
+from hapticli.cli.common import handle_errors, progress_for
 
 
 @click.command("study")
@@ -56,16 +56,17 @@ def cmd(study_file: Path, output: Path, store: str | None, scheduler: str | None
     if scheduler is not None and workers is not None:
         raise InputError("--workers sizes the local cluster: a --scheduler has its own workers")
     study = load_study(study_file)
+    report = progress_for(study_file)
     if scheduler is not None and store is None:
-        progress(f"study: the store is {output / 'store'}: every worker of {scheduler} must see this path")
-    run = run_study(study, Store(store or str(output / "store")), scheduler, workers, progress)
+        report(f"study: the store is {output / 'store'}: every worker of {scheduler} must see this path")
+    run = run_study(study, Store(store or str(output / "store")), scheduler, workers, report)
     rows = study_rows(run)
     written = write_rows(rows, output) + write_summary(rows, study.metrics, output)
     figure = output / "error_vs_contacts.png"
     plot_error_vs_contacts(rows, study.plot_metric, figure)
     click.echo(summary_markdown(rows, study.metrics), nl=False)
     failed = sum(r["status"] != "ok" for r in rows)
-    progress(
+    report(
         f"study {study.name}: {len(rows) - failed}/{len(rows)} cells in {run.seconds:.0f} s "
         f"({run.cached} from the store); {', '.join(p.name for p in [*written, figure])} in {output}/"
     )
