@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import click
 
 from hapticli.cli.common import handle_errors, progress_for, signal_exit_code
-from hapticli.cli.options import FiniteFloat, file_metavar
+from hapticli.cli.options import FiniteFloat, InputFile, file_metavar
 from hapticli.errors import InputError
 from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_new_file, check_outputs
 from hapticli.record.settings import RecordSummary
@@ -84,7 +84,11 @@ def _finish(output: str, summary: RecordSummary) -> None:
     help="Arm file (a shipped arm by name, or a path).",
 )
 @click.option(
-    "--plan", "plan_path", type=click.Path(dir_okay=False), metavar="PLAN.toml", help="Plan file: a TOML list of rays."
+    "--plan",
+    "plan_path",
+    type=InputFile("a plan", dir_okay=False),
+    metavar="PLAN.toml",
+    help="Plan file: a TOML list of rays.",
 )
 @click.option(
     "--contacts",
@@ -96,11 +100,16 @@ def _finish(output: str, summary: RecordSummary) -> None:
 @click.option(
     "--object",
     "object_stl",
-    type=click.Path(dir_okay=False),
+    type=InputFile("a mesh", dir_okay=False),
     metavar="OBJECT.stl",
     help="Real arm with --contacts: the object's rough model (STL, metres, in the base frame).",
 )
-@click.option("--sim-config", type=click.Path(dir_okay=False), metavar="SIM.toml", help="Simulation parameters (TOML).")
+@click.option(
+    "--sim-config",
+    type=InputFile("a sim file", dir_okay=False),
+    metavar="SIM.toml",
+    help="Simulation parameters (TOML).",
+)
 @click.option("--seed", type=int, metavar="N", default=0, show_default=True, help="Seed of every simulated noise.")
 @click.option(
     "--lockstep/--realtime",
