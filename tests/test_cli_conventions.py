@@ -20,7 +20,7 @@ from click.testing import CliRunner
 import hapticli
 import hapticli.arms
 from hapticli.cli.main import COMMANDS, cli
-from hapticli.cli.options import Length, Plane, Point
+from hapticli.cli.options import InputFile, Length, Plane, Point
 from hapticli.session.reader import load_session
 
 REPO = Path(hapticli.__file__).resolve().parents[1]
@@ -213,3 +213,36 @@ def test_every_progress_line_names_the_file_it_is_about(tmp_path: Path) -> None:
         files = [str(a) for a in args if isinstance(a, Path)]
         lines = result.stderr.splitlines()
         assert lines and all(line.startswith(tuple(f"{f}: " for f in files)) for line in lines), lines
+
+
+# the file options that are written, not read (io.outputs.check_outputs decides whether '-' may be given)
+OUTPUTS = {
+    ("record", "--output"),
+    ("detect", "--output"),
+    ("detect", "--plot"),
+    ("evaluate", "--plot"),
+    ("evaluate", "--error-mesh"),
+    ("info", "--reference"),
+    ("export", "--output"),
+    ("export", "--layout"),
+    ("recover", "--output"),
+    ("study", "--output"),
+    ("firmware", "directory"),
+}
+
+
+def test_every_file_read_refuses_stdin_where_it_cannot_be_a_stream() -> None:
+    """Every path a command reads is an InputFile ('-' refused with the reason), unless it is an output;
+    a new path option cannot escape. Contacts may come from stdin: reconstruct INPUT, export --contacts."""
+    readers = []
+    for name, command in commands().items():
+        ctx = click.Context(command, info_name=name)
+        for param in command.params:
+            flag = max(param.opts, key=len) if isinstance(param, click.Option) else param.name
+            if isinstance(param.type, InputFile):
+                with pytest.raises(click.BadParameter, match=r"'-' \(stdin\): .* cannot be read from a stream"):
+                    param.type.convert("-", param, ctx)
+                readers.append((name, flag))
+            elif isinstance(param.type, click.Path):
+                assert (name, flag) in OUTPUTS | {("export", "--contacts")}, (name, flag)
+    assert {("detect", "session"), ("evaluate", "mesh"), ("record", "--plan"), ("study", "study_file")} <= set(readers)

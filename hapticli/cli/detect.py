@@ -8,7 +8,7 @@ import math
 import click
 
 from hapticli.cli.common import handle_errors, progress
-from hapticli.cli.options import FiniteFloat, file_metavar
+from hapticli.cli.options import FiniteFloat, InputFile, file_metavar
 from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.io.outputs import CONTACT_SUFFIXES, FIGURE_SUFFIXES, Output, check_outputs
 
@@ -20,7 +20,7 @@ def _radians(value: float | None) -> float | None:
 
 
 @click.command("detect")
-@click.argument("session", type=click.Path())
+@click.argument("session", type=InputFile("a recording"))
 @click.option(
     "-o",
     "--output",

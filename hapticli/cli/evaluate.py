@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import click
 
 from hapticli.cli.common import handle_errors, log, progress
-from hapticli.cli.options import Length, Plane, file_metavar
+from hapticli.cli.options import InputFile, Length, Plane, file_metavar
 from hapticli.config.values import parse_fraction
 from hapticli.errors import InputError
 from hapticli.io.outputs import FIGURE_SUFFIXES, Output, check_outputs
@@ -52,8 +52,8 @@ def parse_transform(text: str) -> np.ndarray:
 
 
 @click.command("evaluate")
-@click.argument("mesh", type=click.Path(dir_okay=False, path_type=Path))
-@click.argument("reference", type=click.Path(path_type=Path))
+@click.argument("mesh", type=InputFile("a mesh", dir_okay=False, path_type=Path))
+@click.argument("reference", type=InputFile("a reference", path_type=Path))
 @click.option(
     "--samples",
     type=click.IntRange(min=1),

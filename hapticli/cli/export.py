@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from hapticli.cli.common import handle_errors, progress
-from hapticli.cli.options import file_metavar
+from hapticli.cli.options import InputFile, file_metavar
 from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.io.atomic import atomic_output
 from hapticli.io.outputs import CONTACT_SUFFIXES, MESH_SUFFIXES, SESSION_SUFFIXES, Output, check_outputs
@@ -18,7 +18,7 @@ LAYOUT = "session_results.json"  # in hapticli/layouts/
 
 
 @click.command("export")
-@click.argument("session", type=click.Path(path_type=Path))
+@click.argument("session", type=InputFile("a recording", path_type=Path))
 @click.option(
     "-o",
     "--output",
@@ -37,7 +37,7 @@ LAYOUT = "session_results.json"  # in hapticli/layouts/
 @click.option(
     "--mesh",
     "mesh_path",
-    type=click.Path(dir_okay=False, path_type=Path),
+    type=InputFile("a mesh", dir_okay=False, path_type=Path),
     metavar=file_metavar("MESH", MESH_SUFFIXES),
     help="Reconstructed mesh (STL, PLY, OBJ, GLB; metres, base frame) to show as a triangle list.",
 )

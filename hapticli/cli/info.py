@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import click
 
 from hapticli.cli.common import handle_errors
+from hapticli.cli.options import InputFile
 from hapticli.errors import InputError
 from hapticli.io.atomic import atomic_output
 from hapticli.io.outputs import Output, check_outputs
@@ -56,7 +57,7 @@ def _print_summary(s: SessionSummary) -> None:
 
 
 @click.command("info")
-@click.argument("session", type=click.Path(path_type=Path))
+@click.argument("session", type=InputFile("a recording", path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (full metadata values).")
 @click.option(
     "--require",

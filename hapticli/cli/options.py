@@ -5,6 +5,7 @@ converted, never for --help or shell completion."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import click
 
@@ -77,6 +78,21 @@ class Plane(click.ParamType):
             return HalfSpace(*parse_plane(str(value), "plane"))
         except InputError:
             self.fail(f"'{value}' is not a plane like 'z=0' or 'nx,ny,nz,d'", param, ctx)
+
+
+class InputFile(click.Path):
+    """A file to read that cannot come from stdin (a session is read by random access, a mesh's format is
+    told by its suffix): '-' is refused with that reason instead of being looked for as a file named '-'.
+    Takes click.Path's arguments; `what` names the file in the refusal."""
+
+    def __init__(self, what: str, **path_options: Any) -> None:
+        super().__init__(**path_options)
+        self.what = what
+
+    def convert(self, value, param, ctx):  # type: ignore[override]
+        if str(value) == "-":
+            self.fail(f"'-' (stdin): {self.what} cannot be read from a stream; name the file", param, ctx)
+        return super().convert(value, param, ctx)
 
 
 def file_metavar(stem: str, suffixes: tuple[str, ...], stream: bool = False) -> str:

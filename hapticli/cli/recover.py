@@ -8,12 +8,12 @@ from pathlib import Path
 import click
 
 from hapticli.cli.common import handle_errors, log
-from hapticli.cli.options import file_metavar
+from hapticli.cli.options import InputFile, file_metavar
 from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_outputs
 
 
 @click.command("recover")
-@click.argument("broken", metavar="BROKEN.mcap", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("broken", metavar="BROKEN.mcap", type=InputFile("a session", dir_okay=False, path_type=Path))
 @click.option(
     "-o",
     "--output",

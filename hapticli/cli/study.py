@@ -8,10 +8,11 @@ from pathlib import Path
 import click
 
 from hapticli.cli.common import handle_errors, progress_for
+from hapticli.cli.options import InputFile
 
 
 @click.command("study")
-@click.argument("study_file", metavar="STUDY.toml", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("study_file", metavar="STUDY.toml", type=InputFile("a study file", dir_okay=False, path_type=Path))
 @click.option(
     "-o",
     "--output",
