@@ -5,16 +5,22 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import click
 
 from hapticli.cli.common import handle_errors, log, progress_for
-from hapticli.cli.options import FiniteFloat, Length, Plane, Point, file_metavar
+from hapticli.cli.options import FiniteFloat, InputFile, Length, Plane, Point, file_metavar
 from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.errors import InputError
 from hapticli.gpis.hyper import Hyper
 from hapticli.io.outputs import FIGURE_SUFFIXES, MESH_SUFFIXES, Output, check_outputs
 from hapticli.reconstruction_options import ReconstructOptions
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from hapticli.reconstruction import Reconstruction
 
 
 def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable], Callable]:
@@ -85,6 +91,14 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
     metavar=file_metavar("FIG", FIGURE_SUFFIXES),
     help="Draw the planar contour, contacts and normals.",
 )
+@click.option(
+    "--reference",
+    "reference_path",
+    type=InputFile("a reference", dir_okay=False),
+    metavar="MESH|SESSION",
+    help="The true shape, drawn in the --contour figure: a mesh, or a session with a reference.stl "
+    "(default for a session INPUT: its own reference, if it has one).",
+)
 @click.option("--variance", is_flag=True, help="Write the posterior variance per vertex (needs a .ply output).")
 @click.option(
     "--sharp/--no-sharp",
@@ -98,6 +112,7 @@ def reconstruct(
     input_path: str,
     output: str,
     contour_path: str | None,
+    reference_path: str | None,
     arm_name: str | None,
     imu_topic: str | None,
     joints_topic: str,
@@ -106,16 +121,15 @@ def reconstruct(
 ) -> None:
     """Reconstruct a watertight mesh from oriented contacts (PLY or CSV; '-' reads CSV from stdin), or from
     a recording (detection runs first; the recording options are detect's)."""
-    import numpy as np
-
     from hapticli.cli.inputs import load_contacts
     from hapticli.io.mesh_writer import check_mesh_path, save_mesh
     from hapticli.reconstruction import reconstruct as run_reconstruct
 
     check_outputs(
         [Output("-o", output, MESH_SUFFIXES), Output("--contour", contour_path, FIGURE_SUFFIXES)],
-        [input_path, arm_name],
+        [input_path, arm_name, reference_path],
     )
+    reference = _reference(input_path, reference_path, contour_path)
     fmt = check_mesh_path(output)
     if kw["variance"] and fmt != "ply":
         raise InputError("--variance is written as a vertex property: use a .ply output")
@@ -131,20 +145,44 @@ def reconstruct(
         raise InputError("--contour needs planar contacts (all in one plane)")
     save_mesh(output, result.mesh, {"variance": result.variance} if result.variance is not None else None)
     if contour_path:
-        from hapticli.meshing.planar import axis_name
-        from hapticli.plots.contour import plot_contour
-
-        plot_contour(
-            contour_path,
-            result.contours,
-            result.points2d,
-            result.normals2d,
-            (axis_name(result.plane.e1), axis_name(result.plane.e2)),
-            f"GPIS {'with' if opts.normals else 'without'} normals, {len(contacts)} contacts",
-            np.array([result.plane.origin @ result.plane.e1, result.plane.origin @ result.plane.e2]),
-        )
+        _draw_contour(contour_path, result, opts.normals, reference)
     log.info("%d grid nodes evaluated, %.2f s", result.evaluated, time.perf_counter() - started)
     click.echo(
         f"{output}: {len(result.mesh.vertices)} vertices, {len(result.mesh.faces)} faces, "
         f"watertight={result.mesh.is_watertight}"
+    )
+
+
+def _reference(input_path: str, reference_path: str | None, contour_path: str | None) -> trimesh.Trimesh | None:
+    """The true shape for the contour figure, read before any work: --reference, else a session INPUT's own."""
+    from hapticli.evaluation.reference import load_reference
+    from hapticli.session.reader import read_reference_mesh
+    from hapticli.session.recording import is_recording_path
+
+    if reference_path is not None and contour_path is None:
+        raise InputError("--reference is drawn in the --contour figure: give --contour too")
+    if contour_path is None:
+        return None
+    if reference_path is None and input_path != "-" and is_recording_path(input_path):
+        reference_path = input_path if read_reference_mesh(input_path) is not None else None
+    return load_reference(reference_path).mesh if reference_path is not None else None
+
+
+def _draw_contour(path: str, result: Reconstruction, normals: bool, reference: trimesh.Trimesh | None) -> None:
+    import numpy as np
+
+    from hapticli.meshing.planar import axis_name
+    from hapticli.plots.contour import plane_section, plot_contour
+
+    plane = result.plane
+    plot_contour(
+        path,
+        result.contours,
+        result.points2d,
+        result.normals2d,
+        (axis_name(plane.e1), axis_name(plane.e2)),
+        f"GPIS {'with' if normals else 'without'} normals, {len(result.points2d)} contacts",
+        np.array([plane.origin @ plane.e1, plane.origin @ plane.e2]),
+        plane_section(reference, plane) if reference is not None else None,
+        normals,
     )

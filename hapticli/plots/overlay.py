@@ -1,6 +1,6 @@
 """Overlay figures of reconstruction and reference (like the paper's Figs. 4d and 5d), written as PNG/SVG/PDF.
 
-Three orthographic views, each the two surfaces' sections through the reference's centre over the
+Three orthographic views, each the two surfaces' sections through (near) the reference's centre over the
 reference's projected silhouette, and for planar data the profile in the arm's plane.
 """
 
@@ -27,6 +27,8 @@ from hapticli.evaluation.support import AXES, AxisPlane, SupportPlane
 REFERENCE_STYLE = {"color": "black", "linewidth": 2.0}
 RECONSTRUCTION_STYLE = {"color": "tab:orange", "linewidth": 1.6}
 SILHOUETTE_SAMPLES = 20_000
+SECTION_OFFSET = 0.0037  # of the reference's size, off its centre (see plot_overlay)
+SILHOUETTE_LABEL = "reference seen along the view"
 MM = 1e3  # meshes are in metres (SI), plots in millimetres like the paper's figures
 
 
@@ -70,7 +72,15 @@ def _view(
     title: str,
 ) -> None:
     h, v = plane.in_plane_axes
-    ax.scatter(silhouette[:, h] * MM, silhouette[:, v] * MM, s=0.3, color="0.85", rasterized=True, zorder=0)
+    ax.scatter(
+        silhouette[:, h] * MM,
+        silhouette[:, v] * MM,
+        s=0.3,
+        color="0.8",
+        rasterized=True,
+        zorder=0,
+        label=SILHOUETTE_LABEL,
+    )
     _draw_lines(ax, section_polylines(reference, plane), "reference", REFERENCE_STYLE)
     _draw_lines(ax, section_polylines(reconstruction, plane), "reconstruction", RECONSTRUCTION_STYLE)
     _draw_support(ax, support, plane)
@@ -90,7 +100,9 @@ def plot_overlay(
 ) -> None:
     """Write the overlay figure to `path` (png, svg or pdf); `reference` must be in the evaluation frame."""
     settings = result.settings
-    centre = reference.bounds.mean(axis=0)
+    # a little off the centre: a section exactly through a face (the stairs' step at half its height) is
+    # degenerate, and a shape's faces sit at round fractions of its size far more often than at this one
+    centre = reference.bounds.mean(axis=0) + SECTION_OFFSET * np.ptp(reference.bounds, axis=0)
     views = [AxisPlane(2, centre[2]), AxisPlane(1, centre[1]), AxisPlane(0, centre[0])]
     names = ["top", "front", "side"]
     panels = len(views) + (settings.plane is not None)
@@ -113,6 +125,7 @@ def plot_overlay(
         fontsize=11,
     )
     labelled = {label: handle for ax in axes for handle, label in zip(*ax.get_legend_handles_labels(), strict=True)}
+    labelled[SILHOUETTE_LABEL] = plt.Line2D([], [], color="0.8", marker="o", ms=5, ls="none")  # the dots are tiny
     fig.legend(labelled.values(), labelled.keys(), loc="outside lower center", ncol=len(labelled), fontsize=9)
     fig.savefig(path, format=file_format, dpi=120)
     plt.close(fig)
