@@ -73,15 +73,16 @@ def paper_table(rows: list[dict]) -> str:
 
 
 def _sections(mesh, plane: AxisPlane) -> list[np.ndarray]:
-    return [np.asarray(p) * 100 for p in section_polylines(mesh, plane)]  # (x, z) in cm
+    return [np.asarray(p) * 1e3 for p in section_polylines(mesh, plane)]  # (x, z) in mm, as every figure
 
 
 def figure(cells: dict[str, dict], store: Path, obj: str, path: Path, number: int) -> None:
-    """Like the paper's Figs. 4/5: contacts, reconstruction without and with normals, overlay (cm)."""
+    """Like the paper's Figs. 4/5: contacts, reconstruction without and with normals, overlay (mm, where the
+    paper draws cm: every hapticli figure is in mm)."""
     any_cell = cells["with"]
     reference = load_reference(store / any_cell["session_file"])  # its mesh and the arm's plane, y = 0
     contacts = read_contacts(store / any_cell["contacts_file"])
-    p, n = contacts.points[:, [0, 2]] * 100, contacts.normals[:, [0, 2]]
+    p, n = contacts.points[:, [0, 2]] * 1e3, contacts.normals[:, [0, 2]]
     fig, axes = plt.subplots(1, 4, figsize=(16, 4), dpi=130, sharex=True, sharey=True)
     titles = [
         "(a) contacts and measured normals",
@@ -93,20 +94,24 @@ def figure(cells: dict[str, dict], store: Path, obj: str, path: Path, number: in
         for line in _sections(reference.mesh, reference.arm_plane):
             if i in (0, 3):  # the actual object, as in the paper's photographs
                 ax.fill(line[:, 0], line[:, 1], color="0.85", zorder=0)
-            ax.plot(line[:, 0], line[:, 1], "-", color="0.4", lw=1, zorder=1)
+            ax.plot(line[:, 0], line[:, 1], "-", color="0.4", lw=1, zorder=1, label="object")
         ax.set_title(title, fontsize=9)
         ax.set_aspect("equal")
         ax.grid(True, alpha=0.3)
-        ax.set_xlabel("x [cm]")
+        ax.set_xlabel("x [mm]")
     for ax, variant in ((axes[1], "without"), (axes[2], "with"), (axes[3], "with")):
         for line in _sections(load_mesh(store / cells[variant]["mesh_file"]), reference.arm_plane):
-            ax.plot(line[:, 0], line[:, 1], "-", color="tab:blue", lw=2, zorder=2)
+            ax.plot(line[:, 0], line[:, 1], "-", color="tab:blue", lw=2, zorder=2, label="GPIS")
     for ax in axes[:3]:
-        ax.plot(p[:, 0], p[:, 1], "o", color="tab:red", ms=3, zorder=3)
+        ax.plot(p[:, 0], p[:, 1], "o", color="tab:red", ms=3, zorder=3, label="contacts")
     axes[0].quiver(p[:, 0], p[:, 1], n[:, 0], n[:, 1], color="tab:red", angles="xy", width=0.005, zorder=3)
-    axes[0].set_ylabel("z [cm]")
+    axes[0].set_ylabel("z [mm]")
+    arrow = plt.Line2D([], [], color="tab:red", marker=r"$\rightarrow$", ms=12, ls="none", label="measured normals")
+    labelled = {label: h for ax in axes for h, label in zip(*ax.get_legend_handles_labels(), strict=True)}
+    labelled["measured normals"] = arrow
+    fig.legend(labelled.values(), labelled.keys(), loc="lower center", ncol=len(labelled), fontsize=8, frameon=False)
     fig.suptitle(f"Fig. {number}: '{obj.capitalize()}', {len(p)} contacts (simulated session, arm plane y = 0)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
 
