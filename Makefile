@@ -24,24 +24,36 @@ $(VENV)/.kernels: $(VENV)/.installed $(KERNEL_SOURCES)
 	touch $@
 
 ## demo: the simulated pipeline end to end (record, detect, reconstruct with and without normals, evaluate)
+## into $(OUT)/, then a one-screen summary whose commands work as printed (from this directory)
 demo: $(VENV)/.kernels
 	@mkdir -p $(OUT)
 	$(BIN)/hapticli record --sim stairs --seed 0 --force -o $(OUT)/stairs.mcap
 	$(BIN)/hapticli detect $(OUT)/stairs.mcap -o $(OUT)/stairs_contacts.ply --plot $(OUT)/stairs_signals.png
-	$(BIN)/hapticli reconstruct $(OUT)/stairs_contacts.ply -o $(OUT)/stairs.stl --depth $(DEPTH) \
-		--contour $(OUT)/stairs_contour.png
+	$(BIN)/hapticli reconstruct $(OUT)/stairs_contacts.ply -o $(OUT)/stairs.stl --depth $(DEPTH) --support-plane z=0 \
+		--contour $(OUT)/stairs_contour.png --reference $(OUT)/stairs.mcap
 	$(BIN)/hapticli reconstruct $(OUT)/stairs_contacts.ply -o $(OUT)/stairs_no_normals.stl --no-normals \
-		--depth $(DEPTH) --contour $(OUT)/stairs_no_normals_contour.png
+		--depth $(DEPTH) --support-plane z=0 --contour $(OUT)/stairs_no_normals_contour.png --reference $(OUT)/stairs.mcap
 	$(BIN)/hapticli evaluate $(OUT)/stairs.stl $(OUT)/stairs.mcap --tau 2mm --plot $(OUT)/stairs_overlay.png \
-		| tee $(OUT)/stairs_evaluation.txt
+		> $(OUT)/stairs_evaluation.txt
 	$(BIN)/hapticli evaluate $(OUT)/stairs_no_normals.stl $(OUT)/stairs.mcap --tau 2mm \
 		--plot $(OUT)/stairs_no_normals_overlay.png > $(OUT)/stairs_no_normals_evaluation.txt
 	@echo
-	@echo "demo outputs in $(OUT)/:"
-	@echo "  stairs.mcap                  simulated session (open it in Foxglove; hapticli info $(OUT)/stairs.mcap)"
-	@echo "  stairs_contacts.ply          detected oriented contacts; stairs_signals.png: the detector's channels"
-	@echo "  stairs.stl, stairs_no_normals.stl   GPIS with and without normals; *_contour.png: the profiles"
-	@echo "  stairs_evaluation.txt, stairs_no_normals_evaluation.txt, *_overlay.png: scored against the truth"
+	@echo "The demo's outputs are in $(OUT)/ (a simulated session of the 'stairs' object, 15 touches):"
+	@echo "  stairs.mcap                  the session (Foxglove opens it)"
+	@echo "  stairs_contacts.ply          the 15 detected contacts; stairs_signals.png: the detector's channels"
+	@echo "  stairs.stl                   the GPIS mesh with normals; stairs_contour.png: its profile over the true one"
+	@echo "  stairs_no_normals.stl        positions only (the paper's baseline); stairs_no_normals_contour.png"
+	@echo "  *_evaluation.txt, *_overlay.png   both meshes scored against the true shape"
+	@awk '/^profile y=0 Chamfer-L1/ { mm[FILENAME] = $$4 * 1000 } END { \
+		printf "profile Chamfer-L1 in the arm'"'"'s plane: %.2f mm with normals, %.2f mm without\n", \
+		mm["$(OUT)/stairs_evaluation.txt"], mm["$(OUT)/stairs_no_normals_evaluation.txt"] }' \
+		$(OUT)/stairs_evaluation.txt $(OUT)/stairs_no_normals_evaluation.txt
+	@echo
+	@echo "Next (the commands are in $(BIN)/; or run 'source $(BIN)/activate' once and drop the '$(BIN)/'):"
+	@echo "  $(BIN)/hapticli info $(OUT)/stairs.mcap"
+	@echo "  $(BIN)/hapticli evaluate $(OUT)/stairs.stl $(OUT)/stairs.mcap --json"
+	@echo "  $(BIN)/hapticli record --sim halfpipe -o $(OUT)/halfpipe.mcap"
+	@echo "  $(BIN)/hapticli --help"
 
 ## test: install with the test extras, lint, then run the whole suite
 test: $(VENV)/.installed
