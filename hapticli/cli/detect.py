@@ -8,7 +8,7 @@ import math
 import click
 
 from hapticli.cli.common import handle_errors, progress
-from hapticli.cli.options import FiniteFloat, InputFile, file_metavar
+from hapticli.cli.options import InputFile, file_metavar
 from hapticli.cli.recording import recording_choice, recording_options
 from hapticli.io.outputs import CONTACT_SUFFIXES, FIGURE_SUFFIXES, Output, check_outputs
 
@@ -41,11 +41,11 @@ def _radians(value: float | None) -> float | None:
 @click.option("--break-hold", type=float, metavar="S", help="Release must last this long (default 0.03 s).")
 @click.option(
     "--min-confidence",
-    type=FiniteFloat(0.0, 1.0),
+    type=float,
     metavar="C",
     default=0.0,
     show_default=True,
-    help="Drop contacts below this confidence.",
+    help="Drop contacts below this confidence (0..1).",
 )
 @click.option(
     "--plot",
