@@ -246,3 +246,11 @@ def test_every_file_read_refuses_stdin_where_it_cannot_be_a_stream() -> None:
             elif isinstance(param.type, click.Path):
                 assert (name, flag) in OUTPUTS | {("export", "--contacts")}, (name, flag)
     assert {("detect", "session"), ("evaluate", "mesh"), ("record", "--plan"), ("study", "study_file")} <= set(readers)
+
+
+def test_info_checks_require_before_writing_the_reference(tmp_path: Path) -> None:
+    reference = tmp_path / "ref.stl"
+    result = run("info", SAMPLE / "stairs.mcap", "--reference", reference, "--require", "imu,bogus")
+    assert result.exit_code == 2
+    assert "--require" in error_line(result)
+    assert not reference.exists()

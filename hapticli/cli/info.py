@@ -80,6 +80,10 @@ def info(session: Path, as_json: bool, require: str, reference_out: Path | None)
     from hapticli.session.summary import summarize
 
     check_outputs([Output("--reference", reference_out, (".stl",))], [session])
+    parts = [p.strip() for p in require.split(",") if p.strip()]
+    unknown = [p for p in parts if p not in PARTS]
+    if unknown:
+        raise InputError(f"--require: unknown parts {unknown}; choose from {', '.join(PARTS)}")
     summary = summarize(session)
     if reference_out is not None:
         data = read_reference_mesh(session)
@@ -87,10 +91,6 @@ def info(session: Path, as_json: bool, require: str, reference_out: Path | None)
             raise InputError(f"{session}: the session has no reference.stl attachment")
         with atomic_output(reference_out) as tmp:
             tmp.write_bytes(data)
-    parts = [p.strip() for p in require.split(",") if p.strip()]
-    unknown = [p for p in parts if p not in PARTS]
-    if unknown:
-        raise InputError(f"--require: unknown parts {unknown}; choose from {', '.join(PARTS)}")
     if parts:
         load_session(session, require=parts)
     if as_json:
