@@ -104,7 +104,12 @@ def figure(cells: dict[str, dict], store: Path, obj: str, path: Path, number: in
             ax.plot(line[:, 0], line[:, 1], "-", color="tab:blue", lw=2, zorder=2, label="GPIS")
     for ax in axes[:3]:
         ax.plot(p[:, 0], p[:, 1], "o", color="tab:red", ms=3, zorder=3, label="contacts")
-    axes[0].quiver(p[:, 0], p[:, 1], n[:, 0], n[:, 1], color="tab:red", angles="xy", width=0.005, zorder=3)
+    d = 0.08 * float(np.ptp(p, axis=0).max()) * n  # arrows 8 % of the contacts' extent, in data units
+    axes[0].quiver(
+        p[:, 0], p[:, 1], d[:, 0], d[:, 1], color="tab:red", angles="xy", scale_units="xy", scale=1, width=0.005
+    )
+    axes[0].update_datalim(p + d)  # the panels share limits that hold every arrow tip
+    axes[0].autoscale_view()
     axes[0].set_ylabel("z [mm]")
     arrow = plt.Line2D([], [], color="tab:red", marker=r"$\rightarrow$", ms=12, ls="none", label="measured normals")
     labelled = {label: h for ax in axes for h, label in zip(*ax.get_legend_handles_labels(), strict=True)}
