@@ -220,6 +220,8 @@ OUTPUTS = {
     ("record", "--output"),
     ("detect", "--output"),
     ("detect", "--plot"),
+    ("reconstruct", "--output"),
+    ("reconstruct", "--contour"),
     ("evaluate", "--plot"),
     ("evaluate", "--error-mesh"),
     ("info", "--reference"),
@@ -246,6 +248,14 @@ def test_every_file_read_refuses_stdin_where_it_cannot_be_a_stream() -> None:
             elif isinstance(param.type, click.Path):
                 assert (name, flag) in OUTPUTS | {("export", "--contacts")}, (name, flag)
     assert {("detect", "session"), ("evaluate", "mesh"), ("record", "--plan"), ("study", "study_file")} <= set(readers)
+
+
+def test_file_options_complete_file_names(tmp_path: Path) -> None:
+    """Shell completion offers files for every path option, the outputs too."""
+    for name, command in commands().items():
+        for param in command.params:
+            if isinstance(param, click.Option) and param.name in ("output", "plot", "contour_path"):
+                assert isinstance(param.type, click.Path), (name, param.opts)
 
 
 def test_info_checks_require_before_writing_the_reference(tmp_path: Path) -> None:

@@ -24,6 +24,7 @@ def _radians(value: float | None) -> float | None:
 @click.option(
     "-o",
     "--output",
+    type=click.Path(),
     default="-",
     show_default=True,
     metavar=file_metavar("CONTACTS", CONTACT_SUFFIXES, stream=True),

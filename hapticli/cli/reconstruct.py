@@ -61,6 +61,7 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
     "-o",
     "--output",
     required=True,
+    type=click.Path(dir_okay=False),
     metavar=file_metavar("MESH", MESH_SUFFIXES),
     help="Output mesh: .stl (binary), .ply, .obj or .glb; metres, in the contacts' (the robot base's) frame.",
 )
@@ -88,6 +89,7 @@ def dataclass_options(cls: type, names: tuple[str, ...]) -> Callable[[Callable],
 @click.option(
     "--contour",
     "contour_path",
+    type=click.Path(dir_okay=False),
     metavar=file_metavar("FIG", FIGURE_SUFFIXES),
     help="Draw the planar contour, contacts and normals.",
 )
