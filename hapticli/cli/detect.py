@@ -8,11 +8,9 @@ import math
 import click
 
 from hapticli.cli.common import handle_errors, progress
+from hapticli.cli.options import InputFile, file_metavar
 from hapticli.cli.recording import recording_choice, recording_options
-from hapticli.detection.batch import detect_session
-from hapticli.io.contacts import write_contacts
 from hapticli.io.outputs import CONTACT_SUFFIXES, FIGURE_SUFFIXES, Output, check_outputs
-from hapticli.session.reader import load_session
 
 log = logging.getLogger(__name__)
 
@@ -22,12 +20,14 @@ def _radians(value: float | None) -> float | None:
 
 
 @click.command("detect")
-@click.argument("session", type=click.Path())
+@click.argument("session", type=InputFile("a recording"))
 @click.option(
     "-o",
     "--output",
+    type=click.Path(),
     default="-",
     show_default=True,
+    metavar=file_metavar("CONTACTS", CONTACT_SUFFIXES, stream=True),
     help="Contacts file: .ply (x y z nx ny nz t confidence), .csv, or - for CSV on stdout.",
 )
 @click.option(
@@ -41,13 +41,18 @@ def _radians(value: float | None) -> float | None:
 @click.option("--min-duration", type=float, metavar="S", help="Shortest real contact (default 0.08 s).")
 @click.option("--break-hold", type=float, metavar="S", help="Release must last this long (default 0.03 s).")
 @click.option(
-    "--min-confidence", type=float, default=0.0, show_default=True, help="Drop contacts below this confidence (0..1)."
+    "--min-confidence",
+    type=float,
+    metavar="C",
+    default=0.0,
+    show_default=True,
+    help="Drop contacts below this confidence (0..1).",
 )
 @click.option(
     "--plot",
     "plot_path",
     type=click.Path(),
-    metavar="FIG.png",
+    metavar=file_metavar("FIG", FIGURE_SUFFIXES),
     help="Also draw both channels with the make/break instants (paper Fig. 6).",
 )
 @recording_options
@@ -72,6 +77,10 @@ def cmd(
     SESSION: a hapticli session, or any recording with a sensor_msgs/Imu and sensor_msgs/JointState (MCAP,
     a ROS 2 bag directory or its .db3, a ROS 1 .bag); give --arm for one without hapticli's metadata.
     """
+    from hapticli.detection.batch import detect_session
+    from hapticli.io.contacts import write_contacts
+    from hapticli.session.reader import load_session
+
     check_outputs(
         [Output("-o", output, CONTACT_SUFFIXES, stream=True), Output("--plot", plot_path, FIGURE_SUFFIXES)],
         [session, arm_name],
@@ -99,4 +108,4 @@ def cmd(
 
         truth = s.ground_truth.t_make if s.ground_truth is not None else None
         plot_detection(detection, plot_path, truth)
-    progress(f"{len(contacts)} contact(s) from {session}" + ("" if output == "-" else f" -> {output}"))
+    progress(f"{session}: {len(contacts)} contact(s)" + ("" if output == "-" else f" -> {output}"))

@@ -4,32 +4,34 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
-import numpy as np
-import trimesh
 
 from hapticli.cli.common import handle_errors, log, progress
-from hapticli.cli.options import Plane
-from hapticli.config.values import parse_fraction, parse_length
+from hapticli.cli.options import InputFile, Length, Plane, file_metavar
+from hapticli.config.values import parse_fraction
 from hapticli.errors import InputError
-from hapticli.evaluation.error_mesh import COLORMAP, coloured_error_mesh, vertex_distances
-from hapticli.evaluation.evaluate import check_transform, evaluate_meshes, place_reference
-from hapticli.evaluation.reference import Reference, load_reference
-from hapticli.evaluation.report import format_table
-from hapticli.evaluation.result import EvaluationResult, EvaluationSettings
-from hapticli.evaluation.support import AxisPlane, SupportPlane
-from hapticli.io.atomic import atomic_output
-from hapticli.io.mesh_writer import save_mesh
-from hapticli.io.meshes import load_mesh
 from hapticli.io.outputs import FIGURE_SUFFIXES, Output, check_outputs
-from hapticli.meshing.surface import HalfSpace
+
+if TYPE_CHECKING:  # the evaluation and its numerical stack are imported when the command runs
+    import numpy as np
+    import trimesh
+
+    from hapticli.evaluation.reference import Reference
+    from hapticli.evaluation.result import EvaluationResult
+    from hapticli.evaluation.support import AxisPlane
+    from hapticli.meshing.surface import HalfSpace
 
 ERROR_MESH_SUFFIXES = (".ply",)  # STL cannot hold colours
 
 
 def parse_transform(text: str) -> np.ndarray:
     """A 4x4 from a .npy or whitespace text file, or from 16 comma-separated numbers (row-major)."""
+    import numpy as np
+
+    from hapticli.evaluation.evaluate import check_transform
+
     path = Path(text)
     if path.is_file():
         try:
@@ -50,20 +52,24 @@ def parse_transform(text: str) -> np.ndarray:
 
 
 @click.command("evaluate")
-@click.argument("mesh", type=click.Path(dir_okay=False, path_type=Path))
-@click.argument("reference", type=click.Path(path_type=Path))
+@click.argument("mesh", type=InputFile("a mesh", dir_okay=False, path_type=Path))
+@click.argument("reference", type=InputFile("a reference", path_type=Path))
 @click.option(
     "--samples",
     type=click.IntRange(min=1),
+    metavar="N",
     default=100_000,
     show_default=True,
     help="Surface samples on each mesh.",
 )
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the surface sampling.")
-@click.option("--tau", "tau_text", help="Absolute F-score threshold: '2mm', '0.5cm', '0.002' (metres).")
+@click.option(
+    "--seed", type=click.IntRange(min=0), metavar="N", default=0, show_default=True, help="Seed of the sampling."
+)
+@click.option("--tau", type=Length(min=0, min_open=True), help="Absolute F-score threshold (default: --tau-relative).")
 @click.option(
     "--tau-relative",
     "tau_rel_text",
+    metavar="FRACTION",
     default="1%",
     show_default=True,
     help="F-score threshold as a fraction of the reference's longest side.",
@@ -76,7 +82,8 @@ def parse_transform(text: str) -> np.ndarray:
 )
 @click.option(
     "--support-band",
-    "band_text",
+    "band",
+    type=Length(min=0),
     default="1mm",
     show_default=True,
     help="Thickness above the support plane that also counts as untouchable.",
@@ -84,6 +91,7 @@ def parse_transform(text: str) -> np.ndarray:
 @click.option(
     "--reference-transform",
     "transform_text",
+    metavar="T.npy|T.txt|16 NUMBERS",
     help="4x4 reference -> mesh frame: a .npy/.txt file or 16 comma-separated numbers.",
 )
 @click.option(
@@ -93,10 +101,13 @@ def parse_transform(text: str) -> np.ndarray:
     help="Section plane for 2-D profile metrics, e.g. 'y=0' (default for a planar session: the arm's).",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
-@click.option("--plot", type=click.Path(path_type=Path), help="Overlay figure (.png, .svg or .pdf).")
+@click.option(
+    "--plot", type=click.Path(path_type=Path), metavar=file_metavar("FIG", FIGURE_SUFFIXES), help="Overlay figure."
+)
 @click.option(
     "--error-mesh",
     type=click.Path(path_type=Path),
+    metavar=file_metavar("ERRORS", ERROR_MESH_SUFFIXES),
     help="PLY of MESH coloured by distance to the reference (and a 'distance' vertex property).",
 )
 @handle_errors
@@ -105,10 +116,10 @@ def cmd(
     reference: Path,
     samples: int,
     seed: int,
-    tau_text: str | None,
+    tau: float | None,
     tau_rel_text: str,
     support_plane: HalfSpace | None,
-    band_text: str,
+    band: float,
     transform_text: str | None,
     section_plane: HalfSpace | None,
     as_json: bool,
@@ -120,12 +131,13 @@ def cmd(
     Chamfer-L1/L2, normal consistency and IoU as Occupancy Networks define them, F-score, sample-based
     Hausdorff, and 2-D profile metrics in --plane. Distances are in mesh units (metres by convention).
     """
-    tau = parse_length(tau_text, "--tau") if tau_text is not None else None
-    if tau is not None and tau <= 0:
-        raise InputError(f"--tau: {tau_text!r} must be positive")
-    band = parse_length(band_text, "--support-band")
-    if band < 0:
-        raise InputError(f"--support-band: {band_text!r} must not be negative")
+    from hapticli.evaluation.evaluate import evaluate_meshes, place_reference
+    from hapticli.evaluation.reference import load_reference
+    from hapticli.evaluation.report import format_table
+    from hapticli.evaluation.result import EvaluationSettings
+    from hapticli.evaluation.support import AxisPlane, SupportPlane
+    from hapticli.io.meshes import load_mesh
+
     tau_relative = parse_fraction(tau_rel_text, "--tau-relative")
     transform = parse_transform(transform_text) if transform_text is not None else None
     plane = AxisPlane.from_half_space(section_plane) if section_plane is not None else None
@@ -136,7 +148,7 @@ def cmd(
 
     reconstruction = load_mesh(mesh)
     ref = load_reference(reference)
-    support_plane, plane = _session_defaults(ref, support_plane, plane)
+    support_plane, plane = _session_defaults(ref, reference, support_plane, plane)
     settings = EvaluationSettings(
         samples=samples,
         seed=seed,
@@ -146,7 +158,7 @@ def cmd(
         reference_transform=transform,
         plane=plane,
     )
-    progress(f"evaluating {mesh} against {reference} ({samples} samples each)")
+    progress(f"{mesh}: evaluating against {reference} ({samples} samples each)")
     result = evaluate_meshes(reconstruction, ref.mesh, settings, names=(str(mesh), str(reference)))
     for warning in result.warnings:
         log.warning(warning)
@@ -155,15 +167,15 @@ def cmd(
 
 
 def _session_defaults(
-    ref: Reference, support_plane: HalfSpace | None, plane: AxisPlane | None
+    ref: Reference, reference: Path, support_plane: HalfSpace | None, plane: AxisPlane | None
 ) -> tuple[HalfSpace | None, AxisPlane | None]:
     """The support and profile planes not given: a session's table and its planar arm's plane."""
     if ref.table is not None and support_plane is None:
         support_plane = ref.table
-        progress("support plane z=0: the session's table (give --support-plane to override)")
+        progress(f"{reference}: support plane z=0, the session's table (give --support-plane to override)")
     if plane is None and ref.arm_plane is not None:
         plane = ref.arm_plane
-        progress(f"profile plane {plane}: the session's planar arm (give --plane to override)")
+        progress(f"{reference}: profile plane {plane}, the session's planar arm (give --plane to override)")
     return support_plane, plane
 
 
@@ -175,14 +187,18 @@ def _write_figures(
     error_mesh: Path | None,
 ) -> None:
     """The overlay figure and the error-coloured mesh, when asked for."""
+    from hapticli.evaluation.error_mesh import COLORMAP, coloured_error_mesh, vertex_distances
+    from hapticli.io.atomic import atomic_output
+    from hapticli.io.mesh_writer import save_mesh
+
     if plot is not None:
         from hapticli.plots.overlay import plot_overlay  # matplotlib only when a figure is asked for
 
         with atomic_output(plot) as tmp:
             plot_overlay(reconstruction, placed, result, tmp, plot.suffix.lower()[1:])
-        progress(f"overlay figure: {plot}")
+        progress(f"{plot}: overlay figure")
     if error_mesh is not None:
         distances = vertex_distances(reconstruction, placed)
         coloured, top = coloured_error_mesh(reconstruction, distances)
         save_mesh(error_mesh, coloured, {"distance": distances})
-        progress(f"error mesh: {error_mesh} ({COLORMAP} colours 0 .. {top:.4g}, vertex property 'distance')")
+        progress(f"{error_mesh}: error mesh ({COLORMAP} colours 0 .. {top:.4g}, vertex property 'distance')")

@@ -5,16 +5,19 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from hapticli.cli.common import handle_errors
+from hapticli.cli.options import InputFile
 from hapticli.errors import InputError
 from hapticli.io.atomic import atomic_output
 from hapticli.io.outputs import Output, check_outputs
-from hapticli.session.reader import load_session, read_reference_mesh
 from hapticli.session.schema import PARTS
-from hapticli.session.summary import SessionSummary, summarize
+
+if TYPE_CHECKING:
+    from hapticli.session.summary import SessionSummary
 
 LONG_VALUE = 60  # metadata values longer than this (arm TOML text) are shown by their size only
 
@@ -54,7 +57,7 @@ def _print_summary(s: SessionSummary) -> None:
 
 
 @click.command("info")
-@click.argument("session", type=click.Path(path_type=Path))
+@click.argument("session", type=InputFile("a recording", path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (full metadata values).")
 @click.option(
     "--require",
@@ -66,13 +69,21 @@ def _print_summary(s: SessionSummary) -> None:
     "--reference",
     "reference_out",
     type=click.Path(path_type=Path),
+    metavar="REFERENCE.stl",
     help="Also write the session's reference mesh (its reference.stl attachment) to this STL file.",
 )
 @handle_errors
 def info(session: Path, as_json: bool, require: str, reference_out: Path | None) -> None:
     """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION (a hapticli
     session, any MCAP file, a ROS 2 bag directory or .db3, a ROS 1 .bag)."""
+    from hapticli.session.reader import load_session, read_reference_mesh
+    from hapticli.session.summary import summarize
+
     check_outputs([Output("--reference", reference_out, (".stl",))], [session])
+    parts = [p.strip() for p in require.split(",") if p.strip()]
+    unknown = [p for p in parts if p not in PARTS]
+    if unknown:
+        raise InputError(f"--require: unknown parts {unknown}; choose from {', '.join(PARTS)}")
     summary = summarize(session)
     if reference_out is not None:
         data = read_reference_mesh(session)
@@ -80,10 +91,6 @@ def info(session: Path, as_json: bool, require: str, reference_out: Path | None)
             raise InputError(f"{session}: the session has no reference.stl attachment")
         with atomic_output(reference_out) as tmp:
             tmp.write_bytes(data)
-    parts = [p.strip() for p in require.split(",") if p.strip()]
-    unknown = [p for p in parts if p not in PARTS]
-    if unknown:
-        raise InputError(f"--require: unknown parts {unknown}; choose from {', '.join(PARTS)}")
     if parts:
         load_session(session, require=parts)
     if as_json:

@@ -5,19 +5,20 @@ from __future__ import annotations
 import dataclasses
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
-from hapticli.cli.common import handle_errors, progress
-from hapticli.cli.options import FiniteFloat
-from hapticli.config.arm import SHIPPED_ARMS, ArmConfig, load_arm
+from hapticli.cli.common import handle_errors, progress_for, signal_exit_code
+from hapticli.cli.options import FiniteFloat, InputFile, file_metavar
 from hapticli.errors import InputError
 from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_new_file, check_outputs
-from hapticli.record.benches import record_session
-from hapticli.record.plan import DEFAULT_APPROACH_SPEED, Plan, load_plan
 from hapticli.record.settings import RecordSummary
-from hapticli.record.spread import DEFAULT_CONTACTS, STANDOFF, spread_rays
 from hapticli.record.stopping import StopRequest, stop_on_signals
+
+if TYPE_CHECKING:  # the recorder and its numerical stack are imported when a recording starts
+    from hapticli.config.arm import ArmConfig
+    from hapticli.record.plan import Plan
 
 
 def _plan(
@@ -29,6 +30,9 @@ def _plan(
     seed: int,
     speed: float,
 ) -> Plan:
+    from hapticli.record.plan import load_plan
+    from hapticli.record.spread import STANDOFF, spread_rays
+
     if plan_path is not None and contacts is not None:
         raise InputError("give either --plan or --contacts, not both")
     if plan_path is not None:
@@ -53,7 +57,7 @@ def _finish(output: str, summary: RecordSummary) -> None:
         raise summary.fault
     if summary.stopped:
         click.echo(f"error: stopped by {summary.stopped}; {output} holds everything recorded until then", err=True)
-        sys.exit(130)
+        sys.exit(signal_exit_code(summary.stopped))
 
 
 @click.command("record")
@@ -62,7 +66,8 @@ def _finish(output: str, summary: RecordSummary) -> None:
     "--output",
     required=True,
     type=click.Path(),
-    help="Session file to write (MCAP, ROS 2 profile).",
+    metavar=file_metavar("SESSION", SESSION_SUFFIXES),
+    help="Session file to write (MCAP, ROS 2 profile); not '-': a session is written in place as it is recorded.",
 )
 @click.option(
     "--sim",
@@ -78,21 +83,34 @@ def _finish(output: str, summary: RecordSummary) -> None:
     metavar="planar4|arm6|ARM.toml",
     help="Arm file (a shipped arm by name, or a path).",
 )
-@click.option("--plan", "plan_path", type=click.Path(dir_okay=False), help="Plan file: a TOML list of rays.")
+@click.option(
+    "--plan",
+    "plan_path",
+    type=InputFile("a plan", dir_okay=False),
+    metavar="PLAN.toml",
+    help="Plan file: a TOML list of rays.",
+)
 @click.option(
     "--contacts",
     type=int,
+    metavar="N",
     help="Spread this many approach rays over the reachable surface "
     "(simulation default: 15 on stairs, 13 on halfpipe, as in the paper).",
 )
 @click.option(
     "--object",
     "object_stl",
-    type=click.Path(dir_okay=False),
+    type=InputFile("a mesh", dir_okay=False),
+    metavar="OBJECT.stl",
     help="Real arm with --contacts: the object's rough model (STL, metres, in the base frame).",
 )
-@click.option("--sim-config", type=click.Path(dir_okay=False), help="Simulation parameters (TOML).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every simulated noise source.")
+@click.option(
+    "--sim-config",
+    type=InputFile("a sim file", dir_okay=False),
+    metavar="SIM.toml",
+    help="Simulation parameters (TOML).",
+)
+@click.option("--seed", type=int, metavar="N", default=0, show_default=True, help="Seed of every simulated noise.")
 @click.option(
     "--lockstep/--realtime",
     "lockstep",
@@ -106,9 +124,9 @@ def _finish(output: str, summary: RecordSummary) -> None:
     type=FiniteFloat(min=0, min_open=True),
     help="Real-time bench: simulated seconds per wall second (implies --realtime; default: the sim file's).",
 )
-@click.option("--can-interface", help="python-can interface, instead of the arm file's.")
-@click.option("--can-channel", help="CAN channel, instead of the arm file's.")
-@click.option("--port", help="Serial port (any pyserial URL) of the sensor, instead of the arm file's.")
+@click.option("--can-interface", metavar="NAME", help="python-can interface, instead of the arm file's.")
+@click.option("--can-channel", metavar="CHANNEL", help="CAN channel, instead of the arm file's.")
+@click.option("--port", metavar="URL", help="Serial port (any pyserial URL) of the sensor, instead of the arm file's.")
 @click.option("--force", is_flag=True, help="Replace OUTPUT if it exists (once the new session holds a sample).")
 @handle_errors
 def cmd(
@@ -134,6 +152,8 @@ def cmd(
                 hapticli record --sim part.stl --arm arm6 --contacts 100 -o session.mcap
     real arm:   hapticli record --arm my_arm.toml --plan plan.toml -o session.mcap
     """
+    from hapticli.config.arm import SHIPPED_ARMS, load_arm
+
     inputs = [arm_name if arm_name not in SHIPPED_ARMS else None, plan_path, sim_config, sim_object, object_stl]
     check_outputs([Output("-o", output, SESSION_SUFFIXES)], inputs)
     check_new_file(output, replace=force)
@@ -161,6 +181,7 @@ def _record_sim(
     force: bool,
 ) -> None:
     from hapticli.record.benches import record_simulated
+    from hapticli.record.spread import DEFAULT_CONTACTS
     from hapticli.sim.config import load_sim_config
     from hapticli.sim.world import object_in_base
 
@@ -177,12 +198,13 @@ def _record_sim(
     # plan before the bench is up: once the emulated Arduino sends, nothing may keep the reader waiting
     mesh = object_in_base(sim)
     plan = _plan(plan_path, contacts, lambda: mesh, arm, count, seed, sim.approach_speed)
-    progress(
+    report = progress_for(output)
+    report(
         f"record: {len(plan.rays)} rays on the simulated {sim_object} with arm {arm.name} "
         f"({'lock-step' if sim.lockstep else f'time scale {sim.time_scale:g}'}, seed {seed})"
     )
     with stop_on_signals(stop):
-        summary = record_simulated(output, arm, sim, mesh, plan, stop=stop, report=progress, replace=force)
+        summary = record_simulated(output, arm, sim, mesh, plan, stop=stop, report=report, replace=force)
     _finish(output, summary)
 
 
@@ -202,6 +224,8 @@ def _record_real(
     from hapticli.hardware.canopen_bus import CanOpenJointBus
     from hapticli.hardware.clock import WallClock
     from hapticli.hardware.sensor import SerialSensorLink
+    from hapticli.record.benches import record_session
+    from hapticli.record.plan import DEFAULT_APPROACH_SPEED
 
     def rough_model():
         import trimesh
@@ -220,7 +244,8 @@ def _record_real(
     sensor_cfg = dataclasses.replace(arm.sensor, port=port or arm.sensor.port)
     arm = dataclasses.replace(arm, bus=bus, sensor=sensor_cfg)
     clock = WallClock()
-    progress(
+    report = progress_for(output)
+    report(
         f"record: {len(plan.rays)} rays with arm {arm.name} on {bus.interface}:{bus.channel}, sensor {arm.sensor.port}"
     )
     with (
@@ -228,5 +253,5 @@ def _record_real(
         CanOpenJointBus(arm, None, clock) as joints,
         stop_on_signals(stop),
     ):
-        summary = record_session(output, arm, joints, sensor, clock, plan, stop=stop, report=progress, replace=force)
+        summary = record_session(output, arm, joints, sensor, clock, plan, stop=stop, report=report, replace=force)
     _finish(output, summary)

@@ -7,16 +7,18 @@ from pathlib import Path
 
 import click
 
-from hapticli.cli.common import handle_errors, progress
+from hapticli.cli.common import handle_errors, progress_for
+from hapticli.cli.options import InputFile
 
 
 @click.command("study")
-@click.argument("study_file", metavar="STUDY.toml", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("study_file", metavar="STUDY.toml", type=InputFile("a study file", dir_okay=False, path_type=Path))
 @click.option(
     "-o",
     "--output",
     required=True,
     type=click.Path(file_okay=False, path_type=Path),
+    metavar="DIR",
     help="Folder for rows.csv, rows.jsonl, summary.md, summary.csv and the figure.",
 )
 @click.option(
@@ -33,6 +35,7 @@ from hapticli.cli.common import handle_errors, progress
 @click.option(
     "--workers",
     type=click.IntRange(min=1),
+    metavar="N",
     help="Local cluster: worker processes of one thread each (default: one per core).",
 )
 @handle_errors
@@ -54,16 +57,17 @@ def cmd(study_file: Path, output: Path, store: str | None, scheduler: str | None
     if scheduler is not None and workers is not None:
         raise InputError("--workers sizes the local cluster: a --scheduler has its own workers")
     study = load_study(study_file)
+    report = progress_for(study_file)
     if scheduler is not None and store is None:
-        progress(f"study: the store is {output / 'store'}: every worker of {scheduler} must see this path")
-    run = run_study(study, Store(store or str(output / "store")), scheduler, workers, progress)
+        report(f"study: the store is {output / 'store'}: every worker of {scheduler} must see this path")
+    run = run_study(study, Store(store or str(output / "store")), scheduler, workers, report)
     rows = study_rows(run)
     written = write_rows(rows, output) + write_summary(rows, study.metrics, output)
     figure = output / "error_vs_contacts.png"
     plot_error_vs_contacts(rows, study.plot_metric, figure)
     click.echo(summary_markdown(rows, study.metrics), nl=False)
     failed = sum(r["status"] != "ok" for r in rows)
-    progress(
+    report(
         f"study {study.name}: {len(rows) - failed}/{len(rows)} cells in {run.seconds:.0f} s "
         f"({run.cached} from the store); {', '.join(p.name for p in [*written, figure])} in {output}/"
     )
