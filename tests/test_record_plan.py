@@ -17,7 +17,8 @@ from hapticli.kinematics.chain import forward
 from hapticli.kinematics.spring import pad_pose
 from hapticli.record.path import MAX_JOINT_STEP, solve_ray
 from hapticli.record.plan import DEFAULT_APPROACH_SPEED, SAFE_MARGIN, load_plan, parse_plan
-from hapticli.record.spread import APPROACH_TILT, DEFAULT_CONTACTS, STANDOFF, spread_rays
+from hapticli.record.reach import APPROACH_TILT, STANDOFF
+from hapticli.record.spread import DEFAULT_CONTACTS, spread_rays
 from hapticli.record.travel import plan_travel
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.objects import load_stl, place_on_table

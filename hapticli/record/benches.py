@@ -26,9 +26,9 @@ from hapticli.hardware.joints import JointBus
 from hapticli.hardware.sensor import SensorLink
 from hapticli.record.plan import Plan
 from hapticli.record.rays import RaySource
+from hapticli.record.reach import STANDOFF
 from hapticli.record.recorder import Recorder
 from hapticli.record.settings import RecordSettings, RecordSummary
-from hapticli.record.spread import STANDOFF
 from hapticli.record.stopping import StopRequest
 from hapticli.record.streams import TruthSource
 from hapticli.session.writer import SessionWriter

@@ -21,27 +21,24 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import InputError
-from hapticli.kinematics.chain import Unreachable
-from hapticli.record.path import pad_pose_ik, tip_for_pad
 from hapticli.record.plan import DEFAULT_APPROACH_SPEED, ApproachRay, Plan
+from hapticli.record.reach import (
+    MAX_DOWNWARD,
+    OVERSHOOT,
+    STANDOFF,
+    TABLE_MARGIN,
+    Reach,
+    approach_directions,
+)
 
-STANDOFF = 0.03  # m from the start of a ray to the surface it aims at
-OVERSHOOT = 0.02  # m of travel beyond the expected surface before the move counts as a miss
-TABLE_MARGIN = 0.012  # m: lowest contact height, so that the finger stays clear of the table
 CREASE_RADIUS = 0.008  # m: no rays this close to an edge (normals turning by more than CREASE_ANGLE)
 CREASE_ANGLE = np.radians(25.0)
 NORMAL_WEIGHT = 0.03  # m per rad of normal difference in the spreading metric
-MAX_DOWNWARD = -0.2  # smallest normal z: faces that look down (undersides) cannot be approached from above
 UNREACHABLE_RADIUS = 0.015  # m (in the spreading metric) around an unreachable candidate not tried
 FINGER_RADIUS = 0.012  # m around the finger's axis (pad board, spring) that must be clear at a ray start
-APPROACH_TILT = np.radians(18.0)  # rays meet the surface this far off its normal (max bend is 40 deg)
-PLANNING_RESTARTS = 1  # IK restarts per reachability test: most candidates that fail are far out of reach
-AZIMUTHS = 6  # tilt directions around a 3-D normal, of which the TRIED most downward ones are tried
-TRIED = 3
 SECTION_SPACING = 0.001  # m between candidates along a planar arm's section
 SURFACE_SAMPLES = 6000  # candidates on a 3-D object's surface
 
@@ -94,22 +91,6 @@ def _drop_unsuitable(mesh: trimesh.Trimesh, p: np.ndarray, n: np.ndarray) -> tup
     return p[clear], n[clear]
 
 
-def _reachable(
-    arm: ArmConfig, ray: ApproachRay, target: np.ndarray, q_home: np.ndarray, reach: float, shoulder: np.ndarray
-) -> bool:
-    """IK at the start, the expected contact and the end of travel (cheap distance test first)."""
-    for pad in (ray.start, ray.point(ray.max_travel)):
-        if np.linalg.norm(tip_for_pad(arm, pad, ray.direction) - shoulder) > reach:
-            return False
-    q = q_home
-    try:
-        for pad in (ray.start, target, ray.point(ray.max_travel)):
-            q = pad_pose_ik(arm, pad, ray.direction, q, restarts=PLANNING_RESTARTS)
-    except Unreachable:
-        return False
-    return True
-
-
 def _clear_at_start(mesh: trimesh.Trimesh, arm: ArmConfig, ray: ApproachRay) -> bool:
     """Whether the finger at the ray's start is clear of the object: lines along its axis and FINGER_RADIUS
     off it, from the pad back over the spring and the last link, meet nothing; nor do vertical lines up
@@ -140,33 +121,16 @@ def _clear_at_start(mesh: trimesh.Trimesh, arm: ArmConfig, ray: ApproachRay) -> 
     return not np.any(distance <= np.array(lengths)[index_ray])
 
 
-def _approach_directions(n: np.ndarray, plane_normal: np.ndarray | None) -> list[np.ndarray]:
-    """Directions APPROACH_TILT off minus the normal (in the arm's plane for a planar arm), the most
-    downward first: a pad meeting the surface at an angle has to tilt to lie flat, which is both what the
-    sensor measures and what the detector's tilt channel sees."""
-    if plane_normal is not None:
-        axes = [plane_normal, -plane_normal]
-    else:
-        u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-        u /= np.linalg.norm(u)
-        w = np.cross(n, u)
-        axes = [np.cos(a) * u + np.sin(a) * w for a in np.linspace(0, 2 * np.pi, AZIMUTHS, endpoint=False)]
-    dirs = [Rotation.from_rotvec(APPROACH_TILT * a).apply(-n) for a in axes]
-    return sorted(dirs, key=lambda d: d[2])[:TRIED]
-
-
 def _first_usable_ray(
     mesh: trimesh.Trimesh,
     arm: ArmConfig,
     p: np.ndarray,
     n: np.ndarray,
     speed: float,
-    q_home: np.ndarray,
-    reach: float,
-    shoulder: np.ndarray,
+    reach: Reach,
 ) -> ApproachRay | None:
     """The first approach direction onto (p, n) whose stand-off line is clear and which the arm reaches."""
-    for d in _approach_directions(n, arm.plane_normal):
+    for d in approach_directions(n, arm.plane_normal):
         start = p - STANDOFF * d
         if start[2] < TABLE_MARGIN:
             continue
@@ -174,15 +138,9 @@ def _first_usable_ray(
         if len(hit) == 0 or abs(np.linalg.norm(hit[0] - start) - STANDOFF) > 0.002:
             continue
         ray = ApproachRay(start, d, STANDOFF + OVERSHOOT, speed)
-        if _clear_at_start(mesh, arm, ray) and _reachable(arm, ray, p, q_home, reach, shoulder):
+        if _clear_at_start(mesh, arm, ray) and reach.reaches(ray, p):
             return ray
     return None
-
-
-def _arm_reach(arm: ArmConfig) -> tuple[np.ndarray, float]:
-    """The first joint's position and an upper bound of the tip's distance from it."""
-    lengths = [np.linalg.norm(j.origin_xyz) for j in arm.joints[1:]] + [np.linalg.norm(arm.tip_xyz)]
-    return arm.joints[0].origin_xyz, float(sum(lengths))
 
 
 def _order_for_travel(rays: list[ApproachRay]) -> list[ApproachRay]:
@@ -217,8 +175,7 @@ def spread_rays(
     else:
         p, n = _surface_candidates(mesh, seed)
     p, n = _drop_unsuitable(mesh, p, n)
-    shoulder, reach = _arm_reach(arm)
-    q_home = 0.5 * (arm.lower + arm.upper)
+    reach = Reach(arm)
     chosen: list[ApproachRay] = []
     alive = np.ones(len(p), dtype=bool)
     dist = np.full(len(p), np.inf)
@@ -226,7 +183,7 @@ def spread_rays(
     while len(p) and len(chosen) < count and alive.any():
         alive[i] = False
         d = np.linalg.norm(p - p[i], axis=1) + NORMAL_WEIGHT * np.arccos(np.clip(n @ n[i], -1, 1))
-        ray = _first_usable_ray(mesh, arm, p[i], n[i], approach_speed, q_home, reach, shoulder)
+        ray = _first_usable_ray(mesh, arm, p[i], n[i], approach_speed, reach)
         if ray is not None:
             chosen.append(ray)
             dist = np.minimum(dist, d)

@@ -73,7 +73,8 @@ def _source(store: Store, source: Source | None) -> Iterator[str | None]:
 def bench_inputs(task: SessionTask, store: Store) -> tuple[ArmConfig, Any, Any, Plan]:
     """The arm, sim configuration, object mesh and plan of `hapticli record --sim OBJECT --arm ARM
     [--sim-config F] --seed S --contacts N | --plan P` (the lock-step bench)."""
-    from hapticli.record.spread import STANDOFF, spread_rays
+    from hapticli.record.reach import STANDOFF
+    from hapticli.record.spread import spread_rays
     from hapticli.sim.config import load_sim_config
     from hapticli.sim.world import object_in_base
 

@@ -26,8 +26,8 @@ from hapticli.config.arm import ArmConfig, load_arm
 from hapticli.detection.events import ContactEvent, EventKind
 from hapticli.record.benches import record_simulated
 from hapticli.record.plan import ApproachRay, Plan
+from hapticli.record.reach import OVERSHOOT, STANDOFF
 from hapticli.record.settings import RecordSummary
-from hapticli.record.spread import OVERSHOOT, STANDOFF
 from hapticli.samples import ImuSample, JointSample
 from hapticli.session.reader import Session, load_session
 from hapticli.sim.bench import SimulatedBench
