@@ -69,6 +69,9 @@ class ChannelSample:
     joint_speed: float  # rad/s
     in_contact: bool  # after this sample
     events: tuple[ContactEvent, ...]  # what this sample caused
+    R_tip: np.ndarray  # (3, 3) the fingertip's orientation (base frame) from the joints at the sample's time
+    p_tip: np.ndarray  # (3,) m, the fingertip's position
+    R_sensor: np.ndarray  # (3, 3) the sensor's measured orientation in the base frame
 
 
 class JointHistory:
@@ -238,7 +241,9 @@ class StreamingDetector:
         known = arm_motion_known(tj, t, self._step, self._delay)[0] and tj[-1] >= t[0] + self._step
         accel = float(contact_acceleration(s.linear_acceleration, R_sensor, a_arm)[0]) if known else 0.0
         events = self._emit(self._machine.update(t[0], accel, tilt, speed))
-        self.last = ChannelSample(t[0], accel, tilt, speed, self._machine.in_contact, tuple(events))
+        in_contact = self._machine.in_contact
+        pose = (poses.R_tip[0], poses.p_tip[0], R_sensor[0])
+        self.last = ChannelSample(t[0], accel, tilt, speed, in_contact, tuple(events), *pose)
         if self.on_sample is not None:
             self.on_sample(self.last)
         return events
