@@ -61,8 +61,9 @@ class Plan:
     def planned(self) -> int:
         return len(self.rays)
 
-    def next_ray(self, outcomes: Sequence[object]) -> ApproachRay | None:
-        """The rays in order, one per outcome so far (a fixed plan does not look at what they found)."""
+    def next_ray(self, outcomes: Sequence[object], events: object = None) -> ApproachRay | None:
+        """The rays in order, one per outcome so far (a fixed plan does not look at what they found, and
+        has no decisions to record in `events`)."""
         return self.rays[len(outcomes)] if len(outcomes) < len(self.rays) else None
 
     def travel_height(self) -> float:

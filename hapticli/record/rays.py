@@ -9,14 +9,17 @@ detector confirms contacts (otherwise the approach goes on: an impact without co
 along the ray. Reaching the ray's maximum travel without contact is a miss.
 
 RayRunner.run_ray is all a planner needs: a fixed Plan hands its rays in order (Recorder.run), an
-exploring planner chooses each next ray from the outcomes so far (RaySource.next_ray).
+exploring planner chooses each next ray from the outcomes so far (RaySource.next_ray), and writes why into
+the session through the event sink it is handed with them. A contact's outcome carries the point and
+normal the tool estimates from it (kinematics.spring.contact_estimate, as `detect` does: the fingertip at
+the make, the spring bent as the sensor's settled orientation says), so a planner needs no other channel.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any, Protocol
@@ -27,7 +30,7 @@ from hapticli.config.arm import ArmConfig
 from hapticli.detection.streaming import ChannelSample
 from hapticli.errors import HardwareError
 from hapticli.kinematics.chain import Unreachable, forward
-from hapticli.kinematics.spring import pad_pose
+from hapticli.kinematics.spring import contact_estimate, pad_pose
 from hapticli.record.events import channels_fields, channels_text
 from hapticli.record.motion import Motion, Stopped
 from hapticli.record.path import MAX_JOINT_STEP, JointPath, RayPath, solve_ray
@@ -60,6 +63,8 @@ class RayOutcome:
     make_time: float = math.nan  # a contact: the detector's make time (s, session clock)
     make_sample: ChannelSample | None = None  # a contact: the detector's channels that decided the make
     reason: str = ""  # unreachable: why
+    point: np.ndarray | None = None  # a contact: (3,) m, the contact point the tool estimates
+    normal: np.ndarray | None = None  # a contact: (3,) unit, the outward surface normal it estimates
 
     def fields(self) -> dict[str, Any]:
         """The outcome as event fields (hapticli.record.events)."""
@@ -69,12 +74,17 @@ class RayOutcome:
         fields |= {"travelled": self.travelled, "pad_position": self.pad_position, "pad_rotation": self.pad_rotation}
         if math.isfinite(self.make_time):
             fields |= {"t_make": self.make_time, **channels_fields(self.make_sample)}
+        if self.point is not None:
+            fields |= {"point": self.point, "normal": self.normal}
         return fields
 
     def free_segment(self) -> tuple[np.ndarray, np.ndarray]:
         """(start, end), each (3,): the part of the ray the pad crossed in free air (up to where it stopped;
         nothing for an unreachable ray)."""
         return self.ray.start, self.ray.point(self.travelled)
+
+
+EventSink = Callable[..., None]  # (kind, text, t=None, **fields): writes an event into the session
 
 
 class RaySource(Protocol):
@@ -89,8 +99,9 @@ class RaySource(Protocol):
     def travel_height(self) -> float:
         """The height (m) over the table of the travel between rays."""
 
-    def next_ray(self, outcomes: Sequence[RayOutcome]) -> ApproachRay | None:
-        """The next ray given every outcome so far, or None: done."""
+    def next_ray(self, outcomes: Sequence[RayOutcome], events: EventSink) -> ApproachRay | None:
+        """The next ray given every outcome so far, or None: done; `events` records the source's own
+        decisions (why this ray, why it stops) in the session."""
 
 
 class RayRunner:
@@ -193,7 +204,10 @@ class RayRunner:
             confirmed = motion.dwell()
             R_pad, pad, travelled = self._pad(ray)
             if confirmed:
-                outcome = RayOutcome(Outcome.CONTACT, ray, i, travelled, R_pad, pad, t_make, channels)
+                point, normal = self._surface(channels)
+                outcome = RayOutcome(
+                    Outcome.CONTACT, ray, i, travelled, R_pad, pad, t_make, channels, point=point, normal=normal
+                )
                 text = (
                     f"ray {i}: contact made{channels_text(channels)} after {travelled * 1000:.1f} mm; "
                     f"pad (unbent) at {np.round(pad, 4).tolist()} m"
@@ -207,6 +221,14 @@ class RayRunner:
             index = int(np.argmin(np.linalg.norm(path.q - motion.position(), axis=1)))
         R_pad, pad, travelled = self._pad(ray)
         return RayOutcome(Outcome.MISS, ray, i, travelled, R_pad, pad)
+
+    def _surface(self, make: ChannelSample | None) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The contact point and normal from the fingertip at the make and the settled sensor now."""
+        settled = self.streams.latest
+        if make is None or settled is None:
+            return None, None
+        point, normal, _ = contact_estimate(self.arm.sensor, make.R_tip, make.p_tip, settled.R_sensor)
+        return point, normal
 
     def _pad(self, ray: ApproachRay) -> tuple[np.ndarray, np.ndarray, float]:
         """The unbent pad's rotation (3, 3) and centre (3,) where the arm is, and how far along the ray."""

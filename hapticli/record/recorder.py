@@ -78,7 +78,7 @@ class Recorder:
                 self.joints.enable()
                 self._warm_up(motion, streams)
                 outcomes: list[RayOutcome] = []
-                while (ray := rays.next_ray(outcomes)) is not None:
+                while (ray := rays.next_ray(outcomes, events)) is not None:
                     outcomes.append(runner.run_ray(ray))
                     _count(summary, outcomes[-1].kind)
                     refresh()
