@@ -11,12 +11,16 @@ import click
 from hapticli.cli.common import handle_errors, progress
 from hapticli.cli.options import FiniteFloat
 from hapticli.config.arm import SHIPPED_ARMS, ArmConfig, load_arm
+from hapticli.config.values import parse_length
 from hapticli.errors import InputError
 from hapticli.io.outputs import SESSION_SUFFIXES, Output, check_new_file, check_outputs
 from hapticli.record.benches import record_session
+from hapticli.record.explore import ExplorePlanner, Region
 from hapticli.record.plan import DEFAULT_APPROACH_SPEED, Plan, load_plan
+from hapticli.record.rays import RaySource
+from hapticli.record.reach import STANDOFF
 from hapticli.record.settings import RecordSummary
-from hapticli.record.spread import DEFAULT_CONTACTS, STANDOFF, spread_rays
+from hapticli.record.spread import DEFAULT_CONTACTS, spread_rays
 from hapticli.record.stopping import StopRequest, stop_on_signals
 
 
@@ -39,9 +43,64 @@ def _plan(
     if mesh_for_spread is None:
         raise InputError(
             "a real arm needs --plan PLAN.toml, or --contacts N with --object STL (a rough "
-            "model of the object in the arm's base frame)"
+            "model of the object in the arm's base frame), or --explore N with --region BOX"
         )
     return spread_rays(mesh_for_spread(), arm, default_count if contacts is None else contacts, seed, speed)
+
+
+@dataclasses.dataclass(frozen=True)
+class RayChoice:
+    """Where the rays come from: a plan file (--plan), a spread over a known object (--contacts), or an
+    exploration (--explore)."""
+
+    plan_path: str | None
+    contacts: int | None
+    exploration: Exploration | None
+
+    def source(self, mesh_for_spread, arm: ArmConfig, default_count: int, seed: int, speed: float) -> RaySource:
+        """The rays: an exploration sees only its region (by default around the simulated object's box)."""
+        if self.exploration is not None:
+            bounds = None if mesh_for_spread is None else mesh_for_spread().bounds
+            return self.exploration.planner(arm, bounds, seed, speed)
+        return _plan(self.plan_path, self.contacts, mesh_for_spread, arm, default_count, seed, speed)
+
+
+@dataclasses.dataclass(frozen=True)
+class Exploration:
+    """--explore N [--region BOX] [--until STD]: what the options ask for, checked."""
+
+    touches: int
+    region: Region | None  # None: with --sim, around the simulated object
+    until: float | None
+
+    @classmethod
+    def from_options(
+        cls, explore: int | None, region: str | None, until: str | None, plan: str | None, contacts: int | None
+    ) -> Exploration | None:
+        if explore is None:
+            if region is not None or until is not None:
+                raise InputError("--region and --until are for --explore N")
+            return None
+        if plan is not None or contacts is not None:
+            raise InputError("--explore chooses its own rays: give it without --plan and --contacts")
+        if explore < 1:
+            raise InputError(f"--explore: must be at least 1 touch, got {explore}")
+        std = None if until is None else parse_length(until, "--until")
+        if std is not None and not std > 0:
+            raise InputError(f"--until: must be a length > 0, got {until!r}")
+        return cls(explore, None if region is None else Region.parse(region, "--region"), std)
+
+    def planner(self, arm: ArmConfig, bounds, seed: int, speed: float) -> ExplorePlanner:
+        """The planner over the given region, else around `bounds` (the simulated object's, (2, 3))."""
+        region = self.region if self.region is not None else Region.around(bounds)
+        if self.region is None:
+            progress(f"record: exploring the region {region.text()} m (the simulated object's box grown by 3 cm)")
+        try:
+            return ExplorePlanner(
+                region, arm, self.touches, until=self.until, approach_speed=speed, seed=seed, report=progress
+            )
+        except InputError as exc:
+            raise InputError(f"--{exc}" if str(exc).startswith("region:") else str(exc)) from None
 
 
 def _finish(output: str, summary: RecordSummary) -> None:
@@ -86,6 +145,25 @@ def _finish(output: str, summary: RecordSummary) -> None:
     "(simulation default: 15 on stairs, 13 on halfpipe, as in the paper).",
 )
 @click.option(
+    "--explore",
+    type=int,
+    metavar="N",
+    help="Explore an unknown object: make N touches, each chosen from the GPIS posterior of the ones before "
+    "(instead of --plan or --contacts).",
+)
+@click.option(
+    "--region",
+    metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
+    help="--explore: the box (m, base frame, units allowed) that holds the object: all the planner knows "
+    "(with --sim default: the object's box grown by 3 cm, from the table up; a real arm needs it).",
+)
+@click.option(
+    "--until",
+    metavar="STD",
+    help="--explore: stop earlier once the largest posterior std on the predicted surface is below this "
+    "length (e.g. 2mm).",
+)
+@click.option(
     "--object",
     "object_stl",
     type=click.Path(dir_okay=False),
@@ -117,6 +195,9 @@ def cmd(
     arm_name: str,
     plan_path: str | None,
     contacts: int | None,
+    explore: int | None,
+    region: str | None,
+    until: str | None,
     object_stl: str | None,
     sim_config: str | None,
     seed: int,
@@ -132,27 +213,29 @@ def cmd(
     \b
     simulated:  hapticli record --sim stairs -o session.mcap
                 hapticli record --sim part.stl --arm arm6 --contacts 100 -o session.mcap
+    exploring:  hapticli record --sim halfpipe --explore 13 -o session.mcap
     real arm:   hapticli record --arm my_arm.toml --plan plan.toml -o session.mcap
+                hapticli record --arm my_arm.toml --explore 20 --region 0.2,-0.1,0,0.4,0.1,0.15 -o s.mcap
     """
     inputs = [arm_name if arm_name not in SHIPPED_ARMS else None, plan_path, sim_config, sim_object, object_stl]
     check_outputs([Output("-o", output, SESSION_SUFFIXES)], inputs)
     check_new_file(output, replace=force)
     arm = load_arm(arm_name)
     stop = StopRequest()
+    rays = RayChoice(plan_path, contacts, Exploration.from_options(explore, region, until, plan_path, contacts))
     if sim_object is not None:
-        _record_sim(output, arm, sim_object, plan_path, contacts, sim_config, seed, time_scale, lockstep, stop, force)
+        _record_sim(output, arm, sim_object, rays, sim_config, seed, time_scale, lockstep, stop, force)
     else:
         if sim_config is not None or time_scale is not None or lockstep is not None:
             raise InputError("--sim-config, --time-scale and --lockstep/--realtime need --sim OBJECT")
-        _record_real(output, arm, plan_path, contacts, object_stl, seed, can_interface, can_channel, port, stop, force)
+        _record_real(output, arm, rays, object_stl, seed, can_interface, can_channel, port, stop, force)
 
 
 def _record_sim(
     output: str,
     arm: ArmConfig,
     sim_object: str,
-    plan_path: str | None,
-    contacts: int | None,
+    rays: RayChoice,
     sim_config: str | None,
     seed: int,
     time_scale: float | None,
@@ -176,9 +259,10 @@ def _record_sim(
     count = DEFAULT_CONTACTS.get(sim_object, 15)
     # plan before the bench is up: once the emulated Arduino sends, nothing may keep the reader waiting
     mesh = object_in_base(sim)
-    plan = _plan(plan_path, contacts, lambda: mesh, arm, count, seed, sim.approach_speed)
+    plan = rays.source(lambda: mesh, arm, count, seed, sim.approach_speed)
     progress(
-        f"record: {len(plan.rays)} rays on the simulated {sim_object} with arm {arm.name} "
+        f"record: {plan.planned} rays{' at most' if rays.exploration else ''} on the simulated {sim_object} "
+        f"with arm {arm.name} "
         f"({'lock-step' if sim.lockstep else f'time scale {sim.time_scale:g}'}, seed {seed})"
     )
     with stop_on_signals(stop):
@@ -189,8 +273,7 @@ def _record_sim(
 def _record_real(
     output: str,
     arm: ArmConfig,
-    plan_path: str | None,
-    contacts: int | None,
+    rays: RayChoice,
     object_stl: str | None,
     seed: int,
     can_interface: str | None,
@@ -213,7 +296,9 @@ def _record_real(
 
     if object_stl is not None and not Path(object_stl).is_file():
         raise InputError(f"{object_stl}: no such mesh file")
-    plan = _plan(plan_path, contacts, rough_model if object_stl else None, arm, 15, seed, DEFAULT_APPROACH_SPEED)
+    if rays.exploration is not None and rays.exploration.region is None:
+        raise InputError("--explore on a real arm needs --region XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX (m, base frame)")
+    plan = rays.source(rough_model if object_stl else None, arm, 15, seed, DEFAULT_APPROACH_SPEED)
     bus = dataclasses.replace(
         arm.bus, interface=can_interface or arm.bus.interface, channel=can_channel or arm.bus.channel
     )
@@ -221,7 +306,7 @@ def _record_real(
     arm = dataclasses.replace(arm, bus=bus, sensor=sensor_cfg)
     clock = WallClock()
     progress(
-        f"record: {len(plan.rays)} rays with arm {arm.name} on {bus.interface}:{bus.channel}, sensor {arm.sensor.port}"
+        f"record: {plan.planned} rays with arm {arm.name} on {bus.interface}:{bus.channel}, sensor {arm.sensor.port}"
     )
     with (
         SerialSensorLink(arm.sensor.port, arm.sensor.baudrate, clock) as sensor,

@@ -65,3 +65,17 @@ class Reach:
         except Unreachable:
             return False
         return True
+
+    def reaches_from_above(self, ray: ApproachRay, height: float) -> bool:
+        """Whether the pad can stand above the ray's start at the travel height, pointing down or along
+        the ray: where the travel between rays descends to the start from (hapticli.record.travel)."""
+        over = np.array([ray.start[0], ray.start[1], max(height, ray.start[2])])
+        for d in (np.array([0.0, 0.0, -1.0]), ray.direction):
+            if np.linalg.norm(tip_for_pad(self.arm, over, d) - self.shoulder) > self.radius:
+                continue
+            try:
+                pad_pose_ik(self.arm, over, d, self.q_home, restarts=PLANNING_RESTARTS)
+            except Unreachable:
+                continue
+            return True
+        return False

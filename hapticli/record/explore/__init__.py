@@ -1,5 +1,6 @@
 """Exploring an unknown object: rays chosen from the GPIS posterior, inside a region and nothing else."""
 
+from hapticli.record.explore.planner import ExplorePlanner
 from hapticli.record.explore.region import Region
 
-__all__ = ["Region"]
+__all__ = ["ExplorePlanner", "Region"]
