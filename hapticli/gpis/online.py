@@ -7,14 +7,15 @@ to n costs the n x k cross-covariance, one triangular solve and a k x k factoris
     K = [[K11, K12], [K21, K22]],  L = [[L11, 0], [L21, L22]],  L21 = (L11^-1 K12)^T,
     L22 = chol(K22 - L21 L21^T)
 
-instead of the O(n^3) factorisation. The prior mean may change at any time (a sphere through the contacts
-so far): it only enters the right-hand side, so it costs one O(n^2) solve. Observations are function values
-(contacts: 0; free space: a positive distance) and gradients (contact normals) at any points; they are kept
-in the order they came, and every prediction maps the covariance blocks of covariance.py onto that order.
-No I/O here.
+instead of the O(n^3) factorisation. The prior mean may change at any time: it only enters the
+right-hand side, so it costs one O(n^2) solve. Observations are function values (contacts: 0; free space:
+a positive distance) and gradients (contact normals) at any points; they are kept in the order they came,
+and every prediction maps the covariance blocks of covariance.py onto that order. No I/O here.
 """
 
 from __future__ import annotations
+
+from typing import Protocol
 
 import numpy as np
 import scipy.linalg
@@ -22,7 +23,15 @@ import scipy.linalg
 from hapticli.errors import NumericalError
 from hapticli.gpis import covariance
 from hapticli.gpis.kernels import Kernel
-from hapticli.gpis.model import CHUNK_ELEMENTS, Frame, SpherePrior
+from hapticli.gpis.model import CHUNK_ELEMENTS, Frame
+
+
+class PriorMean(Protocol):
+    """A prior mean of f and its gradient at normalised points (m, D), like SpherePrior."""
+
+    def value(self, x: np.ndarray) -> np.ndarray: ...
+
+    def grad(self, x: np.ndarray) -> np.ndarray: ...
 
 
 def _cov(kernel: Kernel, Av: np.ndarray, Ag: np.ndarray, Bv: np.ndarray, Bg: np.ndarray) -> np.ndarray:
@@ -43,7 +52,7 @@ class OnlineGPIS:
     Call it like a GPISModel on (m, D) points in input units: f, and optionally grad f (m, D), var f (m,).
     """
 
-    def __init__(self, frame: Frame, kernel: Kernel, dim: int, prior: SpherePrior | None = None) -> None:
+    def __init__(self, frame: Frame, kernel: Kernel, dim: int, prior: PriorMean | None = None) -> None:
         self.frame, self.kernel, self.dim, self.prior = frame, kernel, dim, prior
         self.Xv, self.Xg = np.empty((0, dim)), np.empty((0, dim))  # normalised points
         self.yv, self.yg = np.empty(0), np.empty(0)  # normalised observations (gradients point-major)
@@ -101,7 +110,7 @@ class OnlineGPIS:
         self.yv, self.yg = np.concatenate([self.yv, yv]), np.concatenate([self.yg, yg])
         self.set_prior(self.prior)
 
-    def set_prior(self, prior: SpherePrior | None) -> None:
+    def set_prior(self, prior: PriorMean | None) -> None:
         """A new prior mean (normalised coordinates): only the weights change."""
         self.prior = prior
         r = np.empty(self.size)

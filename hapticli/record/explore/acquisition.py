@@ -8,7 +8,8 @@ into rays along the directions the sensor needs (reach.approach_directions), eac
 grows with the std (the real surface may be nearer than predicted) and with travel to the predicted
 surface plus OVERSHOOT plus STD_TRAVEL stds (it may also be farther). A ray is skipped when its travel
 meets the predicted surface early (it would collide), its finger or the vertical travel to its start is
-inside the predicted object, or it leaves the region; inverse kinematics is left to the planner, for
+well inside the predicted object (INSIDE: near the predicted surface the prediction is not sure
+enough to refuse a ray), or it leaves the region; inverse kinematics is left to the planner, for
 the best rays only, since it is the expensive test.
 """
 
@@ -32,7 +33,8 @@ FAILED_RADIUS = 0.015  # m: nor to a target whose rays could not be reached
 STD_STANDOFF = 1.0  # stds added to the stand-off
 STD_TRAVEL = 2.5  # stds of travel beyond the predicted surface (plus OVERSHOOT)
 MAX_STANDOFF = 0.06  # m
-CLEARANCE = 0.003  # m: f the finger and the approach must keep from the predicted surface
+CLEARANCE = 0.003  # m: the approach stops checking this far before its target
+INSIDE = 0.01  # m: how deep inside the predicted object a ray's path, finger or travel may not go
 PATH_POINTS = 8  # checks of f along the approach before the target
 TOP_CANDIDATES = 80  # ranked candidates turned into rays per choice
 
@@ -81,7 +83,7 @@ def _clear(posterior: Posterior, arm: ArmConfig, ray: ApproachRay, standoff: flo
     finger = ray.start - np.linspace(0.0, back, 4)[1:, None] * d
     rise = ray.start + np.linspace(0.0, max(travel_height - ray.start[2], 0.0), 4)[1:, None] * np.array([0.0, 0.0, 1.0])
     x = posterior.space.to_model(np.vstack([along, finger, rise]))
-    return bool(np.all(posterior(x) > CLEARANCE))
+    return bool(np.all(posterior(x) > -INSIDE))
 
 
 def _ray(
@@ -105,7 +107,7 @@ def _ray(
     return ray if _clear(posterior, arm, ray, standoff, travel_height) else None
 
 
-def aims(
+def surface_aims(
     surface: Surface, posterior: Posterior, history: History, arm: ArmConfig, speed: float, travel_height: float
 ) -> Iterator[Aim]:
     """Rays onto the best candidates (TOP_CANDIDATES of them), best first: every approach direction of

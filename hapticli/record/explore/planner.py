@@ -28,10 +28,11 @@ import numpy as np
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import InputError
-from hapticli.record.explore.acquisition import History, aims
+from hapticli.record.explore.acquisition import History, surface_aims
 from hapticli.record.explore.aim import Aim
 from hapticli.record.explore.first import first_aims
 from hapticli.record.explore.posterior import FREE_GAP, Posterior
+from hapticli.record.explore.probes import probe_aims, probe_rays
 from hapticli.record.explore.region import Region
 from hapticli.record.explore.space import Space
 from hapticli.record.explore.surface import Surface, predicted_surface
@@ -78,6 +79,7 @@ class ExplorePlanner:
         if not self.first:
             raise InputError(f"region: arm '{arm.name}' reaches none of the first touches of the box {region.text()} m")
         self.posterior = Posterior(self.space)
+        self.probes = probe_rays(self.space, approach_speed)
         self.history = History(*(np.empty((0, self.space.dim)) for _ in range(3)))
         self._aims: list[Aim] = []  # every ray handed out, by its number
         self._seen = 0  # outcomes already in the posterior
@@ -115,13 +117,17 @@ class ExplorePlanner:
                 events, f"the surface std {surface.max_std * 1000:.2f} mm is below {self.until * 1000:g} mm"
             )
         tries = 0
-        for aim in aims(surface, self.posterior, self.history, self.arm, self.speed, self.travel_height()):
+        found = list(surface_aims(surface, self.posterior, self.history, self.arm, self.speed, self.travel_height()))
+        found += probe_aims(self.probes, self.posterior, self.history)
+        for aim in sorted(found, key=lambda a: -a.score):
             if not self.history.far_from_failed(self.space.to_model(aim.target))[0]:
                 continue  # near a target that just proved out of reach: no IK needed to know
             if tries >= REACH_TRIES:
                 break
             tries += 1
             if self._reachable(aim):
+                if aim.phase == "probe":
+                    self.probes = [ray for ray in self.probes if ray is not aim.ray]
                 return self._choose(events, aim, surface, tries)
             self.history.failed = np.vstack([self.history.failed, self.space.to_model(aim.target)])
         return self._end(events, "no reachable candidate is left on the predicted surface")
