@@ -159,22 +159,23 @@ def test_the_acquisition_picks_the_uncertain_side() -> None:
     posterior = _circle_posterior(left_only=True)
     surface = predicted_surface(posterior, np.random.default_rng(0))
     empty = np.empty((0, 2))
-    order, scores = scored(surface, posterior, History(posterior.points, empty, empty))
+    order, scores = scored(surface, posterior, History(posterior.points, empty, empty, np.empty((0, 3))))
     best = posterior.space.to_base(surface.points[order[0]])[0]
     assert best[0] > 0.26  # right of the centre, where nothing was touched
     assert scores[0] > 2 * np.median(surface.std[surface.points[:, 0] < 0.24])
-    # touched there too, the surface there is known as well as on the left
-    both = _circle_posterior(left_only=False)
-    _, var = both(best[[0, 2]][None], var=True)
-    assert np.sqrt(var[0]) < 0.2 * scores[0]
+    # touched there too, the surface there is known: its std on the right arc is a fraction of what it was
+    both = predicted_surface(_circle_posterior(left_only=False), np.random.default_rng(0))
+    on_arc = np.abs(np.linalg.norm(both.points - [0.25, 0.05], axis=1) - 0.04) < 0.005
+    right = on_arc & (both.points[:, 0] > 0.26) & (both.points[:, 1] > 0.03)
+    assert right.sum() > 5 and both.std[right].max() < 0.3 * scores[0]
 
 
 def test_a_miss_enters_the_model_as_free_space() -> None:
     region = Region(np.array([0.19, -0.05, 0.0]), np.array([0.31, 0.05, 0.11]))
     posterior = Posterior(Space.of(region, PLANAR))
-    start, end = np.array([0.23, 0.0, 0.1]), np.array([0.25, 0.0, 0.02])
-    along = posterior.space.to_model(start + np.linspace(0.4, 0.9, 6)[:, None] * (end - start))
-    assert np.all(posterior(along) < 0)  # the box prior: inside the region's object
+    start, end = np.array([0.24, 0.0, 0.1]), np.array([0.26, 0.0, 0.01])
+    along = posterior.space.to_model(start + np.linspace(0.4, 0.6, 5)[:, None] * (end - start))
+    assert np.all(posterior(along) < 0)  # the prior: inside a sphere at the region's centre
     posterior.add_free(start, end)
     assert np.all(posterior(along) > 0)
 

@@ -5,30 +5,35 @@ no simulator (this package imports neither, tests/test_record_explore.py checks 
 simulated object exactly as it would a real one. The loop, one step per Recorder call of next_ray:
 
 1. The outcomes since the last call enter the posterior (posterior.py): a contact as its point and normal
-   (the tool's own estimate, RayOutcome.point/normal), the free air a ray crossed as positive values; an
-   unreachable ray's target is remembered so that nothing near it is tried again.
-2. Stop after `touches` contacts, after MAX_RAYS(touches) rays of any outcome (so that a session always
+   (the tool's own estimate, RayOutcome.point/normal; a position only when the spring bent to its limit,
+   the pad then lies on its rim), the free air a ray crossed as positive values. A ray that could not be
+   reached is remembered with its direction, so that none like it is tried again.
+2. Stop after `touches` contacts, after max_rays(touches) rays of any outcome (so that a session always
    ends), or when there is nothing left to try.
 3. While first touches are left (first.py: from above and from the sides, chosen from the region alone),
    the next reachable one; a region in which all of them miss holds no object the arm can touch: stop.
-4. Otherwise the predicted surface (surface.py) and its largest posterior std: below `until`, stop; else
-   the best-scored rays (acquisition.py) are tested by inverse kinematics until one is reachable.
+4. Otherwise the predicted surface (surface.py) and its largest posterior std where a touch may still go:
+   below `until`, stop. Else the rays onto the best candidates of the predicted surface (acquisition.py)
+   and the probes from above (probes.py), merged best first by score, are tested by inverse kinematics
+   (at most REACH_TRIES) until one is reachable; first those that keep the STRICT clearances from the
+   predicted object, then, when none does, the RELAXED ones.
 
-Each choice is an event 'choice' in the session (score, the target's std, the surface's largest std, the
-number of candidates), and the end an event 'explored' with the reason, also reported on stderr: the
-session says why the arm went where it went and why it stopped. The events are written through the sink
-the Recorder hands to next_ray (RaySource), so a fixed Plan and this planner share one loop.
+Each choice is an event 'choice' in the session (its score, the target's std, the surface's largest std,
+the number of surface points), the end an event 'explored' with the reason, which is also reported on
+stderr: the session says why the arm went where it went and why it stopped. The events go through the
+sink the Recorder hands to next_ray (RaySource), so a fixed Plan and this planner share one loop.
 """
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import InputError
-from hapticli.record.explore.acquisition import History, surface_aims
+from hapticli.record.explore.acquisition import RELAXED, STRICT, Clearances, History, open_std, surface_aims
 from hapticli.record.explore.aim import Aim
 from hapticli.record.explore.first import first_aims
 from hapticli.record.explore.posterior import FREE_GAP, Posterior
@@ -40,6 +45,7 @@ from hapticli.record.plan import DEFAULT_APPROACH_SPEED, SAFE_MARGIN, ApproachRa
 from hapticli.record.rays import EventSink, Outcome, RayOutcome
 from hapticli.record.reach import Reach
 
+RIM_MARGIN = np.radians(3.0)  # a contact's bend this close to the spring's maximum: the pad is on its rim
 REACH_TRIES = 40  # rays tested by inverse kinematics per choice before giving up
 
 
@@ -80,7 +86,8 @@ class ExplorePlanner:
             raise InputError(f"region: arm '{arm.name}' reaches none of the first touches of the box {region.text()} m")
         self.posterior = Posterior(self.space)
         self.probes = probe_rays(self.space, approach_speed)
-        self.history = History(*(np.empty((0, self.space.dim)) for _ in range(3)))
+        empty = np.empty((0, self.space.dim))
+        self.history = History(empty, empty, empty, np.empty((0, 3)))
         self._aims: list[Aim] = []  # every ray handed out, by its number
         self._seen = 0  # outcomes already in the posterior
         self._contacts = 0
@@ -112,25 +119,35 @@ class ExplorePlanner:
                 events, f"every first touch missed: the region {self.region.text()} m holds no object the arm can touch"
             )
         surface = predicted_surface(self.posterior, self.rng)
-        if self.until is not None and len(surface.std) and surface.max_std < self.until:
+        std = open_std(surface, self.posterior, self.history)
+        if self.until is not None and std < self.until:
             return self._end(
-                events, f"the surface std {surface.max_std * 1000:.2f} mm is below {self.until * 1000:g} mm"
+                events, f"the surface std {std * 1000:.2f} mm is below {self.until * 1000:g} mm where it can be touched"
             )
+        for clear in (STRICT, RELAXED):
+            aim, tries = self._first_reachable(surface, clear)
+            if aim is not None:
+                return self._choose(events, aim, (std, len(surface.std)), tries)
+        return self._end(events, "no reachable candidate is left on the predicted surface")
+
+    def _first_reachable(self, surface: Surface, clear: Clearances) -> tuple[Aim | None, int]:
+        """The best aim that keeps `clear` and that the arm reaches (inverse kinematics for at most
+        REACH_TRIES of them), and how many were tested."""
+        found = surface_aims(surface, self.posterior, self.history, self.arm, self.speed, self.travel_height(), clear)
+        probes = sorted(probe_aims(self.probes, self.posterior, self.history, clear), key=lambda a: -a.score)
         tries = 0
-        found = list(surface_aims(surface, self.posterior, self.history, self.arm, self.speed, self.travel_height()))
-        found += probe_aims(self.probes, self.posterior, self.history)
-        for aim in sorted(found, key=lambda a: -a.score):
-            if not self.history.far_from_failed(self.space.to_model(aim.target))[0]:
-                continue  # near a target that just proved out of reach: no IK needed to know
+        for aim in heapq.merge(found, probes, key=lambda a: -a.score):  # both best first: rays built lazily
+            if self.history.refused(self.space.to_model(aim.target)[0], aim.ray.direction):
+                continue  # like a ray that proved out of reach: no IK needed to know
             if tries >= REACH_TRIES:
                 break
             tries += 1
             if self._reachable(aim):
                 if aim.phase == "probe":
                     self.probes = [ray for ray in self.probes if ray is not aim.ray]
-                return self._choose(events, aim, surface, tries)
-            self.history.failed = np.vstack([self.history.failed, self.space.to_model(aim.target)])
-        return self._end(events, "no reachable candidate is left on the predicted surface")
+                return aim, tries
+            self.history.fail(self.space.to_model(aim.target)[0], aim.ray.direction)
+        return None, tries
 
     def _reachable(self, aim: Aim) -> bool:
         """Inverse kinematics along the ray and above its start, where the travel comes down."""
@@ -140,29 +157,34 @@ class ExplorePlanner:
         """One outcome into the posterior and the history."""
         history, space = self.history, self.space
         if outcome.kind is Outcome.UNREACHABLE:
-            history.failed = np.vstack([history.failed, space.to_model(self._aims[outcome.index].target)])
+            aim = self._aims[outcome.index]
+            history.fail(space.to_model(aim.target)[0], aim.ray.direction)
             return
         start, end = outcome.free_segment()
         if outcome.kind is Outcome.CONTACT and outcome.point is not None:
             self._contacts += 1
             if outcome.travelled > FREE_GAP:
                 self.posterior.add_free(start, outcome.ray.point(outcome.travelled - FREE_GAP))
-            self.posterior.add_contact(outcome.point, outcome.normal)
+            bend = np.arccos(np.clip(-outcome.ray.direction @ outcome.normal, -1.0, 1.0))
+            on_rim = bend > self.arm.sensor.max_bend - RIM_MARGIN  # the spring bent all the way
+            self.posterior.add_contact(outcome.point, None if on_rim else outcome.normal)
             history.touched = np.vstack([history.touched, space.to_model(outcome.point)])
         elif outcome.kind is Outcome.MISS:
             self.posterior.add_free(start, end)
         history.crossed = self.posterior.free
 
-    def _choose(self, events: EventSink, aim: Aim, surface: Surface | None, tried: int) -> ApproachRay:
+    def _choose(self, events: EventSink, aim: Aim, surface: tuple[float, int] | None, tried: int) -> ApproachRay:
         """Record why this ray, and hand it out."""
         i = self._seen
         fields = {"ray": i, **aim.fields(), "tried": tried}
         text = f"ray {i}: {aim.phase} touch toward {np.round(aim.target, 3).tolist()} m"
-        if surface is not None:
-            fields |= {"surface_std": surface.max_std, "candidates": len(surface.std)}
-            text += f", std {aim.std * 1000:.1f} mm there, surface std up to {surface.max_std * 1000:.1f} mm"
+        if surface is not None:  # the surface's largest std where it can be touched, and its points
+            std, candidates = surface
+            fields |= {"surface_std": std, "candidates": candidates}
+            text += f", std {aim.std * 1000:.1f} mm there, surface std up to {std * 1000:.1f} mm"
         events("choice", text, **fields)
         self._aims.append(aim)
+        self.history.touched = np.vstack([self.history.touched, self.space.to_model(aim.target)])
         return aim.ray
 
     def _end(self, events: EventSink, reason: str) -> None:

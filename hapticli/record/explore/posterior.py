@@ -6,10 +6,11 @@ normal, the tool's estimate from the pad: RayOutcome.point/normal); a ray that c
 contact or all the way on a miss, adds points along that segment with a small positive value: the surface
 is not there.
 
-The prior mean is the region itself, shrunk by the margin Region.around leaves (BoxPrior): an object
-standing on the table that fills its box. Where no ray has been, the predicted surface is that box's, so
-rays go to every side of the region the arm reaches rather than closing the surface right behind the
-first contacts (a sphere through a few contacts on one side is a thin shell there, and faces down).
+The prior mean is a sphere about the region's centre through the contacts so far (SpherePrior: radius
+their mean distance from that centre, at least MIN_PRIOR_RADIUS of the region), refreshed after each
+contact: it only changes the weights, not the factor. Centred on the region rather than on the contacts
+(as the reconstruction's is), it keeps the predicted object as large as the contacts say on the sides
+no ray has reached yet, instead of closing the surface right behind the first contacts.
 """
 
 from __future__ import annotations
@@ -17,42 +18,18 @@ from __future__ import annotations
 import numpy as np
 
 from hapticli.gpis.hyper import Hyper
-from hapticli.gpis.model import Frame, make_kernel
+from hapticli.gpis.model import Frame, SpherePrior, make_kernel
 from hapticli.gpis.online import OnlineGPIS
-from hapticli.record.explore.region import AROUND_MARGIN
 from hapticli.record.explore.space import Space
 
-FREE_VALUE = 0.005  # m: what a free-space point says f is (outside by at least about the pad's half size)
-FREE_NOISE = 0.004  # m: its standard deviation (the true distance is unknown, only that it is positive)
+# m: what a free-space point says f is: the pad (8 mm in radius) passed there without touching, so the surface
+# is at least about that far; the clearances of acquisition.py must stay below it
+FREE_VALUE = 0.01
+FREE_NOISE = 0.005  # m: its standard deviation (the true distance is unknown, only that it is not small)
 FREE_SPACING = 0.012  # m between free-space points along a segment
 FREE_GAP = 0.008  # m before a contact where the segment stops counting as free (the pad's size)
 MAX_FREE_POINTS = 10  # per segment
-MAX_SHRINK = 0.25  # of the region's size per axis: the prior box is at least half the region
-
-
-class BoxPrior:
-    """The signed distance to an axis-aligned box (normalised coordinates): lo (D,), hi (D,); its last
-    axis is up, and the box reaches below the table so that only its sides and top are surface."""
-
-    def __init__(self, lo: np.ndarray, hi: np.ndarray) -> None:
-        self.centre, self.half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-
-    def _q(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        d = x - self.centre
-        return np.abs(d) - self.half, np.where(d < 0, -1.0, 1.0)
-
-    def value(self, x: np.ndarray) -> np.ndarray:
-        q, _ = self._q(x)
-        outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
-        return outside + np.minimum(q.max(axis=1), 0.0)
-
-    def grad(self, x: np.ndarray) -> np.ndarray:
-        q, sign = self._q(x)
-        out = np.maximum(q, 0.0)
-        norm = np.linalg.norm(out, axis=1, keepdims=True)
-        inside = np.zeros_like(q)
-        inside[np.arange(len(q)), q.argmax(axis=1)] = 1.0
-        return sign * np.where(norm > 0, out / np.maximum(norm, 1e-12), inside)
+MIN_PRIOR_RADIUS = 0.15  # of the region's diameter: the smallest sphere prior (one or two contacts)
 
 
 class Posterior:
@@ -64,31 +41,39 @@ class Posterior:
         size = float(np.linalg.norm(space.hi - space.lo))
         frame = Frame(centre, size, size)  # normalised region diameter 1: the thin-plate R is its margin
         kernel = make_kernel(self.hyper.kernel, self.hyper.margin, 0.5)
-        shrink = np.minimum(AROUND_MARGIN, MAX_SHRINK * (space.hi - space.lo))
-        lo, hi = space.lo + shrink, space.hi - shrink
-        lo[-1] = space.lo[-1] - 1.0  # down through the table: no bottom face
-        self.gp = OnlineGPIS(frame, kernel, space.dim, BoxPrior(frame.to_model(lo), frame.to_model(hi)))
+        self.gp = OnlineGPIS(frame, kernel, space.dim, SpherePrior(np.zeros(space.dim), MIN_PRIOR_RADIUS))
         self.points = np.empty((0, space.dim))  # contacts (model coordinates, m)
-        self.normals = np.empty((0, space.dim))
         self.free = np.empty((0, space.dim))  # free-space points
 
-    def add_contact(self, point: np.ndarray, normal: np.ndarray) -> None:
-        """A contact at `point` (3,) with outward `normal` (3,), base frame."""
+    def add_contact(self, point: np.ndarray, normal: np.ndarray | None) -> None:
+        """A contact at `point` (3,) with outward `normal` (3,), base frame; None: a position only (the
+        pad landed on its rim, so its face says nothing about the surface)."""
         x = self.space.clip(self.space.to_model(point))
-        n = self.space.to_model(normal)
-        n /= max(float(np.linalg.norm(n)), 1e-9)
-        self.gp.add(x, [0.0], self.hyper.value_noise, x, n, self.hyper.normal_noise)
-        self.points, self.normals = np.vstack([self.points, x]), np.vstack([self.normals, n])
+        if normal is None:
+            self.gp.add(x, [0.0], self.hyper.value_noise)
+        else:
+            n = self.space.to_model(normal)
+            n /= max(float(np.linalg.norm(n)), 1e-9)
+            self.gp.add(x, [0.0], self.hyper.value_noise, x, n, self.hyper.normal_noise)
+        self.points = np.vstack([self.points, x])
+        xn = self.gp.frame.to_model(self.points)  # normalised: the region's centre is 0, its diameter 1
+        radius = max(float(np.linalg.norm(xn, axis=1).mean()), MIN_PRIOR_RADIUS)
+        self.gp.set_prior(SpherePrior(np.zeros(self.space.dim), radius))
 
     def add_free(self, start: np.ndarray, end: np.ndarray) -> None:
-        """The segment start -> end (3,) each, base frame, crossed in free air (its part in the region)."""
+        """The segment start -> end (3,) each, base frame, crossed in free air: points along its part in
+        the region, FREE_SPACING apart and as far from free-space points already known (each one more
+        observation to factorise, so a segment over known free air adds none)."""
         a, b = self.space.to_model(start)[0], self.space.to_model(end)[0]
         length = float(np.linalg.norm(b - a))
-        k = min(MAX_FREE_POINTS, int(length / FREE_SPACING) + 1)
         if length < 1e-3:
             return
+        k = min(MAX_FREE_POINTS, int(length / FREE_SPACING) + 1)
         x = a + np.linspace(0.0, 1.0, k)[:, None] * (b - a)
         x = x[self.space.inside(x)]
+        if len(self.free) and len(x):
+            d2 = ((x[:, None, :] - self.free[None, :, :]) ** 2).sum(axis=2)
+            x = x[d2.min(axis=1) > FREE_SPACING**2]
         if len(x):
             self.gp.add(x, np.full(len(x), FREE_VALUE), FREE_NOISE)
             self.free = np.vstack([self.free, x])

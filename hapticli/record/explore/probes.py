@@ -1,21 +1,22 @@
-"""Probe rays: straight down through the region on a fixed grid, scored by where the surface may be.
+"""Probe rays: down through the region on a fixed grid, aimed where they cross the predicted surface.
 
-A candidate on the predicted surface is approached along its predicted normal; where that prediction is
-wrong, the real surface may only be reachable from elsewhere (the box prior's wall of a stair's unseen
-slope faces sideways, out of the arm's reach). Probe rays descend from the region's top (tilted as the
-sensor needs) on a grid over its footprint. Each is scored by the most likely surface along its path
-(after Driess et al. 2017, query paths): at path point k the posterior std times the likelihood of
-f = 0 relative to its peak, sigma_k exp(-mu_k^2 / 2 sigma_k^2) (Driess et al. 2017 integrate the variance
-along the path instead), weighted down since it is expected to miss; a probe that crosses the predicted
-surface scores the std there, the score of a surface candidate, so both compete on one scale. Each probe
-is flown once; one that finds nothing is a miss, and the free space it crossed enters the model.
+A candidate on the predicted surface is approached along its predicted normal; where that prediction is wrong, the
+real surface may only be reachable from elsewhere (the box prior's wall where a stair's unseen slope is faces
+sideways, out of the arm's reach). Probe rays descend from the region's top (tilted as the sensor needs) on a grid
+over its footprint; one that crosses the predicted surface in the region scores the posterior std where it does, the
+score of a surface candidate there, so both compete on one scale (a query path in the sense of Driess et al. 2017,
+scored at its expected contact). A probe is left out where the pad could not lie flat on the predicted surface
+(Clearances.max_bend: the spring would bend to its limit and the pad land on its rim), and where it would pass the
+predicted surface closely before it crosses it (Clearances.graze: the pad's rim could catch an edge that the smooth
+model rounds off, a contact of the rim whose normal is wrong). Each probe is flown once; one that finds nothing is a
+miss, and the free space it crossed enters the model.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from hapticli.record.explore.acquisition import History
+from hapticli.record.explore.acquisition import GRAZE_LEAD, Clearances, History
 from hapticli.record.explore.aim import Aim
 from hapticli.record.explore.posterior import Posterior
 from hapticli.record.explore.space import UP, Space
@@ -23,8 +24,7 @@ from hapticli.record.plan import ApproachRay
 from hapticli.record.reach import OVERSHOOT, TABLE_MARGIN, approach_directions
 
 PROBE_CELLS = {2: 12, 3: 6}  # grid cells along each horizontal axis of the region
-PATH_SAMPLES = 12
-MISS_WEIGHT = 0.3  # a probe expected to miss is worth this much of one expected to touch (a miss is no touch)
+PATH_SAMPLES = 16
 
 
 def probe_rays(space: Space, speed: float) -> list[ApproachRay]:
@@ -50,29 +50,34 @@ def probe_rays(space: Space, speed: float) -> list[ApproachRay]:
     return rays
 
 
-def probe_aims(rays: list[ApproachRay], posterior: Posterior, history: History) -> list[Aim]:
-    """The probes worth flying (unsorted): one that crosses the predicted surface in the region scores the
-    std where it does, like a surface candidate; one expected to miss scores MISS_WEIGHT times the
-    likeliest surface along its path."""
+def probe_aims(rays: list[ApproachRay], posterior: Posterior, history: History, clear: Clearances) -> list[Aim]:
+    """The probes that cross the predicted surface in the region, where the pad could lie flat, without
+    grazing it first; each scored by the posterior std where it crosses (unsorted)."""
     space = posterior.space
     s = np.linspace(0.0, 1.0, PATH_SAMPLES)
-    points = np.concatenate([[r.point(si * r.max_travel) for si in s] for r in rays])
-    x = space.to_model(points)
-    mu, var = posterior(x, var=True)
-    sigma = np.sqrt(np.maximum(var, 1e-16))
-    shape = (len(rays), PATH_SAMPLES)
-    inside = (mu < 0).reshape(shape)
-    first = np.where(inside.any(axis=1), inside.argmax(axis=1), PATH_SAMPLES)  # the first sample inside
-    k = np.arange(PATH_SAMPLES)
-    crossing = k[None, :] == first[:, None]
-    before = k[None, :] < first[:, None]
-    likely = (MISS_WEIGHT * sigma * np.exp(-0.5 * (mu / sigma) ** 2)).reshape(shape)
-    score = np.where(crossing, sigma.reshape(shape), np.where(before & ~inside.any(axis=1)[:, None], likely, -np.inf))
-    score[~(space.inside(x) & history.far_from_all(x)).reshape(shape)] = -np.inf
-    best = score.argmax(axis=1)
-    aims = []
-    for i, ray in enumerate(rays):
-        if np.isfinite(score[i, best[i]]):
-            j = i * PATH_SAMPLES + best[i]
-            aims.append(Aim(ray, points[j], float(sigma[j]), float(score[i, best[i]]), "probe"))
-    return aims
+    travel = np.array([r.max_travel for r in rays])[:, None] * s  # (R, K) m along each probe
+    starts, dirs = np.array([r.start for r in rays]), np.array([r.direction for r in rays])
+    points = starts[:, None, :] + travel[:, :, None] * dirs[:, None, :]
+    mu = posterior(space.to_model(points.reshape(-1, 3))).reshape(travel.shape)
+    first = np.argmax(mu < 0, axis=1)  # the first sample inside the predicted object (0: none, or the start)
+    i = np.flatnonzero(first > 0)
+    k = first[i]
+    f0, f1 = mu[i, k - 1], mu[i, k]
+    hit = travel[i, k - 1] + f0 / (f0 - f1) * (travel[i, k] - travel[i, k - 1])  # where it crosses, by interpolation
+    early = (travel[i] < hit[:, None] - GRAZE_LEAD) & (mu[i] < clear.graze)
+    i, hit = i[~early.any(axis=1)], hit[~early.any(axis=1)]
+    targets = starts[i] + hit[:, None] * dirs[i]
+    x = space.to_model(targets)
+    keep = space.inside(x) & history.far_from_all(x)
+    i, targets, x = i[keep], targets[keep], x[keep]
+    if not len(i):
+        return []
+    _, g, var = posterior(x, grad=True, var=True)
+    d = space.to_model(dirs[i])
+    cos = -np.einsum("ij,ij->i", g, d) / np.maximum(np.linalg.norm(g, axis=1) * np.linalg.norm(d, axis=1), 1e-12)
+    std = np.sqrt(var)
+    return [
+        Aim(rays[j], t, float(sd), float(sd), "probe")
+        for j, t, sd, c in zip(i, targets, std, cos, strict=True)
+        if c >= np.cos(clear.max_bend)
+    ]

@@ -15,7 +15,7 @@ import numpy as np
 from hapticli.record.explore.posterior import Posterior
 
 GRID_CELLS = {2: 64, 3: 20}  # along the region's longest side
-MAX_POINTS = {2: 400, 3: 600}
+MAX_POINTS = {2: 300, 3: 400}
 
 
 @dataclass(frozen=True)
