@@ -82,7 +82,8 @@ def halfpipe_five(tmp_path_factory: pytest.TempPathFactory):
 def test_a_planar_session_explores_with_every_choice_recorded(halfpipe_five) -> None:
     session = halfpipe_five
     contacts, choices = _kinds(session, "contact"), _kinds(session, "choice")
-    assert len(contacts) == 5 and len(choices) == len(_rays(session))
+    outcomes = [e for e in session.events if "outcome" in e.fields]  # contact, miss or unreachable: one a ray
+    assert len(contacts) == 5 and len(choices) == len(outcomes)
     assert [c.fields["ray"] for c in choices] == list(range(len(choices)))
     chosen = [c for c in choices if c.fields["phase"] != "first"]
     assert chosen and all(c.fields["score"] > 0 and c.fields["surface_std"] > 0 for c in chosen)
