@@ -121,9 +121,8 @@ class ExplorePlanner:
         surface = predicted_surface(self.posterior, self.rng)
         std = open_std(surface, self.posterior, self.history)
         if self.until is not None and std < self.until:
-            return self._end(
-                events, f"the surface std {std * 1000:.2f} mm is below {self.until * 1000:g} mm where it can be touched"
-            )
+            where = f"{std * 1000:.2f} mm where it can be touched" if std > 0 else "0: no place on it is left to touch"
+            return self._end(events, f"the surface std is below {self.until * 1000:g} mm: {where}")
         for clear in (STRICT, RELAXED):
             aim, tries = self._first_reachable(surface, clear)
             if aim is not None:
