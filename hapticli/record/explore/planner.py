@@ -93,7 +93,6 @@ class ExplorePlanner:
         self._contacts = 0
         until_text = "" if until is None else f", until the surface std < {until * 1000:g} mm"
         self.origin = f"exploration of the region {region.text()} m for {touches} touches (seed {seed}{until_text})"
-        self.end_reason = ""
 
     @property
     def planned(self) -> int:
@@ -187,7 +186,6 @@ class ExplorePlanner:
         return aim.ray
 
     def _end(self, events: EventSink, reason: str) -> None:
-        self.end_reason = reason
         events("explored", f"exploration done: {reason}", reason=reason, contacts=self._contacts, rays=self._seen)
         self.report(f"record: exploration done: {reason}")
         return None
