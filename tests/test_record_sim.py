@@ -293,8 +293,9 @@ class _AfterAMiss:
     def travel_height(self) -> float:
         return 0.18
 
-    def next_ray(self, outcomes):
+    def next_ray(self, outcomes, events):
         self.seen.append(list(outcomes))
+        events("choice", f"ray {len(outcomes)}", ray=len(outcomes))  # its own decisions go into the session
         if not outcomes:
             return MISS
         if len(outcomes) == 1 and outcomes[0].kind is Outcome.MISS:
@@ -317,3 +318,6 @@ def test_a_planner_chooses_each_ray_from_the_outcomes_so_far(tmp_path: Path) -> 
     assert s.metadata["plan"] == {"origin": "test planner", "rays": "2"}
     made = next(e for e in s.events if e.kind == "contact")
     assert made.t == pytest.approx(contact.make_time, abs=1e-6) and made.fields["ray"] == 1
+    assert [e.fields["ray"] for e in s.events if e.kind == "choice"] == [0, 1, 2]
+    np.testing.assert_allclose(made.fields["point"], contact.point)  # the tool's estimate, live
+    assert contact.normal[2] > 0.9  # TOP meets the stairs' top face
