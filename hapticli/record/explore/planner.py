@@ -77,11 +77,8 @@ class ExplorePlanner:
         self.space = Space.of(region, arm)
         self.reach = Reach(arm)
         self.rng = np.random.default_rng(seed)
-        self.first = [
-            [aim for aim in group if self.reach.reaches(aim.ray, aim.target)]
-            for group in first_aims(self.space, approach_speed)
-        ]
-        self.first = [group[0] for group in self.first if group]
+        groups = [[aim for aim in group if self._reachable(aim)] for group in first_aims(self.space, approach_speed)]
+        self.first = [group[0] for group in groups if group]
         if not self.first:
             raise InputError(f"region: arm '{arm.name}' reaches none of the first touches of the box {region.text()} m")
         self.posterior = Posterior(self.space)
@@ -159,16 +156,17 @@ class ExplorePlanner:
             history.fail(space.to_model(aim.target)[0], aim.ray.direction)
             return
         start, end = outcome.free_segment()
-        if outcome.kind is Outcome.CONTACT and outcome.point is not None:
+        if outcome.kind is Outcome.MISS:
+            self.posterior.add_free(start, end)
+        elif outcome.kind is Outcome.CONTACT:
             self._contacts += 1
             if outcome.travelled > FREE_GAP:
                 self.posterior.add_free(start, outcome.ray.point(outcome.travelled - FREE_GAP))
-            bend = np.arccos(np.clip(-outcome.ray.direction @ outcome.normal, -1.0, 1.0))
-            on_rim = bend > self.arm.sensor.max_bend - RIM_MARGIN  # the spring bent all the way
-            self.posterior.add_contact(outcome.point, None if on_rim else outcome.normal)
-            history.touched = np.vstack([history.touched, space.to_model(outcome.point)])
-        elif outcome.kind is Outcome.MISS:
-            self.posterior.add_free(start, end)
+            if outcome.point is not None:  # a contact the detector had no channels for is counted, not used
+                bend = np.arccos(np.clip(-outcome.ray.direction @ outcome.normal, -1.0, 1.0))
+                on_rim = bend > self.arm.sensor.max_bend - RIM_MARGIN  # the spring bent all the way
+                self.posterior.add_contact(outcome.point, None if on_rim else outcome.normal)
+                history.touched = np.vstack([history.touched, space.to_model(outcome.point)])
         history.crossed = self.posterior.free
 
     def _choose(self, events: EventSink, aim: Aim, surface: tuple[float, int] | None, tried: int) -> ApproachRay:
