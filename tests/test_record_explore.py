@@ -8,6 +8,7 @@ paths. Sessions here are short (a few touches, seconds on the lock-step bench) a
 from __future__ import annotations
 
 import ast
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -94,6 +95,25 @@ def test_a_planar_session_explores_with_every_choice_recorded(halfpipe_five) -> 
     )
     points = np.array([c.fields["point"] for c in contacts])
     assert np.abs(trimesh.proximity.signed_distance(mesh, points)).max() < 0.004
+
+
+def test_info_lists_why_the_arm_went_where_it_went(halfpipe_five) -> None:
+    from click.testing import CliRunner
+
+    from hapticli.cli.main import cli
+
+    session = halfpipe_five
+    shown = CliRunner().invoke(cli, ["info", str(session.path), "--events", "choice,explored"])
+    assert shown.exit_code == 0, shown.output
+    lines = [
+        line.split(None, 2) for line in shown.output.splitlines() if line.split()[1:2] in (["choice"], ["explored"])
+    ]
+    expected = [e for e in session.events if e.kind in ("choice", "explored")]
+    assert [(float(t), kind, text) for t, kind, text in lines] == [(round(e.t, 3), e.kind, e.text) for e in expected]
+    listed = CliRunner().invoke(cli, ["info", str(session.path), "--events", "choice", "--json"])
+    assert [e["fields"]["ray"] for e in json.loads(listed.output)["events"]] == list(range(len(expected) - 1))
+    refused = CliRunner().invoke(cli, ["info", str(session.path), "--events", "chioce"])
+    assert refused.exit_code == 2 and "chioce" in refused.output and "'choice'" in refused.output
 
 
 def test_the_same_seed_gives_the_same_session_and_a_shorter_one_is_its_prefix(tmp_path: Path, halfpipe_five) -> None:

@@ -17,6 +17,7 @@ from hapticli.io.outputs import Output, check_outputs
 from hapticli.session.schema import PARTS
 
 if TYPE_CHECKING:
+    from hapticli.session.events import Event
     from hapticli.session.summary import SessionSummary
 
 LONG_VALUE = 60  # metadata values longer than this (arm TOML text) are shown by their size only
@@ -56,6 +57,29 @@ def _print_summary(s: SessionSummary) -> None:
             click.echo(f"  {a['name']}  {a['media_type']}  {a['bytes']} bytes")
 
 
+def _events(session: Path, kinds: str) -> list[Event]:
+    """The session's recorder events of the given kinds (comma-separated; 'all': every kind)."""
+    from hapticli.session.reader import load_session
+
+    wanted = {k.strip() for k in kinds.split(",") if k.strip()}
+    events = load_session(session, require=("events",)).events
+    if "all" in wanted:
+        return events
+    known = {e.kind for e in events}
+    unknown = sorted(wanted - known)
+    if unknown or not wanted:
+        raise InputError(f"--events: the session has no events of kind {unknown or kinds!r}; it has {sorted(known)}")
+    return [e for e in events if e.kind in wanted]
+
+
+def _print_events(events: list[Event]) -> None:
+    """One line an event: session time, kind, the text people read (the fields are in --json)."""
+    width = max((len(e.kind) for e in events), default=4)
+    click.echo(f"\n{'t/s':>9}  {'kind':<{width}}  text")
+    for e in events:
+        click.echo(f"{e.t:>9.3f}  {e.kind:<{width}}  {e.text}")
+
+
 @click.command("info")
 @click.argument("session", type=InputFile("a recording", path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (full metadata values).")
@@ -72,8 +96,15 @@ def _print_summary(s: SessionSummary) -> None:
     metavar="REFERENCE.stl",
     help="Also write the session's reference mesh (its reference.stl attachment) to this STL file.",
 )
+@click.option(
+    "--events",
+    "event_kinds",
+    metavar="KINDS",
+    help="Also list the recorder's events of these kinds (comma-separated, e.g. choice,explored for why an "
+    "exploration went where it went; 'all': every event), with their fields in --json.",
+)
 @handle_errors
-def info(session: Path, as_json: bool, require: str, reference_out: Path | None) -> None:
+def info(session: Path, as_json: bool, require: str, reference_out: Path | None, event_kinds: str | None) -> None:
     """Topics, message counts and rates, duration, lost IMU frames and metadata of SESSION (a hapticli
     session, any MCAP file, a ROS 2 bag directory or .db3, a ROS 1 .bag)."""
     from hapticli.session.reader import load_session, read_reference_mesh
@@ -93,7 +124,15 @@ def info(session: Path, as_json: bool, require: str, reference_out: Path | None)
             tmp.write_bytes(data)
     if parts:
         load_session(session, require=parts)
+    events = None if event_kinds is None else _events(session, event_kinds)
     if as_json:
-        click.echo(json.dumps(summary.to_dict(), indent=2))
+        extra = {} if events is None else {"events": [_event_dict(e) for e in events]}
+        click.echo(json.dumps(summary.to_dict() | extra, indent=2))
     else:
         _print_summary(summary)
+        if events is not None:
+            _print_events(events)
+
+
+def _event_dict(event: Event) -> dict:
+    return {"t": event.t, "kind": event.kind, "text": event.text, "fields": dict(event.fields)}
