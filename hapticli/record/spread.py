@@ -18,6 +18,8 @@ a guarded move only needs the ray to cross the surface somewhere within its trav
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
@@ -143,6 +145,30 @@ def _first_usable_ray(
     return None
 
 
+def farthest_first(
+    p: np.ndarray, n: np.ndarray, first: int, count: int, usable: Callable[[int], ApproachRay | None]
+) -> list[ApproachRay]:
+    """Up to `count` rays, in the order picked: farthest-point sampling over candidates at p (M, 3) with
+    unit normals n (M, 3), in the metric of position plus NORMAL_WEIGHT per radian of normal angle, from
+    candidate `first`. usable(i) is candidate i's ray, or None when the arm cannot take it: then its
+    neighbours within UNREACHABLE_RADIUS are not tried either (out of reach too, and their IK is slow)."""
+    chosen: list[ApproachRay] = []
+    alive = np.ones(len(p), dtype=bool)
+    dist = np.full(len(p), np.inf)
+    i = first
+    while len(p) and len(chosen) < count and alive.any():
+        alive[i] = False
+        d = np.linalg.norm(p - p[i], axis=1) + NORMAL_WEIGHT * np.arccos(np.clip(n @ n[i], -1, 1))
+        ray = usable(i)
+        if ray is not None:
+            chosen.append(ray)
+            dist = np.minimum(dist, d)
+        else:
+            alive &= d > UNREACHABLE_RADIUS
+        i = int(np.argmax(np.where(alive, dist, -np.inf)))
+    return chosen
+
+
 def _order_for_travel(rays: list[ApproachRay]) -> list[ApproachRay]:
     """Greedy nearest-neighbour tour over the rays' starts, from the ray whose start is highest."""
     left = list(range(len(rays)))
@@ -176,20 +202,10 @@ def spread_rays(
         p, n = _surface_candidates(mesh, seed)
     p, n = _drop_unsuitable(mesh, p, n)
     reach = Reach(arm)
-    chosen: list[ApproachRay] = []
-    alive = np.ones(len(p), dtype=bool)
-    dist = np.full(len(p), np.inf)
-    i = int(np.argmax(p[:, 2])) if len(p) else -1  # start on top: it is always approachable from above
-    while len(p) and len(chosen) < count and alive.any():
-        alive[i] = False
-        d = np.linalg.norm(p - p[i], axis=1) + NORMAL_WEIGHT * np.arccos(np.clip(n @ n[i], -1, 1))
-        ray = _first_usable_ray(mesh, arm, p[i], n[i], approach_speed, reach)
-        if ray is not None:
-            chosen.append(ray)
-            dist = np.minimum(dist, d)
-        else:  # its close neighbours on the same face are out of reach too: skip their IK
-            alive &= d > UNREACHABLE_RADIUS
-        i = int(np.argmax(np.where(alive, dist, -np.inf)))
+    first = int(np.argmax(p[:, 2])) if len(p) else -1  # start on top: it is always approachable from above
+    chosen = farthest_first(
+        p, n, first, count, lambda i: _first_usable_ray(mesh, arm, p[i], n[i], approach_speed, reach)
+    )
     if not chosen:
         raise InputError(
             f"no point of the object is within reach of arm '{arm.name}' "
