@@ -146,15 +146,21 @@ def _first_usable_ray(
 
 
 def farthest_first(
-    p: np.ndarray, n: np.ndarray, first: int, count: int, usable: Callable[[int], ApproachRay | None]
+    p: np.ndarray,
+    n: np.ndarray,
+    first: int,
+    count: int,
+    usable: Callable[[int], ApproachRay | None],
+    covered: np.ndarray | None = None,
 ) -> list[ApproachRay]:
     """Up to `count` rays, in the order picked: farthest-point sampling over candidates at p (M, 3) with
     unit normals n (M, 3), in the metric of position plus NORMAL_WEIGHT per radian of normal angle, from
     candidate `first`. usable(i) is candidate i's ray, or None when the arm cannot take it: then its
-    neighbours within UNREACHABLE_RADIUS are not tried either (out of reach too, and their IK is slow)."""
+    neighbours within UNREACHABLE_RADIUS are not tried either (out of reach too, and their IK is slow).
+    `covered` (M,): each candidate's distance to what counts as covered before any pick (default nothing)."""
     chosen: list[ApproachRay] = []
     alive = np.ones(len(p), dtype=bool)
-    dist = np.full(len(p), np.inf)
+    dist = np.full(len(p), np.inf) if covered is None else np.asarray(covered, dtype=float).copy()
     i = first
     while len(p) and len(chosen) < count and alive.any():
         alive[i] = False
