@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 OUT    ?= out
 DEPTH  ?= 0.08   # the simulated objects' depth across the planar arm's plane (it cannot see it)
 
-.PHONY: demo test bench accuracy peers bench-hardware paper sample-data clean
+.PHONY: demo test bench accuracy peers explore bench-hardware paper sample-data clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -63,6 +63,14 @@ peers: $(VENV)/.peers
 	@mkdir -p $(OUT)
 	nice $(BIN)/python benchmarks/peers.py --json $(OUT)/peers.json > $(OUT)/peers.md
 	$(BIN)/python benchmarks/doc_tables.py docs/peers.md peers < $(OUT)/peers.md
+
+## explore: `record --explore` against the mesh-aware spread plan and a blind grid (issue 13): the table and
+## the checks into docs/exploration.md, the figure docs/exploration.png (about 40 min on 2 cores; --quick: a few)
+explore: $(VENV)/.installed
+	@mkdir -p $(OUT)
+	$(BIN)/python benchmarks/exploration.py --json $(OUT)/exploration.json --png docs/exploration.png \
+		> $(OUT)/exploration.md
+	$(BIN)/python benchmarks/doc_tables.py docs/exploration.md exploration < $(OUT)/exploration.md
 
 ## bench-hardware: frame rate, lost frames and TPDO rates of the emulated sensor and drives (60 s)
 bench-hardware: $(VENV)/.installed
