@@ -49,7 +49,7 @@ from hapticli.reconstruction import reconstruct
 from hapticli.record.benches import record_simulated
 from hapticli.record.explore import Region
 from hapticli.record.grid import grid_plan
-from hapticli.record.rays import Outcome
+from hapticli.record.rays import EventSink, Outcome
 from hapticli.record.spread import spread_rays
 from hapticli.session.reader import load_session
 from hapticli.sim.config import load_sim_config
@@ -133,9 +133,9 @@ class TimedRays:
     def travel_height(self) -> float:
         return self.planner.travel_height()
 
-    def next_ray(self, outcomes: Sequence[Any]):
+    def next_ray(self, outcomes: Sequence[Any], events: EventSink):
         started = time.perf_counter()
-        ray = self.planner.next_ray(outcomes)
+        ray = self.planner.next_ray(outcomes, events)
         self.calls.append((contacts_in(outcomes), time.perf_counter() - started))
         self.outcomes = list(outcomes)
         return ray
@@ -177,8 +177,13 @@ def prefixes(job: Job, source, mesh, arm, sim, count: int) -> dict[int, np.ndarr
         return {n: n for n in (*TOUCHES, *GRID_RAYS) if n <= count}
     if job.method == "until":
         return {contacts_in(source.outcomes): len(source.outcomes)}
-    made = np.cumsum([contacts_in([o]) for o in source.outcomes])  # explore: up to the n-th contact
-    return {n: int(np.searchsorted(made, n) + 1) for n in TOUCHES if n <= (made[-1] if len(made) else 0)}
+    from hapticli.record.explore.planner import max_rays
+
+    # explore: the rays up to its n-th contact, or as many as a session for n touches may try
+    made = np.cumsum([contacts_in([o]) for o in source.outcomes])
+    return {
+        n: min(int(np.searchsorted(made, n) + 1), max_rays(n)) for n in TOUCHES if n <= (made[-1] if len(made) else 0)
+    }
 
 
 def score(contacts, reference, planar: bool) -> dict[str, Any]:
@@ -212,7 +217,7 @@ def run(job: Job, folder: str) -> list[dict[str, Any]]:
     ran = summary.contacts + summary.misses + summary.unreachable
     common = {**asdict(job), "shape": Path(job.shape).stem, "record_s": record_s, "rays_run": ran}
     if isinstance(source, TimedRays):
-        common["next_ray_s"] = source.calls
+        common |= {"next_ray_s": source.calls, "end_reason": source.planner.end_reason}
     rows = []
     for touches, rays in prefixes(job, source, mesh, arm, sim, ran).items():
         keep = np.isin(rays_of, rays) if isinstance(rays, np.ndarray) else (rays_of >= 0) & (rays_of < rays)
