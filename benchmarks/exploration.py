@@ -17,7 +17,7 @@ are its first n rays. Also `--until` sessions (explore with --until UNTIL, at mo
 0, the time the planner's next_ray takes (up to 100 touches). Sessions run in parallel (--workers).
 
     PYTHONPATH=. python benchmarks/exploration.py [--quick] [--json rows.json] [--png figure.png]
-    PYTHONPATH=. python benchmarks/exploration.py --report rows.json      # the table again from saved rows
+    PYTHONPATH=. python benchmarks/exploration.py --report rows.json [more.json]  # the table from saved rows
 
 Progress on stderr, the Markdown table and the checks of issue 13 on stdout.
 """
@@ -255,10 +255,10 @@ def main() -> None:
     ap.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), help="(default: all)")
     ap.add_argument("--json", type=Path, help="write the raw rows (one per scored prefix) to this file")
     ap.add_argument("--png", type=Path, help="draw the error curves into this PNG")
-    ap.add_argument("--report", type=Path, metavar="ROWS", help="no sessions: report the rows of an earlier --json")
+    ap.add_argument("--report", type=Path, nargs="+", metavar="ROWS", help="no sessions: report earlier --json rows")
     args = ap.parse_args()
     if args.report is not None:
-        rows = json.loads(args.report.read_text())
+        rows = [row for path in args.report for row in json.loads(path.read_text())]
     else:
         todo = jobs(args.quick, 1 if args.quick else args.seeds, args.until, args.methods)
         progress(f"exploration: {len(todo)} sessions on {args.workers} workers")

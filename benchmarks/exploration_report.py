@@ -16,6 +16,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.ticker import FuncFormatter
 
 SHOWN = (5, 10, 15, 20, 30, 40)  # the table's columns
 METHODS = {  # method: (label, colour)
@@ -127,10 +128,15 @@ def _until_check(rows: list[dict[str, Any]], mean: Curves, names: list[str]) -> 
             continue
         touches = [r["touches"] for r in mine]
         error = statistics.fmean(r["chamfer_pct"] for r in mine)
+        by_until = sum("below" in r.get("end_reason", "") for r in mine)
         lines.append(
-            f"- {s}: stopped at {', '.join(map(str, touches))} touches ({max(touches)} at most); error "
-            f"{error:.2f} % against spread at 60: {spread:.2f} % (ratio **{error / spread:.2f}**)"
+            f"- {s}: stopped at {', '.join(map(str, touches))} touches ({max(touches)} at most; {by_until} of "
+            f"{len(mine)} by the std); error {error:.2f} % against spread at 60: {spread:.2f} % (ratio "
+            f"**{error / spread:.2f}**)"
         )
+    reasons = sorted({r.get("end_reason", "") for r in until} - {""})
+    if reasons:
+        lines.append("- the sessions' end reasons: " + "; ".join(f"'{r}'" for r in reasons))
     return lines
 
 
@@ -189,6 +195,8 @@ def figure(rows: list[dict[str, Any]], path: Path) -> None:
     for ax in axes.flat[: len(names) + 1]:
         ax.set_xlabel("touches")
         ax.set_yscale("log")
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}" if f"{v:g}"[0] in "1235" else ""))
         ax.grid(True, which="both", alpha=0.3)
     for ax in axes.flat[len(names) + 1 :]:
         ax.axis("off")
