@@ -65,7 +65,7 @@ from support.shared import shared_dir
 
 TOUCHES = (5, 10, 13, 15, 20, 30, 40)  # 13: the paper's halfpipe session
 SPREAD_RAYS = 60  # the spread session; its 60 rays are the reference of the --until check
-GRID_RAYS = (50, 60, 70, 80, 100)  # grid prefixes beyond TOUCHES: how many it needs to match explore
+GRID_RAYS = (50, 60, 70, 80)  # grid prefixes beyond TOUCHES: how many it needs to match explore
 TIMED_TOUCHES = 100  # seed 0's exploration runs this far: planning time at 100 contacts
 UNTIL_CAP = 60
 DEPTH = 0.08  # m: the simulated objects' depth across a planar arm's plane (hapticli/sim/objects.py)
