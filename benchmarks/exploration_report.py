@@ -24,7 +24,7 @@ METHODS = {  # method: (label, colour)
     "spread": ("spread (oracle: plans on the true mesh)", "tab:orange"),
     "grid": ("blind grid (region only)", "tab:green"),
 }
-TIMED_FROM = 90  # next_ray calls with at least this many contacts count as 'at 100 contacts'
+TIMED_FROM = 80  # next_ray calls with at least this many contacts count as 'at 100 contacts'
 
 Curves = dict[tuple[str, str], dict[int, float]]  # (method, shape) -> touches -> mean over seeds
 
@@ -109,7 +109,8 @@ def _grid_check(mean: Curves, names: list[str]) -> list[str]:
     if needs:
         met = sum(n >= 40 for n in needs)
         median = statistics.median(needs)
-        lines.append(f"- {met} of {len(needs)} shapes need >= 40; median {median:g}")
+        said = f"{median:g}" if math.isfinite(median) else "beyond the grid's last prefix"
+        lines.append(f"- {met} of {len(needs)} shapes need >= 40; median {said}")
     return lines
 
 
@@ -146,16 +147,18 @@ def _timing_check(rows: list[dict[str, Any]]) -> list[str]:
         (r["shape"], r["seed"]): r["next_ray_s"] for r in rows if r["method"] == "explore" and "next_ray_s" in r
     }
     calls = [(c, s) for timed in sessions.values() for c, s in timed]
-    late = [s for c, s in calls if c >= TIMED_FROM]
-    lines = ["**(d) planning time per chosen ray** (target: at most 0.5 s at 100 contacts)", ""]
-    if late:
-        lines.append(
-            f"- with {TIMED_FROM}-100 contacts: median **{statistics.median(late):.3f} s**, max "
-            f"**{max(late):.3f} s** over {len(late)} next_ray calls"
-        )
-    if calls:
-        every = [s for _, s in calls]
-        lines.append(f"- every call of these sessions: median {statistics.median(every):.3f} s, max {max(every):.3f} s")
+    lines = [
+        f"**(d) planning time per chosen ray** (target: at most 0.5 s at 100 contacts; seed 0's explorations, "
+        f"{len(sessions)} sessions)",
+        "",
+    ]
+    for lo, hi in ((0, 19), (20, 39), (40, 59), (60, TIMED_FROM - 1), (TIMED_FROM, 100)):
+        took = [s for c, s in calls if lo <= c <= hi]
+        if took:
+            lines.append(
+                f"- {lo}-{hi} contacts so far: median {statistics.median(took):.3f} s, max {max(took):.3f} s "
+                f"({len(took)} next_ray calls)"
+            )
     return lines
 
 
