@@ -16,7 +16,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-from matplotlib.ticker import FuncFormatter
+from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
 
 SHOWN = (5, 10, 15, 20, 30, 40)  # the table's columns
 METHODS = {  # method: (label, colour)
@@ -24,6 +24,7 @@ METHODS = {  # method: (label, colour)
     "spread": ("spread (oracle: plans on the true mesh)", "tab:orange"),
     "grid": ("blind grid (region only)", "tab:green"),
 }
+Y_TICKS = (0.5, 0.7, 1, 1.5, 2, 3, 4, 5, 7, 10, 15, 20, 30)  # the log axes' labels (mm or %)
 TIMED_FROM = 80  # next_ray calls with at least this many contacts count as 'at 100 contacts'
 
 Curves = dict[tuple[str, str], dict[int, float]]  # (method, shape) -> touches -> mean over seeds
@@ -198,8 +199,9 @@ def figure(rows: list[dict[str, Any]], path: Path) -> None:
     for ax in axes.flat[: len(names) + 1]:
         ax.set_xlabel("touches")
         ax.set_yscale("log")
+        ax.yaxis.set_major_locator(FixedLocator(Y_TICKS))
         ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-        ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}" if f"{v:g}"[0] in "1235" else ""))
+        ax.yaxis.set_minor_locator(NullLocator())
         ax.grid(True, which="both", alpha=0.3)
     for ax in axes.flat[len(names) + 1 :]:
         ax.axis("off")
