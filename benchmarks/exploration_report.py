@@ -42,6 +42,14 @@ def curves(rows: list[dict[str, Any]], key: str = "chamfer_pct") -> Curves:
     return {k: {n: statistics.fmean(v) for n, v in sorted(by.items())} for k, by in values.items()}
 
 
+def seeds_scored(rows: list[dict[str, Any]]) -> dict[tuple[str, str], dict[int, int]]:
+    """How many seeds were scored per (method, shape) and touches."""
+    count: dict[tuple[str, str], dict[int, int]] = defaultdict(lambda: defaultdict(int))
+    for r in _ok(rows):
+        count[(r["method"], r["shape"])][r["touches"]] += 1
+    return count
+
+
 def shape_order(rows: list[dict[str, Any]]) -> list[str]:
     seen = dict.fromkeys(r["shape"] for r in rows)
     return list(seen)
@@ -63,17 +71,23 @@ def table(rows: list[dict[str, Any]]) -> str:
         "| shape | method | " + " | ".join(f"{n} touches" for n in SHOWN) + " |",
         "|---|---|" + "---|" * len(SHOWN),
     ]
-    names = shape_order(rows)
+    names, count = shape_order(rows), seeds_scored(rows)
     for shape in names:
         for method in METHODS:
-            by = mean.get((method, shape), {})
-            lines.append(f"| {shape} | {method} | " + " | ".join(_cell(by.get(n)) for n in SHOWN) + " |")
+            by, k = mean.get((method, shape), {}), count.get((method, shape), {})
+            cells = [_cell(by.get(n)) + (f" ({k[n]}/{seeds})" if 0 < k.get(n, 0) < seeds else "") for n in SHOWN]
+            lines.append(f"| {shape} | {method} | " + " | ".join(cells) + " |")
     for method in METHODS:
         medians = []
         for n in SHOWN:
             got = [mean[(method, s)][n] for s in names if n in mean.get((method, s), {})]
             medians.append(statistics.median(got) if len(got) == len(names) else None)
         lines.append(f"| **median over shapes** | {method} | " + " | ".join(_cell(v) for v in medians) + " |")
+    lines += [
+        "",
+        "(k/3): only k of the seeds' sessions got that far (an exploration that ends early, with nothing "
+        "reachable left to try, has no longer prefixes); the mean is over those.",
+    ]
     return "\n".join(lines)
 
 
@@ -130,16 +144,28 @@ def _until_check(rows: list[dict[str, Any]], mean: Curves, names: list[str]) -> 
             continue
         touches = [r["touches"] for r in mine]
         error = statistics.fmean(r["chamfer_pct"] for r in mine)
-        by_until = sum("below" in r.get("end_reason", "") for r in mine)
+        by_until = sum(_stop_kind(r.get("end_reason", "")) == "the std fell below --until" for r in mine)
         lines.append(
             f"- {s}: stopped at {', '.join(map(str, touches))} touches ({max(touches)} at most; {by_until} of "
             f"{len(mine)} by the std); error {error:.2f} % against spread at 60: {spread:.2f} % (ratio "
             f"**{error / spread:.2f}**)"
         )
-    reasons = sorted({r.get("end_reason", "") for r in until} - {""})
-    if reasons:
-        lines.append("- the sessions' end reasons: " + "; ".join(f"'{r}'" for r in reasons))
+    reasons = defaultdict(int)
+    for r in until:
+        reasons[_stop_kind(r.get("end_reason", ""))] += 1
+    lines.append("- why they stopped: " + "; ".join(f"{k}: {v}" for k, v in sorted(reasons.items())))
     return lines
+
+
+def _stop_kind(reason: str) -> str:
+    """The kind of a planner's end reason ('the surface std 1.88 mm is below 2 mm ...': the std)."""
+    if "std 0.00 mm" in reason:
+        return "no place on the predicted surface left to touch (std 0.00 mm)"
+    if "is below" in reason:
+        return "the std fell below --until"
+    if "touches made" in reason:
+        return "the cap of touches"
+    return reason
 
 
 def _timing_check(rows: list[dict[str, Any]]) -> list[str]:
@@ -149,8 +175,8 @@ def _timing_check(rows: list[dict[str, Any]]) -> list[str]:
     }
     calls = [(c, s) for timed in sessions.values() for c, s in timed]
     lines = [
-        f"**(d) planning time per chosen ray** (target: at most 0.5 s at 100 contacts; seed 0's explorations, "
-        f"{len(sessions)} sessions)",
+        f"**(d) planning time per chosen ray** (target: at most 0.5 s at 100 contacts; every next_ray call of "
+        f"the {len(sessions)} explore sessions)",
         "",
     ]
     for lo, hi in ((0, 19), (20, 39), (40, 59), (60, TIMED_FROM - 1), (TIMED_FROM, 100)):
