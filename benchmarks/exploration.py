@@ -219,7 +219,10 @@ def run(job: Job, folder: str) -> list[dict[str, Any]]:
     if isinstance(source, TimedRays):
         common |= {"next_ray_s": source.calls, "end_reason": source.planner.end_reason}
     rows = []
-    for touches, rays in prefixes(job, source, mesh, arm, sim, ran).items():
+    made = prefixes(job, source, mesh, arm, sim, ran)
+    if not made:  # an exploration that ended before its first scored prefix is a note, not a silence
+        rows.append({**common, "error": f"ended after {summary.contacts} touches ({common.get('end_reason')})"})
+    for touches, rays in made.items():
         keep = np.isin(rays_of, rays) if isinstance(rays, np.ndarray) else (rays_of >= 0) & (rays_of < rays)
         rays_used = len(rays) if isinstance(rays, np.ndarray) else rays
         scored = score(detection.contacts.subset(keep), reference, arm.plane_normal is not None)
