@@ -217,7 +217,8 @@ def run(job: Job, folder: str) -> list[dict[str, Any]]:
     ran = summary.contacts + summary.misses + summary.unreachable
     common = {**asdict(job), "shape": Path(job.shape).stem, "record_s": record_s, "rays_run": ran}
     if isinstance(source, TimedRays):
-        common |= {"next_ray_s": source.calls, "end_reason": source.planner.end_reason}
+        ended = [e.fields.get("reason", e.text) for e in session.events if e.kind == "explored"]
+        common |= {"next_ray_s": source.calls, "end_reason": ended[-1] if ended else ""}
     rows = []
     made = prefixes(job, source, mesh, arm, sim, ran)
     if not made:  # an exploration that ended before its first scored prefix is a note, not a silence
