@@ -159,8 +159,8 @@ def _until_check(rows: list[dict[str, Any]], mean: Curves, names: list[str]) -> 
 
 def _stop_kind(reason: str) -> str:
     """The kind of a planner's end reason ('the surface std 1.88 mm is below 2 mm ...': the std)."""
-    if "std 0.00 mm" in reason:
-        return "no place on the predicted surface left to touch (std 0.00 mm)"
+    if "std 0.00 mm" in reason or "no place on it is left" in reason:
+        return "no place on the predicted surface left to touch"
     if "is below" in reason:
         return "the std fell below --until"
     if "touches made" in reason:
