@@ -159,7 +159,7 @@ def _until_check(rows: list[dict[str, Any]], mean: Curves, names: list[str]) -> 
 
 def _stop_kind(reason: str) -> str:
     """The kind of a planner's end reason ('the surface std 1.88 mm is below 2 mm ...': the std)."""
-    if "std 0.00 mm" in reason or "no place on it is left" in reason:
+    if "no place on the predicted surface is left" in reason:
         return "no place on the predicted surface left to touch"
     if "is below" in reason:
         return "the std fell below --until"

@@ -117,8 +117,9 @@ class ExplorePlanner:
         surface = predicted_surface(self.posterior, self.rng)
         std = open_std(surface, self.posterior, self.history)
         if self.until is not None and std < self.until:
-            where = f"{std * 1000:.2f} mm where it can be touched" if std > 0 else "0: no place on it is left to touch"
-            return self._end(events, f"the surface std is below {self.until * 1000:g} mm: {where}")
+            if std == 0:  # nothing left open to measure the std on: not the std's own stop
+                return self._end(events, "no place on the predicted surface is left to touch")
+            return self._end(events, f"the surface std is below {self.until * 1000:g} mm: {std * 1000:.2f} mm")
         for clear in (STRICT, RELAXED):
             aim, tries = self._first_reachable(surface, clear)
             if aim is not None:
