@@ -105,12 +105,9 @@ class Exploration:
         region = self.region if self.region is not None else Region.around(bounds)
         if self.region is None:
             report(f"record: exploring the region {region.text()} m (the simulated object's box grown by 3 cm)")
-        try:
-            return ExplorePlanner(
-                region, arm, self.touches, until=self.until, approach_speed=speed, seed=seed, report=report
-            )
-        except InputError as exc:
-            raise InputError(f"--{exc}" if str(exc).startswith("region:") else str(exc)) from None
+        return ExplorePlanner(
+            region, arm, self.touches, until=self.until, approach_speed=speed, seed=seed, report=report
+        )
 
 
 def _finish(output: str, summary: RecordSummary) -> None:

@@ -80,7 +80,9 @@ class ExplorePlanner:
         groups = [[aim for aim in group if self._reachable(aim)] for group in first_aims(self.space, approach_speed)]
         self.first = [group[0] for group in groups if group]
         if not self.first:
-            raise InputError(f"region: arm '{arm.name}' reaches none of the first touches of the box {region.text()} m")
+            raise InputError.naming(
+                f"{{region}}: arm '{arm.name}' reaches none of the first touches of the box {region.text()} m"
+            )
         self.posterior = Posterior(self.space)
         self.probes = probe_rays(self.space, approach_speed)
         empty = np.empty((0, self.space.dim))

@@ -45,7 +45,7 @@ class Space:
         corners = np.array(np.meshgrid(*zip(region.lo, region.hi, strict=True), indexing="ij")).reshape(3, -1).T
         side = corners @ n
         if side.min() > 0 or side.max() < 0:
-            raise InputError(f"region: the box {region.text()} does not cross the plane of arm '{arm.name}'")
+            raise InputError.naming(f"{{region}}: the box {region.text()} does not cross the plane of arm '{arm.name}'")
         x = corners @ axes.T
         return cls(axes, x.min(axis=0), x.max(axis=0), n)
 
