@@ -216,6 +216,7 @@ def _record_cli(tmp_path: Path, *args: str):
         (["--region", "nan,-0.1,0,0.3,0.1,0.1"], "--region: 'nan'"),
         (["--region", "2,-0.1,0,2.5,0.1,0.1"], "--region: arm 'planar4' reaches none"),
         (["--until", "0"], "--until: must be a length > 0"),
+        (["--explore", "0"], "--explore: must be at least 1"),
         (["--contacts", "4"], "--explore chooses its own rays"),
     ],
 )

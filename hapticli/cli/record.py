@@ -74,7 +74,7 @@ class RayChoice:
 
 @dataclasses.dataclass(frozen=True)
 class Exploration:
-    """--explore N [--region BOX] [--until STD]: what the options ask for, checked."""
+    """--explore N [--region BOX] [--until STD]: what the options ask for (the planner checks the values)."""
 
     touches: int
     region: Region | None  # None: with --sim, around the simulated object
@@ -82,21 +82,17 @@ class Exploration:
 
     @classmethod
     def from_options(
-        cls, explore: int | None, region: str | None, until: float | None, plan: str | None, contacts: int | None
+        cls, touches: int | None, region: str | None, until: float | None, plan: str | None, contacts: int | None
     ) -> Exploration | None:
         from hapticli.record.explore import Region
 
-        if explore is None:
+        if touches is None:
             if region is not None or until is not None:
                 raise InputError("--region and --until are for --explore N")
             return None
         if plan is not None or contacts is not None:
             raise InputError("--explore chooses its own rays: give it without --plan and --contacts")
-        if explore < 1:
-            raise InputError(f"--explore: must be at least 1 touch, got {explore}")
-        if until is not None and not until > 0:
-            raise InputError(f"--until: must be a length > 0, got {until!r} m")
-        return cls(explore, None if region is None else Region.parse(region, "--region"), until)
+        return cls(touches, None if region is None else Region.parse(region, "--region"), until)
 
     def planner(self, arm: ArmConfig, bounds, seed: int, speed: float, report: Callable) -> ExplorePlanner:
         """The planner over the given region, else around `bounds` (the simulated object's, (2, 3))."""
@@ -161,6 +157,7 @@ def _finish(output: str, summary: RecordSummary) -> None:
 )
 @click.option(
     "--explore",
+    "touches",
     type=int,
     metavar="N",
     help="Explore an unknown object: make N touches, each chosen from the GPIS posterior of the ones before "
@@ -217,7 +214,7 @@ def cmd(
     arm_name: str,
     plan_path: str | None,
     contacts: int | None,
-    explore: int | None,
+    touches: int | None,
     region: str | None,
     until: float | None,
     object_stl: str | None,
@@ -246,7 +243,7 @@ def cmd(
     check_new_file(output, replace=force)
     arm = load_arm(arm_name)
     stop = StopRequest()
-    rays = RayChoice(plan_path, contacts, Exploration.from_options(explore, region, until, plan_path, contacts))
+    rays = RayChoice(plan_path, contacts, Exploration.from_options(touches, region, until, plan_path, contacts))
     if sim_object is not None:
         _record_sim(output, arm, sim_object, rays, sim_config, seed, time_scale, lockstep, stop, force)
     else:

@@ -69,9 +69,9 @@ class ExplorePlanner:
         report: Callable[[str], None] | None = None,
     ) -> None:
         if touches < 1:
-            raise InputError(f"touches: must be at least 1, got {touches}")
+            raise InputError.naming(f"{{touches}}: must be at least 1, got {touches}")
         if until is not None and not (np.isfinite(until) and until > 0):
-            raise InputError(f"until: must be a length > 0, got {until}")
+            raise InputError.naming(f"{{until}}: must be a length > 0, got {until} m")
         self.region, self.arm, self.touches, self.until, self.speed = region, arm, touches, until, approach_speed
         self.report = report or (lambda _line: None)
         self.space = Space.of(region, arm)
