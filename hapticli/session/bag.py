@@ -17,6 +17,7 @@ from rosbags.typesys import get_typestore
 
 from hapticli.errors import InputError
 from hapticli.session import cdr, schema
+from hapticli.session.columns import Columns
 from hapticli.session.recording import Message, TopicInfo
 
 
@@ -64,6 +65,11 @@ class BagRecording:
                 yield Message(conn.topic, self._decode(raw, conn.msgtype), 0, timestamp)
         except Exception as exc:  # as in __init__: a damaged bag raises from sqlite, bz2, lz4 or the parser
             raise _unreadable(self.path, exc) from None
+
+    def messages_and_columns(
+        self, topics: Iterable[str], columnar: Iterable[str]
+    ) -> tuple[list[Message], dict[str, Columns]]:
+        return list(self.messages(topics)), {}  # a bag's messages are decoded one by one
 
     def log_times(self) -> Iterator[tuple[str, int, int]]:
         try:

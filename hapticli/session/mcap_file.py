@@ -6,23 +6,25 @@ instead of silently reading a prefix of it; so is a file whose bytes fail a CRC 
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from types import TracebackType
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 from mcap.decoder import DecoderFactory as McapDecoderFactory
-from mcap.exceptions import DecoderNotFoundError
 from mcap.reader import McapReader, make_reader
-from mcap.records import Schema
+from mcap.records import Channel, Schema
+from mcap.records import Message as McapMessage
 from mcap.stream_reader import CRCValidationError
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.typesys import get_typestore
 
 from hapticli.errors import InputError
 from hapticli.session import cdr, integrity, schema
+from hapticli.session.columns import Columns, decode_columns
 from hapticli.session.integrity import UNREADABLE
 from hapticli.session.recording import MCAP_MAGIC, Message, TopicInfo, ros2_type
 
@@ -68,7 +70,7 @@ def open_session(path: str | os.PathLike[str]) -> tuple[BinaryIO, McapReader]:
                 f"repair it with `hapticli recover {p} -o FIXED.mcap`"
             )
         f.seek(0)
-        reader = make_reader(f, validate_crcs=True, decoder_factories=[_OwnSchemaDecoderFactory(), DecoderFactory()])
+        reader = make_reader(f, validate_crcs=True)
         integrity.check_file(f, p, reader)
         reader.get_summary()  # reads and checks the footer and summary now, not half-way through
     except (*UNREADABLE, OSError) as exc:
@@ -88,11 +90,9 @@ class _OwnSchemaDecoderFactory(McapDecoderFactory):
     which follows the file's own definitions. A message that is not little-endian CDR goes to rosbags."""
 
     def decoder_for(self, message_encoding: str, schema_record: Schema | None):
-        if message_encoding != "cdr" or schema_record is None or schema_record.encoding != "ros2msg":
+        if not _ours(message_encoding, schema_record):
             return None
         name = schema_record.name
-        if name not in _OUR_TYPES or schema_record.data != schema.msgdef(name).encode():
-            return None
         store = get_typestore(schema.STORE)
         fixed = cdr.READERS.get(name)
         if fixed is None:
@@ -101,6 +101,18 @@ class _OwnSchemaDecoderFactory(McapDecoderFactory):
 
 
 _OUR_TYPES = {t.msgtype for t in schema.TOPICS}
+_FACTORIES = (_OwnSchemaDecoderFactory(), DecoderFactory())
+
+
+def _ours(message_encoding: str, schema_record: Schema | None) -> bool:
+    """Whether a channel carries CDR messages of a definition exactly as our writer writes it."""
+    return (
+        message_encoding == "cdr"
+        and schema_record is not None
+        and schema_record.encoding == "ros2msg"
+        and schema_record.name in _OUR_TYPES
+        and schema_record.data == schema.msgdef(schema_record.name).encode()
+    )
 
 
 class McapRecording:
@@ -108,6 +120,7 @@ class McapRecording:
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        self._decoders: dict[int, Callable[[bytes], Any]] = {}  # by channel id
         self._file, self._reader = open_session(path)
         try:
             self._index()
@@ -133,18 +146,82 @@ class McapRecording:
         self.own = "hapticli" in self.metadata()
 
     def messages(self, topics: Iterable[str]) -> Iterator[Message]:
-        # a log-time merge costs a fifth of the read time; callers sort by stamp
-        try:
-            for _, channel, message, decoded in self._reader.iter_decoded_messages(
+        # with no columnar topic, every record comes decoded
+        yield from self._read(topics, set())  # type: ignore[misc]
+
+    def messages_and_columns(
+        self, topics: Iterable[str], columnar: Iterable[str]
+    ) -> tuple[list[Message], dict[str, Columns]]:
+        """The messages of `topics`, those of `columnar` topics written in one of our fixed layouts as
+        Columns (in one pass over the file); a columnar topic that keeps to no single layout comes back
+        as messages."""
+        columnar = set(columnar)
+        messages: list[Message] = []
+        raw: dict[str, tuple[Schema, Channel, list[McapMessage]]] = {}
+        for kept in self._read(topics, columnar):
+            if isinstance(kept, Message):
+                messages.append(kept)
+            else:
+                schema_record, channel, message = kept
+                raw.setdefault(channel.topic, (schema_record, channel, []))[2].append(message)
+        columns = {}
+        for topic, (schema_record, channel, records) in raw.items():
+            found = None
+            if not any(m.topic == topic for m in messages):  # one channel of ours, not mixed with others
+                found = decode_columns(
+                    schema_record.name,
+                    [r.data for r in records],
+                    [r.sequence for r in records],
+                    [r.log_time for r in records],
+                )
+            if found is None:
+                decode = self._decoder(channel, schema_record)
+                with self._decoding():
+                    messages.extend(Message(topic, decode(r.data), r.sequence, r.log_time) for r in records)
+            else:
+                columns[topic] = found
+        return messages, columns
+
+    def _read(
+        self, topics: Iterable[str], columnar: set[str]
+    ) -> Iterator[Message | tuple[Schema, Channel, McapMessage]]:
+        """Every record of `topics` in file order (a log-time merge costs a fifth of the read time;
+        callers sort by stamp): decoded, or left raw where its topic is columnar and its definition ours."""
+        with self._decoding():
+            for schema_record, channel, message in self._reader.iter_messages(
                 topics=list(topics), log_time_order=False
             ):
-                yield Message(channel.topic, decoded, message.sequence, message.log_time)
+                if channel.topic in columnar and _ours(channel.message_encoding, schema_record):
+                    yield schema_record, channel, message
+                else:
+                    decoded = self._decoder(channel, schema_record)(message.data)
+                    yield Message(channel.topic, decoded, message.sequence, message.log_time)
+
+    @contextlib.contextmanager
+    def _decoding(self) -> Iterator[None]:
+        """A failed CRC or a record that does not decode, as the one error that locates the damage."""
+        try:
+            yield
         except CRCValidationError as exc:
             raise integrity.crc_error(self.path, exc, self._reader) from None
-        except DecoderNotFoundError as exc:
-            raise InputError(f"{self.path}: {exc} (hapticli reads CDR-encoded ROS 2 messages)") from None
         except (*UNREADABLE, MemoryError) as exc:  # MemoryError: a garbled size the decompressor believed
             raise self._unreadable("cannot decode messages", exc) from None
+
+    def _decoder(self, channel: Channel, schema_record: Schema | None) -> Callable[[bytes], Any]:
+        """The decoder of a channel's messages (as the mcap reader picks it: the first factory's that has one)."""
+        decoder = self._decoders.get(channel.id)
+        if decoder is None:
+            for factory in _FACTORIES:
+                decoder = factory.decoder_for(channel.message_encoding, schema_record)
+                if decoder is not None:
+                    break
+            else:
+                raise InputError(
+                    f"{self.path}: no decoder for {channel.topic}'s encoding {channel.message_encoding!r} "
+                    "(hapticli reads CDR-encoded ROS 2 messages)"
+                )
+            self._decoders[channel.id] = decoder
+        return decoder
 
     def log_times(self) -> Iterator[tuple[str, int, int]]:
         try:

@@ -22,6 +22,7 @@ from hapticli.hardware.sequence import count_sequence
 from hapticli.session import imu as imu_topics
 from hapticli.session import schema
 from hapticli.session.choice import GRAVITY_MODES, TopicChoice
+from hapticli.session.columns import Columns, columns_of
 from hapticli.session.events import Event, decode_message
 from hapticli.session.recording import Message, Recording, open_recording
 from hapticli.session.schema import stamp_ns
@@ -105,16 +106,41 @@ def lost_frames(seq: np.ndarray) -> int:
     return count_sequence(seq).lost
 
 
-def _bno055_imu(by_topic: dict[str, list[Message]], imu: str, extra: dict[str, str], own: bool) -> ImuSeries:
+_KEY = np.dtype([("stamp", "<i8"), ("sequence", "<i8")])
+
+
+def _last_by_key(c: Columns) -> tuple[np.ndarray, np.ndarray]:
+    """A topic's distinct (stamp, sequence) keys, sorted, and the index of each key's last message."""
+    keys = np.empty(len(c.stamp_ns), _KEY)
+    keys["stamp"], keys["sequence"] = c.stamp_ns, c.sequence
+    unique, first_from_end = np.unique(keys[::-1], return_index=True)
+    return unique, len(keys) - 1 - first_from_end
+
+
+def _joined(*topics: Columns) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The (stamp, sequence) keys every topic has, sorted, and per topic the index of its message of each
+    key (the last one where a key repeats)."""
+    keys, index = _last_by_key(topics[0])
+    indices = [index]
+    for c in topics[1:]:
+        other, other_index = _last_by_key(c)
+        keys, mine, theirs = np.intersect1d(keys, other, assume_unique=True, return_indices=True)
+        indices = [ix[mine] for ix in indices] + [other_index[theirs]]
+    return keys, indices
+
+
+def _bno055_imu(
+    columns: dict[str, Columns], by_topic: dict[str, list[Message]], imu: str, extra: dict[str, str], own: bool
+) -> ImuSeries:
     """hapticli's three IMU topics joined on their shared stamp (and, in its own files, the frame sequence
     number); the on-change calibration filled forward."""
 
-    def keyed(topic: str) -> dict[tuple[int, int], Any]:
-        return {(stamp_ns(m.msg.header.stamp), m.sequence): m.msg for m in by_topic.get(topic, [])}
+    def of(topic: str) -> Columns:
+        return columns[topic] if topic in columns else columns_of(by_topic.get(topic, []))
 
-    imu_m, lin, grav = keyed(imu), keyed(extra["linear_acceleration"]), keyed(extra["gravity"])
-    keys = sorted(imu_m.keys() & lin.keys() & grav.keys())  # (stamp, frame sequence number)
-    ns = np.array([k[0] for k in keys], np.int64)
+    imu_c, lin, grav = of(imu), of(extra["linear_acceleration"]), of(extra["gravity"])
+    keys, (i, j, k) = _joined(imu_c, lin, grav)
+    ns = keys["stamp"]
     cal_msgs = sorted(
         ((stamp_ns(m.msg.header.stamp), m.msg) for m in by_topic.get(extra.get("calibration", ""), [])),
         key=lambda sm: sm[0],
@@ -124,21 +150,25 @@ def _bno055_imu(by_topic: dict[str, list[Message]], imu: str, extra: dict[str, s
     cal_val = cal_val.reshape(-1, len(schema.CALIBRATION_KEYS))
     idx = np.searchsorted(cal_ns, ns, side="right") - 1
     calibration = np.where(idx[:, None] >= 0, cal_val[np.maximum(idx, 0)] if len(cal_val) else -1, -1)
-
-    def vec(v: Any) -> list[float]:
-        return [v.x, v.y, v.z]
-
     return ImuSeries(
         t=ns / 1e9,
-        orientation=np.array([[q.x, q.y, q.z, q.w] for q in (imu_m[k].orientation for k in keys)], float).reshape(
-            -1, 4
-        ),
-        angular_velocity=np.array([vec(imu_m[k].angular_velocity) for k in keys], float).reshape(-1, 3),
-        linear_acceleration=np.array([vec(lin[k].vector) for k in keys], float).reshape(-1, 3),
-        gravity=np.array([vec(grav[k].vector) for k in keys], float).reshape(-1, 3),
+        orientation=imu_c.values["orientation"][i],
+        angular_velocity=imu_c.values["angular_velocity"][i],
+        linear_acceleration=lin.values["vector"][j],
+        gravity=grav.values["vector"][k],
         calibration=calibration.astype(int).reshape(-1, 4),
-        seq=np.array([k[1] for k in keys], np.int64) if own else None,
+        seq=keys["sequence"].copy() if own else None,
     )
+
+
+def _joint_states(path: Path, topic: str, c: Columns) -> JointStates:
+    """A joint-state topic of one layout, in stamp order (the recorder's log times where every stamp is
+    zero), as imu_topics.joint_arrays reads it message by message."""
+    if not c.names:
+        raise InputError(f"{path}: {topic}: the joint states name no joints")
+    ns = c.stamp_ns if c.stamp_ns.any() else c.log_time
+    order = np.argsort(ns, kind="stable")
+    return JointStates(ns[order] / 1e9, c.names, c.values["position"][order], c.values["velocity"][order])
 
 
 def _ground_truth(msgs: list[Any]) -> GroundTruth:
@@ -187,6 +217,28 @@ def _reference(rec: Recording) -> bytes | None:
     return next((data for name, _, data in reversed(rec.attachments()) if name == schema.REFERENCE_ATTACHMENT), None)
 
 
+def _read(
+    rec: Recording, imu: str | None, extra: dict[str, str] | None, choice: TopicChoice
+) -> tuple[dict[str, list[Message]], dict[str, Columns]]:
+    """The messages load_session reads, by topic; the per-sample ones as Columns where they can be."""
+    read = [
+        choice.joints,
+        *([imu] if imu else []),
+        *(extra or {}).values(),
+        schema.GROUND_TRUTH.name,
+        schema.EVENTS.name,
+    ]
+    present = [t for t in read if t in rec.topics]
+    columnar = [imu, extra["linear_acceleration"], extra["gravity"]] if imu and extra else []
+    if choice.joint_names is None:  # else joint_arrays picks the arm's joints out of any layout
+        columnar.append(choice.joints)
+    messages, columns = rec.messages_and_columns(present, [t for t in columnar if t in present])
+    by_topic: dict[str, list[Message]] = {}
+    for m in messages:
+        by_topic.setdefault(m.topic, []).append(m)
+    return by_topic, columns
+
+
 def load_session(
     path: str | os.PathLike[str], require: Iterable[str] = ("imu", "joints"), choice: TopicChoice | None = None
 ) -> Session:
@@ -204,30 +256,23 @@ def load_session(
         imu = imu_topics.choose_imu_topic(p, rec.topics, choice.imu)
         _check_parts(rec, require, imu, choice.joints)
         extra = imu_topics.bno055_topics(imu, rec.topics) if imu else None
-        read = [
-            choice.joints,
-            *([imu] if imu else []),
-            *(extra or {}).values(),
-            schema.GROUND_TRUTH.name,
-            schema.EVENTS.name,
-        ]
-        by_topic: dict[str, list[Message]] = {}
-        for m in rec.messages([t for t in read if t in rec.topics]):
-            by_topic.setdefault(m.topic, []).append(m)
+        by_topic, columns = _read(rec, imu, extra, choice)
         metadata = rec.metadata()
         reference = _reference(rec)
         topics = {t: info.count for t, info in rec.topics.items()}
         own = rec.own
 
     imu_series = None
-    if imu and by_topic.get(imu):
+    if imu and (by_topic.get(imu) or imu in columns):
         if extra:
-            imu_series = _bno055_imu(by_topic, imu, extra, own)
+            imu_series = _bno055_imu(columns, by_topic, imu, extra, own)
         else:
             a = imu_topics.standard_imu(p, by_topic[imu], choice.gravity)
             imu_series = ImuSeries(**a, calibration=np.full((len(a["t"]), 4), -1), seq=None)
     joints = None
-    if by_topic.get(choice.joints):
+    if choice.joints in columns:
+        joints = _joint_states(p, choice.joints, columns[choice.joints])
+    elif by_topic.get(choice.joints):
         names, t, position, velocity = imu_topics.joint_arrays(p, by_topic[choice.joints], choice.joint_names)
         joints = JointStates(t, names, position, velocity)
     truth = sorted(by_topic.get(schema.GROUND_TRUTH.name, []), key=lambda m: stamp_ns(m.msg.header.stamp))

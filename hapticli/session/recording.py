@@ -17,9 +17,12 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, NamedTuple, Protocol
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 from hapticli.errors import InputError
+
+if TYPE_CHECKING:
+    from hapticli.session.columns import Columns
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 BAG_SUFFIXES = (".bag", ".db3")  # and directories (rosbag2)
@@ -52,6 +55,12 @@ class Recording(Protocol):
 
     def messages(self, topics: Iterable[str]) -> Iterator[Message]:
         """Decoded messages of these topics, in file order (callers sort by stamp)."""
+
+    def messages_and_columns(
+        self, topics: Iterable[str], columnar: Iterable[str]
+    ) -> tuple[list[Message], dict[str, Columns]]:
+        """The messages of `topics`; of the `columnar` ones, those that can be decoded as arrays at once
+        (session/columns.py) as Columns instead."""
 
     def log_times(self) -> Iterator[tuple[str, int, int]]:
         """(topic, log time ns, sequence) of every message, without decoding."""
