@@ -26,6 +26,15 @@ from hapticli.study.store import Store, key_of
 Report = Callable[[str], None]
 PROGRESS_EVERY = 20.0  # s between progress lines while nothing fails
 FIRST = 1_000_000  # priority of detection and scoring over recording: finish what was recorded first
+LOCAL_CLUSTER = {
+    # a worker holds only the task it runs: a lost worker loses no queue, and "running" means running
+    "distributed.scheduler.worker-saturation": 1.0,
+    # the cluster shares the cores with its own tasks: the nannies' and workers' psutil samples of
+    # memory (every 100 ms by default) and of the system (every 500 ms) each second instead, enough for
+    # memory limits measured in minutes of work and for the dashboard's system pages
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "1s",
+}
 
 
 @dataclass
@@ -56,11 +65,10 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
         return
     n = workers or os.cpu_count() or 1
     # the workers ignore Ctrl-C (they inherit an ignored SIGINT): the client stops them, without a
-    # traceback from each; a worker holds only the task it runs (saturation 1: a lost worker loses no
-    # queue, and "running" means running); "port 8787 is in use": the dashboard's address is reported anyway
+    # traceback from each; "port 8787 is in use": the dashboard's address is reported anyway
     interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        with warnings.catch_warnings(), dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+        with warnings.catch_warnings(), dask.config.set(LOCAL_CLUSTER):
             warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, silence_logs=logging.CRITICAL)
     finally:
