@@ -51,6 +51,14 @@ def test_record_refuses_stdout_and_writes_no_file_named_dash(tmp_path: Path, mon
     assert not (tmp_path / "-").exists()
 
 
+@pytest.mark.parametrize("option", [("--explore", "0"), ("--until", "-2mm")])
+def test_a_refused_exploration_value_is_the_only_line_on_stderr(tmp_path: Path, option: tuple[str, str]) -> None:
+    result = run("record", "--sim", "halfpipe", "--explore", "3", *option, "-o", tmp_path / "s.mcap")
+    assert result.exit_code == 2
+    assert result.stderr.strip().splitlines() == [error_line(result)], result.stderr
+    assert not list(tmp_path.iterdir())
+
+
 def test_detect_with_a_bad_plot_name_writes_no_contacts(tmp_path: Path) -> None:
     contacts = tmp_path / "c.ply"
     result = run("detect", SAMPLE / "stairs.mcap", "-o", contacts, "--plot", tmp_path / "bad.jpg")

@@ -99,11 +99,12 @@ class Exploration:
         from hapticli.record.explore import ExplorePlanner, Region
 
         region = self.region if self.region is not None else Region.around(bounds)
+        planner = ExplorePlanner(
+            region, arm, self.touches, until=self.until, approach_speed=speed, seed=seed, report=report
+        )  # checks the values first: a refused option prints nothing else
         if self.region is None:
             report(f"record: exploring the region {region.text()} m (the simulated object's box grown by 3 cm)")
-        return ExplorePlanner(
-            region, arm, self.touches, until=self.until, approach_speed=speed, seed=seed, report=report
-        )
+        return planner
 
 
 def _finish(output: str, summary: RecordSummary) -> None:
