@@ -65,6 +65,7 @@ class RayOutcome:
     reason: str = ""  # unreachable: why
     point: np.ndarray | None = None  # a contact: (3,) m, the contact point the tool estimates
     normal: np.ndarray | None = None  # a contact: (3,) unit, the outward surface normal it estimates
+    unconfirmed_at: float = math.nan  # m along the ray of its first make the pad did not confirm (nan: none)
 
     def fields(self) -> dict[str, Any]:
         """The outcome as event fields (hapticli.record.events)."""
@@ -79,9 +80,11 @@ class RayOutcome:
         return fields
 
     def free_segment(self) -> tuple[np.ndarray, np.ndarray]:
-        """(start, end), each (3,): the part of the ray the pad crossed in free air (up to where it stopped;
-        nothing for an unreachable ray)."""
-        return self.ray.start, self.ray.point(self.travelled)
+        """(start, end), each (3,): the part of the ray the pad crossed in free air (up to where it stopped,
+        or to its first unconfirmed make: something was there, and the pad went on into it; nothing for an
+        unreachable ray)."""
+        free = self.travelled if math.isnan(self.unconfirmed_at) else min(self.travelled, self.unconfirmed_at)
+        return self.ray.start, self.ray.point(free)
 
 
 EventSink = Callable[..., None]  # (kind, text, t=None, **fields): writes an event into the session
@@ -195,7 +198,7 @@ class RayRunner:
     def _approach(self, i: int, ray: ApproachRay, path: RayPath) -> RayOutcome:
         """Guarded moves along the ray until a confirmed contact or its end (a miss)."""
         motion, guard = self.motion, self.streams.guard
-        index = 0
+        index, unconfirmed_at = 0, math.nan
         for _ in range(MAX_UNCONFIRMED + 1):
             index = motion.stream(path, index, len(path.s) - 1, ray.speed, guarded=True)
             if not guard.touched:
@@ -206,7 +209,17 @@ class RayRunner:
             if confirmed:
                 point, normal = self._surface(channels)
                 outcome = RayOutcome(
-                    Outcome.CONTACT, ray, i, travelled, R_pad, pad, t_make, channels, point=point, normal=normal
+                    Outcome.CONTACT,
+                    ray,
+                    i,
+                    travelled,
+                    R_pad,
+                    pad,
+                    t_make,
+                    channels,
+                    point=point,
+                    normal=normal,
+                    unconfirmed_at=unconfirmed_at,
                 )
                 text = (
                     f"ray {i}: contact made{channels_text(channels)} after {travelled * 1000:.1f} mm; "
@@ -218,9 +231,11 @@ class RayRunner:
             text = f"ray {i}: make{channels_text(channels)} after {travelled * 1000:.1f} mm without the pad tilting"
             made = {"t_make": t_make, "travelled": travelled, **channels_fields(channels)}
             self.events("unconfirmed", text + "; going on", t_make, ray=i, **made)
+            if math.isnan(unconfirmed_at):
+                unconfirmed_at = travelled
             index = int(np.argmin(np.linalg.norm(path.q - motion.position(), axis=1)))
         R_pad, pad, travelled = self._pad(ray)
-        return RayOutcome(Outcome.MISS, ray, i, travelled, R_pad, pad)
+        return RayOutcome(Outcome.MISS, ray, i, travelled, R_pad, pad, unconfirmed_at=unconfirmed_at)
 
     def _surface(self, make: ChannelSample | None) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The contact point and normal from the fingertip at the make and the settled sensor now."""
