@@ -22,9 +22,11 @@ from hapticli.config.arm import load_arm
 from hapticli.record.benches import record_simulated
 from hapticli.record.explore import ExplorePlanner, Region
 from hapticli.record.explore.acquisition import History, scored
-from hapticli.record.explore.posterior import Posterior
+from hapticli.record.explore.posterior import FREE_GAP, Posterior
 from hapticli.record.explore.space import Space
 from hapticli.record.explore.surface import predicted_surface
+from hapticli.record.plan import ApproachRay
+from hapticli.record.rays import Outcome, RayOutcome
 from hapticli.session.reader import load_session
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.world import object_in_base
@@ -199,6 +201,19 @@ def test_a_miss_enters_the_model_as_free_space() -> None:
     assert np.all(posterior(along) < 0)  # the prior: inside a sphere at the region's centre
     posterior.add_free(start, end)
     assert np.all(posterior(along) > 0)
+
+
+def test_a_miss_after_an_unconfirmed_make_is_free_space_only_before_the_make() -> None:
+    # the pad met something 30 mm along and went on into it: beyond that, the ray says nothing of free air
+    region = Region(np.array([0.19, -0.05, 0.0]), np.array([0.31, 0.05, 0.11]))
+    ray = ApproachRay(np.array([0.25, 0.0, 0.105]), np.array([0.0, 0.0, -1.0]), 0.09, 0.02)
+    along = {}
+    for made in (np.nan, 0.03):
+        planner = ExplorePlanner(region, PLANAR, 5, seed=0)
+        planner.next_ray([RayOutcome(Outcome.MISS, ray, 0, travelled=0.09, unconfirmed_at=made)], lambda *a, **k: None)
+        along[made] = (ray.start[2] - planner.space.to_base(planner.posterior.free)[:, 2]).max()
+    assert along[np.nan] > 0.08  # the whole ray, as far as it lies in the region
+    assert 0.01 < along[0.03] < 0.03 - FREE_GAP + 1e-9
 
 
 def _record_cli(tmp_path: Path, *args: str):

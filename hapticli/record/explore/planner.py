@@ -159,12 +159,13 @@ class ExplorePlanner:
             history.fail(space.to_model(aim.target)[0], aim.ray.direction)
             return
         start, end = outcome.free_segment()
-        if outcome.kind is Outcome.MISS:
-            self.posterior.add_free(start, end)
-        elif outcome.kind is Outcome.CONTACT:
+        free = float((end - start) @ outcome.ray.direction)
+        if outcome.kind is Outcome.CONTACT or not np.isnan(outcome.unconfirmed_at):
+            free -= FREE_GAP  # the pad met something where the free segment ends: the surface is near
+        if free > 0:
+            self.posterior.add_free(start, outcome.ray.point(free))
+        if outcome.kind is Outcome.CONTACT:
             self._contacts += 1
-            if outcome.travelled > FREE_GAP:
-                self.posterior.add_free(start, outcome.ray.point(outcome.travelled - FREE_GAP))
             if outcome.point is not None:  # a contact the detector had no channels for is counted, not used
                 bend = np.arccos(np.clip(-outcome.ray.direction @ outcome.normal, -1.0, 1.0))
                 on_rim = bend > self.arm.sensor.max_bend - RIM_MARGIN  # the spring bent all the way
