@@ -21,8 +21,9 @@ from support.shared import shared_mesh
 from hapticli.config.arm import load_arm
 from hapticli.record.benches import record_simulated
 from hapticli.record.explore import ExplorePlanner, Region
-from hapticli.record.explore.acquisition import History, scored
+from hapticli.record.explore.acquisition import STRICT, History, scored
 from hapticli.record.explore.posterior import FREE_GAP, Posterior
+from hapticli.record.explore.probes import probe_aims, probe_rays
 from hapticli.record.explore.space import Space
 from hapticli.record.explore.surface import predicted_surface
 from hapticli.record.plan import ApproachRay
@@ -214,6 +215,15 @@ def test_a_miss_after_an_unconfirmed_make_is_free_space_only_before_the_make() -
         along[made] = (ray.start[2] - planner.space.to_base(planner.posterior.free)[:, 2]).max()
     assert along[np.nan] > 0.08  # the whole ray, as far as it lies in the region
     assert 0.01 < along[0.03] < 0.03 - FREE_GAP + 1e-9
+
+
+def test_probes_score_none_once_every_probe_has_been_flown() -> None:
+    posterior = _circle_posterior(left_only=True)
+    empty = np.empty((0, 2))
+    history = History(posterior.points, empty, empty, np.empty((0, 3)))
+    rays = probe_rays(posterior.space, 0.02)
+    assert probe_aims(rays, posterior, history, STRICT)  # the circle's top is crossed by probes from above
+    assert probe_aims([], posterior, history, STRICT) == []  # a long session that has flown them all
 
 
 def _record_cli(tmp_path: Path, *args: str):

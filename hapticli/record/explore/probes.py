@@ -55,7 +55,10 @@ def probe_rays(space: Space, speed: float) -> list[ApproachRay]:
 
 def probe_aims(rays: list[ApproachRay], posterior: Posterior, history: History, clear: Clearances) -> list[Aim]:
     """The probes that cross the predicted surface in the region, where the pad could lie flat, without
-    grazing it first; each scored by the posterior std where it crosses (unsorted)."""
+    grazing it first; each scored by the posterior std where it crosses (unsorted); none once every
+    probe has been flown."""
+    if not rays:
+        return []
     space = posterior.space
     s = np.linspace(0.0, 1.0, PATH_SAMPLES)
     travel = np.array([r.max_travel for r in rays])[:, None] * s  # (R, K) m along each probe
