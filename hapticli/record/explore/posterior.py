@@ -3,8 +3,8 @@
 Its frame and kernel come from the region alone (centre, diameter), so they never change and every ray's
 observations are appended to the factor (hapticli.gpis.online). A contact is a value 0 and a gradient (its
 normal, the tool's estimate from the pad: RayOutcome.point/normal); a ray that crossed free air, before its
-contact or all the way on a miss, adds points along that segment with a small positive value: the surface
-is not there.
+contact or on a miss all the way (up to a make the pad did not confirm: RayOutcome.free_segment), adds
+points along that segment with a small positive value: the surface is not there.
 
 The prior mean is a sphere about the region's centre through the contacts so far (SpherePrior: radius
 their mean distance from that centre, at least MIN_PRIOR_RADIUS of the region), refreshed after each
