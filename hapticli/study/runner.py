@@ -30,10 +30,16 @@ LOCAL_CLUSTER = {
     # a worker holds only the task it runs: a lost worker loses no queue, and "running" means running
     "distributed.scheduler.worker-saturation": 1.0,
     # the cluster shares the cores with its own tasks: the nannies' and workers' psutil samples of
-    # memory (every 100 ms by default) and of the system (every 500 ms) each second instead, enough for
-    # memory limits measured in minutes of work and for the dashboard's system pages
+    # memory (every 100 ms by default) and of the system (every 500 ms) come each second instead, enough
+    # for memory limits measured in minutes of work and for the dashboard's system pages
     "distributed.worker.memory.monitor-interval": "1s",
     "distributed.admin.system-monitor.interval": "1s",
+    # nor does each process's event loop wake every 20 ms to check its own health, nor each worker sample
+    # its threads' stacks every 10 ms for the dashboard's profile page: every such wake-up takes the GIL
+    # from the task (and the lock-step recorder hands the GIL between its threads thousands of times a
+    # second). Measured on a 2-worker study of 8 sessions: 4% less CPU, a third of it system time.
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.profile.enabled": False,
 }
 
 
