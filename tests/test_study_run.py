@@ -19,7 +19,7 @@ from distributed import Client, LocalCluster
 
 from hapticli.cli.main import cli
 from hapticli.study.file import load_study
-from hapticli.study.runner import run_study
+from hapticli.study.runner import LOCAL_CLUSTER, dask_client, run_study
 from hapticli.study.store import Store
 from hapticli.study.tables import study_rows
 
@@ -89,6 +89,19 @@ def _flat(data: dict, prefix: str = "") -> dict:
     for key, value in data.items():
         out |= _flat(value, f"{prefix}{key}.") if isinstance(value, dict) else {f"{prefix}{key}": value}
     return out
+
+
+def _worker_settings() -> tuple[str | None, bool]:
+    return os.environ.get("MALLOC_MMAP_THRESHOLD_"), dask.config.get("distributed.worker.profile.enabled")
+
+
+def test_the_local_cluster_workers_run_with_its_settings() -> None:
+    """The cluster a study starts itself (no --scheduler) gives its workers runner.LOCAL_CLUSTER's malloc
+    thresholds and sampling settings, which keep Dask's own overhead off the tasks' cores."""
+    with dask_client(None, 1) as client:
+        seen = client.run(_worker_settings)
+    expected = str(LOCAL_CLUSTER["distributed.nanny.pre-spawn-environ"]["MALLOC_MMAP_THRESHOLD_"])
+    assert list(seen.values()) == [(expected, False)]
 
 
 def test_the_rows_are_what_the_subcommands_give_by_hand(tiny, tmp_path) -> None:

@@ -40,6 +40,18 @@ LOCAL_CLUSTER = {
     # second). Measured on a 2-worker study of 8 sessions: 4% less CPU, a third of it system time.
     "distributed.admin.tick.interval": "1s",
     "distributed.worker.profile.enabled": False,
+    # glibc's malloc in the workers: Dask's own MALLOC_TRIM_THRESHOLD_ of 64 KiB also fixes the mmap
+    # threshold at 128 KiB, so every numpy temporary above it (an evaluation's 50,000 samples are 1.2 MB)
+    # is a fresh mmap whose pages fault in again: 4.8x the page faults of a process-pool worker on the
+    # same tasks, and twice its system time. Arrays below 32 MiB come from the heap instead, which keeps
+    # up to 64 MiB free; the BLAS libraries stay single-threaded, one worker per core, as Dask sets them.
+    "distributed.nanny.pre-spawn-environ": {
+        "MALLOC_MMAP_THRESHOLD_": 32 * 2**20,
+        "MALLOC_TRIM_THRESHOLD_": 64 * 2**20,
+        "OMP_NUM_THREADS": 1,
+        "MKL_NUM_THREADS": 1,
+        "OPENBLAS_NUM_THREADS": 1,
+    },
 }
 
 
