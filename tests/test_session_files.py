@@ -449,3 +449,25 @@ def test_event_fields_are_plain_json_and_other_tools_logs_read_as_text() -> None
         assert decode_message(foreign) == (foreign, {})
     with pytest.raises(TypeError, match="not a number"):
         encode_message("x", {"what": object()})
+
+
+def test_two_files_with_other_types_under_one_schema_id_decode_each_their_own(tmp_path: Path) -> None:
+    """mcap_ros2's decoder factory caches decoders by schema id, and schema ids are per file: each open
+    recording has its own factories, so a second file's schema 1 is not decoded as the first file's."""
+    from mcap_ros2.writer import Writer as Ros2Writer
+
+    from hapticli.session.recording import open_recording
+
+    written = {
+        "text.mcap": ("std_msgs/msg/String", "string data", "hello"),
+        "int.mcap": ("std_msgs/msg/Int32", "int32 data", 42),
+    }
+    for name, (msgtype, msgdef, value) in written.items():
+        with open(tmp_path / name, "wb") as f:
+            writer = Ros2Writer(f)
+            registered = writer.register_msgdef(msgtype, msgdef)
+            writer.write_message("/value", registered, {"data": value}, log_time=1, publish_time=1)
+            writer.finish()
+    for name, (_, _, value) in written.items():
+        with open_recording(tmp_path / name) as rec:
+            assert [m.msg.data for m in rec.messages(["/value"])] == [value]

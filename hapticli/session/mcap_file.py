@@ -101,7 +101,6 @@ class _OwnSchemaDecoderFactory(McapDecoderFactory):
 
 
 _OUR_TYPES = {t.msgtype for t in schema.TOPICS}
-_FACTORIES = (_OwnSchemaDecoderFactory(), DecoderFactory())
 
 
 def _ours(message_encoding: str, schema_record: Schema | None) -> bool:
@@ -121,6 +120,8 @@ class McapRecording:
     def __init__(self, path: Path) -> None:
         self.path = path
         self._decoders: dict[int, Callable[[bytes], Any]] = {}  # by channel id
+        # a file's own factories: mcap_ros2's caches its decoders by schema id, which is per file
+        self._factories = (_OwnSchemaDecoderFactory(), DecoderFactory())
         self._file, self._reader = open_session(path)
         try:
             self._index()
@@ -211,7 +212,7 @@ class McapRecording:
         """The decoder of a channel's messages (as the mcap reader picks it: the first factory's that has one)."""
         decoder = self._decoders.get(channel.id)
         if decoder is None:
-            for factory in _FACTORIES:
+            for factory in self._factories:
                 decoder = factory.decoder_for(channel.message_encoding, schema_record)
                 if decoder is not None:
                     break
