@@ -154,16 +154,16 @@ def decode_columns(
     )
 
 
-def columns_of(messages: Sequence[Message]) -> Columns:
-    """Columns of sensor_msgs/Imu or geometry_msgs/Vector3Stamped messages decoded one by one (a bag, or a
-    topic that does not keep to one layout)."""
+def columns_of(messages: Sequence[Message], msgtype: str) -> Columns:
+    """Columns of sensor_msgs/Imu or geometry_msgs/Vector3Stamped messages (`msgtype`) decoded one by one
+    (a bag, or a topic that does not keep to one layout)."""
     ms = [m.msg for m in messages]
-    values = {}
-    if ms and hasattr(ms[0], "vector"):
-        values["vector"] = np.array([(v.x, v.y, v.z) for v in (m.vector for m in ms)], float).reshape(-1, 3)
+    if msgtype == "geometry_msgs/msg/Vector3Stamped":
+        values = {"vector": np.array([(v.x, v.y, v.z) for v in (m.vector for m in ms)], float).reshape(-1, 3)}
     else:
-        values["orientation"] = np.array([(q.x, q.y, q.z, q.w) for q in (m.orientation for m in ms)], float)
-        values["orientation"] = values["orientation"].reshape(-1, 4)
+        values = {
+            "orientation": np.array([(q.x, q.y, q.z, q.w) for q in (m.orientation for m in ms)], float).reshape(-1, 4)
+        }
         for name in ("angular_velocity", "linear_acceleration"):
             values[name] = np.array([(v.x, v.y, v.z) for v in (getattr(m, name) for m in ms)], float).reshape(-1, 3)
     return Columns(

@@ -166,9 +166,10 @@ class McapRecording:
                 schema_record, channel, message = kept
                 raw.setdefault(channel.topic, (schema_record, channel, []))[2].append(message)
         columns = {}
+        decoded = {m.topic for m in messages}
         for topic, (schema_record, channel, records) in raw.items():
             found = None
-            if not any(m.topic == topic for m in messages):  # one channel of ours, not mixed with others
+            if topic not in decoded:  # one definition of ours, not mixed with others
                 found = decode_columns(
                     schema_record.name,
                     [r.data for r in records],

@@ -135,10 +135,12 @@ def _bno055_imu(
     """hapticli's three IMU topics joined on their shared stamp (and, in its own files, the frame sequence
     number); the on-change calibration filled forward."""
 
-    def of(topic: str) -> Columns:
-        return columns[topic] if topic in columns else columns_of(by_topic.get(topic, []))
+    def of(topic: str, msgtype: str) -> Columns:
+        return columns[topic] if topic in columns else columns_of(by_topic.get(topic, []), msgtype)
 
-    imu_c, lin, grav = of(imu), of(extra["linear_acceleration"]), of(extra["gravity"])
+    imu_c = of(imu, schema.IMU.msgtype)
+    lin = of(extra["linear_acceleration"], schema.LINEAR_ACCELERATION.msgtype)
+    grav = of(extra["gravity"], schema.GRAVITY.msgtype)
     keys, (i, j, k) = _joined(imu_c, lin, grav)
     ns = keys["stamp"]
     cal_msgs = sorted(
