@@ -82,3 +82,16 @@ def test_a_changed_structural_byte_is_never_read_as_a_value(byte: int) -> None:
     damaged = bytearray(imu[30])
     damaged[byte] ^= 0x01
     assert _columns("sensor_msgs/msg/Imu", [*imu[:30], bytes(damaged), *imu[31:]]) is None
+
+
+def test_joint_states_that_name_no_joints_are_one_error(tmp_path) -> None:
+    from hapticli.errors import InputError
+    from hapticli.session.reader import load_session
+    from hapticli.session.writer import SessionWriter
+
+    path = tmp_path / "empty_joints.mcap"
+    with SessionWriter(path, {}) as w:
+        for i in range(3):
+            w.write_joint_state(1.0 + 0.01 * i, (), [], [])
+    with pytest.raises(InputError, match="the joint states name no joints"):
+        load_session(path, require=("joints",))
