@@ -60,6 +60,29 @@ def test_leaves_partition_the_contacts():
     assert np.array_equal(np.sort(np.concatenate(leaves)), np.arange(1000))
 
 
+def test_no_expert_spans_separate_parts_of_the_surface():
+    """An L bracket's faces are axis-aligned: the old median split cut among contacts sharing a
+    coordinate, and one leaf's grown box then held every one of 10^4 contacts (a 200 s expert)."""
+    plate = trimesh.creation.box(extents=(1.0, 0.6, 0.15))
+    plate.apply_translation((0.0, 0.0, -0.425))
+    wall = trimesh.creation.box(extents=(0.15, 0.6, 1.0))
+    wall.apply_translation((-0.425, 0.0, 0.0))
+    bracket = trimesh.util.concatenate([plate, wall])
+    p, _ = trimesh.sample.sample_surface(bracket, 10_000, seed=0)
+    leaves = split_leaves(p, 150)
+    assert max(map(len, leaves)) <= 150
+    held = [len(local.in_box(p, *local.expert_box(p[i], local.OVERLAP))) for i in leaves]
+    assert max(held) <= local.EXPERT_FACTOR * 150
+
+
+def test_leaves_split_coincident_points():
+    p = np.zeros((300, 3))
+    p[:, 0] = np.repeat([0.0, 1.0], 150)  # two clusters of identical points
+    leaves = split_leaves(p, 100)
+    assert max(map(len, leaves)) <= 100
+    assert np.array_equal(np.sort(np.concatenate(leaves)), np.arange(300))
+
+
 def test_uncovered_points_are_decided_by_the_background_expert():
     _, p, n = _bottle(400)
     experts = fit_local(p, n, Hyper(), leaf_size=100)

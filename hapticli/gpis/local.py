@@ -24,25 +24,60 @@ from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, model_fra
 
 LEAF_SIZE = 150
 OVERLAP = 0.3  # each side of a leaf box grows by this fraction of the box's longest side
+EXPERT_FACTOR = 4  # an expert's box holds at most this many times leaf_size contacts (split_leaves)
 BACKGROUND_SIZE = 300
 BACKGROUND_WEIGHT = 1.0  # only used where no expert covers, so its size does not matter
 CHUNK_ROWS = 2048
 
 
-def split_leaves(points: np.ndarray, leaf_size: int) -> list[np.ndarray]:
-    """Index sets of a k-d tree's leaves: median splits along the longest extent."""
+def expert_box(points: np.ndarray, overlap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centre and half sizes (D,) of an expert's support: its leaf's bounding box grown on each side by
+    `overlap` x the box's longest side."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    return (lo + hi) / 2, (hi - lo) / 2 + overlap * float((hi - lo).max()) + 1e-9
+
+
+def in_box(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Indices of the (N, D) points inside the box."""
+    return np.flatnonzero(np.all(np.abs(points - centre) <= half, axis=1))
+
+
+def split_leaves(
+    points: np.ndarray, leaf_size: int, overlap: float = OVERLAP, expert_limit: int | None = None
+) -> list[np.ndarray]:
+    """Index sets of a k-d tree's leaves: median splits along the longest extent, until a leaf holds at
+    most `leaf_size` points and its expert box at most `expert_limit` (default EXPERT_FACTOR x leaf_size).
+
+    The second rule is for surfaces with separate parts close together: a median split can leave one leaf
+    with points on both plates of a bracket, and that leaf's grown box then holds most of the object (an
+    expert of 7000 contacts took 200 s of a 10^4-contact fit). Splitting it again separates the parts."""
+    limit = EXPERT_FACTOR * leaf_size if expert_limit is None else expert_limit
     stack, leaves = [np.arange(len(points))], []
     while stack:
         idx = stack.pop()
-        if len(idx) <= leaf_size:
+        if len(idx) <= leaf_size and (len(idx) == 1 or len(in_box(points, *expert_box(points[idx], overlap))) <= limit):
             leaves.append(idx)
             continue
         p = points[idx]
         axis = int(np.argmax(np.ptp(p, axis=0)))
         order = np.argsort(p[:, axis], kind="stable")
-        half = len(idx) // 2
-        stack += [idx[order[:half]], idx[order[half:]]]
+        cut = _median_cut(p[order, axis])
+        stack += [idx[order[:cut]], idx[order[cut:]]]
     return leaves
+
+
+def _median_cut(values: np.ndarray) -> int:
+    """Where to split sorted values near their middle without separating equal ones: contacts on an
+    axis-aligned face share a coordinate, and cutting among them would give two leaves that interleave
+    over the whole face."""
+    half = len(values) // 2
+    left = int(np.searchsorted(values, values[half], "left"))
+    right = int(np.searchsorted(values, values[half], "right"))
+    if left == 0 and right == len(values):  # all equal (coincident points): any cut will do
+        return half
+    if left == 0 or (right < len(values) and right - half < half - left):
+        return right
+    return left
 
 
 def _smootherstep(t: np.ndarray) -> np.ndarray:
@@ -141,14 +176,12 @@ def fit_local(
     hyper.check()
     frame, prior = model_frame(points, True, hyper)
     xn = frame.to_model(points)
-    leaves = split_leaves(xn, leaf_size)
-    lo = np.array([xn[i].min(axis=0) for i in leaves])
-    hi = np.array([xn[i].max(axis=0) for i in leaves])
-    grow = overlap * (hi - lo).max(axis=1, keepdims=True) + 1e-9
-    centres, halves = (lo + hi) / 2, (hi - lo) / 2 + grow
+    leaves = split_leaves(xn, leaf_size, overlap)
+    boxes = [expert_box(xn[i], overlap) for i in leaves]
+    centres, halves = np.array([c for c, _ in boxes]), np.array([h for _, h in boxes])
 
     def fit_expert(k: int) -> GPISModel:
-        inside = np.flatnonzero(np.all(np.abs(xn - centres[k]) <= halves[k], axis=1))
+        inside = in_box(xn, centres[k], halves[k])
         return fit_in_frame(points[inside], normals[inside], frame, hyper, prior)
 
     # the BLAS limit must outlive the pool: changing OpenBLAS's threads under running workers corrupts its heap
