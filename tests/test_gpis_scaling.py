@@ -61,8 +61,8 @@ def test_leaves_partition_the_contacts():
 
 
 def test_no_expert_spans_separate_parts_of_the_surface():
-    """An L bracket's faces are axis-aligned: the old median split cut among contacts sharing a
-    coordinate, and one leaf's grown box then held every one of 10^4 contacts (a 200 s expert)."""
+    """An L bracket's faces are axis-aligned: a median split that cuts among contacts sharing a
+    coordinate gives leaves interleaved over both plates, and one grown box held all 10^4 contacts."""
     plate = trimesh.creation.box(extents=(1.0, 0.6, 0.15))
     plate.apply_translation((0.0, 0.0, -0.425))
     wall = trimesh.creation.box(extents=(0.15, 0.6, 1.0))
@@ -71,8 +71,9 @@ def test_no_expert_spans_separate_parts_of_the_surface():
     p, _ = trimesh.sample.sample_surface(bracket, 10_000, seed=0)
     leaves = split_leaves(p, 150)
     assert max(map(len, leaves)) <= 150
-    held = [len(local.in_box(p, *local.expert_box(p[i], local.OVERLAP))) for i in leaves]
-    assert max(held) <= local.EXPERT_FACTOR * 150
+    centres, halves = local.expert_boxes(p, leaves, local.OVERLAP)
+    held = [len(local.in_box(p, c, h)) for c, h in zip(centres, halves, strict=True)]
+    assert max(held) <= 3 * np.median(held)
 
 
 def test_leaves_split_coincident_points():

@@ -23,18 +23,23 @@ from hapticli.errors import InputError
 from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, model_frame
 
 LEAF_SIZE = 150
-OVERLAP = 0.3  # each side of a leaf box grows by this fraction of the box's longest side
-EXPERT_FACTOR = 4  # an expert's box holds at most this many times leaf_size contacts (split_leaves)
+OVERLAP = 0.3  # each side of a leaf box grows by this fraction of the median leaf's longest side
 BACKGROUND_SIZE = 300
 BACKGROUND_WEIGHT = 1.0  # only used where no expert covers, so its size does not matter
 CHUNK_ROWS = 2048
 
 
-def expert_box(points: np.ndarray, overlap: float) -> tuple[np.ndarray, np.ndarray]:
-    """Centre and half sizes (D,) of an expert's support: its leaf's bounding box grown on each side by
-    `overlap` x the box's longest side."""
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    return (lo + hi) / 2, (hi - lo) / 2 + overlap * float((hi - lo).max()) + 1e-9
+def expert_boxes(points: np.ndarray, leaves: list[np.ndarray], overlap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centres and half sizes (k, D) of the experts' supports: each leaf's bounding box grown on each side
+    by `overlap` x the median leaf's longest side. Not by the leaf's own: k-d cells are disjoint, so a
+    leaf's box holds only its contacts, but a leaf in a sparse region (stray faces of a scanned mesh) is
+    large, and growing it by its own size reached into the dense surface around it (on the cracker box at
+    10^4 contacts, an expert of 1467 contacts where the median holds 210); a tiny leaf (a few contacts
+    cut off at a face's edge) still reaches its neighbours."""
+    lo = np.array([points[i].min(axis=0) for i in leaves])
+    hi = np.array([points[i].max(axis=0) for i in leaves])
+    grow = overlap * float(np.median((hi - lo).max(axis=1))) + 1e-9
+    return (lo + hi) / 2, (hi - lo) / 2 + grow
 
 
 def in_box(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -42,20 +47,12 @@ def in_box(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarr
     return np.flatnonzero(np.all(np.abs(points - centre) <= half, axis=1))
 
 
-def split_leaves(
-    points: np.ndarray, leaf_size: int, overlap: float = OVERLAP, expert_limit: int | None = None
-) -> list[np.ndarray]:
-    """Index sets of a k-d tree's leaves: median splits along the longest extent, until a leaf holds at
-    most `leaf_size` points and its expert box at most `expert_limit` (default EXPERT_FACTOR x leaf_size).
-
-    The second rule is for surfaces with separate parts close together: a median split can leave one leaf
-    with points on both plates of a bracket, and that leaf's grown box then holds most of the object (an
-    expert of 7000 contacts took 200 s of a 10^4-contact fit). Splitting it again separates the parts."""
-    limit = EXPERT_FACTOR * leaf_size if expert_limit is None else expert_limit
+def split_leaves(points: np.ndarray, leaf_size: int) -> list[np.ndarray]:
+    """Index sets of a k-d tree's leaves: median splits along the longest extent."""
     stack, leaves = [np.arange(len(points))], []
     while stack:
         idx = stack.pop()
-        if len(idx) <= leaf_size and (len(idx) == 1 or len(in_box(points, *expert_box(points[idx], overlap))) <= limit):
+        if len(idx) <= leaf_size:
             leaves.append(idx)
             continue
         p = points[idx]
@@ -68,8 +65,8 @@ def split_leaves(
 
 def _median_cut(values: np.ndarray) -> int:
     """Where to split sorted values near their middle without separating equal ones: contacts on an
-    axis-aligned face share a coordinate, and cutting among them would give two leaves that interleave
-    over the whole face."""
+    axis-aligned face share a coordinate, and cutting among them gives two leaves that interleave over
+    the whole face (on an L bracket at 10^4 contacts, one expert then held all of them: a 200 s fit)."""
     half = len(values) // 2
     left = int(np.searchsorted(values, values[half], "left"))
     right = int(np.searchsorted(values, values[half], "right"))
@@ -176,9 +173,8 @@ def fit_local(
     hyper.check()
     frame, prior = model_frame(points, True, hyper)
     xn = frame.to_model(points)
-    leaves = split_leaves(xn, leaf_size, overlap)
-    boxes = [expert_box(xn[i], overlap) for i in leaves]
-    centres, halves = np.array([c for c, _ in boxes]), np.array([h for _, h in boxes])
+    leaves = split_leaves(xn, leaf_size)
+    centres, halves = expert_boxes(xn, leaves, overlap)
 
     def fit_expert(k: int) -> GPISModel:
         inside = in_box(xn, centres[k], halves[k])
