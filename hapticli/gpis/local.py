@@ -135,21 +135,31 @@ class LocalGPIS:
                     if var:
                         V[r] += ws * v
 
+        # the query points sorted along their longest extent: each expert scans only the slice its box
+        # spans there, not every point (scanning all of them was 3/4 of the evaluation at 10^4 contacts)
+        axis = int(np.argmax(np.ptp(xn, axis=0))) if m else 0
+        order = np.argsort(xn[:, axis], kind="stable")
+        along = xn[order, axis]
+
         def expert(i: int) -> None:
-            rows = np.flatnonzero(np.all(np.abs(xn - self.centres[i]) < self.halves[i], axis=1))
+            c, h = self.centres[i], self.halves[i]
+            lo, hi = np.searchsorted(along, [c[axis] - h[axis], c[axis] + h[axis]])
+            near = np.sort(order[lo:hi])
+            rows = near[np.all(np.abs(xn[near] - c) < h, axis=1)]
             if len(rows):
                 add(self.experts[i], rows, *self._weights(i, xn[rows], grad))
 
         lock = threading.Lock()
-        with threadpool_limits(1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
-            list(pool.map(expert, range(len(self.experts))))
-        uncovered = np.flatnonzero(W == 0)  # far from every expert: the coarse global expert decides
-        add(
-            self.background,
-            uncovered,
-            np.full(len(uncovered), BACKGROUND_WEIGHT),
-            np.zeros((len(uncovered), D)) if grad else None,
-        )
+        with threadpool_limits(1):  # one BLAS thread per expert thread, and for the background (see fit_local)
+            with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+                list(pool.map(expert, range(len(self.experts))))
+            uncovered = np.flatnonzero(W == 0)  # far from every expert: the coarse global expert decides
+            add(
+                self.background,
+                uncovered,
+                np.full(len(uncovered), BACKGROUND_WEIGHT),
+                np.zeros((len(uncovered), D)) if grad else None,
+            )
         value = F / W
         out = [self.frame.value_scale * value]
         if grad:
@@ -180,10 +190,13 @@ def fit_local(
         inside = in_box(xn, centres[k], halves[k])
         return fit_in_frame(points[inside], normals[inside], frame, hyper, prior)
 
-    # the BLAS limit must outlive the pool: changing OpenBLAS's threads under running workers corrupts its heap
-    with threadpool_limits(1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
-        experts = list(pool.map(fit_expert, range(len(leaves))))
     rng = np.random.default_rng(seed)
     sub = rng.choice(len(points), size=min(BACKGROUND_SIZE, len(points)), replace=False)
-    background = fit_in_frame(points[sub], normals[sub], frame, hyper, prior)
+    # the BLAS limit must outlive the pool: changing OpenBLAS's threads under running workers corrupts its heap.
+    # The background's small solve runs single-threaded too: right after the pool, OpenBLAS's own threads
+    # took 0.2-0.6 s for what one thread does in 0.04 s
+    with threadpool_limits(1):
+        with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+            experts = list(pool.map(fit_expert, range(len(leaves))))
+        background = fit_in_frame(points[sub], normals[sub], frame, hyper, prior)
     return LocalGPIS(experts, centres, halves, background, frame)

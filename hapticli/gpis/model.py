@@ -275,7 +275,9 @@ def fit_in_frame(
     K[np.diag_indices_from(K)] += noise
     anorm = float(np.abs(K).sum(axis=0).max())
     # K is symmetric, so its transpose is the same matrix in Fortran order: LAPACK factorises it in place
-    with threadpool_limits(1 if len(K) > THREADED_BLAS_LIMIT else None):
+    # entering threadpool_limits scans the process's libraries (milliseconds): only where it is needed,
+    # not for each of a local fit's hundreds of small experts
+    with threadpool_limits(1) if len(K) > THREADED_BLAS_LIMIT else contextlib.nullcontext():
         factor, info = scipy.linalg.lapack.dpotrf(K.T, lower=1, overwrite_a=1, clean=1)
     if info != 0:
         hint = (
