@@ -27,9 +27,9 @@ from hapticli.reconstruction_options import DENSE_LIMIT, METHODS, ReconstructOpt
 
 log = logging.getLogger(__name__)
 
-# measured (fit_local on 10^4 contacts of a sphere, the stairs, the mustard bottle): 86-118 kB of expert
-# factors per contact; grid: sample_near_surface + marching cubes peaked at 22-23 B per node
-LOCAL_BYTES_PER_CONTACT = 160_000
+# measured (fit_local on 10^4 contacts of a sphere, the stairs, the mustard bottle, the cracker box): 39-63 kB
+# of expert factors per contact; grid: sample_near_surface + marching cubes peaked at 22-23 B per node
+LOCAL_BYTES_PER_CONTACT = 80_000
 GRID_BYTES_PER_NODE = 32
 # planar faces for sharp features (measured on issue 14's shapes: 5 deg and 1 mm at 0.15 m sharpened the box
 # to its sampling floor; 10 deg and 2 mm already flattened the mustard bottle's curved sides)
