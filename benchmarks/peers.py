@@ -62,7 +62,7 @@ GPYTORCH_ITERATIONS, GPYTORCH_LR = 300, 0.1
 FSCORE_TAU = 0.01  # fraction of the longest side
 
 
-def _procedural() -> dict[str, trimesh.Trimesh]:
+def procedural_shapes() -> dict[str, trimesh.Trimesh]:
     """Shapes that no test or tuning used: a cylinder (rims), a capsule, an ellipsoid, an L bracket."""
     ellipsoid = trimesh.creation.icosphere(subdivisions=5)
     ellipsoid.apply_scale((1.0, 0.6, 0.4))
@@ -90,7 +90,7 @@ class Shape:
 
 
 def load_shapes(names: list[str]) -> list[Shape]:
-    procedural = _procedural()
+    procedural = procedural_shapes()
     shapes = []
     for name in names:
         if name in procedural:
@@ -409,7 +409,7 @@ def report(trials: list[Trial], conditions: list[str], methods: list[str], shape
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    all_shapes = [*SHAPE_NAMES, *_procedural()]
+    all_shapes = [*SHAPE_NAMES, *procedural_shapes()]
     parser.add_argument("--conditions", nargs="+", choices=CONDITIONS, default=list(CONDITIONS))
     parser.add_argument("--shapes", nargs="+", choices=all_shapes, default=all_shapes, metavar="SHAPE")
     parser.add_argument("--methods", nargs="+", choices=list(METHODS), default=list(METHODS), metavar="METHOD")
