@@ -23,7 +23,7 @@ from hapticli.errors import InputError
 from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, model_frame
 
 LEAF_SIZE = 50
-OVERLAP = 0.3  # each side of a leaf box grows by this fraction of the median leaf's longest side
+OVERLAP = 0.2  # each side of a leaf box grows by this fraction of the median leaf's longest side
 BACKGROUND_SIZE = 300
 BACKGROUND_WEIGHT = 1.0  # only used where no expert covers, so its size does not matter
 CHUNK_ROWS = 2048
