@@ -1,0 +1,110 @@
+"""Whole commands at large N: `hapticli reconstruct contacts.ply -o mesh.stl` against Open3D's screened
+Poisson run the way a user would script it (read the same PLY, reconstruct, write an STL), issue 14.
+
+benchmarks/peers.py times the methods inside one process; a user times commands. Both sides here start
+a fresh Python, import their library, read the contacts file, reconstruct and write the mesh; the runs
+alternate (hapticli, Poisson, Poisson, hapticli, ...) so that the load of a shared machine falls on both
+alike, and the table gives each side's median wall time, their ratio, and the Chamfer-L1 of the meshes
+they wrote (scored as benchmarks/peers.py scores, so the two tables agree).
+
+Needs the peers extra (`pip install .[peers]`). Usage:
+
+    nice python benchmarks/peers_command.py [--contacts 10000] [--depth 8] [--repeats 2] [--shapes ...]
+
+Prints a Markdown table on stdout, progress on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import trimesh
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from peers import Trial, contacts_for, load_shapes, procedural_shapes, score
+from support.shapes import SHAPE_NAMES
+
+from hapticli.io.contacts import Contacts, write_contacts
+
+# Open3D's wheel links libusb, which a bare machine lacks: load libusb-package's copy first (as peers.py does)
+POISSON_SCRIPT = """
+import ctypes, sys
+import libusb_package
+ctypes.CDLL(str(libusb_package.get_library_path()), mode=ctypes.RTLD_GLOBAL)
+import open3d as o3d
+cloud = o3d.io.read_point_cloud(sys.argv[1])
+mesh, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(cloud, depth=int(sys.argv[3]))
+mesh.compute_triangle_normals()
+assert o3d.io.write_triangle_mesh(sys.argv[2], mesh)
+"""
+
+
+def hapticli_command(contacts: Path, mesh: Path, depth: int) -> list[str]:
+    return [sys.executable, "-m", "hapticli", "reconstruct", str(contacts), "-o", str(mesh)]
+
+
+def poisson_command(contacts: Path, mesh: Path, depth: int) -> list[str]:
+    return [sys.executable, "-c", POISSON_SCRIPT, str(contacts), str(mesh), str(depth)]
+
+
+COMMANDS = {"hapticli": hapticli_command, "Poisson": poisson_command}
+
+
+def timed(command: list[str]) -> float:
+    start = time.perf_counter()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--contacts", type=int, default=10_000)
+    parser.add_argument("--depth", type=int, default=8, help="Poisson octree depth (default 8)")
+    parser.add_argument("--repeats", type=int, default=2, help="runs of each command per shape (default 2)")
+    shapes = [*SHAPE_NAMES, *procedural_shapes()]
+    parser.add_argument("--shapes", nargs="+", choices=shapes, default=shapes, metavar="SHAPE")
+    parser.add_argument("--samples", type=int, default=100_000, help="surface samples per score (default 100k)")
+    args = parser.parse_args()
+
+    rows, ratios = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for shape in load_shapes(args.shapes):
+            sampled = contacts_for(shape, str(args.contacts))
+            ply = Path(tmp) / "contacts.ply"
+            write_contacts(ply, Contacts(sampled.points, sampled.normals))
+            seconds: dict[str, list[float]] = {name: [] for name in COMMANDS}
+            order = list(COMMANDS)
+            for r in range(args.repeats):
+                for name in order if r % 2 == 0 else order[::-1]:
+                    print(f"{shape.name}, {args.contacts} contacts, {name} (run {r + 1}) ...", file=sys.stderr)
+                    mesh = Path(tmp) / f"{name}.stl"
+                    seconds[name].append(timed(COMMANDS[name](ply, mesh, args.depth)))
+            chamfer = {}
+            for name in COMMANDS:
+                trial = Trial(shape.name, str(args.contacts), name, 0.0, "ok")
+                score(trial, trimesh.load_mesh(Path(tmp) / f"{name}.stl"), shape, args.samples)
+                chamfer[name] = trial.chamfer
+            h, p = statistics.median(seconds["hapticli"]), statistics.median(seconds["Poisson"])
+            ratios.append(h / p)
+            rows.append(
+                f"| {shape.name} | {chamfer['hapticli']:.3f} | {chamfer['Poisson']:.3f} | {h:.2f} | {p:.2f} "
+                f"| {h / p:.2f} |"
+            )
+    print(f"Whole commands on {args.contacts} contacts (exact normals), median of {args.repeats} alternating runs:\n")
+    print(
+        f"| shape | hapticli Chamfer-L1 % | Poisson depth {args.depth} Chamfer-L1 % | hapticli [s] "
+        f"| Poisson [s] | time ratio |"
+    )
+    print("|---|---|---|---|---|---|")
+    print("\n".join(rows))
+    print(f"\nmedian time ratio hapticli / Poisson depth {args.depth}: {statistics.median(ratios):.2f}")
+
+
+if __name__ == "__main__":
+    main()
