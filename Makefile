@@ -83,6 +83,8 @@ peers: $(VENV)/.peers
 	@mkdir -p $(OUT)
 	nice $(BIN)/python benchmarks/peers.py --json $(OUT)/peers.json > $(OUT)/peers.md
 	$(BIN)/python benchmarks/doc_tables.py docs/peers.md peers < $(OUT)/peers.md
+	nice $(BIN)/python benchmarks/peers_command.py > $(OUT)/peers_command.md
+	$(BIN)/python benchmarks/doc_tables.py docs/peers.md peers-command < $(OUT)/peers_command.md
 
 ## explore: `record --explore` against the mesh-aware spread plan and a blind grid (issue 13): the table and
 ## the checks into docs/exploration.md, the figure docs/exploration.png (about 40 min on 2 cores; --quick: a few)
