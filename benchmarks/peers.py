@@ -23,7 +23,7 @@ each method's wall time over hapticli's on the same contacts in the same run (me
 Needs the peers extra (`pip install .[peers]`; `make peers` does it). Usage:
 
     nice python benchmarks/peers.py [--conditions 15 50 100 100n 1000 10000] [--shapes ...] [--methods ...]
-        [--json results.json] [--from-json results.json]
+        [--json results.json] [--from-json results.json] [--floor]
 
 Prints the Markdown tables on stdout, progress on stderr.
 """
@@ -407,6 +407,19 @@ def report(trials: list[Trial], conditions: list[str], methods: list[str], shape
     return "\n".join(out)
 
 
+def sampling_floor(shapes: list[Shape], samples: int) -> str:
+    """Each true mesh scored against itself (two independent sample sets): the Chamfer-L1 that an exact
+    reconstruction gets, below which no method's score can go."""
+    rows = ["| shape | Chamfer-L1 % of the true mesh |", "|---|---|"]
+    floors = []
+    for shape in shapes:
+        trial = Trial(shape.name, "truth", "truth", 0.0, "ok")
+        score(trial, shape.mesh, shape, samples)
+        floors.append(trial.chamfer)
+        rows.append(f"| {shape.name} | {trial.chamfer:.3f} |")
+    return "\n".join([*rows, "", f"median: {_median(floors):.3f} % ({samples} samples per surface)"])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     all_shapes = [*SHAPE_NAMES, *procedural_shapes()]
@@ -420,6 +433,7 @@ def main() -> None:
     )
     parser.add_argument("--json", type=Path, help="also write every trial to this file")
     parser.add_argument("--from-json", type=Path, help="print the tables of an earlier run instead of running")
+    parser.add_argument("--floor", action="store_true", help="print the scores' sampling floor per shape and stop")
     parser.add_argument(
         "--reuse",
         type=Path,
@@ -432,6 +446,9 @@ def main() -> None:
         LIMITS[peer] = int(n)
     if "hapticli" not in args.methods:
         args.methods.insert(0, "hapticli")
+    if args.floor:
+        print(sampling_floor(load_shapes(args.shapes), args.samples))
+        return
     if args.from_json:
         trials = [Trial(**t) for t in json.loads(args.from_json.read_text())]
         shapes = list(dict.fromkeys(t.shape for t in trials))
