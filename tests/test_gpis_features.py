@@ -12,6 +12,7 @@ from hapticli.cli.main import cli
 from hapticli.gpis.hyper import Hyper
 from hapticli.gpis.select import select_noise
 from hapticli.io.contacts import Contacts, write_contacts
+from hapticli.meshing.surface import HalfSpace
 from hapticli.reconstruction import ReconstructOptions, reconstruct
 
 RADIUS = 0.07
@@ -85,6 +86,17 @@ def test_sharp_features_keep_a_cubes_edges_within_a_millimetre():
             assert gap.max() <= bound, f"edges and corners up to {1e3 * gap.max():.2f} mm from the surface"
         else:
             assert gap.max() > 2e-3  # without it the smooth field rounds them: the test can fail
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_sharp_features_of_a_box_on_its_support_plane_compute_no_invalid_values():
+    # the table clips the field exactly flat, so some vertex normals are exactly perpendicular to a side
+    # face's normal: a plane that the normal never meets must not enter the arithmetic as inf x 0
+    points, normals = _cube_contacts(60)
+    above = points[:, 2] > -0.05 + 1e-6
+    table = HalfSpace(np.array([0.0, 0.0, 1.0]), -0.05)
+    mesh = reconstruct(points[above], normals[above], ReconstructOptions(support=table)).mesh
+    assert mesh.is_watertight
 
 
 @pytest.mark.parametrize(("args", "flag"), [(["--hyper", "learn"], "--hyper"), (["--method", "fast"], "--method")])

@@ -131,13 +131,12 @@ def _crease_step(faces: PlanarFaces, v: np.ndarray, m: np.ndarray, cand: np.ndar
     use_max = convex | (mixed & (faces.distance(faces.centroid[c[:, 1]], c[:, :1])[:, 0] < 0))
     d = faces.distance(v, c)  # (k, 3) plane distances at the vertex, and their rates along the normal:
     rate = np.einsum("mj,mkj->mk", m, faces.normal[c])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        roots = np.where(valid & (rate >= MIN_RATE), -d / rate, np.inf)  # where each plane is met
+    met = valid & (rate >= MIN_RATE)  # where each plane is met along the normal, and at which step:
+    roots = -d / np.where(met, rate, 1.0)
     at = d[:, None, :] + roots[:, :, None] * rate[:, None, :]  # (k, root, face): every plane at every root
-    with np.errstate(invalid="ignore"):
-        model = np.where(use_max[:, None], np.where(valid[:, None], at, -np.inf).max(axis=2), 0.0)
-        model = np.where(use_max[:, None], model, np.where(valid[:, None], at, np.inf).min(axis=2))
-        ok = np.isfinite(roots) & (np.abs(model) <= 1e-9 + 1e-6 * np.abs(d).max(axis=1, keepdims=True))
+    model = np.where(use_max[:, None], np.where(valid[:, None], at, -np.inf).max(axis=2), 0.0)
+    model = np.where(use_max[:, None], model, np.where(valid[:, None], at, np.inf).min(axis=2))
+    ok = met & (np.abs(model) <= 1e-9 + 1e-6 * np.abs(d).max(axis=1, keepdims=True))
     roots = np.where(ok, roots, np.inf)
     rows = np.arange(len(v))
     step = roots[rows, np.abs(roots).argmin(axis=1)]
