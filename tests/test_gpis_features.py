@@ -67,20 +67,32 @@ def test_a_planted_outlier_does_not_move_the_surface_more_than_its_noise():
     assert _radial_error(rec.mesh, where) <= _radial_error(clean, where) + 1e-3  # within the 1 mm noise
 
 
-def _cube_contacts(n: int, side: float = 0.1):
-    mesh = trimesh.creation.box(extents=(side, side, side))
+def _box_contacts(n: int, extents=(0.1, 0.1, 0.1)):
+    mesh = trimesh.creation.box(extents=extents)
     points, face = trimesh.sample.sample_surface_even(mesh, n, seed=4)
     return points, mesh.face_normals[face]
 
 
+def _edges_and_corners(extents) -> tuple[np.ndarray, np.ndarray]:
+    """Points along all 12 edges of a centred box (up to 10 % of each edge from its ends) (108, 3), and its
+    8 corners (8, 3)."""
+    half = np.asarray(extents) / 2
+    t = np.linspace(-0.9, 0.9, 9)
+    along = [np.column_stack([t, np.full(9, a), np.full(9, b)]) for a in (-1, 1) for b in (-1, 1)]
+    edges = np.vstack([np.roll(e, k, axis=1) for k in range(3) for e in along]) * half
+    return edges, np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half
+
+
+def _gaps(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    return trimesh.proximity.closest_point(mesh, points)[1]
+
+
 def test_sharp_features_keep_a_cubes_edges_within_a_millimetre():
-    points, normals = _cube_contacts(60)
-    edges = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in np.linspace(-0.9, 0.9, 7)]) * 0.05
-    edges = np.vstack([edges, edges[:, [2, 0, 1]], edges[:, [1, 2, 0]]])  # points on all 12 edges
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * 0.05
+    points, normals = _box_contacts(60)
+    edges, corners = _edges_and_corners((0.1, 0.1, 0.1))
     for sharp, bound in ((True, 1e-3), (False, None)):
         mesh = reconstruct(points, normals, ReconstructOptions(sharp=sharp)).mesh
-        gap = trimesh.proximity.closest_point(mesh, np.vstack([edges, corners]))[1]
+        gap = _gaps(mesh, np.vstack([edges, corners]))
         if sharp:
             assert mesh.is_watertight
             assert gap.max() <= bound, f"edges and corners up to {1e3 * gap.max():.2f} mm from the surface"
@@ -88,11 +100,25 @@ def test_sharp_features_keep_a_cubes_edges_within_a_millimetre():
             assert gap.max() > 2e-3  # without it the smooth field rounds them: the test can fail
 
 
+def test_sharp_features_keep_a_thin_boxs_edges_within_a_millimetre_and_on_the_mesh():
+    # the cracker box's proportions: its narrow faces get a few contacts each, in a strip
+    extents = (0.1, 0.077, 0.033)
+    points, normals = _box_contacts(100, extents)
+    edges, corners = _edges_and_corners(extents)
+    mesh = reconstruct(points, normals, ReconstructOptions()).mesh
+    gap = _gaps(mesh, np.vstack([edges, corners]))
+    assert mesh.is_watertight
+    assert gap.max() <= 1e-3, f"edges and corners up to {1e3 * gap.max():.2f} mm from the surface"
+    assert np.median(_gaps(mesh, edges)) <= 1e-5  # the crease lines themselves lie on the mesh
+    smooth = reconstruct(points, normals, ReconstructOptions(sharp=False)).mesh
+    assert _gaps(smooth, edges).max() > 2e-3
+
+
 @pytest.mark.filterwarnings("error::RuntimeWarning")
 def test_sharp_features_of_a_box_on_its_support_plane_compute_no_invalid_values():
     # the table clips the field exactly flat, so some vertex normals are exactly perpendicular to a side
     # face's normal: a plane that the normal never meets must not enter the arithmetic as inf x 0
-    points, normals = _cube_contacts(60)
+    points, normals = _box_contacts(60)
     above = points[:, 2] > -0.05 + 1e-6
     table = HalfSpace(np.array([0.0, 0.0, 1.0]), -0.05)
     mesh = reconstruct(points[above], normals[above], ReconstructOptions(support=table)).mesh

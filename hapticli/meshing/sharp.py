@@ -23,14 +23,15 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, cKDTree
 
-NEIGHBOURS = 8  # contacts linked into faces
+NEIGHBOURS = 24  # contacts linked into faces
 VERTEX_NEIGHBOURS = 16  # contacts seen by each vertex: enough to meet all three faces at a corner
 MIN_FACE_CONTACTS = 3
-REACH, MOVE = 5.0, 1.5  # vertices within REACH contact spacings of a face, moved at most MOVE spacings
+REACH, MOVE = 5.0, 0.75  # vertices within REACH contact spacings of a face, moved at most MOVE spacings
 MIN_RATE = 0.3  # a face is met along a vertex normal only where their cosine is at least this
 ALIGNED = 0.7  # cosine above which a vertex is projected onto a face its normal does not meet near by
 LONE_ALIGNED = 0.9  # a vertex near one face alone moves onto it only inside its hull, its normal this close
 CREASE_ANGLE = np.radians(20.0)  # faces whose normals differ by less are one smooth surface, not a crease
+SPREAD = 0.5  # contact spacings a face's contacts must cover across (the in-plane sd of the narrower axis)
 
 
 @dataclass(frozen=True)
@@ -191,13 +192,40 @@ def _snap_corners(faces: PlanarFaces, v: np.ndarray, rows: np.ndarray, cand: np.
             v[nearest] = corner
 
 
+def _snap_creases(faces: PlanarFaces, mesh: trimesh.Trimesh, v: np.ndarray, rows: np.ndarray, cand: np.ndarray) -> None:
+    """Put on the crease line (in place) the end nearer to it of each mesh edge whose two ends were moved
+    onto two faces that meet at a crease: vertices moved along their normals fan out over both faces and
+    leave the crease to the chords between them, a corner cut by up to about a grid cell."""
+    on = np.full(len(v), -1)
+    d = np.abs(faces.distance(v[rows], np.maximum(cand, 0)))
+    on[rows] = cand[np.arange(len(rows)), np.where(cand >= 0, d, np.inf).argmin(axis=1)]
+    moved = np.abs(v - mesh.vertices).max(axis=1) > 0
+    on[~moved] = -1
+    a, b = mesh.edges_unique.T
+    fa, fb = on[a], on[b]
+    cross = (fa >= 0) & (fb >= 0) & (fa != fb)
+    a, b, fa, fb = a[cross], b[cross], fa[cross], fb[cross]
+    cos = np.einsum("ij,ij->i", faces.normal[fa], faces.normal[fb])
+    crease = cos < np.cos(CREASE_ANGLE)
+    a, b, fa, fb, cos = a[crease], b[crease], fa[crease], fb[crease], cos[crease]
+    da, db = _line_distance(faces, v[a], fa, fb), _line_distance(faces, v[b], fa, fb)
+    end = np.where(da <= db, a, b)
+    close = np.minimum(da, db) <= 0.5 * np.linalg.norm(v[a] - v[b], axis=1)
+    end, fa, fb, cos = end[close], fa[close], fb[close], cos[close]
+    end, first = np.unique(end, return_index=True)
+    fa, fb, cos = fa[first], fb[first], cos[first]
+    pa, pb = faces.distance(v[end], fa[:, None])[:, 0], faces.distance(v[end], fb[:, None])[:, 0]
+    alpha, beta = (pa - cos * pb) / (1.0 - cos * cos), (pb - cos * pa) / (1.0 - cos * cos)
+    v[end] -= alpha[:, None] * faces.normal[fa] + beta[:, None] * faces.normal[fb]
+
+
 def sharpen(
     mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, angle: float, tol: float
 ) -> tuple[trimesh.Trimesh, int]:
     """Move the vertices near planar faces onto the faces' piecewise-linear model; returns the mesh and
     how many vertices moved. `angle` and `tol`: how far normals and positions of one face may scatter."""
     spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
-    faces = planar_faces(points, normals, angle, tol, spread=0.5 * spacing)
+    faces = planar_faces(points, normals, angle, tol, spread=SPREAD * spacing)
     if not len(faces.normal):
         return mesh, 0
     reach = REACH * spacing
@@ -213,6 +241,7 @@ def sharpen(
     step[~keep] = 0.0
     moved = mesh.vertices.copy()
     moved[near] += step
+    _snap_creases(faces, mesh, moved, np.flatnonzero(near), cand)
     _snap_corners(faces, moved, np.flatnonzero(near), cand, spacing)
     out = mesh.copy()
     out.vertices = moved
