@@ -7,10 +7,11 @@ mesh vertex meet at a crease, convex or concave as each face's contacts lie behi
 other's plane; the surface there is max (convex) or min (concave) of the two plane distances, the
 piecewise-linear model of feature-sensitive extraction (Kobbelt et al. 2001, "Feature sensitive surface
 extraction from volume data"; Ohtake et al. 2003 MPU's edge and corner functions). Mesh vertices near
-planar faces are moved onto that model along their own normals, and the nearest vertex of each corner onto
-the corner (as dual contouring places it); a vertex near one face alone only inside the hull of that face's
-contacts. Elsewhere (curved surfaces, where neighbouring normals turn) nothing changes. Moving vertices keeps
-the mesh's connectivity, so a watertight mesh stays watertight.
+planar faces are moved onto that model along their own normals, then the vertex nearer a crease of each
+mesh edge across it onto the crease line and the nearest vertex of each corner onto the corner (as dual
+contouring places them); a vertex near one face alone only near the hull of that face's contacts.
+Elsewhere (curved surfaces, where neighbouring normals turn) nothing changes. Moving vertices keeps the
+mesh's connectivity, so a watertight mesh stays watertight.
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ MIN_FACE_CONTACTS = 3
 REACH, MOVE = 5.0, 0.75  # vertices within REACH contact spacings of a face, moved at most MOVE spacings
 MIN_RATE = 0.3  # a face is met along a vertex normal only where their cosine is at least this
 ALIGNED = 0.7  # cosine above which a vertex is projected onto a face its normal does not meet near by
-LONE_ALIGNED = 0.9  # a vertex near one face alone moves onto it only inside its hull, its normal this close
+LONE_ALIGNED = 0.9  # a vertex near one face alone moves onto it only near its hull, its normal this close
 CREASE_ANGLE = np.radians(20.0)  # faces whose normals differ by less are one smooth surface, not a crease
+HULL_MARGIN = 2.0  # contact spacings beyond a face's hull a vertex near that face alone still moves onto it
 SPREAD = 0.5  # contact spacings a face's contacts must cover across (the in-plane sd of the narrower axis)
 
 
@@ -48,14 +50,14 @@ class PlanarFaces:
         """Signed distance of points x (m, 3) to the planes of faces (m, k): (m, k)."""
         return np.einsum("mj,mkj->mk", x, self.normal[faces]) - self.offset[faces]
 
-    def within(self, x: np.ndarray, face: np.ndarray) -> np.ndarray:
-        """Whether points x (m, 3), projected on their face's plane, lie inside its contacts' hull (a
-        face's plane is only known where it was touched)."""
+    def within(self, x: np.ndarray, face: np.ndarray, margin: float) -> np.ndarray:
+        """Whether points x (m, 3), projected on their face's plane, lie within `margin` of its contacts'
+        hull (a face's plane is only known around where it was touched)."""
         inside = np.zeros(len(x), bool)
         for f in np.unique(face):
             rows = face == f
             h = self.hulls[f]
-            inside[rows] = (x[rows] @ h[:, :3].T + h[:, 3]).max(axis=1) <= 0.0
+            inside[rows] = (x[rows] @ h[:, :3].T + h[:, 3]).max(axis=1) <= margin
         return inside
 
 
@@ -235,7 +237,9 @@ def sharpen(
     v, m = mesh.vertices[near], mesh.vertex_normals[near]
     cand = _crease_faces(faces, v, lab[near], reach)
     single = cand[:, 1] < 0
-    lone_ok = faces.within(v, cand[:, 0]) & (np.einsum("ij,ij->i", m, faces.normal[cand[:, 0]]) >= LONE_ALIGNED)
+    lone_ok = faces.within(v, cand[:, 0], HULL_MARGIN * spacing) & (
+        np.einsum("ij,ij->i", m, faces.normal[cand[:, 0]]) >= LONE_ALIGNED
+    )
     keep = ~single | lone_ok
     step = _crease_step(faces, v, m, cand, MOVE * spacing)
     step[~keep] = 0.0
