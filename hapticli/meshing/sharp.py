@@ -7,10 +7,11 @@ mesh vertex meet at a crease, convex or concave as each face's contacts lie behi
 other's plane; the surface there is max (convex) or min (concave) of the two plane distances, the
 piecewise-linear model of feature-sensitive extraction (Kobbelt et al. 2001, "Feature sensitive surface
 extraction from volume data"; Ohtake et al. 2003 MPU's edge and corner functions). Mesh vertices near
-planar faces are moved onto that model along their own normals, and the nearest vertex of each corner onto
-the corner (as dual contouring places it); a vertex near one face alone only inside the hull of that face's
-contacts. Elsewhere (curved surfaces, where neighbouring normals turn) nothing changes. Moving vertices keeps
-the mesh's connectivity, so a watertight mesh stays watertight.
+planar faces are moved onto that model along their own normals, then the vertex nearer a crease of each
+mesh edge across it onto the crease line and the nearest vertex of each corner onto the corner (as dual
+contouring places them); a vertex near one face alone only near the hull of that face's contacts.
+Elsewhere (curved surfaces, where neighbouring normals turn) nothing changes. Moving vertices keeps the
+mesh's connectivity, so a watertight mesh stays watertight.
 """
 
 from __future__ import annotations
@@ -23,14 +24,16 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, cKDTree
 
-NEIGHBOURS = 8  # contacts linked into faces
+NEIGHBOURS = 24  # contacts linked into faces
 VERTEX_NEIGHBOURS = 16  # contacts seen by each vertex: enough to meet all three faces at a corner
 MIN_FACE_CONTACTS = 3
-REACH, MOVE = 5.0, 1.5  # vertices within REACH contact spacings of a face, moved at most MOVE spacings
+REACH, MOVE = 5.0, 0.75  # vertices within REACH contact spacings of a face, moved at most MOVE spacings
 MIN_RATE = 0.3  # a face is met along a vertex normal only where their cosine is at least this
 ALIGNED = 0.7  # cosine above which a vertex is projected onto a face its normal does not meet near by
-LONE_ALIGNED = 0.9  # a vertex near one face alone moves onto it only inside its hull, its normal this close
+LONE_ALIGNED = 0.8  # a vertex near one face alone moves onto it only near its hull, its normal this close
 CREASE_ANGLE = np.radians(20.0)  # faces whose normals differ by less are one smooth surface, not a crease
+HULL_MARGIN = 2.0  # contact spacings beyond a face's hull a vertex near that face alone still moves onto it
+SPREAD = 0.5  # contact spacings a face's contacts must cover across (the in-plane sd of the narrower axis)
 
 
 @dataclass(frozen=True)
@@ -47,14 +50,14 @@ class PlanarFaces:
         """Signed distance of points x (m, 3) to the planes of faces (m, k): (m, k)."""
         return np.einsum("mj,mkj->mk", x, self.normal[faces]) - self.offset[faces]
 
-    def within(self, x: np.ndarray, face: np.ndarray) -> np.ndarray:
-        """Whether points x (m, 3), projected on their face's plane, lie inside its contacts' hull (a
-        face's plane is only known where it was touched)."""
+    def within(self, x: np.ndarray, face: np.ndarray, margin: float) -> np.ndarray:
+        """Whether points x (m, 3), projected on their face's plane, lie within `margin` of its contacts'
+        hull (a face's plane is only known around where it was touched)."""
         inside = np.zeros(len(x), bool)
         for f in np.unique(face):
             rows = face == f
             h = self.hulls[f]
-            inside[rows] = (x[rows] @ h[:, :3].T + h[:, 3]).max(axis=1) <= 0.0
+            inside[rows] = (x[rows] @ h[:, :3].T + h[:, 3]).max(axis=1) <= margin
         return inside
 
 
@@ -131,13 +134,12 @@ def _crease_step(faces: PlanarFaces, v: np.ndarray, m: np.ndarray, cand: np.ndar
     use_max = convex | (mixed & (faces.distance(faces.centroid[c[:, 1]], c[:, :1])[:, 0] < 0))
     d = faces.distance(v, c)  # (k, 3) plane distances at the vertex, and their rates along the normal:
     rate = np.einsum("mj,mkj->mk", m, faces.normal[c])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        roots = np.where(valid & (rate >= MIN_RATE), -d / rate, np.inf)  # where each plane is met
+    met = valid & (rate >= MIN_RATE)  # where each plane is met along the normal, and at which step:
+    roots = -d / np.where(met, rate, 1.0)
     at = d[:, None, :] + roots[:, :, None] * rate[:, None, :]  # (k, root, face): every plane at every root
-    with np.errstate(invalid="ignore"):
-        model = np.where(use_max[:, None], np.where(valid[:, None], at, -np.inf).max(axis=2), 0.0)
-        model = np.where(use_max[:, None], model, np.where(valid[:, None], at, np.inf).min(axis=2))
-        ok = np.isfinite(roots) & (np.abs(model) <= 1e-9 + 1e-6 * np.abs(d).max(axis=1, keepdims=True))
+    model = np.where(use_max[:, None], np.where(valid[:, None], at, -np.inf).max(axis=2), 0.0)
+    model = np.where(use_max[:, None], model, np.where(valid[:, None], at, np.inf).min(axis=2))
+    ok = met & (np.abs(model) <= 1e-9 + 1e-6 * np.abs(d).max(axis=1, keepdims=True))
     roots = np.where(ok, roots, np.inf)
     rows = np.arange(len(v))
     step = roots[rows, np.abs(roots).argmin(axis=1)]
@@ -192,13 +194,40 @@ def _snap_corners(faces: PlanarFaces, v: np.ndarray, rows: np.ndarray, cand: np.
             v[nearest] = corner
 
 
+def _snap_creases(faces: PlanarFaces, mesh: trimesh.Trimesh, v: np.ndarray, rows: np.ndarray, cand: np.ndarray) -> None:
+    """Put on the crease line (in place) the end nearer to it of each mesh edge whose two ends were moved
+    onto two faces that meet at a crease: vertices moved along their normals fan out over both faces and
+    leave the crease to the chords between them, a corner cut by up to about a grid cell."""
+    on = np.full(len(v), -1)
+    d = np.abs(faces.distance(v[rows], np.maximum(cand, 0)))
+    on[rows] = cand[np.arange(len(rows)), np.where(cand >= 0, d, np.inf).argmin(axis=1)]
+    moved = np.abs(v - mesh.vertices).max(axis=1) > 0
+    on[~moved] = -1
+    a, b = mesh.edges_unique.T
+    fa, fb = on[a], on[b]
+    cross = (fa >= 0) & (fb >= 0) & (fa != fb)
+    a, b, fa, fb = a[cross], b[cross], fa[cross], fb[cross]
+    cos = np.einsum("ij,ij->i", faces.normal[fa], faces.normal[fb])
+    crease = cos < np.cos(CREASE_ANGLE)
+    a, b, fa, fb, cos = a[crease], b[crease], fa[crease], fb[crease], cos[crease]
+    da, db = _line_distance(faces, v[a], fa, fb), _line_distance(faces, v[b], fa, fb)
+    end = np.where(da <= db, a, b)
+    close = np.minimum(da, db) <= 0.5 * np.linalg.norm(v[a] - v[b], axis=1)
+    end, fa, fb, cos = end[close], fa[close], fb[close], cos[close]
+    end, first = np.unique(end, return_index=True)
+    fa, fb, cos = fa[first], fb[first], cos[first]
+    pa, pb = faces.distance(v[end], fa[:, None])[:, 0], faces.distance(v[end], fb[:, None])[:, 0]
+    alpha, beta = (pa - cos * pb) / (1.0 - cos * cos), (pb - cos * pa) / (1.0 - cos * cos)
+    v[end] -= alpha[:, None] * faces.normal[fa] + beta[:, None] * faces.normal[fb]
+
+
 def sharpen(
     mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, angle: float, tol: float
 ) -> tuple[trimesh.Trimesh, int]:
     """Move the vertices near planar faces onto the faces' piecewise-linear model; returns the mesh and
     how many vertices moved. `angle` and `tol`: how far normals and positions of one face may scatter."""
     spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
-    faces = planar_faces(points, normals, angle, tol, spread=0.5 * spacing)
+    faces = planar_faces(points, normals, angle, tol, spread=SPREAD * spacing)
     if not len(faces.normal):
         return mesh, 0
     reach = REACH * spacing
@@ -208,12 +237,15 @@ def sharpen(
     v, m = mesh.vertices[near], mesh.vertex_normals[near]
     cand = _crease_faces(faces, v, lab[near], reach)
     single = cand[:, 1] < 0
-    lone_ok = faces.within(v, cand[:, 0]) & (np.einsum("ij,ij->i", m, faces.normal[cand[:, 0]]) >= LONE_ALIGNED)
+    lone_ok = faces.within(v, cand[:, 0], HULL_MARGIN * spacing) & (
+        np.einsum("ij,ij->i", m, faces.normal[cand[:, 0]]) >= LONE_ALIGNED
+    )
     keep = ~single | lone_ok
     step = _crease_step(faces, v, m, cand, MOVE * spacing)
     step[~keep] = 0.0
     moved = mesh.vertices.copy()
     moved[near] += step
+    _snap_creases(faces, mesh, moved, np.flatnonzero(near), cand)
     _snap_corners(faces, moved, np.flatnonzero(near), cand, spacing)
     out = mesh.copy()
     out.vertices = moved
