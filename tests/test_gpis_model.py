@@ -74,3 +74,17 @@ def test_diameter_is_exact_for_large_sets():
     P, _ = _sphere(500)
     brute = max(np.linalg.norm(P - p, axis=1).max() for p in P)
     assert diameter(P) == pytest.approx(brute)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_diameter_of_a_large_hull_is_within_its_bound(dim):
+    """Beyond EXACT_DIAMETER_LIMIT hull vertices (every contact of a sphere is one) the diameter comes from
+    the points extreme along sampled directions: never more, and at most 0.2 % less, than the true one."""
+    from hapticli.gpis import model
+
+    rng = np.random.default_rng(dim)
+    for _ in range(5):
+        P = rng.normal(size=(model.EXACT_DIAMETER_LIMIT + 1000, dim))
+        P *= rng.uniform(0.5, 2.0, dim) / np.linalg.norm(P, axis=1, keepdims=True)  # all on an ellipsoid's hull
+        brute = max(np.linalg.norm(P - p, axis=1).max() for p in P)
+        assert 0.998 * brute <= diameter(P) <= brute

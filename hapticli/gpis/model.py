@@ -34,14 +34,41 @@ MIN_RCOND = 1e-14  # a reciprocal condition number below this makes the solve me
 # Above this order the bundled OpenBLAS's multi-threaded SkylakeX kernels segfaulted here (a 20000 x 20000
 # potrf, and even a GEMM with that output); one BLAS thread, or OPENBLAS_CORETYPE=Haswell, ran it fine.
 THREADED_BLAS_LIMIT = 16000
+EXACT_DIAMETER_LIMIT = 2048  # hull vertices whose pairwise distances diameter() computes all of
+DIAMETER_DIRECTIONS = 1000
 
 
 def diameter(points: np.ndarray) -> float:
-    """Largest pairwise distance, from the convex hull's vertices (exact, and cheap for many points)."""
+    """Largest pairwise distance, from the convex hull's vertices: exact up to EXACT_DIAMETER_LIMIT of them,
+    beyond within 0.2 % (see _extreme_points; a sphere's 10^4 contacts are all on its hull, and their
+    5 x 10^7 pairwise distances took 1 s)."""
     if len(points) > 64:
         with contextlib.suppress(QhullError):  # flat or degenerate sets: the full pairwise search is exact
             points = points[ConvexHull(points).vertices]
+    if len(points) > EXACT_DIAMETER_LIMIT:
+        points = _extreme_points(points)
     return float(pdist(points).max()) if len(points) > 1 else 0.0
+
+
+def _extreme_points(points: np.ndarray) -> np.ndarray:
+    """The points (N, D) that are extreme along DIAMETER_DIRECTIONS directions spread over a half circle or
+    half sphere. Both ends of a diametral pair are extreme along the pair's own direction; along the nearest
+    sampled direction, at angle t from it, the extreme pair is at least cos(t) x the diameter apart, and t is
+    under 0.06 rad here (cos > 0.998)."""
+    k, dim = DIAMETER_DIRECTIONS, points.shape[1]
+    if dim == 2:
+        angle = np.pi * np.arange(k) / k
+        directions = np.column_stack([np.cos(angle), np.sin(angle)])
+    else:  # a Fibonacci lattice on the upper half sphere
+        z = (np.arange(k) + 0.5) / k
+        phi = np.pi * (3.0 - np.sqrt(5.0)) * np.arange(k)
+        r = np.sqrt(1.0 - z * z)
+        directions = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+    ends = []
+    for chunk in np.array_split(directions, max(1, k * len(points) // CHUNK_ELEMENTS)):
+        along = points @ chunk.T
+        ends += [along.argmax(axis=0), along.argmin(axis=0)]
+    return points[np.unique(np.concatenate(ends))]
 
 
 def make_kernel(name: str, R: float, length_scale: float) -> Kernel:
