@@ -15,7 +15,7 @@ import trimesh
 
 from hapticli.errors import InputError
 from hapticli.gpis.hyper import Hyper, check_choice
-from hapticli.gpis.local import LocalGPIS, fit_local
+from hapticli.gpis.local import LocalGPIS, fit_local, local_loo_residuals
 from hapticli.gpis.model import GPISModel, dense_bytes, diameter, fit, loo_value_residuals
 from hapticli.gpis.select import NoiseSelection, with_selected_noise
 from hapticli.memory import GIB, MEMORY_SHARE, memory_limit
@@ -123,13 +123,15 @@ def fit_robust(
     """The fit, with outlying contacts (a false make) dropped and the rest refitted: a contact whose
     leave-one-out residual (how far the other contacts put the surface from it) exceeds OUTLIER_SIGMAS
     robust standard deviations of all residuals, and OUTLIER_FLOOR of the size plus 3 x the position
-    noise; a dropped contact that the refitted surface passes within that limit is taken back. Dense fits
-    with normals of at least OUTLIER_MIN_CONTACTS only (where the rest can speak for a contact), at most
-    OUTLIER_SHARE of them. Returns the model and the dropped contacts' indices."""
+    noise; a dropped contact that the refitted surface passes within that limit is taken back. Fits with
+    normals of at least OUTLIER_MIN_CONTACTS only (where the rest can speak for a contact), at most
+    OUTLIER_SHARE of them; local experts judge the contacts of their own leaf. Returns the model and the
+    dropped contacts' indices."""
     model = fit_model(points, normals, opts, interior, hyper)
-    if not (isinstance(model, GPISModel) and opts.normals and len(points) >= OUTLIER_MIN_CONTACTS):
+    if not (opts.normals and len(points) >= OUTLIER_MIN_CONTACTS):
         return model, np.empty(0, int)
-    r = np.abs(loo_value_residuals(model))
+    local = isinstance(model, LocalGPIS)
+    r = np.abs(local_loo_residuals(model, len(points)) if local else loo_value_residuals(model))
     spread = 1.4826 * float(np.median(r))
     limit = max(OUTLIER_SIGMAS * spread, OUTLIER_FLOOR * diameter(points) + 3.0 * hyper.value_noise)
     worst = np.argsort(-r)[: int(OUTLIER_SHARE * len(points))]

@@ -22,8 +22,8 @@ if TYPE_CHECKING:
 METHODS = ("auto", "dense", "local")
 HYPER_MODES = ("auto", "fixed")
 # contacts: from 300 on, local experts are as accurate as the dense fit (within 0.01 % of the size, 6 shapes)
-# and from 600 on faster (10x at 1000); the dense fit is kept to 1000 for its outlier test (reconstruction.py)
-DENSE_LIMIT = 1000
+# and from 600 on faster (2-7x at 600, 10x at 1000, 30x at 2500)
+DENSE_LIMIT = 500
 
 
 @dataclass

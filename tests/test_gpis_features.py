@@ -57,13 +57,15 @@ def _radial_error(mesh: trimesh.Trimesh, direction: np.ndarray) -> float:
     return float(np.abs(np.linalg.norm(hits, axis=1) - RADIUS).max())
 
 
-def test_a_planted_outlier_does_not_move_the_surface_more_than_its_noise():
-    points, normals = _sphere(100, 1e-3, 0.02)
+@pytest.mark.parametrize(("n", "method"), [(100, "dense"), (1500, "local")])
+def test_a_planted_outlier_does_not_move_the_surface_more_than_its_noise(n, method):
+    points, normals = _sphere(n, 1e-3, 0.02)
     where = normals[0]
-    clean = reconstruct(points, normals, ReconstructOptions(resolution=64)).mesh
+    opts = ReconstructOptions(resolution=64, method=method)
+    clean = reconstruct(points, normals, opts).mesh
     planted = np.vstack([points, (RADIUS + 0.015) * where]), np.vstack([normals, where])  # a false make 15 mm out
-    rec = reconstruct(*planted, ReconstructOptions(resolution=64))
-    assert list(rec.outliers) == [100]
+    rec = reconstruct(*planted, opts)
+    assert list(rec.outliers) == [n]
     assert _radial_error(rec.mesh, where) <= _radial_error(clean, where) + 1e-3  # within the 1 mm noise
 
 

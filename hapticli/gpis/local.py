@@ -20,7 +20,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from hapticli.errors import InputError
-from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, model_frame
+from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, loo_value_residuals, model_frame
 
 LEAF_SIZE = 50
 OVERLAP = 0.2  # each side of a leaf box grows by this fraction of the median leaf's longest side
@@ -96,6 +96,8 @@ class LocalGPIS:
     halves: np.ndarray  # (k, D) blending box half sizes
     background: GPISModel
     frame: Frame
+    leaves: list[np.ndarray]  # contact indices of each expert's leaf
+    members: list[np.ndarray]  # contact indices each expert was fitted to (its box: the leaf and around)
 
     @property
     def dim(self) -> int:
@@ -186,9 +188,10 @@ def fit_local(
     leaves = split_leaves(xn, leaf_size)
     centres, halves = expert_boxes(xn, leaves, overlap)
 
+    members = [in_box(xn, c, h) for c, h in zip(centres, halves, strict=True)]
+
     def fit_expert(k: int) -> GPISModel:
-        inside = in_box(xn, centres[k], halves[k])
-        return fit_in_frame(points[inside], normals[inside], frame, hyper, prior)
+        return fit_in_frame(points[members[k]], normals[members[k]], frame, hyper, prior)
 
     rng = np.random.default_rng(seed)
     sub = rng.choice(len(points), size=min(BACKGROUND_SIZE, len(points)), replace=False)
@@ -199,4 +202,18 @@ def fit_local(
         with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
             experts = list(pool.map(fit_expert, range(len(leaves))))
         background = fit_in_frame(points[sub], normals[sub], frame, hyper, prior)
-    return LocalGPIS(experts, centres, halves, background, frame)
+    return LocalGPIS(experts, centres, halves, background, frame, leaves, members)
+
+
+def local_loo_residuals(model: LocalGPIS, n: int) -> np.ndarray:
+    """Leave-one-out residual (input units) of each of the n contacts, from the expert of its leaf: how far
+    the other contacts of that expert's box put the surface from it (loo_value_residuals per expert)."""
+    r = np.zeros(n)
+
+    def expert(k: int) -> None:
+        own = np.searchsorted(model.members[k], model.leaves[k])  # leaf contacts within the expert's members
+        r[model.leaves[k]] = loo_value_residuals(model.experts[k])[own]
+
+    with threadpool_limits(1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+        list(pool.map(expert, range(len(model.experts))))
+    return r
