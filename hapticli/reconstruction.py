@@ -16,7 +16,7 @@ import trimesh
 from hapticli.errors import InputError
 from hapticli.gpis.hyper import Hyper, check_choice
 from hapticli.gpis.local import LocalGPIS, fit_local, local_loo_residuals
-from hapticli.gpis.model import GPISModel, dense_bytes, diameter, fit, loo_value_residuals
+from hapticli.gpis.model import GPISModel, dense_bytes, fit, loo_value_residuals
 from hapticli.gpis.select import NoiseSelection, with_selected_noise
 from hapticli.memory import GIB, MEMORY_SHARE, memory_limit
 from hapticli.meshing.grid import Grid, Progress
@@ -133,7 +133,8 @@ def fit_robust(
     local = isinstance(model, LocalGPIS)
     r = np.abs(local_loo_residuals(model, len(points)) if local else loo_value_residuals(model))
     spread = 1.4826 * float(np.median(r))
-    limit = max(OUTLIER_SIGMAS * spread, OUTLIER_FLOOR * diameter(points) + 3.0 * hyper.value_noise)
+    size = model.frame.scale  # the contacts' diameter (model_frame)
+    limit = max(OUTLIER_SIGMAS * spread, OUTLIER_FLOOR * size + 3.0 * hyper.value_noise)
     worst = np.argsort(-r)[: int(OUTLIER_SHARE * len(points))]
     dropped = np.sort(worst[r[worst] > limit])
     if not len(dropped):
@@ -147,11 +148,11 @@ def fit_robust(
     return model, dropped
 
 
-def sharpen_mesh(mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray) -> trimesh.Trimesh:
+def sharpen_mesh(mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, size: float) -> trimesh.Trimesh:
     """Creases from planar faces of contacts (meshing/sharp.py): faces agree on their normals within
     FACE_ANGLE and on their plane within FACE_TOLERANCE of the size. Fixed, not from the learned noise:
     the likelihood's noise also absorbs where the smooth prior misfits a box, which would hide its faces."""
-    sharpened, moved = sharpen(mesh, points, normals, FACE_ANGLE, FACE_TOLERANCE * diameter(points))
+    sharpened, moved = sharpen(mesh, points, normals, FACE_ANGLE, FACE_TOLERANCE * size)
     log.info("sharp features: %d vertices moved onto planar faces", moved)
     return sharpened
 
@@ -169,7 +170,7 @@ def reconstruct(
         kept = np.setdiff1d(np.arange(len(points)), dropped)
         mesh, _, evaluated = mesh_field(model, points[kept], opts.resolution, opts.support, progress)
         if opts.sharp and opts.normals:
-            mesh = sharpen_mesh(mesh, points[kept], normals[kept])
+            mesh = sharpen_mesh(mesh, points[kept], normals[kept], model.frame.scale)
         rec = Reconstruction(mesh, model, evaluated=evaluated, hyper=hyper, noise=noise, outliers=dropped)
         return _with_variance(rec, opts)
     plane = fit_plane(points)
