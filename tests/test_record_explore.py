@@ -22,6 +22,7 @@ from hapticli.config.arm import load_arm
 from hapticli.record.benches import record_simulated
 from hapticli.record.explore import ExplorePlanner, Region
 from hapticli.record.explore.acquisition import STRICT, History, scored
+from hapticli.record.explore.planner import RIM_BEYOND, rim_normal
 from hapticli.record.explore.posterior import FREE_GAP, Posterior
 from hapticli.record.explore.probes import probe_aims, probe_rays
 from hapticli.record.explore.space import Space
@@ -215,6 +216,35 @@ def test_a_miss_after_an_unconfirmed_make_is_free_space_only_before_the_make() -
         along[made] = (ray.start[2] - planner.space.to_base(planner.posterior.free)[:, 2]).max()
     assert along[np.nan] > 0.08  # the whole ray, as far as it lies in the region
     assert 0.01 < along[0.03] < 0.03 - FREE_GAP + 1e-9
+
+
+def test_a_rim_contact_turns_the_normal_beyond_the_bend_the_pad_reports() -> None:
+    down = np.array([0.0, 0.0, -1.0])
+    reported = np.array([np.sin(np.radians(40.0)), 0.0, np.cos(np.radians(40.0))])  # tilted toward +x
+    likely = rim_normal(down, reported, np.radians(40.0))
+    assert np.degrees(np.arccos(likely[2])) == pytest.approx(40.0 + np.degrees(RIM_BEYOND))
+    assert likely[0] > reported[0] and abs(likely[1]) < 1e-12  # farther the same way, not sideways
+
+
+@pytest.mark.parametrize(
+    ("bend", "low", "high"), [(20.0, 19.0, 21.0), (40.0, 40.0 + 0.5 * np.degrees(RIM_BEYOND), 55.0)]
+)
+def test_the_posterior_takes_a_flat_contacts_normal_and_turns_a_rim_contacts_farther(bend, low, high) -> None:
+    # a pad flat on the surface reports its normal; one on its rim (the spring at its 40 deg) a bend that
+    # the surface exceeds: the model's normal there lies beyond it, the way the pad tilted
+    arm = load_arm("arm6")
+    planner = ExplorePlanner(Region(np.array([0.25, -0.07, 0.0]), np.array([0.39, 0.07, 0.1])), arm, 5, seed=0)
+    ray = planner.next_ray([], lambda *a, **k: None)
+    up = -ray.direction
+    side = np.array([1.0, 0.0, 0.0]) - up[0] * up
+    side /= np.linalg.norm(side)
+    reported = np.cos(np.radians(bend)) * up + np.sin(np.radians(bend)) * side
+    point = ray.point(0.05)
+    planner.next_ray([RayOutcome(Outcome.CONTACT, ray, 0, 0.05, point=point, normal=reported)], lambda *a, **k: None)
+    _, g = planner.posterior(planner.space.to_model(point), grad=True)
+    g = g[0] / np.linalg.norm(g[0])
+    assert low < np.degrees(np.arccos(g @ up)) < high
+    assert g @ side > 0.9 * np.sin(np.radians(low)) and abs(g[1]) < 1e-6
 
 
 def test_probes_score_none_once_every_probe_has_been_flown() -> None:

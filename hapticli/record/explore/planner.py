@@ -5,9 +5,10 @@ no simulator (this package imports neither, tests/test_record_explore.py checks 
 simulated object exactly as it would a real one. The loop, one step per Recorder call of next_ray:
 
 1. The outcomes since the last call enter the posterior (posterior.py): a contact as its point and normal
-   (the tool's own estimate, RayOutcome.point/normal; a position only when the spring bent to its limit,
-   the pad then lies on its rim), the free air a ray crossed as positive values. A ray that could not be
-   reached is remembered with its direction, so that none like it is tried again.
+   (the tool's own estimate, RayOutcome.point/normal; when the spring bent to its limit, the pad lies on
+   its rim and reports the limit's normal: then a normal turned farther, held loosely), the free air a
+   ray crossed as positive values. A ray that could not be reached is remembered with its direction, so
+   that none like it is tried again.
 2. Stop after `touches` contacts, after max_rays(touches) rays of any outcome (so that a session always
    ends), or when there is nothing left to try.
 3. While first touches are left (first.py: from above and from the sides, chosen from the region alone),
@@ -30,6 +31,7 @@ import heapq
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import InputError
@@ -47,6 +49,21 @@ from hapticli.record.reach import Reach
 
 RIM_MARGIN = np.radians(3.0)  # a contact's bend this close to the spring's maximum: the pad is on its rim
 REACH_TRIES = 40  # rays tested by inverse kinematics per choice before giving up
+# On its rim the pad reports the spring's maximum bend, not the surface: the surface turns farther from the
+# approach than that, the way the pad tilted. The model takes a normal RIM_BEYOND beyond the bend the pad
+# reports, held loosely (RIM_NORMAL_NOISE per component against the hyper's 0.05 for a normal measured flat),
+# so that the next rays near it come in closer to the surface's normal and land flat (without it the normal
+# there was the prior's and the neighbours', and the next ray there landed on the rim again).
+RIM_BEYOND = np.radians(10.0)
+RIM_NORMAL_NOISE = 0.2
+
+
+def rim_normal(direction: np.ndarray, reported: np.ndarray, max_bend: float) -> np.ndarray:
+    """The likelier surface normal (3,) under a pad on its rim: the approach `direction` (3,) reversed and
+    turned max_bend + RIM_BEYOND toward the normal the pad reports (3,)."""
+    axis = np.cross(-direction, reported)
+    axis /= max(float(np.linalg.norm(axis)), 1e-12)
+    return Rotation.from_rotvec((max_bend + RIM_BEYOND) * axis).apply(-direction)
 
 
 def max_rays(touches: int) -> int:
@@ -169,7 +186,11 @@ class ExplorePlanner:
             if outcome.point is not None:  # a contact the detector had no channels for is counted, not used
                 bend = np.arccos(np.clip(-outcome.ray.direction @ outcome.normal, -1.0, 1.0))
                 on_rim = bend > self.arm.sensor.max_bend - RIM_MARGIN  # the spring bent all the way
-                self.posterior.add_contact(outcome.point, None if on_rim else outcome.normal)
+                if on_rim:
+                    normal = rim_normal(outcome.ray.direction, outcome.normal, self.arm.sensor.max_bend)
+                    self.posterior.add_contact(outcome.point, normal, RIM_NORMAL_NOISE)
+                else:
+                    self.posterior.add_contact(outcome.point, outcome.normal)
                 history.touched = np.vstack([history.touched, space.to_model(outcome.point)])
         history.crossed = self.posterior.free
 
