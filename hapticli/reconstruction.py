@@ -131,7 +131,7 @@ def fit_robust(
     if not (opts.normals and len(points) >= OUTLIER_MIN_CONTACTS):
         return model, np.empty(0, int)
     local = isinstance(model, LocalGPIS)
-    r = np.abs(local_loo_residuals(model, len(points)) if local else loo_value_residuals(model))
+    r = np.abs(local_loo_residuals(model) if local else loo_value_residuals(model))
     spread = 1.4826 * float(np.median(r))
     size = model.frame.scale  # the contacts' diameter (model_frame)
     limit = max(OUTLIER_SIGMAS * spread, OUTLIER_FLOOR * size + 3.0 * hyper.value_noise)

@@ -147,7 +147,7 @@ class LocalGPIS:
             c, h = self.centres[i], self.halves[i]
             lo, hi = np.searchsorted(along, [c[axis] - h[axis], c[axis] + h[axis]])
             near = np.sort(order[lo:hi])
-            rows = near[np.all(np.abs(xn[near] - c) < h, axis=1)]
+            rows = near[in_box(xn[near], c, h)]  # on the box's border the weight is 0: inside or not, the same
             if len(rows):
                 add(self.experts[i], rows, *self._weights(i, xn[rows], grad))
 
@@ -205,10 +205,11 @@ def fit_local(
     return LocalGPIS(experts, centres, halves, background, frame, leaves, members)
 
 
-def local_loo_residuals(model: LocalGPIS, n: int) -> np.ndarray:
-    """Leave-one-out residual (input units) of each of the n contacts, from the expert of its leaf: how far
-    the other contacts of that expert's box put the surface from it (loo_value_residuals per expert)."""
-    r = np.zeros(n)
+def local_loo_residuals(model: LocalGPIS) -> np.ndarray:
+    """Leave-one-out residual (input units) of each contact, from the expert of its leaf (the leaves
+    partition the contacts): how far the other contacts of that expert's box put the surface from it
+    (loo_value_residuals per expert)."""
+    r = np.zeros(sum(len(leaf) for leaf in model.leaves))
 
     def expert(k: int) -> None:
         own = np.searchsorted(model.members[k], model.leaves[k])  # leaf contacts within the expert's members
