@@ -45,16 +45,14 @@ class Posterior:
         self.points = np.empty((0, space.dim))  # contacts (model coordinates, m)
         self.free = np.empty((0, space.dim))  # free-space points
 
-    def add_contact(self, point: np.ndarray, normal: np.ndarray | None, normal_noise: float | None = None) -> None:
-        """A contact at `point` (3,) with outward `normal` (3,), base frame; None: a position only (the
-        pad landed on its rim, so its face says nothing about the surface)."""
+    def add_contact(self, point: np.ndarray, normal: np.ndarray, normal_noise: float | None = None) -> None:
+        """A contact at `point` (3,) with outward `normal` (3,), base frame, its normal held to `normal_noise`
+        per component (None: the hyperparameters')."""
         x = self.space.clip(self.space.to_model(point))
-        if normal is None:
-            self.gp.add(x, [0.0], self.hyper.value_noise)
-        else:
-            n = self.space.to_model(normal)
-            n /= max(float(np.linalg.norm(n)), 1e-9)
-            self.gp.add(x, [0.0], self.hyper.value_noise, x, n, normal_noise or self.hyper.normal_noise)
+        n = self.space.to_model(normal)
+        n /= max(float(np.linalg.norm(n)), 1e-9)
+        noise = self.hyper.normal_noise if normal_noise is None else normal_noise
+        self.gp.add(x, [0.0], self.hyper.value_noise, x, n, noise)
         self.points = np.vstack([self.points, x])
         xn = self.gp.frame.to_model(self.points)  # normalised: the region's centre is 0, its diameter 1
         radius = max(float(np.linalg.norm(xn, axis=1).mean()), MIN_PRIOR_RADIUS)
