@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hapticli.errors import InputError, NumericalError
-from hapticli.gpis.model import diameter, fit
+from hapticli.gpis.model import Hyper, diameter, fit, fit_in_frame, loo_value_residuals, model_frame
 
 
 def _sphere(n, radius=0.075, seed=0):
@@ -88,3 +88,26 @@ def test_diameter_of_a_large_hull_is_within_its_bound(dim):
         P *= rng.uniform(0.5, 2.0, dim) / np.linalg.norm(P, axis=1, keepdims=True)  # all on an ellipsoid's hull
         brute = max(np.linalg.norm(P - p, axis=1).max() for p in P)
         assert 0.998 * brute <= diameter(P) <= brute
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_leave_one_out_residual_is_the_fit_without_that_contact(dim):
+    """The closed form against its definition: refit without the contact (same frame, prior and kernel
+    support) and evaluate there. The contact, pushed 5 mm into the sphere, is not an end of its diameter,
+    so leaving it out does not change the kernel's support."""
+    rng = np.random.default_rng(3)
+    N = rng.normal(size=(40, dim))
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    P = 0.075 * N
+    k = int(np.argmin(np.abs(N[:, 0])))
+    P[k] -= 0.005 * N[k]
+    hyper = Hyper()
+    frame, prior = model_frame(P, True, hyper)
+    full = fit_in_frame(P, N, frame, hyper, prior)
+    rest = np.delete(np.arange(len(P)), k)
+    without = fit_in_frame(P[rest], N[rest], frame, hyper, prior)
+    assert diameter(frame.to_model(P[rest])) == pytest.approx(diameter(frame.to_model(P)))
+    expected = without(P[k : k + 1])[0]
+    assert loo_value_residuals(full)[k] == pytest.approx(expected, rel=1e-6)
+    assert loo_value_residuals(full, np.array([k, 0]))[0] == pytest.approx(expected, rel=1e-6)
+    assert abs(expected) > 0.002  # the others put the surface millimetres from it

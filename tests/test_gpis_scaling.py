@@ -5,6 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import trimesh
+from support.shapes import load_shape
 
 from hapticli.errors import InputError
 from hapticli.evaluation.metrics import mean_surface_gap
@@ -71,6 +72,20 @@ def test_no_expert_spans_separate_parts_of_the_surface():
     p, _ = trimesh.sample.sample_surface(bracket, 10_000, seed=0)
     leaves = split_leaves(p, 150)
     assert max(map(len, leaves)) <= 150
+    centres, halves = local.expert_boxes(p, leaves, local.OVERLAP)
+    held = [len(local.in_box(p, c, h)) for c, h in zip(centres, halves, strict=True)]
+    assert max(held) <= 3 * np.median(held)
+
+
+def test_no_leaf_straddles_two_faces_of_a_thin_box():
+    """On the cracker box at 10^4 contacts, leaves of 39 contacts held strips of its front and back faces, 4 cm
+    apart; their grown boxes took in both faces, 440-586 contacts where the median expert holds 84 (4x the
+    cost of the whole fit). Leaves much wider than the median are split again."""
+    mesh = load_shape("cracker box").mesh
+    p, _ = trimesh.sample.sample_surface(mesh, 10_000, seed=0)
+    leaves = split_leaves(p, local.LEAF_SIZE)
+    assert max(map(len, leaves)) <= local.LEAF_SIZE
+    assert np.array_equal(np.sort(np.concatenate(leaves)), np.arange(len(p)))
     centres, halves = local.expert_boxes(p, leaves, local.OVERLAP)
     held = [len(local.in_box(p, c, h)) for c, h in zip(centres, halves, strict=True)]
     assert max(held) <= 3 * np.median(held)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import threading
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -23,6 +24,7 @@ from hapticli.errors import InputError
 from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, loo_value_residuals, model_frame
 
 LEAF_SIZE = 50
+LEAF_SPREAD = 1.5  # a leaf wider than this x the median leaf's longest side is split again
 OVERLAP = 0.2  # each side of a leaf box grows by this fraction of the median leaf's longest side
 BACKGROUND_SIZE = 300
 BACKGROUND_WEIGHT = 1.0  # only used where no expert covers, so its size does not matter
@@ -48,14 +50,31 @@ def in_box(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarr
 
 
 def split_leaves(points: np.ndarray, leaf_size: int) -> list[np.ndarray]:
-    """Index sets of a k-d tree's leaves: median splits along the longest extent."""
-    stack, leaves = [np.arange(len(points))], []
+    """Index sets of a k-d tree's leaves: median splits along the longest extent, until a leaf holds at
+    most `leaf_size` points and is at most LEAF_SPREAD x the median leaf's longest side. A count alone left
+    leaves that hold strips of two surfaces facing each other (the cracker box's front and back, 4 cm apart):
+    their grown boxes took in both surfaces, and four experts held 440-586 contacts where the median one
+    holds 84, 4x the cost of the whole fit and of the outlier test."""
+    leaves = _split(points, [np.arange(len(points))], lambda idx, side: len(idx) > leaf_size)
+    limit = LEAF_SPREAD * float(np.median([_side(points[i]) for i in leaves]))
+    return _split(points, leaves, lambda idx, side: side > limit and len(idx) > 1)
+
+
+def _side(p: np.ndarray) -> float:
+    return float(np.ptp(p, axis=0).max())
+
+
+def _split(
+    points: np.ndarray, stack: list[np.ndarray], too_big: Callable[[np.ndarray, float], bool]
+) -> list[np.ndarray]:
+    """Median-split the index sets until none is too_big(indices, longest side)."""
+    stack, leaves = list(stack), []
     while stack:
         idx = stack.pop()
-        if len(idx) <= leaf_size:
+        p = points[idx]
+        if not too_big(idx, _side(p)):
             leaves.append(idx)
             continue
-        p = points[idx]
         axis = int(np.argmax(np.ptp(p, axis=0)))
         order = np.argsort(p[:, axis], kind="stable")
         cut = _median_cut(p[order, axis])
@@ -213,7 +232,7 @@ def local_loo_residuals(model: LocalGPIS) -> np.ndarray:
 
     def expert(k: int) -> None:
         own = np.searchsorted(model.members[k], model.leaves[k])  # leaf contacts within the expert's members
-        r[model.leaves[k]] = loo_value_residuals(model.experts[k])[own]
+        r[model.leaves[k]] = loo_value_residuals(model.experts[k], own)
 
     with threadpool_limits(1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
         list(pool.map(expert, range(len(model.experts))))

@@ -35,6 +35,7 @@ MIN_RCOND = 1e-14  # a reciprocal condition number below this makes the solve me
 # potrf, and even a GEMM with that output); one BLAS thread, or OPENBLAS_CORETYPE=Haswell, ran it fine.
 THREADED_BLAS_LIMIT = 16000
 EXACT_DIAMETER_LIMIT = 2048  # hull vertices whose pairwise distances diameter() computes all of
+HULL_FROM = 256  # below this many points all pairwise distances are cheaper than the hull (each local expert)
 DIAMETER_DIRECTIONS = 1000
 
 
@@ -42,7 +43,7 @@ def diameter(points: np.ndarray) -> float:
     """Largest pairwise distance, from the convex hull's vertices: exact up to EXACT_DIAMETER_LIMIT of them,
     beyond within 0.2 % (see _extreme_points; a sphere's 10^4 contacts are all on its hull, and their
     5 x 10^7 pairwise distances took 1 s)."""
-    if len(points) > 64:
+    if len(points) > HULL_FROM:
         with contextlib.suppress(QhullError):  # flat or degenerate sets: the full pairwise search is exact
             points = points[ConvexHull(points).vertices]
     if len(points) > EXACT_DIAMETER_LIMIT:
@@ -211,19 +212,25 @@ class GPISModel:
         return np.vstack([fn(xn[i : i + rows]) for i in range(0, len(xn), rows)])
 
 
-def loo_value_residuals(model: GPISModel) -> np.ndarray:
-    """Leave-one-contact-out residual of f at every contact (input units): f predicted there by all the
-    other contacts (values and normals), minus its observed 0 -- about how far the rest of the data puts
-    the surface from it. Closed form from one inverse (Rasmussen & Williams 5.4.2, in blocks of a value
-    and its gradient): r_b = (K^-1)_bb^-1 alpha_b. Needs a fit with normals (Xg is Xv)."""
+def loo_value_residuals(model: GPISModel, contacts: np.ndarray | None = None) -> np.ndarray:
+    """Leave-one-contact-out residual of f at each of `contacts` (default: all; input units): f predicted
+    there by all the other contacts (values and normals), minus its observed 0 -- about how far the rest of
+    the data puts the surface from it. Closed form (Rasmussen & Williams 5.4.2, in blocks of a value and its
+    gradient): r_b = (K^-1)_bb^-1 alpha_b, with (K^-1)_bb = C_b^T C_b from the columns C_b of L^-1 at contact
+    b's rows. Only those blocks are formed, not K^-1: its other entries are never needed, and building it
+    (dpotri, which holds the GIL) cost local experts more than their fit. Needs a fit with normals."""
     n, D = model.Xv.shape
-    inverse, info = scipy.linalg.lapack.dpotri(model.factor, lower=1)
+    inverse, info = scipy.linalg.lapack.dtrtri(model.factor, lower=1)
     if info != 0:
         raise NumericalError("the GPIS covariance cannot be inverted for the outlier test")
-    index = np.column_stack([np.arange(n), n + D * np.arange(n)[:, None] + np.arange(D)])  # (n, D + 1)
-    full = np.tril(inverse) + np.tril(inverse, -1).T
-    blocks = full[index[:, :, None], index[:, None, :]]  # (n, D + 1, D + 1)
-    r = np.linalg.solve(blocks, model.alpha[index][:, :, None])[:, 0, 0]
+    b = np.arange(n) if contacts is None else np.asarray(contacts)
+    index = np.column_stack([b, n + D * b[:, None] + np.arange(D)])  # (c, D + 1) rows of each contact
+    step = max(1, CHUNK_ELEMENTS // ((D + 1) * len(inverse)))  # contacts whose columns fit in one chunk
+    r = np.empty(len(b))
+    for s in range(0, len(b), step):
+        columns = inverse[:, index[s : s + step]].transpose(1, 2, 0)  # (c, D + 1, (D + 1) n)
+        blocks = columns @ columns.transpose(0, 2, 1)  # (c, D + 1, D + 1)
+        r[s : s + step] = np.linalg.solve(blocks, model.alpha[index[s : s + step]][:, :, None])[:, 0, 0]
     return -model.frame.value_scale * r
 
 
