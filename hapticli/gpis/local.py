@@ -24,7 +24,7 @@ from hapticli.errors import InputError
 from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, loo_value_residuals, model_frame
 
 LEAF_SIZE = 50
-LEAF_SPREAD = 1.5  # a leaf wider than this x the median leaf's longest side is split again
+LEAF_SPREAD = 2.0  # a leaf wider than this x the median leaf's longest side is split again
 OVERLAP = 0.2  # each side of a leaf box grows by this fraction of the median leaf's longest side
 BACKGROUND_SIZE = 300
 BACKGROUND_WEIGHT = 1.0  # only used where no expert covers, so its size does not matter
