@@ -91,6 +91,15 @@ def test_no_leaf_straddles_two_faces_of_a_thin_box():
     assert max(held) <= 3 * np.median(held)
 
 
+def test_points_in_boxes_are_those_of_the_plain_test_borders_included():
+    rng = np.random.default_rng(4)
+    points = rng.integers(0, 20, size=(3000, 3)).astype(float)  # many points exactly on box borders
+    centres = rng.integers(0, 20, size=(40, 3)).astype(float)
+    halves = rng.integers(1, 6, size=(40, 3)).astype(float)
+    for got, c, h in zip(local.in_boxes(points, centres, halves), centres, halves, strict=True):
+        np.testing.assert_array_equal(got, local.in_box(points, c, h))
+
+
 def test_leaves_split_coincident_points():
     p = np.zeros((300, 3))
     p[:, 0] = np.repeat([0.0, 1.0], 150)  # two clusters of identical points

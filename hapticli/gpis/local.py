@@ -49,6 +49,22 @@ def in_box(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarr
     return np.flatnonzero(np.all(np.abs(points - centre) <= half, axis=1))
 
 
+def in_boxes(points: np.ndarray, centres: np.ndarray, halves: np.ndarray) -> list[np.ndarray]:
+    """Indices (sorted) of the (N, D) points inside each of the (k, D) boxes. The points are sorted once
+    along their longest extent, so each box tests only the slice it spans there, not every point (testing
+    all of them was 3/4 of the local experts' evaluation at 10^4 contacts)."""
+    axis = int(np.argmax(np.ptp(points, axis=0))) if len(points) else 0
+    order = np.argsort(points[:, axis], kind="stable")
+    along = points[order, axis]
+    lo = np.searchsorted(along, centres[:, axis] - halves[:, axis], "left")
+    hi = np.searchsorted(along, centres[:, axis] + halves[:, axis], "right")
+    inside = []
+    for c, h, a, b in zip(centres, halves, lo, hi, strict=True):
+        near = np.sort(order[a:b])
+        inside.append(near[in_box(points[near], c, h)])
+    return inside
+
+
 def split_leaves(points: np.ndarray, leaf_size: int) -> list[np.ndarray]:
     """Index sets of a k-d tree's leaves: median splits along the longest extent, until a leaf holds at
     most `leaf_size` points and is at most LEAF_SPREAD x the median leaf's longest side. A count alone left
@@ -156,17 +172,10 @@ class LocalGPIS:
                     if var:
                         V[r] += ws * v
 
-        # the query points sorted along their longest extent: each expert scans only the slice its box
-        # spans there, not every point (scanning all of them was 3/4 of the evaluation at 10^4 contacts)
-        axis = int(np.argmax(np.ptp(xn, axis=0))) if m else 0
-        order = np.argsort(xn[:, axis], kind="stable")
-        along = xn[order, axis]
+        covered = in_boxes(xn, self.centres, self.halves)  # on a box's border the weight is 0: in or out, the same
 
         def expert(i: int) -> None:
-            c, h = self.centres[i], self.halves[i]
-            lo, hi = np.searchsorted(along, [c[axis] - h[axis], c[axis] + h[axis]])
-            near = np.sort(order[lo:hi])
-            rows = near[in_box(xn[near], c, h)]  # on the box's border the weight is 0: inside or not, the same
+            rows = covered[i]
             if len(rows):
                 add(self.experts[i], rows, *self._weights(i, xn[rows], grad))
 
@@ -207,7 +216,7 @@ def fit_local(
     leaves = split_leaves(xn, leaf_size)
     centres, halves = expert_boxes(xn, leaves, overlap)
 
-    members = [in_box(xn, c, h) for c, h in zip(centres, halves, strict=True)]
+    members = in_boxes(xn, centres, halves)
 
     def fit_expert(k: int) -> GPISModel:
         return fit_in_frame(points[members[k]], normals[members[k]], frame, hyper, prior)
