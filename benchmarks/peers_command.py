@@ -17,6 +17,7 @@ Prints a Markdown table on stdout, progress on stderr.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -72,7 +73,7 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=100_000, help="surface samples per score (default 100k)")
     args = parser.parse_args()
 
-    rows, ratios = [], []
+    rows, ratios, loads = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for shape in load_shapes(args.shapes):
             sampled = contacts_for(shape, str(args.contacts))
@@ -83,6 +84,7 @@ def main() -> None:
             for r in range(args.repeats):
                 for name in order if r % 2 == 0 else order[::-1]:
                     print(f"{shape.name}, {args.contacts} contacts, {name} (run {r + 1}) ...", file=sys.stderr)
+                    loads.append(os.getloadavg()[0])
                     mesh = Path(tmp) / f"{name}.stl"
                     seconds[name].append(timed(COMMANDS[name](ply, mesh, args.depth)))
             chamfer = {}
@@ -104,6 +106,8 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     print("\n".join(rows))
     print(f"\nmedian time ratio hapticli / Poisson depth {args.depth}: {statistics.median(ratios):.2f}")
+    # the machine's other work slows both sides, not alike (Poisson's threads, hapticli's start-up): say how busy
+    print(f"load average (1 min) before the runs: {min(loads):.1f}-{max(loads):.1f} on {os.cpu_count()} cores")
 
 
 if __name__ == "__main__":
