@@ -3,9 +3,11 @@ Poisson run the way a user would script it (read the same PLY, reconstruct, writ
 
 benchmarks/peers.py times the methods inside one process; a user times commands. Both sides here start
 a fresh Python, import their library, read the contacts file, reconstruct and write the mesh; the runs
-alternate (hapticli, Poisson, Poisson, hapticli, ...) so that the load of a shared machine falls on both
-alike, and the table gives each side's median wall time, their ratio, and the Chamfer-L1 of the meshes
-they wrote (scored as benchmarks/peers.py scores, so the two tables agree).
+alternate (hapticli, Poisson, Poisson, hapticli, ...) so that a shared machine's changing load reaches
+both sides' runs. The table gives each side's median wall time, their ratio, their CPU time (user +
+system, every thread: what the run cost the machine), and the Chamfer-L1 of the meshes they wrote
+(scored as benchmarks/peers.py scores, so the two tables agree). Load slows the two sides unlike each
+other (Poisson's threads, hapticli's start-up), so the load average the runs started under is printed.
 
 Needs the peers extra (`pip install .[peers]`). Usage:
 
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -57,10 +60,14 @@ def poisson_command(contacts: Path, mesh: Path, depth: int) -> list[str]:
 COMMANDS = {"hapticli": hapticli_command, "Poisson": poisson_command}
 
 
-def timed(command: list[str]) -> float:
+def timed(command: list[str]) -> tuple[float, float]:
+    """Wall time and CPU time (user + system, all threads) of one run of the command."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def main() -> None:
@@ -80,30 +87,34 @@ def main() -> None:
             ply = Path(tmp) / "contacts.ply"
             write_contacts(ply, Contacts(sampled.points, sampled.normals))
             seconds: dict[str, list[float]] = {name: [] for name in COMMANDS}
+            cpu: dict[str, list[float]] = {name: [] for name in COMMANDS}
             order = list(COMMANDS)
             for r in range(args.repeats):
                 for name in order if r % 2 == 0 else order[::-1]:
                     print(f"{shape.name}, {args.contacts} contacts, {name} (run {r + 1}) ...", file=sys.stderr)
                     loads.append(os.getloadavg()[0])
                     mesh = Path(tmp) / f"{name}.stl"
-                    seconds[name].append(timed(COMMANDS[name](ply, mesh, args.depth)))
+                    wall, used = timed(COMMANDS[name](ply, mesh, args.depth))
+                    seconds[name].append(wall)
+                    cpu[name].append(used)
             chamfer = {}
             for name in COMMANDS:
                 trial = Trial(shape.name, str(args.contacts), name, 0.0, "ok")
                 score(trial, trimesh.load_mesh(Path(tmp) / f"{name}.stl"), shape, args.samples)
                 chamfer[name] = trial.chamfer
             h, p = statistics.median(seconds["hapticli"]), statistics.median(seconds["Poisson"])
+            hc, pc = statistics.median(cpu["hapticli"]), statistics.median(cpu["Poisson"])
             ratios.append(h / p)
             rows.append(
                 f"| {shape.name} | {chamfer['hapticli']:.3f} | {chamfer['Poisson']:.3f} | {h:.2f} | {p:.2f} "
-                f"| {h / p:.2f} |"
+                f"| {h / p:.2f} | {hc:.2f} | {pc:.2f} |"
             )
     print(f"Whole commands on {args.contacts} contacts (exact normals), median of {args.repeats} alternating runs:\n")
     print(
         f"| shape | hapticli Chamfer-L1 % | Poisson depth {args.depth} Chamfer-L1 % | hapticli [s] "
-        f"| Poisson [s] | time ratio |"
+        f"| Poisson [s] | time ratio | hapticli CPU [s] | Poisson CPU [s] |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
     print(f"\nmedian time ratio hapticli / Poisson depth {args.depth}: {statistics.median(ratios):.2f}")
     # the machine's other work slows both sides, not alike (Poisson's threads, hapticli's start-up): say how busy
