@@ -116,6 +116,32 @@ def test_sharp_features_keep_a_thin_boxs_edges_within_a_millimetre_and_on_the_me
     assert _gaps(smooth, edges).max() > 2e-3
 
 
+def _l_bracket() -> trimesh.Trimesh:
+    """A plate 22.5 mm thick with a wall of the same thickness on one end, 0.15 m long and high."""
+    plate = trimesh.creation.box(extents=(0.15, 0.09, 0.0225))
+    plate.apply_translation((0.0, 0.0, -0.06375))
+    wall = trimesh.creation.box(extents=(0.0225, 0.09, 0.15))
+    wall.apply_translation((-0.06375, 0.0, 0.0))
+    return trimesh.boolean.union([plate, wall], engine="manifold")
+
+
+def test_sharp_features_keep_an_l_brackets_thin_plate_flat():
+    # the plate's far side lies 22.5 mm behind the nearest contacts of a vertex on its bottom: it is not that
+    # vertex's face, and where the smooth field bulges out of the bottom between its contacts it comes back
+    bracket = _l_bracket()
+    points, face = trimesh.sample.sample_surface_even(bracket, 100, seed=0)
+    truth = trimesh.sample.sample_surface_even(bracket, 5000, seed=1)[0]
+    for sharp in (True, False):
+        mesh = reconstruct(points, bracket.face_normals[face], ReconstructOptions(sharp=sharp)).mesh
+        out, back = _gaps(bracket, mesh.vertices).mean(), _gaps(mesh, truth).mean()
+        if sharp:
+            assert mesh.is_watertight
+            # before the far side was told apart, and bulges pulled in further: 0.49 and 0.25 mm
+            assert out <= 0.35e-3 and back <= 0.2e-3, f"mean distances {1e3 * out:.2f} mm out, {1e3 * back:.2f} mm back"
+        else:
+            assert min(out, back) > 1e-3  # the smooth field rounds every edge: the test can fail
+
+
 @pytest.mark.filterwarnings("error::RuntimeWarning")
 def test_sharp_features_of_a_box_on_its_support_plane_compute_no_invalid_values():
     # the table clips the field exactly flat, so some vertex normals are exactly perpendicular to a side

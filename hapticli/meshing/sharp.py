@@ -1,17 +1,19 @@
 """Sharp edges and corners from contacts whose normals disagree (issue 14).
 
-A smooth implicit function rounds every crease of a box by about the contact spacing. Where touch shows
-flat faces, it knows more: contacts that agree on their normal (within the normal noise) and lie on one
-plane (within the position noise), spread over an area, are one planar face. Two such faces near a
-mesh vertex meet at a crease, convex or concave as each face's contacts lie behind or in front of the
-other's plane; the surface there is max (convex) or min (concave) of the two plane distances, the
-piecewise-linear model of feature-sensitive extraction (Kobbelt et al. 2001, "Feature sensitive surface
-extraction from volume data"; Ohtake et al. 2003 MPU's edge and corner functions). Mesh vertices near
-planar faces are moved onto that model along their own normals, then the vertex nearer a crease of each
-mesh edge across it onto the crease line and the nearest vertex of each corner onto the corner (as dual
-contouring places them); a vertex near one face alone only near the hull of that face's contacts.
-Elsewhere (curved surfaces, where neighbouring normals turn) nothing changes. Moving vertices keeps the
-mesh's connectivity, so a watertight mesh stays watertight.
+A smooth implicit function rounds every crease of a box by about the contact spacing. Where touch shows flat
+faces, it knows more: contacts that agree on their normal (within the normal noise) and lie on one plane
+(within the position noise), spread over an area, are one planar face. Two such faces near a mesh vertex
+(both facing it: a thin plate's far side is not its surface) meet at a crease, convex or concave as each
+face's contacts near the vertex lie behind or in front of the other's plane (neither: they do not meet
+there, as a tread and the floor below it); the surface there is max (convex) or min (concave) of the two
+plane distances, the piecewise-linear model of feature-sensitive extraction (Kobbelt et al. 2001, "Feature
+sensitive surface extraction from volume data"; Ohtake et al. 2003 MPU's edge and corner functions). Mesh
+vertices near planar faces are moved onto that model along their own normals, then the vertex nearer a
+crease of each mesh edge across it onto the crease line and the nearest vertex of each corner onto the
+corner (as dual contouring places them); a vertex near one face alone only near the hull of that face's
+contacts or outside its plane (where the smooth field bulges out between contacts). Elsewhere (curved
+surfaces, where neighbouring normals turn) nothing changes. Moving vertices keeps the mesh's connectivity,
+so a watertight mesh stays watertight.
 """
 
 from __future__ import annotations
@@ -30,9 +32,11 @@ MIN_FACE_CONTACTS = 3
 REACH, MOVE = 5.0, 0.75  # vertices within REACH contact spacings of a face, moved at most MOVE spacings
 MIN_RATE = 0.3  # a face is met along a vertex normal only where their cosine is at least this
 ALIGNED = 0.7  # cosine above which a vertex is projected onto a face its normal does not meet near by
-LONE_ALIGNED = 0.8  # a vertex near one face alone moves onto it only near its hull, its normal this close
+LONE_ALIGNED = 0.8  # a vertex near one face alone moves onto it only with its normal this close
 CREASE_ANGLE = np.radians(20.0)  # faces whose normals differ by less are one smooth surface, not a crease
 HULL_MARGIN = 2.0  # contact spacings beyond a face's hull a vertex near that face alone still moves onto it
+FACING = 0.0  # a face is a candidate for a vertex only where their normals' cosine exceeds this
+INWARD = 2.0  # times MOVE a vertex outside its faces' model may move in (a smooth field bulges between contacts)
 SPREAD = 0.5  # contact spacings a face's contacts must cover across (the in-plane sd of the narrower axis)
 
 
@@ -43,7 +47,6 @@ class PlanarFaces:
     label: np.ndarray  # (N,) int
     normal: np.ndarray  # (F, 3)
     offset: np.ndarray  # (F,) plane: normal . x = offset
-    centroid: np.ndarray  # (F, 3)
     hulls: list[np.ndarray]  # per face: (h, 4) half-spaces a . x <= b of its contacts' hull, as [a, -b]
 
     def distance(self, x: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -76,7 +79,7 @@ def planar_faces(points: np.ndarray, normals: np.ndarray, angle: float, tol: flo
     )
     _, group = connected_components(coo_matrix((np.ones(link.sum()), (i[link], j[link])), shape=(n, n)))
     label = np.full(n, -1)
-    normal, offset, centroid, hulls = [], [], [], []
+    normal, offset, hulls = [], [], []
     for g in np.unique(group):
         members = np.flatnonzero(group == g)
         if len(members) < MIN_FACE_CONTACTS:
@@ -94,11 +97,8 @@ def planar_faces(points: np.ndarray, normals: np.ndarray, angle: float, tol: flo
         label[members] = len(normal)
         normal.append(m)
         offset.append(float(m @ c))
-        centroid.append(c)
         hulls.append(_in_plane_hull(points[members], m))
-    return PlanarFaces(
-        label, np.array(normal).reshape(-1, 3), np.array(offset), np.array(centroid).reshape(-1, 3), hulls
-    )
+    return PlanarFaces(label, np.array(normal).reshape(-1, 3), np.array(offset), hulls)
 
 
 def _in_plane_hull(points: np.ndarray, normal: np.ndarray) -> np.ndarray:
@@ -111,11 +111,14 @@ def _in_plane_hull(points: np.ndarray, normal: np.ndarray) -> np.ndarray:
     return np.column_stack([np.outer(eq[:, 0], e1) + np.outer(eq[:, 1], e2), eq[:, 2]])
 
 
-def _crease_step(faces: PlanarFaces, v: np.ndarray, m: np.ndarray, cand: np.ndarray, limit: float) -> np.ndarray:
+def _crease_step(
+    faces: PlanarFaces, v: np.ndarray, m: np.ndarray, cand: np.ndarray, local: np.ndarray, limit: float
+) -> np.ndarray:
     """Displacements (k, 3) of vertices v (k, 3) with mesh normals m onto their faces' model (cand (k, 3):
-    faces, -1 where fewer; at least one). Every pair of faces convex (each face's contacts behind the
-    other's plane): the model is the max of the plane distances (an edge, or a corner of three); every
-    pair concave: the min; mixed (a convex and a concave crease meeting): the first two faces alone.
+    faces, -1 where fewer; at least one; local (k, 3, 3): where each was touched near the vertex). Every
+    pair of faces convex (each face's contacts behind the other's plane): the model is the max of the
+    plane distances (an edge, or a corner of three); every pair concave: the min; mixed (a convex and a
+    concave crease meeting): the first two faces alone.
     Along the normal, not onto the nearest plane, so that the vertices of a rounded edge spread over both
     faces up to the crease instead of leaving a gap there; where the normal only grazes the faces, onto
     the active plane if the normal agrees with it, else not at all."""
@@ -125,13 +128,12 @@ def _crease_step(faces: PlanarFaces, v: np.ndarray, m: np.ndarray, cand: np.ndar
     concave = np.ones(len(v), bool)
     for a, b in ((0, 1), (0, 2), (1, 2)):
         both = valid[:, a] & valid[:, b]
-        behind = faces.distance(faces.centroid[c[:, b]], c[:, a, None])[:, 0]
-        behind += faces.distance(faces.centroid[c[:, a]], c[:, b, None])[:, 0]
+        behind = faces.distance(local[:, b], c[:, a, None])[:, 0]
         convex &= ~both | (behind < 0)
         concave &= ~both | (behind > 0)
     mixed = ~convex & ~concave
     valid[mixed, 2] = False
-    use_max = convex | (mixed & (faces.distance(faces.centroid[c[:, 1]], c[:, :1])[:, 0] < 0))
+    use_max = convex | (mixed & (faces.distance(local[:, 1], c[:, :1])[:, 0] < 0))
     d = faces.distance(v, c)  # (k, 3) plane distances at the vertex, and their rates along the normal:
     rate = np.einsum("mj,mkj->mk", m, faces.normal[c])
     met = valid & (rate >= MIN_RATE)  # where each plane is met along the normal, and at which step:
@@ -144,7 +146,8 @@ def _crease_step(faces: PlanarFaces, v: np.ndarray, m: np.ndarray, cand: np.ndar
     rows = np.arange(len(v))
     step = roots[rows, np.abs(roots).argmin(axis=1)]
     active = np.where(use_max, np.where(valid, d, -np.inf).argmax(axis=1), np.where(valid, d, np.inf).argmin(axis=1))
-    along = np.abs(step) <= limit
+    outside = d[rows, active] > 0
+    along = np.abs(step) <= np.where(outside, INWARD * limit, limit)
     aligned = rate[rows, active] >= ALIGNED
     project = -d[rows, active, None] * faces.normal[c[rows, active]]
     return np.where(along[:, None], np.where(along, step, 0.0)[:, None] * m, np.where(aligned[:, None], project, 0.0))
@@ -159,24 +162,35 @@ def _line_distance(faces: PlanarFaces, v: np.ndarray, a: np.ndarray, b: np.ndarr
     return np.sqrt(np.where(np.isfinite(d2) & (d2 >= 0), d2, np.inf))
 
 
-def _crease_faces(faces: PlanarFaces, v: np.ndarray, lab: np.ndarray, reach: float) -> np.ndarray:
-    """Per vertex, up to three faces among its nearest contacts' (nearest first), each at a crease angle
-    from those before it and meeting the first one's plane within `reach`; -1 where there are fewer."""
+def _crease_faces(
+    faces: PlanarFaces, v: np.ndarray, m: np.ndarray, lab: np.ndarray, near: np.ndarray, reach: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per vertex v (k, 3) with mesh normal m, up to three faces among the labels lab (k, l) of its
+    nearest contacts near (k, l, 3), nearest first: each facing the vertex (a thin plate's far side is not
+    its surface), at a crease angle from those before it, on the same side of each one's plane as that
+    one is of its own (both behind: convex, both in front: concave; else they do not meet here, as a step's
+    tread and the floor), and meeting the first one's plane within `reach`. Returns the faces (k, 3), -1
+    where fewer, and where each was touched near the vertex (k, 3, 3): its contacts' mean among near."""
     cand = np.full((len(lab), 3), -1)
-    cand[:, 0] = lab[:, 0]
-    for col in range(1, lab.shape[1]):
+    local = np.zeros((len(lab), 3, 3))
+    for col in range(lab.shape[1]):
         f = lab[:, col]
-        ok = (f >= 0) & (cand[:, 0] >= 0)
         fs = np.maximum(f, 0)
+        same = lab == f[:, None]
+        at = np.einsum("kl,klj->kj", same, near) / same.sum(axis=1)[:, None]
+        ok = (f >= 0) & (np.einsum("ij,ij->i", m, faces.normal[fs]) > FACING)
         for prev in range(3):
             seen = cand[:, prev] >= 0
-            cos = np.einsum("ij,ij->i", faces.normal[fs], faces.normal[np.maximum(cand[:, prev], 0)])
-            ok &= ~seen | (cos < np.cos(CREASE_ANGLE))
-        ok &= _line_distance(faces, v, np.maximum(cand[:, 0], 0), fs) <= reach
+            p = np.maximum(cand[:, prev], 0)
+            cos = np.einsum("ij,ij->i", faces.normal[fs], faces.normal[p])
+            sides = faces.distance(at, p[:, None])[:, 0] * faces.distance(local[:, prev], fs[:, None])[:, 0]
+            ok &= ~seen | ((cos < np.cos(CREASE_ANGLE)) & (sides > 0))
+        ok &= (cand[:, 0] < 0) | (_line_distance(faces, v, np.maximum(cand[:, 0], 0), fs) <= reach)
         slot = (cand >= 0).sum(axis=1)
         put = ok & (slot < 3)
         cand[put, slot[put]] = f[put]
-    return cand
+        local[put, slot[put]] = at[put]
+    return cand, local
 
 
 def _snap_corners(faces: PlanarFaces, v: np.ndarray, rows: np.ndarray, cand: np.ndarray, reach: float) -> None:
@@ -233,20 +247,30 @@ def sharpen(
     reach = REACH * spacing
     dist, nb = cKDTree(points).query(mesh.vertices, k=min(VERTEX_NEIGHBOURS, len(points)), distance_upper_bound=reach)
     lab = np.where(np.isfinite(dist), faces.label[np.minimum(nb, len(points) - 1)], -1)
-    near = lab[:, 0] >= 0  # the nearest contact lies on a planar face: not a curved region
+    near = np.flatnonzero(lab[:, 0] >= 0)  # the nearest contact lies on a planar face: not a curved region
+    cand, local = _crease_faces(
+        faces,
+        mesh.vertices[near],
+        mesh.vertex_normals[near],
+        lab[near],
+        points[np.minimum(nb[near], len(points) - 1)],
+        reach,
+    )
+    found = cand[:, 0] >= 0
+    near, cand, local = near[found], cand[found], local[found]
     v, m = mesh.vertices[near], mesh.vertex_normals[near]
-    cand = _crease_faces(faces, v, lab[near], reach)
     single = cand[:, 1] < 0
-    lone_ok = faces.within(v, cand[:, 0], HULL_MARGIN * spacing) & (
+    outside = faces.distance(v, cand[:, :1])[:, 0] > 0
+    lone_ok = (outside | faces.within(v, cand[:, 0], HULL_MARGIN * spacing)) & (
         np.einsum("ij,ij->i", m, faces.normal[cand[:, 0]]) >= LONE_ALIGNED
     )
     keep = ~single | lone_ok
-    step = _crease_step(faces, v, m, cand, MOVE * spacing)
+    step = _crease_step(faces, v, m, cand, local, MOVE * spacing)
     step[~keep] = 0.0
     moved = mesh.vertices.copy()
     moved[near] += step
-    _snap_creases(faces, mesh, moved, np.flatnonzero(near), cand)
-    _snap_corners(faces, moved, np.flatnonzero(near), cand, spacing)
+    _snap_creases(faces, mesh, moved, near, cand)
+    _snap_corners(faces, moved, near, cand, spacing)
     out = mesh.copy()
     out.vertices = moved
     return out, int(np.count_nonzero(np.abs(step).max(axis=1) > 0))
