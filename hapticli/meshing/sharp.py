@@ -11,9 +11,12 @@ sensitive surface extraction from volume data"; Ohtake et al. 2003 MPU's edge an
 vertices near planar faces are moved onto that model along their own normals, then the vertex nearer a
 crease of each mesh edge across it onto the crease line and the nearest vertex of each corner onto the
 corner (as dual contouring places them); a vertex near one face alone only near the hull of that face's
-contacts or outside its plane (where the smooth field bulges out between contacts). Elsewhere (curved
-surfaces, where neighbouring normals turn) nothing changes. Moving vertices keeps the mesh's connectivity,
-so a watertight mesh stays watertight.
+contacts or outside its plane (where the smooth field bulges out between contacts). Where one face meets a
+curved surface (a cylinder's cap and side), the curved side is continued up to the face's plane as the
+local quadric of its own contacts (meshing/quadric.py; MPU's local fits), unless that quadric turns as
+sharply as a rounded edge, and the crease is the max or min of plane and quadric. Elsewhere (curved
+surfaces away from faces) nothing changes. Moving vertices keeps the mesh's connectivity, so a watertight
+mesh stays watertight.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, cKDTree
 
+from hapticli.meshing.quadric import fit_hessians, plane_quadric_root
+
 NEIGHBOURS = 24  # contacts linked into faces
 VERTEX_NEIGHBOURS = 16  # contacts seen by each vertex: enough to meet all three faces at a corner
 MIN_FACE_CONTACTS = 3
@@ -37,6 +42,9 @@ CREASE_ANGLE = np.radians(20.0)  # faces whose normals differ by less are one sm
 HULL_MARGIN = 2.0  # contact spacings beyond a face's hull a vertex near that face alone still moves onto it
 FACING = 0.0  # a face is a candidate for a vertex only where their normals' cosine exceeds this
 INWARD = 2.0  # times MOVE a vertex outside its faces' model may move in (a smooth field bulges between contacts)
+BAND = 1.0  # contact spacings from a face's plane within which a smooth field rounds a crease with a curved surface
+QUADRIC_NEIGHBOURS = 8  # curved contacts a curved surface's quadric is fitted to
+BEND = 0.5  # radians a curved surface's quadric may turn over a contact spacing (a rounded edge turns more)
 SPREAD = 0.5  # contact spacings a face's contacts must cover across (the in-plane sd of the narrower axis)
 
 
@@ -176,20 +184,22 @@ def _crease_faces(
     for col in range(lab.shape[1]):
         f = lab[:, col]
         fs = np.maximum(f, 0)
-        same = lab == f[:, None]
-        at = np.einsum("kl,klj->kj", same, near) / same.sum(axis=1)[:, None]
-        ok = (f >= 0) & (np.einsum("ij,ij->i", m, faces.normal[fs]) > FACING)
+        ok = (f >= 0) & (cand[:, 2] < 0) & (np.einsum("ij,ij->i", m, faces.normal[fs]) > FACING)
         for prev in range(3):
-            seen = cand[:, prev] >= 0
-            p = np.maximum(cand[:, prev], 0)
-            cos = np.einsum("ij,ij->i", faces.normal[fs], faces.normal[p])
-            sides = faces.distance(at, p[:, None])[:, 0] * faces.distance(local[:, prev], fs[:, None])[:, 0]
-            ok &= ~seen | ((cos < np.cos(CREASE_ANGLE)) & (sides > 0))
+            cos = np.einsum("ij,ij->i", faces.normal[fs], faces.normal[np.maximum(cand[:, prev], 0)])
+            ok &= (cand[:, prev] < 0) | (cos < np.cos(CREASE_ANGLE))
         ok &= (cand[:, 0] < 0) | (_line_distance(faces, v, np.maximum(cand[:, 0], 0), fs) <= reach)
-        slot = (cand >= 0).sum(axis=1)
-        put = ok & (slot < 3)
-        cand[put, slot[put]] = f[put]
-        local[put, slot[put]] = at[put]
+        rows = np.flatnonzero(ok)  # the side test on these alone: it needs where the face was touched
+        same = lab[rows] == f[rows, None]
+        at = np.einsum("kl,klj->kj", same, near[rows]) / same.sum(axis=1)[:, None]
+        for prev in range(3):
+            p = np.maximum(cand[rows, prev], 0)
+            sides = faces.distance(at, p[:, None])[:, 0] * faces.distance(local[rows, prev], fs[rows, None])[:, 0]
+            keep = (cand[rows, prev] < 0) | (sides > 0)
+            rows, at = rows[keep], at[keep]
+        slot = (cand[rows] >= 0).sum(axis=1)
+        cand[rows, slot] = f[rows]
+        local[rows, slot] = at
     return cand, local
 
 
@@ -235,11 +245,75 @@ def _snap_creases(faces: PlanarFaces, mesh: trimesh.Trimesh, v: np.ndarray, rows
     v[end] -= alpha[:, None] * faces.normal[fa] + beta[:, None] * faces.normal[fb]
 
 
+def _curved_partner(
+    faces: PlanarFaces,
+    points: np.ndarray,
+    normals: np.ndarray,
+    m: np.ndarray,
+    f: np.ndarray,
+    at: np.ndarray,
+    nb: np.ndarray,
+    lab: np.ndarray,
+    dist: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per vertex with mesh normal m (k, 3) near face f (k,) touched at `at` (k, 3), the nearest of its
+    contacts nb (k, l) (labels lab, distances dist) on no face that faces it, turns from f by a crease
+    angle and meets f at a crease: convex (it lies behind f's plane and f's contacts behind its tangent
+    plane) or concave (both in front). Returns the contact (-1: none) and whether the crease is convex."""
+    nbs = np.minimum(nb, len(points) - 1)
+    n = normals[nbs]
+    behind = np.einsum("klj,kj->kl", points[nbs], faces.normal[f]) - faces.offset[f, None]
+    before = np.einsum("klj,klj->kl", n, at[:, None] - points[nbs])
+    ok = (lab < 0) & np.isfinite(dist) & (np.einsum("klj,kj->kl", n, m) > FACING)
+    ok &= (np.einsum("klj,kj->kl", n, faces.normal[f]) < np.cos(CREASE_ANGLE)) & (behind * before > 0)
+    first = ok.argmax(axis=1)
+    rows = np.arange(len(m))
+    return np.where(ok[rows, first], nbs[rows, first], -1), behind[rows, first] < 0
+
+
+def _curved_crease_steps(
+    faces: PlanarFaces,
+    points: np.ndarray,
+    normals: np.ndarray,
+    v: np.ndarray,
+    m: np.ndarray,
+    f: np.ndarray,
+    at: np.ndarray,
+    near: tuple[np.ndarray, np.ndarray, np.ndarray],
+    spacing: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Steps (k, 3) of vertices v near one face f (k,) onto where it meets a curved surface, and which
+    vertices have one (k,): within BAND of the face's plane, the face known there (near its contacts'
+    hull or the vertex outside its plane), a curved contact beside it (near: the vertices' contacts,
+    labels and distances (k, l))."""
+    partner, convex = _curved_partner(faces, points, normals, m, f, at, *near)
+    df = faces.distance(v, f[:, None])[:, 0]
+    has = (partner >= 0) & (np.abs(df) <= BAND * spacing)
+    has &= (df > 0) | faces.within(v, f, HULL_MARGIN * spacing)
+    step = np.zeros_like(v)
+    if not has.any():
+        return step, has
+    own, inverse = np.unique(partner[has], return_inverse=True)
+    curved = np.flatnonzero(faces.label < 0)
+    _, index = cKDTree(points[curved]).query(points[own], k=min(QUADRIC_NEIGHBOURS + 1, len(curved)))
+    h = fit_hessians(points, normals, curved[index.reshape(len(own), -1)])
+    trusted = np.abs(np.linalg.eigvalsh(h)).max(axis=1) * spacing <= BEND
+    has[has] = trusted[inverse]
+    own_of = inverse[trusted[inverse]]
+    quadric = (points[own][own_of], normals[own][own_of], h[own_of])
+    plane = (faces.normal[f[has]], faces.offset[f[has]])
+    t, outside = plane_quadric_root(v[has], m[has], plane, quadric, convex[has], MIN_RATE)
+    t[~(np.abs(t) <= np.where(outside, INWARD, 1.0) * MOVE * spacing)] = 0.0
+    step[has] = t[:, None] * m[has]
+    return step, has
+
+
 def sharpen(
     mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, angle: float, tol: float
 ) -> tuple[trimesh.Trimesh, int]:
-    """Move the vertices near planar faces onto the faces' piecewise-linear model; returns the mesh and
-    how many vertices moved. `angle` and `tol`: how far normals and positions of one face may scatter."""
+    """Move the vertices near planar faces onto the faces' piecewise-linear model (or, beside a curved
+    surface, onto plane and quadric); returns the mesh and how many vertices moved. `angle` and `tol`: how
+    far normals and positions of one face may scatter."""
     spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
     faces = planar_faces(points, normals, angle, tol, spread=SPREAD * spacing)
     if not len(faces.normal):
@@ -247,7 +321,7 @@ def sharpen(
     reach = REACH * spacing
     dist, nb = cKDTree(points).query(mesh.vertices, k=min(VERTEX_NEIGHBOURS, len(points)), distance_upper_bound=reach)
     lab = np.where(np.isfinite(dist), faces.label[np.minimum(nb, len(points) - 1)], -1)
-    near = np.flatnonzero(lab[:, 0] >= 0)  # the nearest contact lies on a planar face: not a curved region
+    near = np.flatnonzero((lab >= 0).any(axis=1))
     cand, local = _crease_faces(
         faces,
         mesh.vertices[near],
@@ -259,18 +333,33 @@ def sharpen(
     found = cand[:, 0] >= 0
     near, cand, local = near[found], cand[found], local[found]
     v, m = mesh.vertices[near], mesh.vertex_normals[near]
+    planar = lab[near, 0] >= 0  # the nearest contact lies on a planar face
     single = cand[:, 1] < 0
+    step = np.zeros_like(v)
+    one = np.flatnonzero(single)
+    step[one], curved = _curved_crease_steps(
+        faces,
+        points,
+        normals,
+        v[one],
+        m[one],
+        cand[one, 0],
+        local[one, 0],
+        (nb[near][one], lab[near][one], dist[near][one]),
+        spacing,
+    )
     outside = faces.distance(v, cand[:, :1])[:, 0] > 0
     lone_ok = (outside | faces.within(v, cand[:, 0], HULL_MARGIN * spacing)) & (
         np.einsum("ij,ij->i", m, faces.normal[cand[:, 0]]) >= LONE_ALIGNED
     )
-    keep = ~single | lone_ok
-    step = _crease_step(faces, v, m, cand, local, MOVE * spacing)
-    step[~keep] = 0.0
+    flat = planar.copy()
+    flat[one[curved]] = False
+    keep = flat & (~single | lone_ok)
+    step[keep] = _crease_step(faces, v[keep], m[keep], cand[keep], local[keep], MOVE * spacing)
     moved = mesh.vertices.copy()
     moved[near] += step
-    _snap_creases(faces, mesh, moved, near, cand)
-    _snap_corners(faces, moved, near, cand, spacing)
+    _snap_creases(faces, mesh, moved, near[flat], cand[flat])
+    _snap_corners(faces, moved, near[flat], cand[flat], spacing)
     out = mesh.copy()
     out.vertices = moved
     return out, int(np.count_nonzero(np.abs(step).max(axis=1) > 0))
