@@ -1,17 +1,22 @@
 """Sharp edges and corners from contacts whose normals disagree (issue 14).
 
-A smooth implicit function rounds every crease of a box by about the contact spacing. Where touch shows
-flat faces, it knows more: contacts that agree on their normal (within the normal noise) and lie on one
-plane (within the position noise), spread over an area, are one planar face. Two such faces near a
-mesh vertex meet at a crease, convex or concave as each face's contacts lie behind or in front of the
-other's plane; the surface there is max (convex) or min (concave) of the two plane distances, the
-piecewise-linear model of feature-sensitive extraction (Kobbelt et al. 2001, "Feature sensitive surface
-extraction from volume data"; Ohtake et al. 2003 MPU's edge and corner functions). Mesh vertices near
-planar faces are moved onto that model along their own normals, then the vertex nearer a crease of each
-mesh edge across it onto the crease line and the nearest vertex of each corner onto the corner (as dual
-contouring places them); a vertex near one face alone only near the hull of that face's contacts.
-Elsewhere (curved surfaces, where neighbouring normals turn) nothing changes. Moving vertices keeps the
-mesh's connectivity, so a watertight mesh stays watertight.
+A smooth implicit function rounds every crease of a box by about the contact spacing. Where touch shows flat
+faces, it knows more: contacts that agree on their normal (within the normal noise) and lie on one plane
+(within the position noise), spread over an area, are one planar face. Two such faces near a mesh vertex
+(both facing it: a thin plate's far side is not its surface) meet at a crease, convex or concave as each
+face's contacts near the vertex lie behind or in front of the other's plane (neither: they do not meet
+there, as a tread and the floor below it); the surface there is max (convex) or min (concave) of the two
+plane distances, the piecewise-linear model of feature-sensitive extraction (Kobbelt et al. 2001, "Feature
+sensitive surface extraction from volume data"; Ohtake et al. 2003 MPU's edge and corner functions). Mesh
+vertices near planar faces are moved onto that model along their own normals, then the vertex nearer a
+crease of each mesh edge across it onto the crease line and the nearest vertex of each corner onto the
+corner (as dual contouring places them); a vertex near one face alone only near the hull of that face's
+contacts or outside its plane (where the smooth field bulges out between contacts). Where one face meets a
+curved surface (a cylinder's cap and side), the curved side is continued up to the face's plane as the
+local quadric of its own contacts (meshing/quadric.py; MPU's local fits), unless that quadric turns as
+sharply as a rounded edge, and the crease is the max or min of plane and quadric. Elsewhere (curved
+surfaces away from faces) nothing changes. Moving vertices keeps the mesh's connectivity, so a watertight
+mesh stays watertight.
 """
 
 from __future__ import annotations
@@ -24,15 +29,22 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, cKDTree
 
+from hapticli.meshing.quadric import fit_hessians, plane_quadric_root
+
 NEIGHBOURS = 24  # contacts linked into faces
 VERTEX_NEIGHBOURS = 16  # contacts seen by each vertex: enough to meet all three faces at a corner
 MIN_FACE_CONTACTS = 3
 REACH, MOVE = 5.0, 0.75  # vertices within REACH contact spacings of a face, moved at most MOVE spacings
 MIN_RATE = 0.3  # a face is met along a vertex normal only where their cosine is at least this
 ALIGNED = 0.7  # cosine above which a vertex is projected onto a face its normal does not meet near by
-LONE_ALIGNED = 0.8  # a vertex near one face alone moves onto it only near its hull, its normal this close
+LONE_ALIGNED = 0.8  # a vertex near one face alone moves onto it only with its normal this close
 CREASE_ANGLE = np.radians(20.0)  # faces whose normals differ by less are one smooth surface, not a crease
 HULL_MARGIN = 2.0  # contact spacings beyond a face's hull a vertex near that face alone still moves onto it
+FACING = 0.0  # a face is a candidate for a vertex only where their normals' cosine exceeds this
+INWARD = 2.0  # times MOVE a vertex outside its faces' model may move in (a smooth field bulges between contacts)
+BAND = 1.0  # contact spacings from a face's plane within which a smooth field rounds a crease with a curved surface
+QUADRIC_NEIGHBOURS = 8  # curved contacts a curved surface's quadric is fitted to
+BEND = 0.5  # radians a curved surface's quadric may turn over a contact spacing (a rounded edge turns more)
 SPREAD = 0.5  # contact spacings a face's contacts must cover across (the in-plane sd of the narrower axis)
 
 
@@ -43,7 +55,6 @@ class PlanarFaces:
     label: np.ndarray  # (N,) int
     normal: np.ndarray  # (F, 3)
     offset: np.ndarray  # (F,) plane: normal . x = offset
-    centroid: np.ndarray  # (F, 3)
     hulls: list[np.ndarray]  # per face: (h, 4) half-spaces a . x <= b of its contacts' hull, as [a, -b]
 
     def distance(self, x: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -76,7 +87,7 @@ def planar_faces(points: np.ndarray, normals: np.ndarray, angle: float, tol: flo
     )
     _, group = connected_components(coo_matrix((np.ones(link.sum()), (i[link], j[link])), shape=(n, n)))
     label = np.full(n, -1)
-    normal, offset, centroid, hulls = [], [], [], []
+    normal, offset, hulls = [], [], []
     for g in np.unique(group):
         members = np.flatnonzero(group == g)
         if len(members) < MIN_FACE_CONTACTS:
@@ -94,11 +105,8 @@ def planar_faces(points: np.ndarray, normals: np.ndarray, angle: float, tol: flo
         label[members] = len(normal)
         normal.append(m)
         offset.append(float(m @ c))
-        centroid.append(c)
         hulls.append(_in_plane_hull(points[members], m))
-    return PlanarFaces(
-        label, np.array(normal).reshape(-1, 3), np.array(offset), np.array(centroid).reshape(-1, 3), hulls
-    )
+    return PlanarFaces(label, np.array(normal).reshape(-1, 3), np.array(offset), hulls)
 
 
 def _in_plane_hull(points: np.ndarray, normal: np.ndarray) -> np.ndarray:
@@ -111,11 +119,14 @@ def _in_plane_hull(points: np.ndarray, normal: np.ndarray) -> np.ndarray:
     return np.column_stack([np.outer(eq[:, 0], e1) + np.outer(eq[:, 1], e2), eq[:, 2]])
 
 
-def _crease_step(faces: PlanarFaces, v: np.ndarray, m: np.ndarray, cand: np.ndarray, limit: float) -> np.ndarray:
+def _crease_step(
+    faces: PlanarFaces, v: np.ndarray, m: np.ndarray, cand: np.ndarray, local: np.ndarray, limit: float
+) -> np.ndarray:
     """Displacements (k, 3) of vertices v (k, 3) with mesh normals m onto their faces' model (cand (k, 3):
-    faces, -1 where fewer; at least one). Every pair of faces convex (each face's contacts behind the
-    other's plane): the model is the max of the plane distances (an edge, or a corner of three); every
-    pair concave: the min; mixed (a convex and a concave crease meeting): the first two faces alone.
+    faces, -1 where fewer; at least one; local (k, 3, 3): where each was touched near the vertex). Every
+    pair of faces convex (each face's contacts behind the other's plane): the model is the max of the
+    plane distances (an edge, or a corner of three); every pair concave: the min; mixed (a convex and a
+    concave crease meeting): the first two faces alone.
     Along the normal, not onto the nearest plane, so that the vertices of a rounded edge spread over both
     faces up to the crease instead of leaving a gap there; where the normal only grazes the faces, onto
     the active plane if the normal agrees with it, else not at all."""
@@ -125,13 +136,12 @@ def _crease_step(faces: PlanarFaces, v: np.ndarray, m: np.ndarray, cand: np.ndar
     concave = np.ones(len(v), bool)
     for a, b in ((0, 1), (0, 2), (1, 2)):
         both = valid[:, a] & valid[:, b]
-        behind = faces.distance(faces.centroid[c[:, b]], c[:, a, None])[:, 0]
-        behind += faces.distance(faces.centroid[c[:, a]], c[:, b, None])[:, 0]
+        behind = faces.distance(local[:, b], c[:, a, None])[:, 0]
         convex &= ~both | (behind < 0)
         concave &= ~both | (behind > 0)
     mixed = ~convex & ~concave
     valid[mixed, 2] = False
-    use_max = convex | (mixed & (faces.distance(faces.centroid[c[:, 1]], c[:, :1])[:, 0] < 0))
+    use_max = convex | (mixed & (faces.distance(local[:, 1], c[:, :1])[:, 0] < 0))
     d = faces.distance(v, c)  # (k, 3) plane distances at the vertex, and their rates along the normal:
     rate = np.einsum("mj,mkj->mk", m, faces.normal[c])
     met = valid & (rate >= MIN_RATE)  # where each plane is met along the normal, and at which step:
@@ -144,7 +154,8 @@ def _crease_step(faces: PlanarFaces, v: np.ndarray, m: np.ndarray, cand: np.ndar
     rows = np.arange(len(v))
     step = roots[rows, np.abs(roots).argmin(axis=1)]
     active = np.where(use_max, np.where(valid, d, -np.inf).argmax(axis=1), np.where(valid, d, np.inf).argmin(axis=1))
-    along = np.abs(step) <= limit
+    outside = d[rows, active] > 0
+    along = np.abs(step) <= np.where(outside, INWARD * limit, limit)
     aligned = rate[rows, active] >= ALIGNED
     project = -d[rows, active, None] * faces.normal[c[rows, active]]
     return np.where(along[:, None], np.where(along, step, 0.0)[:, None] * m, np.where(aligned[:, None], project, 0.0))
@@ -159,24 +170,37 @@ def _line_distance(faces: PlanarFaces, v: np.ndarray, a: np.ndarray, b: np.ndarr
     return np.sqrt(np.where(np.isfinite(d2) & (d2 >= 0), d2, np.inf))
 
 
-def _crease_faces(faces: PlanarFaces, v: np.ndarray, lab: np.ndarray, reach: float) -> np.ndarray:
-    """Per vertex, up to three faces among its nearest contacts' (nearest first), each at a crease angle
-    from those before it and meeting the first one's plane within `reach`; -1 where there are fewer."""
+def _crease_faces(
+    faces: PlanarFaces, v: np.ndarray, m: np.ndarray, lab: np.ndarray, near: np.ndarray, reach: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per vertex v (k, 3) with mesh normal m, up to three faces among the labels lab (k, l) of its
+    nearest contacts near (k, l, 3), nearest first: each facing the vertex (a thin plate's far side is not
+    its surface), at a crease angle from those before it, on the same side of each one's plane as that
+    one is of its own (both behind: convex, both in front: concave; else they do not meet here, as a step's
+    tread and the floor), and meeting the first one's plane within `reach`. Returns the faces (k, 3), -1
+    where fewer, and where each was touched near the vertex (k, 3, 3): its contacts' mean among near."""
     cand = np.full((len(lab), 3), -1)
-    cand[:, 0] = lab[:, 0]
-    for col in range(1, lab.shape[1]):
+    local = np.zeros((len(lab), 3, 3))
+    for col in range(lab.shape[1]):
         f = lab[:, col]
-        ok = (f >= 0) & (cand[:, 0] >= 0)
         fs = np.maximum(f, 0)
+        ok = (f >= 0) & (cand[:, 2] < 0) & (np.einsum("ij,ij->i", m, faces.normal[fs]) > FACING)
         for prev in range(3):
-            seen = cand[:, prev] >= 0
             cos = np.einsum("ij,ij->i", faces.normal[fs], faces.normal[np.maximum(cand[:, prev], 0)])
-            ok &= ~seen | (cos < np.cos(CREASE_ANGLE))
-        ok &= _line_distance(faces, v, np.maximum(cand[:, 0], 0), fs) <= reach
-        slot = (cand >= 0).sum(axis=1)
-        put = ok & (slot < 3)
-        cand[put, slot[put]] = f[put]
-    return cand
+            ok &= (cand[:, prev] < 0) | (cos < np.cos(CREASE_ANGLE))
+        ok &= (cand[:, 0] < 0) | (_line_distance(faces, v, np.maximum(cand[:, 0], 0), fs) <= reach)
+        rows = np.flatnonzero(ok)  # the side test on these alone: it needs where the face was touched
+        same = lab[rows] == f[rows, None]
+        at = np.einsum("kl,klj->kj", same, near[rows]) / same.sum(axis=1)[:, None]
+        for prev in range(3):
+            p = np.maximum(cand[rows, prev], 0)
+            sides = faces.distance(at, p[:, None])[:, 0] * faces.distance(local[rows, prev], fs[rows, None])[:, 0]
+            keep = (cand[rows, prev] < 0) | (sides > 0)
+            rows, at = rows[keep], at[keep]
+        slot = (cand[rows] >= 0).sum(axis=1)
+        cand[rows, slot] = f[rows]
+        local[rows, slot] = at
+    return cand, local
 
 
 def _snap_corners(faces: PlanarFaces, v: np.ndarray, rows: np.ndarray, cand: np.ndarray, reach: float) -> None:
@@ -221,11 +245,75 @@ def _snap_creases(faces: PlanarFaces, mesh: trimesh.Trimesh, v: np.ndarray, rows
     v[end] -= alpha[:, None] * faces.normal[fa] + beta[:, None] * faces.normal[fb]
 
 
+def _curved_partner(
+    faces: PlanarFaces,
+    points: np.ndarray,
+    normals: np.ndarray,
+    m: np.ndarray,
+    f: np.ndarray,
+    at: np.ndarray,
+    nb: np.ndarray,
+    lab: np.ndarray,
+    dist: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per vertex with mesh normal m (k, 3) near face f (k,) touched at `at` (k, 3), the nearest of its
+    contacts nb (k, l) (labels lab, distances dist) on no face that faces it, turns from f by a crease
+    angle and meets f at a crease: convex (it lies behind f's plane and f's contacts behind its tangent
+    plane) or concave (both in front). Returns the contact (-1: none) and whether the crease is convex."""
+    nbs = np.minimum(nb, len(points) - 1)
+    n = normals[nbs]
+    behind = np.einsum("klj,kj->kl", points[nbs], faces.normal[f]) - faces.offset[f, None]
+    before = np.einsum("klj,klj->kl", n, at[:, None] - points[nbs])
+    ok = (lab < 0) & np.isfinite(dist) & (np.einsum("klj,kj->kl", n, m) > FACING)
+    ok &= (np.einsum("klj,kj->kl", n, faces.normal[f]) < np.cos(CREASE_ANGLE)) & (behind * before > 0)
+    first = ok.argmax(axis=1)
+    rows = np.arange(len(m))
+    return np.where(ok[rows, first], nbs[rows, first], -1), behind[rows, first] < 0
+
+
+def _curved_crease_steps(
+    faces: PlanarFaces,
+    points: np.ndarray,
+    normals: np.ndarray,
+    v: np.ndarray,
+    m: np.ndarray,
+    f: np.ndarray,
+    at: np.ndarray,
+    near: tuple[np.ndarray, np.ndarray, np.ndarray],
+    spacing: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Steps (k, 3) of vertices v near one face f (k,) onto where it meets a curved surface, and which
+    vertices have one (k,): within BAND of the face's plane, the face known there (near its contacts'
+    hull or the vertex outside its plane), a curved contact beside it (near: the vertices' contacts,
+    labels and distances (k, l))."""
+    partner, convex = _curved_partner(faces, points, normals, m, f, at, *near)
+    df = faces.distance(v, f[:, None])[:, 0]
+    has = (partner >= 0) & (np.abs(df) <= BAND * spacing)
+    has &= (df > 0) | faces.within(v, f, HULL_MARGIN * spacing)
+    step = np.zeros_like(v)
+    if not has.any():
+        return step, has
+    own, inverse = np.unique(partner[has], return_inverse=True)
+    curved = np.flatnonzero(faces.label < 0)
+    _, index = cKDTree(points[curved]).query(points[own], k=min(QUADRIC_NEIGHBOURS + 1, len(curved)))
+    h = fit_hessians(points, normals, curved[index.reshape(len(own), -1)])
+    trusted = np.abs(np.linalg.eigvalsh(h)).max(axis=1) * spacing <= BEND
+    has[has] = trusted[inverse]
+    own_of = inverse[trusted[inverse]]
+    quadric = (points[own][own_of], normals[own][own_of], h[own_of])
+    plane = (faces.normal[f[has]], faces.offset[f[has]])
+    t, outside = plane_quadric_root(v[has], m[has], plane, quadric, convex[has], MIN_RATE)
+    t[~(np.abs(t) <= np.where(outside, INWARD, 1.0) * MOVE * spacing)] = 0.0
+    step[has] = t[:, None] * m[has]
+    return step, has
+
+
 def sharpen(
     mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, angle: float, tol: float
 ) -> tuple[trimesh.Trimesh, int]:
-    """Move the vertices near planar faces onto the faces' piecewise-linear model; returns the mesh and
-    how many vertices moved. `angle` and `tol`: how far normals and positions of one face may scatter."""
+    """Move the vertices near planar faces onto the faces' piecewise-linear model (or, beside a curved
+    surface, onto plane and quadric); returns the mesh and how many vertices moved. `angle` and `tol`: how
+    far normals and positions of one face may scatter."""
     spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
     faces = planar_faces(points, normals, angle, tol, spread=SPREAD * spacing)
     if not len(faces.normal):
@@ -233,20 +321,45 @@ def sharpen(
     reach = REACH * spacing
     dist, nb = cKDTree(points).query(mesh.vertices, k=min(VERTEX_NEIGHBOURS, len(points)), distance_upper_bound=reach)
     lab = np.where(np.isfinite(dist), faces.label[np.minimum(nb, len(points) - 1)], -1)
-    near = lab[:, 0] >= 0  # the nearest contact lies on a planar face: not a curved region
+    near = np.flatnonzero((lab >= 0).any(axis=1))
+    cand, local = _crease_faces(
+        faces,
+        mesh.vertices[near],
+        mesh.vertex_normals[near],
+        lab[near],
+        points[np.minimum(nb[near], len(points) - 1)],
+        reach,
+    )
+    found = cand[:, 0] >= 0
+    near, cand, local = near[found], cand[found], local[found]
     v, m = mesh.vertices[near], mesh.vertex_normals[near]
-    cand = _crease_faces(faces, v, lab[near], reach)
+    planar = lab[near, 0] >= 0  # the nearest contact lies on a planar face
     single = cand[:, 1] < 0
-    lone_ok = faces.within(v, cand[:, 0], HULL_MARGIN * spacing) & (
+    step = np.zeros_like(v)
+    one = np.flatnonzero(single)
+    step[one], curved = _curved_crease_steps(
+        faces,
+        points,
+        normals,
+        v[one],
+        m[one],
+        cand[one, 0],
+        local[one, 0],
+        (nb[near][one], lab[near][one], dist[near][one]),
+        spacing,
+    )
+    outside = faces.distance(v, cand[:, :1])[:, 0] > 0
+    lone_ok = (outside | faces.within(v, cand[:, 0], HULL_MARGIN * spacing)) & (
         np.einsum("ij,ij->i", m, faces.normal[cand[:, 0]]) >= LONE_ALIGNED
     )
-    keep = ~single | lone_ok
-    step = _crease_step(faces, v, m, cand, MOVE * spacing)
-    step[~keep] = 0.0
+    flat = planar.copy()
+    flat[one[curved]] = False
+    keep = flat & (~single | lone_ok)
+    step[keep] = _crease_step(faces, v[keep], m[keep], cand[keep], local[keep], MOVE * spacing)
     moved = mesh.vertices.copy()
     moved[near] += step
-    _snap_creases(faces, mesh, moved, np.flatnonzero(near), cand)
-    _snap_corners(faces, moved, np.flatnonzero(near), cand, spacing)
+    _snap_creases(faces, mesh, moved, near[flat], cand[flat])
+    _snap_corners(faces, moved, near[flat], cand[flat], spacing)
     out = mesh.copy()
     out.vertices = moved
     return out, int(np.count_nonzero(np.abs(step).max(axis=1) > 0))
