@@ -92,3 +92,17 @@ def test_a_command_that_runs_does_load_its_stack(tmp_path: Path) -> None:
     the reader."""
     _, modules = _run(tmp_path, ["reconstruct", str(tmp_path / "none.ply"), "-o", str(tmp_path / "m.stl")])
     assert "numpy" in modules
+
+
+def test_the_tool_runs_blas_on_one_thread_unless_the_user_sets_it():
+    """The commands parallelise with their own threads; OpenBLAS's pool only competes with them (cli/main.py)."""
+    probe = (
+        "import hapticli.cli.main, numpy; from threadpoolctl import threadpool_info; "
+        "print(max(i['num_threads'] for i in threadpool_info() if i['internal_api'] == 'openblas'))"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    run = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+    assert run.stdout.strip() == "1"
+    env["OPENBLAS_NUM_THREADS"] = "2"
+    run = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+    assert run.stdout.strip() == str(min(2, os.cpu_count() or 1))  # OpenBLAS takes no more threads than cores
