@@ -89,23 +89,33 @@ class Job:
         return f"{self.method} {Path(self.shape).stem} seed {self.seed}"
 
 
-def shapes(quick: bool) -> list[tuple[str, str]]:
-    """(object, arm): the planar shapes and every shared mesh (quick: halfpipe and the torus)."""
+def shapes(quick: bool, only: Sequence[str] | None = None) -> list[tuple[str, str]]:
+    """(object, arm): the planar shapes and every shared mesh (quick: halfpipe and the torus; `only`: those
+    whose name, a mesh's file stem, is listed)."""
     meshes = sorted(str(p) for p in (shared_dir() / "meshes").glob("*.stl"))
     if not meshes:
         raise SystemExit(f"error: no meshes in {shared_dir() / 'meshes'}")
     if quick:
         return [("halfpipe", "planar4"), (next(m for m in meshes if "torus" in m), "arm6")]
-    return [("stairs", "planar4"), ("halfpipe", "planar4")] + [(m, "arm6") for m in meshes]
+    every = [("stairs", "planar4"), ("halfpipe", "planar4")] + [(m, "arm6") for m in meshes]
+    if only is None:
+        return every
+    names = {Path(shape).stem for shape, _ in every}
+    if unknown := sorted(set(only) - names):
+        raise SystemExit(f"error: --shapes: no shape {', '.join(unknown)} (the shapes: {', '.join(sorted(names))})")
+    return [(shape, arm) for shape, arm in every if Path(shape).stem in only]
 
 
 METHODS = ("explore", "spread", "grid", "until")
 
 
-def jobs(quick: bool, seeds: int, until: float, methods: Sequence[str] = METHODS) -> list[Job]:
-    """Every session of the benchmark (of `methods`), longest first (the pool finishes together)."""
+def jobs(
+    quick: bool, seeds: int, until: float, methods: Sequence[str] = METHODS, only: Sequence[str] | None = None
+) -> list[Job]:
+    """Every session of the benchmark (of `methods`, on the shapes `only` names or all), longest first (the
+    pool finishes together)."""
     out = []
-    for shape, arm in shapes(quick):
+    for shape, arm in shapes(quick, only):
         for seed in range(seeds):
             explore = TIMED_TOUCHES if seed == 0 else max(TOUCHES)
             out += [
@@ -257,6 +267,7 @@ def main() -> None:
     ap.add_argument("--until", type=float, default=0.002, help="the --until sessions' std [m] (default 0.002)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel sessions (default: cores)")
     ap.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), help="(default: all)")
+    ap.add_argument("--shapes", nargs="+", metavar="NAME", help="only these shapes (a mesh: its file stem)")
     ap.add_argument("--json", type=Path, help="write the raw rows (one per scored prefix) to this file")
     ap.add_argument("--png", type=Path, help="draw the error curves into this PNG")
     ap.add_argument("--report", type=Path, nargs="+", metavar="ROWS", help="no sessions: report earlier --json rows")
@@ -264,7 +275,7 @@ def main() -> None:
     if args.report is not None:
         rows = [row for path in args.report for row in json.loads(path.read_text())]
     else:
-        todo = jobs(args.quick, 1 if args.quick else args.seeds, args.until, args.methods)
+        todo = jobs(args.quick, 1 if args.quick else args.seeds, args.until, args.methods, args.shapes)
         progress(f"exploration: {len(todo)} sessions on {args.workers} workers")
         rows = run_all(todo, args.workers)
         if args.json is not None:
