@@ -16,12 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial.transform import Rotation
 from support.shared import shared_mesh
 
 from hapticli.config.arm import load_arm
 from hapticli.record.benches import record_simulated
 from hapticli.record.explore import ExplorePlanner, Region
-from hapticli.record.explore.acquisition import STRICT, History, scored
+from hapticli.record.explore.acquisition import RELAXED, RIM_RADIUS, STRICT, History, open_std, scored
 from hapticli.record.explore.planner import RIM_BEYOND, rim_normal
 from hapticli.record.explore.posterior import FREE_GAP, Posterior
 from hapticli.record.explore.probes import probe_aims, probe_rays
@@ -192,7 +193,7 @@ def test_the_acquisition_picks_the_uncertain_side() -> None:
     posterior = _circle_posterior(left_only=True)
     surface = predicted_surface(posterior, np.random.default_rng(0))
     empty = np.empty((0, 2))
-    order, scores = scored(surface, posterior, History(posterior.points, empty, empty, np.empty((0, 3))))
+    order, scores = scored(surface, posterior, History(posterior.points, empty, empty, np.empty((0, 3))), STRICT)
     best = posterior.space.to_base(surface.points[order[0]])[0]
     assert best[0] > 0.26  # right of the centre, where nothing was touched
     assert scores[0] > 2 * np.median(surface.std[surface.points[:, 0] < 0.24])
@@ -299,3 +300,31 @@ def test_a_region_without_an_object_ends_the_session_cleanly(tmp_path: Path) -> 
     assert not _kinds(session, "contact") and len(_kinds(session, "miss")) == len(_kinds(session, "choice")) > 0
     assert "holds no object" in _kinds(session, "explored")[0].fields["reason"]
     assert session.events[-1].kind == "end"
+
+
+def test_in_the_plane_no_target_goes_near_a_rim_contact_until_nothing_else_is_left() -> None:
+    # a contact made on the pad's rim marks an edge the rim caught: under the strict clearances the planar
+    # planner keeps RIM_RADIUS off it; the relaxed ones (when nothing else is left) and the std that decides
+    # --until do not
+    posterior = _circle_posterior(left_only=True)
+    surface = predicted_surface(posterior, np.random.default_rng(0))
+    empty = np.empty((0, 2))
+    plain = History(posterior.points, empty, empty, np.empty((0, 3)))
+    best = surface.points[scored(surface, posterior, plain, STRICT)[0][0]]
+    rim = History(posterior.points, empty, empty, np.empty((0, 3)), rims=best[None])
+    strict, relaxed = (surface.points[scored(surface, posterior, rim, c)[0]] for c in (STRICT, RELAXED))
+    assert np.linalg.norm(strict - best, axis=1).min() > RIM_RADIUS[2]
+    assert np.linalg.norm(relaxed - best, axis=1).min() < RIM_RADIUS[2]
+    assert open_std(surface, posterior, rim) == open_std(surface, posterior, plain)
+
+
+def test_the_planner_remembers_the_contacts_made_on_the_rim() -> None:
+    region = Region(np.array([0.19, -0.05, 0.0]), np.array([0.31, 0.05, 0.11]))
+    planner = ExplorePlanner(region, PLANAR, 5, seed=0)
+    ray = planner.next_ray([], lambda *a, **k: None)
+    point, outcomes = ray.point(0.05), []
+    for i, bend in enumerate((20.0, 40.0)):  # flat, then at the spring's limit
+        turn = Rotation.from_rotvec(np.radians(bend) * PLANAR.plane_normal)
+        outcomes.append(RayOutcome(Outcome.CONTACT, ray, i, 0.05, point=point, normal=turn.apply(-ray.direction)))
+        planner.next_ray(outcomes, lambda *a, **k: None)
+        assert len(planner.history.rims.reshape(-1, 2)) == i

@@ -17,7 +17,7 @@ test; a ray like one that proved unreachable (near its target, along about its d
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -34,6 +34,11 @@ from hapticli.record.reach import MAX_DOWNWARD, OVERSHOOT, STANDOFF, TABLE_MARGI
 # its reachable part holds about 20 touches 15 mm apart)
 TOUCHED_RADIUS = {2: 0.006, 3: 0.012}
 CROSSED_RADIUS = 0.008  # m: nor to a free-space point (the surface is not there)
+# m: and, under the STRICT clearances, in the arm's plane none this close to a contact the pad made on its rim:
+# there the rim caught an edge first (the stairs' steps, the halfpipe's lips), and a ray near it lands on the
+# rim again (its point up to 10 mm inside the object, its normal wrong). In 3-D none: there a rim contact is
+# as often on a curved face as at an edge (half the round stairs' contacts, most of them 6-11 degrees off)
+RIM_RADIUS = {2: 0.012, 3: 0.0}
 FAILED_RADIUS = 0.015  # m: no ray onto a target this close to one that could not be reached
 FAILED_ANGLE = np.radians(12.0)  # along about the same direction
 STD_STANDOFF = 1.0  # stds added to the stand-off
@@ -53,12 +58,13 @@ class Clearances:
     graze: float  # along the approach until GRAZE_LEAD before the target: the pad's rim must not graze
     inside: float  # how deep inside the predicted object the finger, the rise and the approach may go
     max_bend: float  # rad: the largest angle between a probe and the predicted normal where it hits
+    off_rims: bool  # whether targets keep RIM_RADIUS from the contacts made on the pad's rim
 
 
 # the clearances tried first (about the pad's radius); when no ray keeps them, the relaxed ones, so that an
 # object the prediction has wrapped too tightly is still explored rather than the session ended
-STRICT = Clearances(start=0.006, graze=0.006, inside=0.01, max_bend=np.radians(30.0))
-RELAXED = Clearances(start=0.0, graze=-0.01, inside=0.02, max_bend=np.radians(40.0))
+STRICT = Clearances(start=0.006, graze=0.006, inside=0.01, max_bend=np.radians(30.0), off_rims=True)
+RELAXED = Clearances(start=0.0, graze=-0.01, inside=0.02, max_bend=np.radians(40.0), off_rims=False)
 
 
 @dataclass
@@ -69,10 +75,14 @@ class History:
     crossed: np.ndarray  # (j, D) free-space points
     failed_at: np.ndarray  # (i, D) targets of rays that could not be reached
     failed_along: np.ndarray  # (i, 3) those rays' directions (base frame)
+    rims: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))  # (r, D) contacts made on the pad's rim
 
-    def far_from_all(self, x: np.ndarray) -> np.ndarray:
-        """Which points (m, D) keep their distance to the places touched or crossed (m,) bool."""
-        return _far(x, self.touched, TOUCHED_RADIUS[x.shape[1]]) & _far(x, self.crossed, CROSSED_RADIUS)
+    def far_from_all(self, x: np.ndarray, clear: Clearances) -> np.ndarray:
+        """Which points (m, D) keep their distance to the places touched or crossed, and to the rim contacts
+        where `clear` says so (m,) bool."""
+        far = _far(x, self.touched, TOUCHED_RADIUS[x.shape[1]]) & _far(x, self.crossed, CROSSED_RADIUS)
+        rim = RIM_RADIUS[x.shape[1]]
+        return far & _far(x, self.rims, rim) if clear.off_rims and rim > 0 else far
 
     def refused(self, target: np.ndarray, direction: np.ndarray) -> bool:
         """Whether a ray onto target (D,) along direction (3,) is like one that could not be reached."""
@@ -92,11 +102,13 @@ def _far(x: np.ndarray, places: np.ndarray, radius: float) -> np.ndarray:
     return cKDTree(places).query(x, distance_upper_bound=radius)[0] > radius
 
 
-def scored(surface: Surface, posterior: Posterior, history: History) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the usable candidates, best first, and their scores (the posterior std, m)."""
+def scored(
+    surface: Surface, posterior: Posterior, history: History, clear: Clearances
+) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the candidates usable under `clear`, best first, and their scores (the posterior std, m)."""
     space = posterior.space
     p, n = space.to_base(surface.points), space.to_base(surface.normals)
-    usable = (p[:, 2] >= TABLE_MARGIN) & (n[:, 2] >= MAX_DOWNWARD) & history.far_from_all(surface.points)
+    usable = (p[:, 2] >= TABLE_MARGIN) & (n[:, 2] >= MAX_DOWNWARD) & history.far_from_all(surface.points, clear)
     index = np.flatnonzero(usable)
     order = index[np.argsort(-surface.std[index], kind="stable")]
     return order, surface.std[order]
@@ -106,7 +118,7 @@ def open_std(surface: Surface, posterior: Posterior, history: History) -> float:
     """The largest posterior std (m) on the predicted surface where a touch may still go: the usable
     candidates, less those near a target that proved out of reach (what no ray can touch never becomes
     known, so it must not keep a session going); 0 for none."""
-    order, scores = scored(surface, posterior, history)
+    order, scores = scored(surface, posterior, history, RELAXED)
     if not len(order):
         return 0.0
     reachable = _far(surface.points[order], history.failed_at, FAILED_RADIUS)
@@ -163,7 +175,7 @@ def surface_aims(
     """Rays onto the best candidates (TOP_CANDIDATES of them), best first: every approach direction of
     each that keeps its clearances from the predicted object."""
     space = posterior.space
-    order, scores = scored(surface, posterior, history)
+    order, scores = scored(surface, posterior, history, clear)
     for i, score in zip(order[:TOP_CANDIDATES], scores[:TOP_CANDIDATES], strict=False):
         p = space.to_base(surface.points[i])[0]
         n = space.to_base(surface.normals[i])[0]

@@ -163,7 +163,7 @@ class ExplorePlanner:
         history = self.history
         for aim in heapq.merge(found, probes, key=lambda a: -a.score):  # both best first: rays built lazily
             x = self.space.to_model(aim.target)
-            if history.refused(x[0], aim.ray.direction) or not history.far_from_all(x)[0]:
+            if history.refused(x[0], aim.ray.direction) or not history.far_from_all(x, clear)[0]:
                 continue  # like a ray that proved out of reach, or near a target the travel refused
             if tries >= REACH_TRIES:
                 break
@@ -217,6 +217,8 @@ class ExplorePlanner:
                 else:
                     self.posterior.add_contact(outcome.point, outcome.normal)
                 history.touched = np.vstack([history.touched, space.to_model(outcome.point)])
+                if on_rim:
+                    history.rims = np.vstack([history.rims.reshape(-1, space.dim), space.to_model(outcome.point)])
         history.crossed = self.posterior.free
 
     def _choose(self, events: EventSink, aim: Aim, surface: tuple[float, int] | None, tried: int) -> ApproachRay:

@@ -74,7 +74,7 @@ def probe_aims(rays: list[ApproachRay], posterior: Posterior, history: History, 
     i, hit = i[~early.any(axis=1)], hit[~early.any(axis=1)]
     targets = starts[i] + hit[:, None] * dirs[i]
     x = space.to_model(targets)
-    keep = space.inside(x) & history.far_from_all(x)
+    keep = space.inside(x) & history.far_from_all(x, clear)
     i, targets, x = i[keep], targets[keep], x[keep]
     aims = _misses(rays, points, mu, posterior, history, clear)
     if not len(i):
@@ -108,7 +108,8 @@ def _misses(
     x = space.to_model(points[i].reshape(-1, 3))
     _, var = posterior(x, var=True)
     sigma = np.sqrt(np.maximum(var, 1e-16))
-    likely = np.where(space.inside(x) & history.far_from_all(x), sigma * np.exp(-0.5 * (mu[i].ravel() / sigma) ** 2), 0)
+    open_ = space.inside(x) & history.far_from_all(x, clear)
+    likely = np.where(open_, sigma * np.exp(-0.5 * (mu[i].ravel() / sigma) ** 2), 0)
     likely = likely.reshape(len(i), -1)
     best = likely.argmax(axis=1)
     return [
