@@ -18,9 +18,6 @@ simulated object exactly as it would a real one. The loop, one step per Recorder
    and the probes from above (probes.py), merged best first by score, are tested by inverse kinematics
    (at most REACH_TRIES) until one is reachable; first those that keep the STRICT clearances from the
    predicted object, then, when none does, the RELAXED ones.
-5. Every ray, a first touch too, is handed out only if the recorder's own test accepts it
-   (travel.solve_approach: the travel from the pose the arm reported after the last ray, then the ray),
-   so the recorder never refuses one ("no straight travel via the safe height") and no ray is wasted.
 
 Each choice is an event 'choice' in the session (its score, the target's std, the surface's largest std,
 the number of surface points), the end an event 'explored' with the reason, which is also reported on
