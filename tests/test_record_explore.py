@@ -102,14 +102,6 @@ def test_a_planar_session_explores_with_every_choice_recorded(halfpipe_five) -> 
     assert np.abs(trimesh.proximity.signed_distance(mesh, points)).max() < 0.004
 
 
-def test_no_ray_is_handed_out_that_the_recorders_travel_refuses(halfpipe_five) -> None:
-    # this session's sixth ray was refused by the recorder ("no straight travel via the safe height") when
-    # the planner tested reach by inverse kinematics alone; it now runs the recorder's own test from the pose
-    # the arm reports after each ray, so the touch goes elsewhere without a ray wasted
-    assert len(_kinds(halfpipe_five, "approach")) >= 6
-    assert _kinds(halfpipe_five, "unreachable") == []
-
-
 def test_info_lists_why_the_arm_went_where_it_went(halfpipe_five) -> None:
     from click.testing import CliRunner
 

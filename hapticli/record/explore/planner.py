@@ -35,7 +35,6 @@ from scipy.spatial.transform import Rotation
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import InputError
-from hapticli.kinematics.chain import Unreachable
 from hapticli.record.explore.acquisition import RELAXED, STRICT, Clearances, History, open_std, surface_aims
 from hapticli.record.explore.aim import Aim
 from hapticli.record.explore.first import first_aims
@@ -47,7 +46,6 @@ from hapticli.record.explore.surface import Surface, predicted_surface
 from hapticli.record.plan import DEFAULT_APPROACH_SPEED, SAFE_MARGIN, ApproachRay
 from hapticli.record.rays import EventSink, Outcome, RayOutcome
 from hapticli.record.reach import Reach
-from hapticli.record.travel import solve_approach
 
 RIM_MARGIN = np.radians(3.0)  # a contact's bend this close to the spring's maximum: the pad is on its rim
 REACH_TRIES = 40  # rays tested by inverse kinematics per choice before giving up
@@ -107,7 +105,6 @@ class ExplorePlanner:
         empty = np.empty((0, self.space.dim))
         self.history = History(empty, empty, empty, np.empty((0, 3)))
         self._aims: list[Aim] = []  # every ray handed out, by its number
-        self._pose = np.asarray(arm.home, dtype=float)  # (J,) rad where the arm is: parked before any ray
         self._seen = 0  # outcomes already in the posterior
         self._contacts = 0
         until_text = "" if until is None else f", until the surface std < {until * 1000:g} mm"
@@ -125,16 +122,13 @@ class ExplorePlanner:
         """The next ray, chosen from every outcome so far, or None (the reason is in the session)."""
         for outcome in outcomes[self._seen :]:
             self._observe(outcome)
-            if outcome.joints is not None:
-                self._pose = outcome.joints
         self._seen = len(outcomes)
         if self._contacts >= self.touches:
             return self._end(events, f"{self._contacts} touches made")
         if len(outcomes) >= self.planned:
             return self._end(events, f"{len(outcomes)} rays tried (the most for {self.touches} touches)")
-        while self.first:  # one the recorder's travel would refuse from where the arm is now is skipped
-            if self._travels(aim := self.first.pop(0)):
-                return self._choose(events, aim, None, 0)
+        if self.first:
+            return self._choose(events, self.first.pop(0), None, 0)
         if self._contacts == 0:
             return self._end(
                 events, f"every first touch missed: the region {self.region.text()} m holds no object the arm can touch"
@@ -152,43 +146,27 @@ class ExplorePlanner:
         return self._end(events, "no reachable candidate is left on the predicted surface")
 
     def _first_reachable(self, surface: Surface, clear: Clearances) -> tuple[Aim | None, int]:
-        """The best aim that keeps `clear` and that the arm reaches (inverse kinematics, then the recorder's
-        travel, for at most REACH_TRIES of them), and how many were tested."""
+        """The best aim that keeps `clear` and that the arm reaches (inverse kinematics for at most
+        REACH_TRIES of them), and how many were tested."""
         found = surface_aims(surface, self.posterior, self.history, self.arm, self.speed, self.travel_height(), clear)
         probes = sorted(probe_aims(self.probes, self.posterior, self.history, clear), key=lambda a: -a.score)
         tries = 0
-        history = self.history
         for aim in heapq.merge(found, probes, key=lambda a: -a.score):  # both best first: rays built lazily
-            x = self.space.to_model(aim.target)
-            if history.refused(x[0], aim.ray.direction) or not history.far_from_all(x, clear)[0]:
-                continue  # like a ray that proved out of reach, or near a target the travel refused
+            if self.history.refused(self.space.to_model(aim.target)[0], aim.ray.direction):
+                continue  # like a ray that proved out of reach: no IK needed to know
             if tries >= REACH_TRIES:
                 break
             tries += 1
-            if not self._reachable(aim):
-                history.fail(x[0], aim.ray.direction)
-            elif not self._travels(aim):  # as if the recorder had refused it: the place counts as aimed at
-                history.fail(x[0], aim.ray.direction)
-                history.touched = np.vstack([history.touched, x])
-            else:
+            if self._reachable(aim):
                 if aim.phase == "probe":
                     self.probes = [ray for ray in self.probes if ray is not aim.ray]
                 return aim, tries
+            self.history.fail(self.space.to_model(aim.target)[0], aim.ray.direction)
         return None, tries
 
     def _reachable(self, aim: Aim) -> bool:
-        """Inverse kinematics along the ray and above its start, where the travel comes down: wherever the
-        arm is (the cheap test, which the first touches pass before any ray is flown)."""
+        """Inverse kinematics along the ray and above its start, where the travel comes down."""
         return self.reach.reaches(aim.ray, aim.target) and self.reach.reaches_from_above(aim.ray, self.travel_height())
-
-    def _travels(self, aim: Aim) -> bool:
-        """Whether the recorder's own test (solve_approach: the travel from where the arm is now, then the
-        ray) accepts the ray; one it would refuse is not handed out."""
-        try:
-            solve_approach(self.arm, self._pose, aim.ray, self.travel_height())
-        except Unreachable:
-            return False
-        return True
 
     def _observe(self, outcome: RayOutcome) -> None:
         """One outcome into the posterior and the history."""
