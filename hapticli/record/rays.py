@@ -18,7 +18,6 @@ the make, the spring bent as the sensor's settled orientation says), so a planne
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -34,11 +33,11 @@ from hapticli.kinematics.chain import Unreachable, forward
 from hapticli.kinematics.spring import contact_estimate, pad_pose
 from hapticli.record.events import channels_fields, channels_text
 from hapticli.record.motion import Motion, Stopped
-from hapticli.record.path import JointPath, RayPath
+from hapticli.record.path import MAX_JOINT_STEP, JointPath, RayPath, solve_ray
 from hapticli.record.plan import ApproachRay
 from hapticli.record.settings import RecordSettings
 from hapticli.record.streams import RecordingStreams
-from hapticli.record.travel import solve_approach
+from hapticli.record.travel import plan_travel
 
 MAX_UNCONFIRMED = 3  # makes without tilt (impacts, the arm's own jerks) after which a ray is given up
 
@@ -67,7 +66,6 @@ class RayOutcome:
     point: np.ndarray | None = None  # a contact: (3,) m, the contact point the tool estimates
     normal: np.ndarray | None = None  # a contact: (3,) unit, the outward surface normal it estimates
     unconfirmed_at: float = math.nan  # m along the ray of its first make the pad did not confirm (nan: none)
-    joints: np.ndarray | None = None  # (J,) rad, measured once the ray is done: where the next travel starts
 
     def fields(self) -> dict[str, Any]:
         """The outcome as event fields (hapticli.record.events)."""
@@ -133,7 +131,7 @@ class RayRunner:
         try:  # everything solved before the arm moves: a ray that cannot be reached safely is not tried
             legs, path = self._solve(ray)
         except Unreachable as exc:
-            outcome = RayOutcome(Outcome.UNREACHABLE, ray, i, reason=str(exc), joints=self.motion.position())
+            outcome = RayOutcome(Outcome.UNREACHABLE, ray, i, reason=str(exc))
             self.events("unreachable", f"ray {i}: {exc}", **outcome.fields())
             return outcome
         if not path.complete:
@@ -153,7 +151,7 @@ class RayRunner:
             text = f"ray {i}: no contact within {path.length * 1000:.0f} mm of travel"
             self.events("miss", text, **outcome.fields(), reachable=path.length)
         self.retract()
-        return dataclasses.replace(outcome, joints=self.motion.position())
+        return outcome
 
     def retract(self) -> None:
         """Back along the ray the pad is on to its start (nothing when it is on none)."""
@@ -177,7 +175,15 @@ class RayRunner:
 
     def _solve(self, ray: ApproachRay) -> tuple[list[JointPath], RayPath]:
         """The travel legs to the ray's start and the joint path along it; Unreachable if either fails."""
-        return solve_approach(self.arm, self.motion.position(), ray, self.travel_height)
+        q_now = self.motion.position()
+        R, p = forward(self.arm, q_now)
+        pad = pad_pose(self.arm.sensor, R, p)[1]
+        legs = plan_travel(self.arm, q_now, pad, R[:, 2], ray, self.travel_height)
+        q_start = legs[-1].q[-1] if legs else q_now
+        path = solve_ray(self.arm, ray, q_start)
+        if np.max(np.abs(path.q[0] - q_start)) > MAX_JOINT_STEP:
+            raise Unreachable("the ray's start is reached in another IK branch than the travel's end")
+        return legs, path
 
     def _wait_free(self, i: int) -> None:
         """Before a guarded move the detector must be out of contact (a make during travel has ended)."""

@@ -21,9 +21,8 @@ import itertools
 import numpy as np
 
 from hapticli.config.arm import ArmConfig
-from hapticli.kinematics.chain import Unreachable, forward
-from hapticli.kinematics.spring import pad_pose
-from hapticli.record.path import MAX_JOINT_STEP, JointPath, RayPath, solve_line, solve_ray
+from hapticli.kinematics.chain import Unreachable
+from hapticli.record.path import JointPath, solve_line
 from hapticli.record.plan import ApproachRay
 
 DOWN = np.array([0.0, 0.0, -1.0])
@@ -74,18 +73,3 @@ def plan_travel(
         f"no straight travel via the safe height {safe_height:.3f} m to the ray's start "
         f"{np.round(ray.start, 3).tolist()}: {reason}"
     )
-
-
-def solve_approach(
-    arm: ArmConfig, q_now: np.ndarray, ray: ApproachRay, safe_height: float
-) -> tuple[list[JointPath], RayPath]:
-    """The travel legs from the arm's pose q_now to the ray's start and the joint path along the ray, or
-    Unreachable: the recorder's test before it moves (hapticli.record.rays), and the exploration
-    planner's before it hands a ray out, so that a ray the recorder would refuse is never chosen."""
-    R, p = forward(arm, q_now)
-    legs = plan_travel(arm, q_now, pad_pose(arm.sensor, R, p)[1], R[:, 2], ray, safe_height)
-    q_start = legs[-1].q[-1] if legs else q_now
-    path = solve_ray(arm, ray, q_start)
-    if np.max(np.abs(path.q[0] - q_start)) > MAX_JOINT_STEP:
-        raise Unreachable("the ray's start is reached in another IK branch than the travel's end")
-    return legs, path
