@@ -192,6 +192,8 @@ class ExplorePlanner:
                 else:
                     self.posterior.add_contact(outcome.point, outcome.normal)
                 history.touched = np.vstack([history.touched, space.to_model(outcome.point)])
+                if on_rim:
+                    history.rims = np.vstack([history.rims.reshape(-1, space.dim), space.to_model(outcome.point)])
         history.crossed = self.posterior.free
 
     def _choose(self, events: EventSink, aim: Aim, surface: tuple[float, int] | None, tried: int) -> ApproachRay:
