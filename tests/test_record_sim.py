@@ -28,7 +28,7 @@ from hapticli.record.benches import record_simulated
 from hapticli.record.plan import ApproachRay, Plan
 from hapticli.record.rays import Outcome, RayOutcome
 from hapticli.record.spread import spread_rays
-from hapticli.session.reader import load_session
+from hapticli.session.reader import load_session, lost_frames
 from hapticli.sim.config import load_sim_config
 from hapticli.sim.world import object_in_base
 
@@ -82,6 +82,24 @@ def _true_contacts_of_recorded(s) -> list[tuple[np.ndarray, np.ndarray]]:
             assert gap[k] <= 0.1, f"{e.text}: no true contact within 0.1 s of its make"
             out.append((gt.point[k], gt.normal[k]))
     return out
+
+
+@pytest.mark.parametrize("bench", BENCHES)
+def test_frames_lost_before_the_session_are_not_the_sessions(tmp_path: Path, bench: str) -> None:
+    """The recorder flushes what the sensor buffered before the session began; frames lost between that and
+    the first frame it records are not the session's, as `hapticli info` reads the recorded sequence (a
+    bench slow to start filled the emulated line and dropped them: the summary said 11-18 lost, the
+    session's frames had no gap)."""
+
+    def lose_frames_at_the_start(b) -> None:
+        b.clock.sleep(0.05)  # a few frames on the line before the session, which the flush reads
+        b.arduino.drop_next(20)
+
+    path, summary = _record(
+        tmp_path, "planar4", _sim(bench=bench), Plan((MISS,), 0.02, 0.18, "test"), during=lose_frames_at_the_start
+    )
+    seq = load_session(path).imu.seq
+    assert summary.lost_frames == lost_frames(seq) == 0
 
 
 @pytest.mark.parametrize("bench", BENCHES)

@@ -96,7 +96,7 @@ class Recorder:
                 raise
         refresh()
         summary.imu_samples, summary.joint_samples = streams.imu_count, streams.joint_count
-        frames = self.sensor.stats.sequence
+        frames = streams.frames.counts
         summary.lost_frames = frames.lost
         text = f"{summary.line()}; {summary.imu_samples} IMU samples, {frames}"
         counts = {"duplicate_frames": frames.duplicates, "reordered_frames": frames.reordered, "resets": frames.resets}

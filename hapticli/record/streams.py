@@ -27,6 +27,7 @@ from hapticli.errors import HardwareError, OutputError
 from hapticli.hardware.clock import Clock
 from hapticli.hardware.joints import JointBus
 from hapticli.hardware.sensor import SensorLink
+from hapticli.hardware.sequence import SequenceTracker
 from hapticli.kinematics.chain import link_poses
 from hapticli.kinematics.rotations import matrix_quat_xyzw
 from hapticli.kinematics.spring import pad_pose
@@ -112,6 +113,10 @@ class RecordingStreams:
         self.settle_rate = settings.settle_rate  # rad/s, raised by settle_threshold() to the free-air noise
         self.last_motion_t = -math.inf  # the last IMU sample whose angular speed was above the settle rate
         self.imu_count = 0
+        # the session's frames by their sequence numbers, from the first one written: what the sensor
+        # buffered before the session is flushed, and a gap after it is not the session's (`hapticli info`
+        # counts the recorded sequence the same way)
+        self.frames = SequenceTracker()
         self.joint_count = 0
         self._names = tuple(j.name for j in arm.joints)
         self._joint_queue: deque[JointSample] = deque()
@@ -207,6 +212,7 @@ class RecordingStreams:
     def _on_imu(self, s: ImuSample) -> None:
         self.writer.write_imu(s)
         self.imu_count += 1
+        self.frames.add(s.seq)
         rate = float(np.linalg.norm(s.angular_velocity))
         if not self.detector.ready:
             self._warm_gyro.append(rate)
