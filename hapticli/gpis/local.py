@@ -72,12 +72,8 @@ def split_leaves(points: np.ndarray, leaf_size: int) -> list[np.ndarray]:
     their grown boxes took in both surfaces, and four experts held 440-586 contacts where the median one
     holds 84, 4x the cost of the whole fit and of the outlier test."""
     leaves = _split(points, [np.arange(len(points))], lambda idx, side: len(idx) > leaf_size)
-    limit = LEAF_SPREAD * float(np.median([_side(points[i]) for i in leaves]))
+    limit = LEAF_SPREAD * float(np.median([np.ptp(points[i], axis=0).max() for i in leaves]))
     return _split(points, leaves, lambda idx, side: side > limit and len(idx) > 1)
-
-
-def _side(p: np.ndarray) -> float:
-    return float(np.ptp(p, axis=0).max())
 
 
 def _split(
@@ -88,10 +84,11 @@ def _split(
     while stack:
         idx = stack.pop()
         p = points[idx]
-        if not too_big(idx, _side(p)):
+        extent = np.ptp(p, axis=0)
+        if not too_big(idx, float(extent.max())):
             leaves.append(idx)
             continue
-        axis = int(np.argmax(np.ptp(p, axis=0)))
+        axis = int(np.argmax(extent))
         order = np.argsort(p[:, axis], kind="stable")
         cut = _median_cut(p[order, axis])
         stack += [idx[order[:cut]], idx[order[cut:]]]

@@ -61,7 +61,7 @@ def quadric_value(x: np.ndarray, p: np.ndarray, n: np.ndarray, h: np.ndarray) ->
 def ray_root(v: np.ndarray, m: np.ndarray, p: np.ndarray, n: np.ndarray, h: np.ndarray) -> np.ndarray:
     """The step t nearest 0 with q(v + t m) = 0 along unit directions m (k, 3) (nan where the ray misses)."""
     d = v - p
-    c = np.einsum("kj,kj->k", n, d) + 0.5 * np.einsum("ki,kij,kj->k", d, h, d)
+    c = quadric_value(v, p, n, h)
     b = np.einsum("kj,kj->k", n + np.einsum("kij,kj->ki", h, d), m)
     a = 0.5 * np.einsum("ki,kij,kj->k", m, h, m)
     disc = b * b - 4.0 * a * c

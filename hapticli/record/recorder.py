@@ -95,8 +95,8 @@ class Recorder:
                 motion.quick_stop()
                 raise
         refresh()
-        summary.imu_samples, summary.joint_samples = streams.imu_count, streams.joint_count
         frames = streams.frames.counts
+        summary.imu_samples, summary.joint_samples = frames.received, streams.joint_count
         summary.lost_frames = frames.lost
         text = f"{summary.line()}; {summary.imu_samples} IMU samples, {frames}"
         counts = {"duplicate_frames": frames.duplicates, "reordered_frames": frames.reordered, "resets": frames.resets}

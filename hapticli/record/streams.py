@@ -112,10 +112,9 @@ class RecordingStreams:
         self.events = EventLog(writer, clock)
         self.settle_rate = settings.settle_rate  # rad/s, raised by settle_threshold() to the free-air noise
         self.last_motion_t = -math.inf  # the last IMU sample whose angular speed was above the settle rate
-        self.imu_count = 0
-        # the session's frames by their sequence numbers, from the first one written: what the sensor
-        # buffered before the session is flushed, and a gap after it is not the session's (`hapticli info`
-        # counts the recorded sequence the same way)
+        # the session's frames by their sequence numbers, from the first one written (its `received` is the
+        # number of IMU samples): what the sensor buffered before the session is flushed, and a gap after it
+        # is not the session's (`hapticli info` counts the recorded sequence the same way)
         self.frames = SequenceTracker()
         self.joint_count = 0
         self._names = tuple(j.name for j in arm.joints)
@@ -211,7 +210,6 @@ class RecordingStreams:
 
     def _on_imu(self, s: ImuSample) -> None:
         self.writer.write_imu(s)
-        self.imu_count += 1
         self.frames.add(s.seq)
         rate = float(np.linalg.norm(s.angular_velocity))
         if not self.detector.ready:
