@@ -89,7 +89,8 @@ def test_frames_lost_before_the_session_are_not_the_sessions(tmp_path: Path, ben
     """The recorder flushes what the sensor buffered before the session began; frames lost between that and
     the first frame it records are not the session's, as `hapticli info` reads the recorded sequence (a
     bench slow to start filled the emulated line and dropped them: the summary said 11-18 lost, the
-    session's frames had no gap)."""
+    session's frames had no gap). On the lock-step bench the drops fall wholly before the first recorded
+    frame; on the emulated one a few frames already on their way may be recorded before the gap."""
 
     def lose_frames_at_the_start(b) -> None:
         b.clock.sleep(0.05)  # a few frames on the line before the session, which the flush reads
@@ -99,7 +100,9 @@ def test_frames_lost_before_the_session_are_not_the_sessions(tmp_path: Path, ben
         tmp_path, "planar4", _sim(bench=bench), Plan((MISS,), 0.02, 0.18, "test"), during=lose_frames_at_the_start
     )
     seq = load_session(path).imu.seq
-    assert summary.lost_frames == lost_frames(seq) == 0
+    assert summary.lost_frames == lost_frames(seq)  # the summary counts what the session holds
+    if bench == "lockstep":  # on the emulated bench the pty may still deliver a few frames sent before the drops
+        assert lost_frames(seq) == 0
 
 
 @pytest.mark.parametrize("bench", BENCHES)
