@@ -150,8 +150,8 @@ def test_channels_offer_rosbag2_qos_and_each_type_has_one_schema(written: Writte
 def test_load_session_gives_back_what_was_written(written: Written) -> None:
     s = load_session(written.path, require=("imu", "joints", "ground_truth", "events"))
     f = written.frames
-    np.testing.assert_array_equal(s.imu.t, np.round(np.array([x.t for x in f]) * 1e9) / 1e9)
-    np.testing.assert_allclose(s.imu.t, [x.t for x in f], rtol=0, atol=1e-6)
+    # at wall-clock times a float's step (0.24 us) is coarser than a nanosecond: every time reads back exactly
+    np.testing.assert_array_equal(s.imu.t, [x.t for x in f])
     np.testing.assert_array_equal(s.imu.orientation, [x.orientation for x in f])
     np.testing.assert_array_equal(s.imu.angular_velocity, [x.angular_velocity for x in f])
     np.testing.assert_array_equal(s.imu.linear_acceleration, [x.linear_acceleration for x in f])
@@ -160,16 +160,15 @@ def test_load_session_gives_back_what_was_written(written: Written) -> None:
     np.testing.assert_array_equal(s.imu.seq, [x.seq for x in f])
     assert s.lost_frames == 2
     assert s.joints.names == JOINTS
-    np.testing.assert_allclose(s.joints.t, written.joint_t, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(s.joints.t, written.joint_t)
     np.testing.assert_array_equal(s.joints.position, written.position)
     np.testing.assert_array_equal(s.joints.velocity, written.velocity)
     gt = s.ground_truth
     for i, (make, brk, point, normal) in enumerate(written.contacts):
-        assert gt.t_make[i] == pytest.approx(make, abs=1e-6)
-        assert gt.t_break[i] == pytest.approx(brk, abs=1e-6)
+        assert (gt.t_make[i], gt.t_break[i]) == (make, brk)
         np.testing.assert_array_equal(gt.point[i], point)
         np.testing.assert_allclose(gt.normal[i], normal / np.linalg.norm(normal), atol=1e-12)
-    assert [Event(pytest.approx(e.t, abs=1e-6), e.kind, e.text, e.fields) for e in written.events] == s.events
+    assert written.events == s.events
     assert s.metadata["hapticli"] == {"version": __version__}
     assert s.metadata["plan"] == {"kind": "grid", "probes": "3"}
     assert s.arm().name == "planar4" and [j.name for j in s.arm().joints] == list(JOINTS)
@@ -261,6 +260,14 @@ def test_lost_frames_counts_gaps_across_the_wrap() -> None:
     assert lost_frames(np.array([65535, 1, 0, 3])) == 1
     assert lost_frames(np.array([7, 7, 8])) == 0  # a repeat is not a loss
     assert lost_frames(np.array([3])) == 0
+
+
+def test_seconds_read_back_as_the_floats_written() -> None:
+    # ns / 1e9 rounds twice and misses about one wall-clock time in fifteen by one step
+    t = T0 + np.random.default_rng(3).uniform(0, 1e5, 20_000)
+    ns = [schema.to_ns(x) for x in t]
+    assert [schema.to_seconds(n) for n in ns] == t.tolist()
+    np.testing.assert_array_equal(schema.to_seconds(np.array(ns, np.int64)), t)
 
 
 def test_missing_topic_names_it(tmp_path: Path) -> None:

@@ -26,7 +26,7 @@ from scipy.spatial.transform import Rotation
 from hapticli.errors import InputError
 from hapticli.session import schema
 from hapticli.session.recording import Message, TopicInfo
-from hapticli.session.schema import stamp_ns
+from hapticli.session.schema import stamp_ns, to_seconds
 
 log = logging.getLogger(__name__)
 
@@ -109,7 +109,7 @@ def standard_imu(path: Path, msgs: Sequence[Message], gravity: str) -> dict[str,
     up, included = _gravity_in_frame(path, topic, rot[usable].apply(acc[usable]), gravity)
     g_sensor = rot.inv().apply(up)
     return {
-        "t": ns / 1e9,
+        "t": to_seconds(ns),
         "orientation": q,
         "angular_velocity": np.array([_vec(m.msg.angular_velocity) for m in msgs], float).reshape(-1, 3),
         "linear_acceleration": acc - g_sensor if included else acc,
@@ -164,7 +164,7 @@ def _matched(
     index = {n: i for i, n in enumerate(layout)}
     missing = [n for n in names if n not in index]
     if missing:
-        at = stamp_ns(msgs[0].msg.header.stamp) / 1e9
+        at = to_seconds(stamp_ns(msgs[0].msg.header.stamp))
         raise InputError(
             f"{path}: {topic} has no joint {missing[0]!r} (of the arm's {', '.join(names)}); "
             f"its message at {at:.3f} s names {', '.join(layout)}"
@@ -215,7 +215,7 @@ def joint_arrays(
             f"{path}: {topic} has no joint {names[0]!r} (nor any of the arm's {', '.join(names)}); "
             f"it names {', '.join(found) or 'no joints'}"
         )
-    t = ns[kept] / 1e9
+    t = to_seconds(ns[kept])
     position, velocity = position[kept], velocity[kept]
     if np.isnan(velocity).any():
         if len(t) < 2:

@@ -25,7 +25,7 @@ from hapticli.session.choice import GRAVITY_MODES, TopicChoice
 from hapticli.session.columns import Columns, columns_of
 from hapticli.session.events import Event, decode_message
 from hapticli.session.recording import Message, Recording, open_recording
-from hapticli.session.schema import stamp_ns
+from hapticli.session.schema import stamp_ns, to_seconds
 
 
 @dataclass
@@ -153,7 +153,7 @@ def _bno055_imu(
     idx = np.searchsorted(cal_ns, ns, side="right") - 1
     calibration = np.where(idx[:, None] >= 0, cal_val[np.maximum(idx, 0)] if len(cal_val) else -1, -1)
     return ImuSeries(
-        t=ns / 1e9,
+        t=to_seconds(ns),
         orientation=imu_c.values["orientation"][i],
         angular_velocity=imu_c.values["angular_velocity"][i],
         linear_acceleration=lin.values["vector"][j],
@@ -170,7 +170,7 @@ def _joint_states(path: Path, topic: str, c: Columns) -> JointStates:
         raise InputError(f"{path}: {topic}: the joint states name no joints")
     ns = c.stamp_ns if c.stamp_ns.any() else c.log_time
     order = np.argsort(ns, kind="stable")
-    return JointStates(ns[order] / 1e9, c.names, c.values["position"][order], c.values["velocity"][order])
+    return JointStates(to_seconds(ns[order]), c.names, c.values["position"][order], c.values["velocity"][order])
 
 
 def _ground_truth(msgs: list[Any]) -> GroundTruth:
@@ -180,7 +180,10 @@ def _ground_truth(msgs: list[Any]) -> GroundTruth:
     make = np.array([stamp_ns(m.header.stamp) for m in msgs], np.int64)
     life = np.array([stamp_ns(m.lifetime) for m in msgs], np.int64)
     return GroundTruth(
-        t_make=make / 1e9, t_break=(make + life) / 1e9, point=p0, normal=d / np.linalg.norm(d, axis=1, keepdims=True)
+        t_make=to_seconds(make),
+        t_break=to_seconds(make + life),
+        point=p0,
+        normal=d / np.linalg.norm(d, axis=1, keepdims=True),
     )
 
 
@@ -279,7 +282,7 @@ def load_session(
         joints = JointStates(t, names, position, velocity)
     truth = sorted(by_topic.get(schema.GROUND_TRUTH.name, []), key=lambda m: stamp_ns(m.msg.header.stamp))
     events = [
-        Event(stamp_ns(m.msg.stamp) / 1e9, m.msg.name, *decode_message(m.msg.msg))
+        Event(to_seconds(stamp_ns(m.msg.stamp)), m.msg.name, *decode_message(m.msg.msg))
         for m in sorted(by_topic.get(schema.EVENTS.name, []), key=lambda m: stamp_ns(m.msg.stamp))
     ]
     return Session(

@@ -38,7 +38,9 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import overload
 
+import numpy as np
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2.metadata import dump_qos_v8
 from rosbags.typesys import Stores, get_typestore
@@ -126,6 +128,19 @@ def to_ns(t: float) -> int:
         raise ValueError(f"session times must be non-negative seconds, got {t}")
     whole = int(t)
     return whole * 1_000_000_000 + round((t - whole) * 1e9)
+
+
+@overload
+def to_seconds(ns: int) -> float: ...
+@overload
+def to_seconds(ns: np.ndarray) -> np.ndarray: ...
+def to_seconds(ns: int | np.ndarray) -> float | np.ndarray:
+    """Nanoseconds (an int or an int64 array) to seconds, the inverse of `to_ns` for wall-clock times.
+
+    `ns / 1e9` first rounds `ns` to a float (it exceeds 2**53) and then divides, which misses the
+    float the recorder wrote by one ulp for about one wall-clock time in fifteen; the whole seconds
+    are exact as floats, so splitting them off leaves one rounding."""
+    return ns // 1_000_000_000 + (ns % 1_000_000_000) / 1e9
 
 
 def stamp(ns: int) -> dict[str, int]:

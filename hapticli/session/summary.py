@@ -81,7 +81,7 @@ def summarize(path: str | os.PathLike[str]) -> SessionSummary:
         profile, library, own = rec.profile, rec.library, rec.own
     frames = count_sequence(q for _, q in sorted(imu_seq)) if own else None
     topics = [
-        TopicSummary(topic, types.get(topic, ""), n, first / 1e9, last / 1e9)
+        TopicSummary(topic, types.get(topic, ""), n, schema.to_seconds(first), schema.to_seconds(last))
         for topic, (first, last, n) in sorted(times.items())
     ]
     return SessionSummary(
