@@ -18,6 +18,7 @@ from click.testing import CliRunner
 from distributed import Client, LocalCluster
 
 from hapticli.cli.main import cli
+from hapticli.gpis.hyper import Hyper
 from hapticli.study.file import load_study
 from hapticli.study.runner import LOCAL_CLUSTER, dask_client, run_study
 from hapticli.study.store import Store
@@ -32,6 +33,7 @@ contacts = [3]
 seeds = 2
 [variant.with]
 normals = true
+hyper_mode = "auto"
 resolution = 32
 depth = 0.08
 [variant.without]
@@ -42,7 +44,7 @@ depth = 0.08
 samples = 4000
 tau = "2mm"
 """
-BY_HAND = {"with": ["--normals"], "without": ["--no-normals"]}
+BY_HAND = {"with": ["--normals", "--hyper", "auto"], "without": ["--no-normals"]}
 LABELS = ("cell", "object", "seed", "variant", "session_file", "contacts_file", "mesh_file")
 
 
@@ -70,18 +72,23 @@ def _metrics(row: dict) -> dict:
     return {k: v for k, v in row.items() if k not in LABELS and not k.endswith(skip)}
 
 
-def _by_hand(tmp: Path, obj: str, seed: int, variant: str) -> dict:
+def _by_hand(tmp: Path, obj: str, seed: int, variant: str) -> tuple[dict, str]:
+    """evaluate --json's object, and what reconstruct -v said on stderr."""
+
     def run(*args: str) -> str:
         result = CliRunner().invoke(cli, list(args))
         assert result.exit_code == 0, result.output
-        return result.stdout
+        return result.stdout, result.stderr
 
     session, contacts, mesh = tmp / f"{obj}{seed}.mcap", tmp / f"{obj}{seed}.ply", tmp / f"{obj}{seed}{variant}.ply"
     if not session.exists():
         run("record", "--sim", obj, "--seed", str(seed), "--contacts", "3", "-o", str(session))
         run("detect", str(session), "-o", str(contacts))
-    run("reconstruct", str(contacts), "-o", str(mesh), "--resolution", "32", "--depth", "0.08", *BY_HAND[variant])
-    return json.loads(run("evaluate", str(mesh), str(session), "--json", "--samples", "4000", "--tau", "2mm"))
+    _, said = run(
+        "-v", "reconstruct", str(contacts), "-o", str(mesh), "--resolution", "32", "--depth", "0.08", *BY_HAND[variant]
+    )
+    scores, _ = run("evaluate", str(mesh), str(session), "--json", "--samples", "4000", "--tau", "2mm")
+    return json.loads(scores), said
 
 
 def _flat(data: dict, prefix: str = "") -> dict:
@@ -108,11 +115,24 @@ def test_the_rows_are_what_the_subcommands_give_by_hand(tiny, tmp_path) -> None:
     _, _, rows = tiny
     assert len(rows) == 8 and all(r["status"] == "ok" for r in rows)
     for row in rows:
-        by_hand = _flat(_by_hand(tmp_path, row["object"], row["seed"], row["variant"]))
+        scores, said = _by_hand(tmp_path, row["object"], row["seed"], row["variant"])
+        by_hand = _flat(scores)
         metrics = {k: v for k, v in _metrics(row).items() if k in by_hand}
         assert len(metrics) > 40  # every metric of evaluate --json is a column
         assert metrics == {k: by_hand[k] for k in metrics}, row["cell"]
         assert row["detected"] == row["touched"] == 3
+        # the values the model was fitted with: what reconstruct -v reports
+        assert (
+            f"margin={row['fit.hyper.margin']!r}, length_scale=None, value_noise={row['fit.hyper.value_noise']!r}"
+            in said
+        )
+        if row["variant"] == "with":
+            value, normal = row["fit.learned.value_noise"], row["fit.learned.normal_noise"]
+            assert f"positions {value:.3g}, normal components {normal:.3g}" in said, said
+            assert row["fit.hyper.value_noise"] != Hyper().value_noise
+        else:
+            assert row["fit.learned"] is None and row["fit.hyper.value_noise"] == Hyper().value_noise
+        assert row["fit.outliers"] == 0
 
 
 def test_a_rerun_computes_nothing(tiny) -> None:

@@ -9,10 +9,11 @@ raised as a StageError naming the stage: the cell records it, the study goes on.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,6 +22,9 @@ from hapticli.record.plan import Plan, load_plan
 from hapticli.study.cells import ContactsTask, ScoreTask, SessionTask
 from hapticli.study.file import Source
 from hapticli.study.store import Store
+
+if TYPE_CHECKING:
+    from hapticli.reconstruction import Reconstruction
 
 
 class StageError(Exception):
@@ -191,14 +195,29 @@ def _reconstruct(task: ScoreTask, store: Store) -> dict[str, Any]:
         with store.writing(name) as tmp:
             save_mesh(tmp, result.mesh, {"variance": result.variance} if result.variance is not None else None)
             size = tmp.stat().st_size
-        made = {"file": {"name": name, "size": size}, "reconstruct_s": time.perf_counter() - started}
+        made = {
+            "file": {"name": name, "size": size},
+            "reconstruct_s": time.perf_counter() - started,
+            "fit": fit_record(result),
+        }
         store.write_json(f"{name}.json", made)
     return made
 
 
+def fit_record(result: Reconstruction) -> dict[str, Any]:
+    """What the model was fitted with: the hyperparameters (after hyper_mode 'auto' chose the noise), what
+    the selection learned (None where the values were fixed) and how many contacts the outlier test dropped."""
+    return {
+        "hyper": dataclasses.asdict(result.hyper),
+        "learned": result.noise.as_dict() if result.noise is not None else None,
+        "outliers": len(result.outliers),
+    }
+
+
 def score(task: ScoreTask, store: Store, session: dict, contacts: dict[str, dict]) -> dict[str, Any]:
     """Reconstruct (unless the mesh is in the store) and evaluate against the session's reference; the
-    scores record: `evaluate --json`'s object, the stages' timings and the detection counts."""
+    scores record: `evaluate --json`'s object, what the model was fitted with, the stages' timings and the
+    detection counts."""
     from hapticli.evaluation.evaluate import evaluate_meshes
     from hapticli.evaluation.reference import load_reference
     from hapticli.io.meshes import load_mesh
@@ -228,6 +247,7 @@ def score(task: ScoreTask, store: Store, session: dict, contacts: dict[str, dict
                 "reconstruct_s": mesh["reconstruct_s"],
                 "evaluate_s": time.perf_counter() - started,
             },
+            "fit": mesh["fit"],
             "detection": {k: counts[k] for k in ("rays", "make_events", "confirmed", "detected")},
             "session": {k: session[k] for k in ("session_s", "touched", "misses", "unreachable")},
         }
