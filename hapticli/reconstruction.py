@@ -6,8 +6,10 @@ plane, else the 3-D path (marching cubes). Library code: no files, no printing; 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import psutil
@@ -51,6 +53,16 @@ class Reconstruction:
     hyper: Hyper | None = None  # the values the model was fitted with
     noise: NoiseSelection | None = None  # what hyper_mode 'auto' learned (None: fixed)
     outliers: np.ndarray = field(default_factory=lambda: np.empty(0, int))  # indices of dropped contacts
+
+    def fit_record(self) -> dict[str, Any]:
+        """What the model was fitted with, as plain data: the hyperparameters (after hyper_mode 'auto' chose
+        the noise), what the selection learned (None where the values were fixed) and how many contacts the
+        outlier test dropped."""
+        return {
+            "hyper": dataclasses.asdict(self.hyper) if self.hyper is not None else None,
+            "learned": self.noise.as_dict() if self.noise is not None else None,
+            "outliers": len(self.outliers),
+        }
 
 
 def choose_method(n_contacts: int, dim: int, with_normals: bool, method: str) -> str:

@@ -38,3 +38,33 @@ def test_vertex_properties_need_ply(tmp_path: Path) -> None:
 def test_reconstruct_help_gives_formats_and_unit() -> None:
     text = " ".join(CliRunner().invoke(cli, ["reconstruct", "--help"]).output.split())
     assert ".obj or .glb" in text and "metres" in text
+
+
+def test_a_ply_keeps_what_the_model_was_fitted_with(tmp_path: Path) -> None:
+    from hapticli.io.meshes import read_fit
+
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.04)
+    fit = {"hyper": {"margin": 1.5, "value_noise": 0.0012, "length_scale": None}, "learned": None, "outliers": 2}
+    path = tmp_path / "m.ply"
+    save_mesh(path, mesh, {"variance": np.arange(len(mesh.vertices), dtype=float)}, fit=fit)
+    assert read_fit(path) == fit
+    back = load_mesh(path)  # the comment leaves the surface and its properties as they were
+    assert len(back.faces) == len(mesh.faces) and back.is_watertight
+    ply, format_line, rest = trimesh.exchange.ply.export_ply(mesh, encoding="ascii").decode().split("\n", 2)
+    path.write_text(f'{ply}\n{format_line}\ncomment made by hand\ncomment hapticli-fit {{"outliers": 0}}\n{rest}')
+    assert read_fit(path) == {"outliers": 0}  # an ASCII PLY, the comment among others
+    save_mesh(tmp_path / "m.stl", mesh, fit=fit)  # STL has no place for it: the mesh is written alone
+    assert read_fit(tmp_path / "m.stl") is None and len(load_mesh(tmp_path / "m.stl").faces) == len(mesh.faces)
+    save_mesh(path, mesh)
+    assert read_fit(path) is None
+
+
+def test_a_broken_fit_comment_is_not_taken(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    from hapticli.io.meshes import read_fit
+
+    path = tmp_path / "m.ply"
+    save_mesh(path, trimesh.creation.box(), fit={"outliers": 0})
+    data = path.read_bytes()
+    path.write_bytes(data.replace(b'{"outliers":0}', b'{"outliers":0', 1))
+    assert read_fit(path) is None and "not a JSON object" in caplog.text
+    assert len(load_mesh(path).faces) == 12

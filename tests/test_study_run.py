@@ -121,7 +121,8 @@ def test_the_rows_are_what_the_subcommands_give_by_hand(tiny, tmp_path) -> None:
         assert len(metrics) > 40  # every metric of evaluate --json is a column
         assert metrics == {k: by_hand[k] for k in metrics}, row["cell"]
         assert row["detected"] == row["touched"] == 3
-        # the values the model was fitted with: what reconstruct -v reports
+        # the values the model was fitted with: what evaluate --json reads from the mesh, and reconstruct -v reports
+        assert {k for k in row if k.startswith("fit.")} <= metrics.keys()
         assert (
             f"margin={row['fit.hyper.margin']!r}, length_scale=None, value_noise={row['fit.hyper.value_noise']!r}"
             in said

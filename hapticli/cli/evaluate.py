@@ -136,7 +136,7 @@ def cmd(
     from hapticli.evaluation.report import format_table
     from hapticli.evaluation.result import EvaluationSettings
     from hapticli.evaluation.support import AxisPlane, SupportPlane
-    from hapticli.io.meshes import load_mesh
+    from hapticli.io.meshes import load_mesh, read_fit
 
     tau_relative = parse_fraction(tau_rel_text, "--tau-relative")
     transform = parse_transform(transform_text) if transform_text is not None else None
@@ -163,7 +163,10 @@ def cmd(
     for warning in result.warnings:
         log.warning(warning)
     _write_figures(reconstruction, place_reference(ref.mesh, settings.reference_transform), result, plot, error_mesh)
-    click.echo(json.dumps(result.to_dict(), indent=2) if as_json else format_table(result))
+    if as_json:
+        click.echo(json.dumps(result.to_dict() | {"fit": read_fit(mesh)}, indent=2))
+    else:
+        click.echo(format_table(result))
 
 
 def _session_defaults(

@@ -3,16 +3,23 @@
 from __future__ import annotations
 
 import io
+import json
+import logging
 import os
 import struct
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import trimesh
 
 from hapticli.errors import InputError
 
+log = logging.getLogger(__name__)
+
 MESH_SUFFIXES = (".stl", ".ply", ".obj", ".off", ".glb", ".gltf")
+FIT_COMMENT = "hapticli-fit"  # a PLY header comment: this word, then what the model was fitted with (JSON)
+MAX_HEADER = 1 << 16  # bytes of a PLY read for its header
 
 
 def load_mesh(path: str | os.PathLike[str]) -> trimesh.Trimesh:
@@ -26,6 +33,31 @@ def load_mesh(path: str | os.PathLike[str]) -> trimesh.Trimesh:
     except OSError as exc:
         raise InputError(f"{source}: cannot read ({exc.strerror or exc})") from exc
     return mesh_from_bytes(data, suffix[1:], str(source))
+
+
+def read_fit(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """What the reconstruction in a PLY was fitted with (mesh_writer.save_mesh's `fit`), None where the
+    file does not say (another format, another writer); a comment that is not valid JSON is not taken."""
+    source = Path(path)
+    if source.suffix.lower() != ".ply":
+        return None
+    try:
+        with source.open("rb") as f:
+            head = f.read(MAX_HEADER)
+    except OSError as exc:
+        raise InputError(f"{source}: cannot read ({exc.strerror or exc})") from exc
+    for line in head.split(b"end_header", 1)[0].splitlines():
+        words = line.decode("ascii", "replace").split(maxsplit=2)
+        if len(words) == 3 and words[:2] == ["comment", FIT_COMMENT]:
+            try:
+                fit = json.loads(words[2])
+            except json.JSONDecodeError:
+                fit = None
+            if isinstance(fit, dict):
+                return fit
+            log.warning("%s: its %s comment is not a JSON object: ignored", source, FIT_COMMENT)
+            return None
+    return None
 
 
 def mesh_from_bytes(data: bytes, file_type: str, name: str) -> trimesh.Trimesh:

@@ -9,11 +9,10 @@ raised as a StageError naming the stage: the cell records it, the study goes on.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -22,9 +21,6 @@ from hapticli.record.plan import Plan, load_plan
 from hapticli.study.cells import ContactsTask, ScoreTask, SessionTask
 from hapticli.study.file import Source
 from hapticli.study.store import Store
-
-if TYPE_CHECKING:
-    from hapticli.reconstruction import Reconstruction
 
 
 class StageError(Exception):
@@ -193,34 +189,24 @@ def _reconstruct(task: ScoreTask, store: Store) -> dict[str, Any]:
         started = time.perf_counter()
         result = reconstruct(contacts.points, contacts.normals, reconstruct_options(task.reconstruct))
         with store.writing(name) as tmp:
-            save_mesh(tmp, result.mesh, {"variance": result.variance} if result.variance is not None else None)
+            save_mesh(
+                tmp,
+                result.mesh,
+                {"variance": result.variance} if result.variance is not None else None,
+                fit=result.fit_record(),
+            )
             size = tmp.stat().st_size
-        made = {
-            "file": {"name": name, "size": size},
-            "reconstruct_s": time.perf_counter() - started,
-            "fit": fit_record(result),
-        }
+        made = {"file": {"name": name, "size": size}, "reconstruct_s": time.perf_counter() - started}
         store.write_json(f"{name}.json", made)
     return made
 
 
-def fit_record(result: Reconstruction) -> dict[str, Any]:
-    """What the model was fitted with: the hyperparameters (after hyper_mode 'auto' chose the noise), what
-    the selection learned (None where the values were fixed) and how many contacts the outlier test dropped."""
-    return {
-        "hyper": dataclasses.asdict(result.hyper),
-        "learned": result.noise.as_dict() if result.noise is not None else None,
-        "outliers": len(result.outliers),
-    }
-
-
 def score(task: ScoreTask, store: Store, session: dict, contacts: dict[str, dict]) -> dict[str, Any]:
     """Reconstruct (unless the mesh is in the store) and evaluate against the session's reference; the
-    scores record: `evaluate --json`'s object, what the model was fitted with, the stages' timings and the
-    detection counts."""
+    scores record: `evaluate --json`'s object, the stages' timings and the detection counts."""
     from hapticli.evaluation.evaluate import evaluate_meshes
     from hapticli.evaluation.reference import load_reference
-    from hapticli.io.meshes import load_mesh
+    from hapticli.io.meshes import load_mesh, read_fit
     from hapticli.study.options import evaluation_settings
 
     name = scores_name(task)
@@ -236,7 +222,7 @@ def score(task: ScoreTask, store: Store, session: dict, contacts: dict[str, dict
         result = evaluate_meshes(
             load_mesh(mesh_path), reference.mesh, settings, names=(mesh_name(task), session_name(task.contacts.session))
         )
-        evaluation = result.to_dict()
+        evaluation = result.to_dict() | {"fit": read_fit(mesh_path)}
         del evaluation["conventions"]  # the same text in every row: `hapticli evaluate --json` shows it
         counts = contacts[task.contacts.key]
         made = {
@@ -247,7 +233,6 @@ def score(task: ScoreTask, store: Store, session: dict, contacts: dict[str, dict
                 "reconstruct_s": mesh["reconstruct_s"],
                 "evaluate_s": time.perf_counter() - started,
             },
-            "fit": mesh["fit"],
             "detection": {k: counts[k] for k in ("rays", "make_events", "confirmed", "detected")},
             "session": {k: session[k] for k in ("session_s", "touched", "misses", "unreachable")},
         }

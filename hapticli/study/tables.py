@@ -1,6 +1,5 @@
-"""A study's rows (one per cell: labels, detection counts, timings, every metric of `evaluate --json`, the
-hyperparameters the model was fitted with), written as CSV and JSON lines, and its summary: mean +-
-standard deviation over seeds per group."""
+"""A study's rows (one per cell: labels, detection counts, timings, every field of `evaluate --json`),
+written as CSV and JSON lines, and its summary: mean +- standard deviation over seeds per group."""
 
 from __future__ import annotations
 
@@ -47,7 +46,6 @@ def study_rows(run: StudyRun) -> list[dict[str, Any]]:
         scores = run.scores[cell.id]
         row |= {"status": "ok", "error": ""}
         row |= scores["detection"] | scores["session"] | scores["timings"] | _flat(scores["evaluation"])
-        row |= _flat(scores["fit"], "fit.")
         rows.append(row)
     return rows
 
