@@ -38,12 +38,14 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import overload
+from typing import TYPE_CHECKING, overload
 
-import numpy as np
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2.metadata import dump_qos_v8
 from rosbags.typesys import Stores, get_typestore
+
+if TYPE_CHECKING:  # the CLI's --help imports this module, and numpy is not needed for it
+    import numpy as np
 
 STORE = Stores.ROS2_HUMBLE
 
