@@ -14,12 +14,12 @@ import numpy as np
 import trimesh
 
 from hapticli.errors import InputError
+from hapticli.io import ply
 
 log = logging.getLogger(__name__)
 
 MESH_SUFFIXES = (".stl", ".ply", ".obj", ".off", ".glb", ".gltf")
 FIT_COMMENT = "hapticli-fit"  # a PLY header comment: this word, then what the model was fitted with (JSON)
-MAX_HEADER = 1 << 16  # bytes of a PLY read for its header
 
 
 def load_mesh(path: str | os.PathLike[str]) -> trimesh.Trimesh:
@@ -42,21 +42,21 @@ def read_fit(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     if source.suffix.lower() != ".ply":
         return None
     try:
-        with source.open("rb") as f:
-            head = f.read(MAX_HEADER)
+        data = source.read_bytes()
     except OSError as exc:
         raise InputError(f"{source}: cannot read ({exc.strerror or exc})") from exc
-    for line in head.split(b"end_header", 1)[0].splitlines():
-        words = line.decode("ascii", "replace").split(maxsplit=2)
-        if len(words) == 3 and words[:2] == ["comment", FIT_COMMENT]:
-            try:
-                fit = json.loads(words[2])
-            except json.JSONDecodeError:
-                fit = None
-            if isinstance(fit, dict):
-                return fit
-            log.warning("%s: its %s comment is not a JSON object: ignored", source, FIT_COMMENT)
-            return None
+    for _, text in ply.parse_header(data, str(source)).comments:
+        word, _, value = text.partition(" ")
+        if word != FIT_COMMENT:
+            continue
+        try:
+            fit = json.loads(value)
+        except json.JSONDecodeError:
+            fit = None
+        if isinstance(fit, dict):
+            return fit
+        log.warning("%s: its %s comment is not a JSON object: ignored", source, FIT_COMMENT)
+        return None
     return None
 
 
