@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ from click.testing import CliRunner
 from hapticli.cli.main import cli
 from hapticli.errors import InputError
 from hapticli.io.mesh_writer import save_mesh
-from hapticli.io.meshes import load_mesh
+from hapticli.io.meshes import load_mesh, read_fit
 
 
 @pytest.mark.parametrize("suffix", [".stl", ".ply", ".obj", ".glb"])
@@ -40,31 +41,48 @@ def test_reconstruct_help_gives_formats_and_unit() -> None:
     assert ".obj or .glb" in text and "metres" in text
 
 
-def test_a_ply_keeps_what_the_model_was_fitted_with(tmp_path: Path) -> None:
-    from hapticli.io.meshes import read_fit
+FIT = {
+    "hyper": {"kernel": "thin-plate", "margin": 1.5, "length_scale": None, "value_noise": 0.0012, "normal_noise": 0.05},
+    "learned": None,
+    "outliers": 2,
+}
 
+
+def test_a_ply_keeps_what_the_model_was_fitted_with(tmp_path: Path) -> None:
     mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.04)
-    fit = {"hyper": {"margin": 1.5, "value_noise": 0.0012, "length_scale": None}, "learned": None, "outliers": 2}
     path = tmp_path / "m.ply"
-    save_mesh(path, mesh, {"variance": np.arange(len(mesh.vertices), dtype=float)}, fit=fit)
-    assert read_fit(path) == fit
+    save_mesh(path, mesh, {"variance": np.arange(len(mesh.vertices), dtype=float)}, fit=FIT)
+    assert read_fit(path) == FIT
     back = load_mesh(path)  # the comment leaves the surface and its properties as they were
     assert len(back.faces) == len(mesh.faces) and back.is_watertight
+    # evaluate reports it: in its table (here the mesh against itself) and in its JSON
+    table = CliRunner().invoke(cli, ["evaluate", str(path), str(path), "--samples", "500"])
+    assert table.exit_code == 0 and "value noise 0.0012 m, normal noise 0.05 (fixed); 2 outlying" in table.stdout
+    scores = CliRunner().invoke(cli, ["evaluate", str(path), str(path), "--samples", "500", "--json"])
+    assert json.loads(scores.stdout)["fit"] == FIT
     ply, format_line, rest = trimesh.exchange.ply.export_ply(mesh, encoding="ascii").decode().split("\n", 2)
-    path.write_text(f'{ply}\n{format_line}\ncomment made by hand\ncomment hapticli-fit {{"outliers": 0}}\n{rest}')
-    assert read_fit(path) == {"outliers": 0}  # an ASCII PLY, the comment among others
-    save_mesh(tmp_path / "m.stl", mesh, fit=fit)  # STL has no place for it: the mesh is written alone
+    path.write_text(f"{ply}\n{format_line}\ncomment made by hand\ncomment hapticli-fit {json.dumps(FIT)}\n{rest}")
+    assert read_fit(path) == FIT  # an ASCII PLY, the comment among others
+    save_mesh(tmp_path / "m.stl", mesh, fit=FIT)  # STL has no place for it: the mesh is written alone
     assert read_fit(tmp_path / "m.stl") is None and len(load_mesh(tmp_path / "m.stl").faces) == len(mesh.faces)
     save_mesh(path, mesh)
     assert read_fit(path) is None
 
 
-def test_a_broken_fit_comment_is_not_taken(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    from hapticli.io.meshes import read_fit
-
+@pytest.mark.parametrize(
+    "broken",
+    [
+        '{"outliers":2',  # cut short
+        '{"outliers":2}',  # keys missing
+        json.dumps(FIT | {"outliers": "2"}),
+        json.dumps(FIT | {"learned": [15]}),
+        json.dumps(FIT | {"hyper": FIT["hyper"] | {"value_noise": None}}),
+    ],
+)
+def test_a_broken_fit_comment_is_not_taken(tmp_path: Path, caplog: pytest.LogCaptureFixture, broken: str) -> None:
     path = tmp_path / "m.ply"
-    save_mesh(path, trimesh.creation.box(), fit={"outliers": 0})
+    save_mesh(path, trimesh.creation.box(), fit=FIT)
     data = path.read_bytes()
-    path.write_bytes(data.replace(b'{"outliers":0}', b'{"outliers":0', 1))
-    assert read_fit(path) is None and "not a JSON object" in caplog.text
+    path.write_bytes(data.replace(json.dumps(FIT, separators=(",", ":")).encode(), broken.encode(), 1))
+    assert read_fit(path) is None and "not what hapticli writes there" in caplog.text
     assert len(load_mesh(path).faces) == 12

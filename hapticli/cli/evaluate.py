@@ -163,10 +163,22 @@ def cmd(
     for warning in result.warnings:
         log.warning(warning)
     _write_figures(reconstruction, place_reference(ref.mesh, settings.reference_transform), result, plot, error_mesh)
+    fit = read_fit(mesh)
     if as_json:
-        click.echo(json.dumps(result.to_dict() | {"fit": read_fit(mesh)}, indent=2))
+        click.echo(json.dumps(result.to_dict() | {"fit": fit}, indent=2))
     else:
-        click.echo(format_table(result))
+        click.echo(format_table(result) + (f"\n{fit_text(fit)}" if fit is not None else ""))
+
+
+def fit_text(fit: dict) -> str:
+    """The table's line for what a hapticli PLY says its model was fitted with (io.meshes.read_fit's)."""
+    hyper, learned = fit["hyper"], fit["learned"]
+    how = f"learned from {learned['contacts']} contacts" if learned is not None else "fixed"
+    return (
+        f"fitted with:    {hyper['kernel']} kernel, margin {hyper['margin']:g}, value noise "
+        f"{hyper['value_noise']:.3g} m, normal noise {hyper['normal_noise']:.3g} ({how}); "
+        f"{fit['outliers']} outlying contact(s) dropped"
+    )
 
 
 def _session_defaults(

@@ -53,11 +53,25 @@ def read_fit(path: str | os.PathLike[str]) -> dict[str, Any] | None:
             fit = json.loads(value)
         except json.JSONDecodeError:
             fit = None
-        if isinstance(fit, dict):
+        if _is_fit(fit):
             return fit
-        log.warning("%s: its %s comment is not a JSON object: ignored", source, FIT_COMMENT)
+        log.warning("%s: its %s comment is not what hapticli writes there: ignored", source, FIT_COMMENT)
         return None
     return None
+
+
+def _is_fit(fit: Any) -> bool:
+    """Whether `fit` has Reconstruction.fit_record()'s shape (a hand-edited comment may not)."""
+    if not isinstance(fit, dict) or set(fit) != {"hyper", "learned", "outliers"}:
+        return False
+    hyper, learned = fit["hyper"], fit["learned"]
+    if not isinstance(hyper, dict) or not isinstance(hyper.get("kernel"), str):
+        return False
+    if not all(isinstance(hyper.get(k), int | float) for k in ("margin", "value_noise", "normal_noise")):
+        return False
+    if learned is not None and not (isinstance(learned, dict) and isinstance(learned.get("contacts"), int)):
+        return False
+    return isinstance(fit["outliers"], int)
 
 
 def mesh_from_bytes(data: bytes, file_type: str, name: str) -> trimesh.Trimesh:
