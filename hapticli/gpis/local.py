@@ -29,6 +29,7 @@ OVERLAP = 0.2  # each side of a leaf box grows by this fraction of the median le
 BACKGROUND_SIZE = 300
 BACKGROUND_WEIGHT = 1.0  # only used where no expert covers, so its size does not matter
 CHUNK_ROWS = 2048
+MAX_BUCKETS = 256  # along each axis, for in_boxes (a tiny median box must not make billions)
 
 
 def expert_boxes(points: np.ndarray, leaves: list[np.ndarray], overlap: float) -> tuple[np.ndarray, np.ndarray]:
@@ -46,21 +47,38 @@ def expert_boxes(points: np.ndarray, leaves: list[np.ndarray], overlap: float) -
 
 def in_box(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarray:
     """Indices of the (N, D) points inside the box."""
-    return np.flatnonzero(np.all(np.abs(points - centre) <= half, axis=1))
+    within = np.abs(points - centre) <= half
+    inside = within[:, 0].copy()
+    for axis in range(1, within.shape[1]):  # column by column: all(axis=1) over 3 columns took twice as long
+        inside &= within[:, axis]
+    return np.flatnonzero(inside)
 
 
 def in_boxes(points: np.ndarray, centres: np.ndarray, halves: np.ndarray) -> list[np.ndarray]:
-    """Indices (sorted) of the (N, D) points inside each of the (k, D) boxes. The points are sorted once
-    along their longest extent, so each box tests only the slice it spans there, not every point (testing
-    all of them was 3/4 of the local experts' evaluation at 10^4 contacts)."""
-    axis = int(np.argmax(np.ptp(points, axis=0))) if len(points) else 0
-    order = np.argsort(points[:, axis], kind="stable")
-    along = points[order, axis]
-    lo = np.searchsorted(along, centres[:, axis] - halves[:, axis], "left")
-    hi = np.searchsorted(along, centres[:, axis] + halves[:, axis], "right")
+    """Indices (sorted) of the (N, D) points inside each of the (k, D) boxes. The points are bucketed once
+    on a grid of about the median box's size, so each box tests only the points of the few buckets it
+    overlaps: testing every point was 3/4 of the local experts' evaluation at 10^4 contacts, and the slab
+    a box spans along one axis still held ~15x its points (a third of the evaluation's CPU time)."""
+    if not len(points):
+        return [np.empty(0, int) for _ in centres]
+    lo, extent = points.min(axis=0), np.ptp(points, axis=0)
+    cell = np.maximum(np.median(2.0 * halves, axis=0), extent / MAX_BUCKETS) + 1e-12
+    dims = (extent // cell).astype(int) + 1
+    key = np.ravel_multi_index(tuple(((points - lo) // cell).astype(int).T), dims)
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    # a hair wider than the box: |p - c| <= h and (p - lo) // cell round differently at a border
+    slack = 1e-9 * (float(extent.max()) + float(np.abs(points).max()))
+    first = np.clip((centres - halves - slack - lo) // cell, 0, dims - 1).astype(int)
+    last = np.clip((centres + halves + slack - lo) // cell, 0, dims - 1).astype(int)
     inside = []
-    for c, h, a, b in zip(centres, halves, lo, hi, strict=True):
-        near = np.sort(order[a:b])
+    for c, h, a, b in zip(centres, halves, first, last, strict=True):
+        # the box's buckets: every combination along the leading axes, a contiguous run of keys along the last
+        lead = np.meshgrid(*[np.arange(a[i], b[i] + 1) for i in range(len(dims) - 1)], indexing="ij")
+        lead = [axis.ravel() for axis in lead]
+        start = np.searchsorted(key, np.ravel_multi_index((*lead, np.full(len(lead[0]), a[-1])), dims), "left")
+        stop = np.searchsorted(key, np.ravel_multi_index((*lead, np.full(len(lead[0]), b[-1])), dims), "right")
+        near = np.sort(np.concatenate([order[i:j] for i, j in zip(start, stop, strict=True)]))
         inside.append(near[in_box(points[near], c, h)])
     return inside
 
