@@ -220,18 +220,32 @@ def loo_value_residuals(model: GPISModel, contacts: np.ndarray | None = None) ->
     b's rows. Only those blocks are formed, not K^-1: its other entries are never needed, and building it
     (dpotri, which holds the GIL) cost local experts more than their fit. Needs a fit with normals."""
     n, D = model.Xv.shape
-    inverse, info = scipy.linalg.lapack.dtrtri(model.factor, lower=1)
-    if info != 0:
-        raise NumericalError("the GPIS covariance cannot be inverted for the outlier test")
     b = np.arange(n) if contacts is None else np.asarray(contacts)
     index = np.column_stack([b, n + D * b[:, None] + np.arange(D)])  # (c, D + 1) rows of each contact
+    inverse, at = _inverse_columns(model.factor, index)
     step = max(1, CHUNK_ELEMENTS // ((D + 1) * len(inverse)))  # contacts whose columns fit in one chunk
     r = np.empty(len(b))
     for s in range(0, len(b), step):
-        columns = inverse[:, index[s : s + step]].transpose(1, 2, 0)  # (c, D + 1, (D + 1) n)
+        columns = inverse[:, at[s : s + step]].transpose(1, 2, 0)  # (c, D + 1, (D + 1) n)
         blocks = columns @ columns.transpose(0, 2, 1)  # (c, D + 1, D + 1)
         r[s : s + step] = np.linalg.solve(blocks, model.alpha[index[s : s + step]][:, :, None])[:, 0, 0]
     return -model.frame.value_scale * r
+
+
+def _inverse_columns(factor: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Columns of L^-1 (L: the lower Cholesky factor) at `index` (c, D + 1), and where they are in the array
+    returned: for at most half of its columns (a local expert's leaf) by a triangular solve for them alone
+    (0.53 against 0.77 ms at 320 rows), else L's whole inverse (at 2000 rows solving for every column took
+    2.4x as long as dtrtri)."""
+    if 2 * index.size <= len(factor):
+        rhs = np.zeros((len(factor), index.size), order="F")
+        rhs[index.ravel(), np.arange(index.size)] = 1.0
+        columns = scipy.linalg.blas.dtrsm(1.0, factor, rhs, lower=1, overwrite_b=1)
+        return columns, np.arange(index.size).reshape(index.shape)
+    inverse, info = scipy.linalg.lapack.dtrtri(factor, lower=1)
+    if info != 0:
+        raise NumericalError("the GPIS covariance cannot be inverted for the outlier test")
+    return inverse, index
 
 
 def _distances(x: np.ndarray, X: np.ndarray) -> np.ndarray:
