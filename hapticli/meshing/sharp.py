@@ -88,8 +88,8 @@ def planar_faces(points: np.ndarray, normals: np.ndarray, angle: float, tol: flo
     _, group = connected_components(coo_matrix((np.ones(link.sum()), (i[link], j[link])), shape=(n, n)))
     label = np.full(n, -1)
     normal, offset, hulls = [], [], []
-    for g in np.unique(group):
-        members = np.flatnonzero(group == g)
+    order = np.argsort(group, kind="stable")  # the groups in turn, each one's members in ascending order
+    for members in np.split(order, np.cumsum(np.bincount(group))[:-1]):
         if len(members) < MIN_FACE_CONTACTS:
             continue
         m = normals[members].sum(axis=0)
@@ -183,18 +183,21 @@ def _crease_faces(
     local = np.zeros((len(lab), 3, 3))
     for col in range(lab.shape[1]):
         f = lab[:, col]
-        fs = np.maximum(f, 0)
-        ok = (f >= 0) & (cand[:, 2] < 0) & (np.einsum("ij,ij->i", m, faces.normal[fs]) > FACING)
+        # the tests on the vertices with a free slot and a new face alone: a face already taken is at no
+        # crease angle from itself (most neighbours lie on the faces found first)
+        rows = np.flatnonzero((f >= 0) & (cand[:, 2] < 0) & (f != cand[:, 0]) & (f != cand[:, 1]))
+        fr, cr = f[rows], cand[rows]
+        ok = np.einsum("ij,ij->i", m[rows], faces.normal[fr]) > FACING
         for prev in range(3):
-            cos = np.einsum("ij,ij->i", faces.normal[fs], faces.normal[np.maximum(cand[:, prev], 0)])
-            ok &= (cand[:, prev] < 0) | (cos < np.cos(CREASE_ANGLE))
-        ok &= (cand[:, 0] < 0) | (_line_distance(faces, v, np.maximum(cand[:, 0], 0), fs) <= reach)
-        rows = np.flatnonzero(ok)  # the side test on these alone: it needs where the face was touched
+            cos = np.einsum("ij,ij->i", faces.normal[fr], faces.normal[np.maximum(cr[:, prev], 0)])
+            ok &= (cr[:, prev] < 0) | (cos < np.cos(CREASE_ANGLE))
+        ok &= (cr[:, 0] < 0) | (_line_distance(faces, v[rows], np.maximum(cr[:, 0], 0), fr) <= reach)
+        rows = rows[ok]  # the side test on these alone: it needs where the face was touched
         same = lab[rows] == f[rows, None]
         at = np.einsum("kl,klj->kj", same, near[rows]) / same.sum(axis=1)[:, None]
         for prev in range(3):
             p = np.maximum(cand[rows, prev], 0)
-            sides = faces.distance(at, p[:, None])[:, 0] * faces.distance(local[rows, prev], fs[rows, None])[:, 0]
+            sides = faces.distance(at, p[:, None])[:, 0] * faces.distance(local[rows, prev], f[rows, None])[:, 0]
             keep = (cand[rows, prev] < 0) | (sides > 0)
             rows, at = rows[keep], at[keep]
         slot = (cand[rows] >= 0).sum(axis=1)
