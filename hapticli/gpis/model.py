@@ -161,10 +161,10 @@ class GPISModel:
         """
         nv, D = len(self.Xv), self.dim
         a_v, a_g = self.alpha[:nv], self.alpha[nv:].reshape(-1, D)
-        r = _distances(x, self.Xv)
         if isinstance(self.kernel, ThinPlate) and self.Xg is self.Xv:
-            f = self._thin_plate_mean(x, r, a_v, a_g)
+            f = self._thin_plate_mean(x, _squared_distances(x, self.Xv), a_v, a_g)
         else:
+            r = _distances(x, self.Xv)
             f = self.kernel.phi(r) @ a_v
             if len(self.Xg):
                 if self.Xg is not self.Xv:
@@ -177,20 +177,22 @@ class GPISModel:
             f += self.prior.value(x)
         return f
 
-    def _thin_plate_mean(self, x: np.ndarray, r: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    def _thin_plate_mean(self, x: np.ndarray, r2: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """The same sum with phi = 2r^3 - 3Rr^2 + R^3 and psi1 = 6(r - R) expanded, so that only r and r^3
-        are formed per (node, contact) pair; every other term is a BLAS product or O(1) per node:
+        (r^2 r, in r2's memory) are formed per (node, contact) pair; every other term is a BLAS product or O(1)
+        per node:
 
             f = 2 (r^3 a) - 3R sum_j a_j r_j^2 + R^3 sum a - 6 [x . (r B) - r c] + 6R (x . sum B - sum c)
             sum_j a_j r_j^2 = |x|^2 sum a - 2 x . (X^T a) + sum_j a_j |x_j|^2
         """
         R, X = self.kernel.R, self.Xv
         c = np.einsum("ij,ij->i", X, b)
+        r = np.sqrt(r2)
         rb = r @ np.column_stack([b, c])  # (m, D + 1)
         xx = np.einsum("ij,ij->i", x, x)
         quad = xx * a.sum() - 2.0 * (x @ (X.T @ a)) + a @ np.einsum("ij,ij->i", X, X)
-        r *= r * r
-        f = 2.0 * (r @ a) - 3.0 * R * quad + R**3 * a.sum()
+        r2 *= r
+        f = 2.0 * (r2 @ a) - 3.0 * R * quad + R**3 * a.sum()
         f -= 6.0 * (np.einsum("ij,ij->i", x, rb[:, :-1]) - rb[:, -1])
         f += 6.0 * R * (x @ b.sum(axis=0) - c.sum())
         return f
@@ -248,9 +250,17 @@ def _inverse_columns(factor: np.ndarray, index: np.ndarray) -> tuple[np.ndarray,
     return inverse, index
 
 
+def _squared_distances(x: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """|x_i - X_j|^2 (m, n) by one BLAS product and two in-place sums (-2 X is exact), clipped at 0."""
+    r2 = x @ (-2.0 * X).T
+    r2 += np.einsum("ij,ij->i", x, x)[:, None]
+    r2 += np.einsum("ij,ij->i", X, X)[None, :]
+    return np.maximum(r2, 0.0, out=r2)
+
+
 def _distances(x: np.ndarray, X: np.ndarray) -> np.ndarray:
-    r2 = np.einsum("ij,ij->i", x, x)[:, None] + np.einsum("ij,ij->i", X, X)[None, :] - 2.0 * (x @ X.T)
-    return np.sqrt(np.maximum(r2, 0.0, out=r2), out=r2)
+    r2 = _squared_distances(x, X)
+    return np.sqrt(r2, out=r2)
 
 
 def parallel_rows(x: np.ndarray, fn: Callable[[np.ndarray], np.ndarray], width: int) -> np.ndarray:
