@@ -11,6 +11,7 @@ solves of a few thousand unknowns, and each query point sees only the few expert
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 from collections.abc import Callable
@@ -18,7 +19,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from hapticli.errors import InputError
 from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, loo_value_residuals, model_frame
@@ -127,6 +128,14 @@ def _median_cut(values: np.ndarray) -> int:
     return left
 
 
+@functools.cache
+def _native_pools() -> ThreadpoolController:
+    """The thread pools of the process's native libraries (BLAS, OpenMP), found once: each
+    threadpool_limits() scans every loaded library again (7 ms with scipy and trimesh loaded, six times in
+    a reconstruction of local experts)."""
+    return ThreadpoolController()
+
+
 def _smootherstep(t: np.ndarray) -> np.ndarray:
     t = np.clip(t, 0.0, 1.0)
     return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
@@ -195,7 +204,7 @@ class LocalGPIS:
                 add(self.experts[i], rows, *self._weights(i, xn[rows], grad))
 
         lock = threading.Lock()
-        with threadpool_limits(1):  # one BLAS thread per expert thread, and for the background (see fit_local)
+        with _native_pools().limit(limits=1):  # one BLAS thread per expert thread, and for the background
             with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
                 list(pool.map(expert, range(len(self.experts))))
             uncovered = np.flatnonzero(W == 0)  # far from every expert: the coarse global expert decides
@@ -241,7 +250,7 @@ def fit_local(
     # the BLAS limit must outlive the pool: changing OpenBLAS's threads under running workers corrupts its heap.
     # The background's small solve runs single-threaded too: right after the pool, OpenBLAS's own threads
     # took 0.2-0.6 s for what one thread does in 0.04 s
-    with threadpool_limits(1):
+    with _native_pools().limit(limits=1):
         with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
             experts = list(pool.map(fit_expert, range(len(leaves))))
         background = fit_in_frame(points[sub], normals[sub], frame, hyper, prior)
@@ -258,6 +267,6 @@ def local_loo_residuals(model: LocalGPIS) -> np.ndarray:
         own = np.searchsorted(model.members[k], model.leaves[k])  # leaf contacts within the expert's members
         r[model.leaves[k]] = loo_value_residuals(model.experts[k], own)
 
-    with threadpool_limits(1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+    with _native_pools().limit(limits=1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
         list(pool.map(expert, range(len(model.experts))))
     return r
