@@ -57,13 +57,14 @@ def in_box(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarr
 
 def in_boxes(points: np.ndarray, centres: np.ndarray, halves: np.ndarray) -> list[np.ndarray]:
     """Indices (sorted) of the (N, D) points inside each of the (k, D) boxes. The points are bucketed once
-    on a grid of about the median box's size, so each box tests only the points of the few buckets it
+    on a grid of half the median box's size, so each box tests only the points of the few buckets it
     overlaps: testing every point was 3/4 of the local experts' evaluation at 10^4 contacts, and the slab
-    a box spans along one axis still held ~15x its points (a third of the evaluation's CPU time)."""
+    a box spans along one axis still held ~15x its points (a third of the evaluation's CPU time). Buckets
+    of the median box's size cost a fifth more than half of it, a third or a quarter as much as half."""
     if not len(points):
         return [np.empty(0, int) for _ in centres]
     lo, extent = points.min(axis=0), np.ptp(points, axis=0)
-    cell = np.maximum(np.median(2.0 * halves, axis=0), extent / MAX_BUCKETS) + 1e-12
+    cell = np.maximum(np.median(halves, axis=0), extent / MAX_BUCKETS) + 1e-12
     dims = (extent // cell).astype(int) + 1
     key = np.ravel_multi_index(tuple(((points - lo) // cell).astype(int).T), dims)
     order = np.argsort(key, kind="stable")
