@@ -262,16 +262,21 @@ def _curved_partner(
     """Per vertex with mesh normal m (k, 3) near face f (k,) touched at `at` (k, 3), the nearest of its
     contacts nb (k, l) (labels lab, distances dist) on no face that faces it, turns from f by a crease
     angle and meets f at a crease: convex (it lies behind f's plane and f's contacts behind its tangent
-    plane) or concave (both in front). Returns the contact (-1: none) and whether the crease is convex."""
-    nbs = np.minimum(nb, len(points) - 1)
+    plane) or concave (both in front). Returns the contact (-1: none) and whether the crease is convex
+    (False where none)."""
+    curved = (lab < 0) & np.isfinite(dist)
+    rows = np.flatnonzero(curved.any(axis=1))  # the tests on vertices near a contact on no face alone
+    nbs, fr = np.minimum(nb[rows], len(points) - 1), f[rows]
     n = normals[nbs]
-    behind = np.einsum("klj,kj->kl", points[nbs], faces.normal[f]) - faces.offset[f, None]
-    before = np.einsum("klj,klj->kl", n, at[:, None] - points[nbs])
-    ok = (lab < 0) & np.isfinite(dist) & (np.einsum("klj,kj->kl", n, m) > FACING)
-    ok &= (np.einsum("klj,kj->kl", n, faces.normal[f]) < np.cos(CREASE_ANGLE)) & (behind * before > 0)
-    first = ok.argmax(axis=1)
-    rows = np.arange(len(m))
-    return np.where(ok[rows, first], nbs[rows, first], -1), behind[rows, first] < 0
+    behind = np.einsum("klj,kj->kl", points[nbs], faces.normal[fr]) - faces.offset[fr, None]
+    before = np.einsum("klj,klj->kl", n, at[rows, None] - points[nbs])
+    ok = curved[rows] & (np.einsum("klj,kj->kl", n, m[rows]) > FACING)
+    ok &= (np.einsum("klj,kj->kl", n, faces.normal[fr]) < np.cos(CREASE_ANGLE)) & (behind * before > 0)
+    first, each = ok.argmax(axis=1), np.arange(len(rows))
+    partner, convex = np.full(len(m), -1), np.zeros(len(m), bool)
+    partner[rows] = np.where(ok[each, first], nbs[each, first], -1)
+    convex[rows] = behind[each, first] < 0
+    return partner, convex
 
 
 def _curved_crease_steps(
