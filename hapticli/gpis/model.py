@@ -236,10 +236,10 @@ def loo_value_residuals(model: GPISModel, contacts: np.ndarray | None = None) ->
 
 def _inverse_columns(factor: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Columns of L^-1 (L: the lower Cholesky factor) at `index` (c, D + 1), and where they are in the array
-    returned: for at most half of its columns (a local expert's leaf) by a triangular solve for them alone
-    (0.53 against 0.77 ms at 320 rows), else L's whole inverse (at 2000 rows solving for every column took
-    2.4x as long as dtrtri)."""
-    if 2 * index.size <= len(factor):
+    returned: for at most 2/3 of its columns (a local expert's leaf, about half of its contacts) by a
+    triangular solve for them alone, else L's whole inverse. At 320 rows the solve for 1/2 of the columns
+    took 0.53 ms, for 3/4 0.75, dtrtri 0.77; at 2000 rows the solve for all of them 2.4x dtrtri."""
+    if 3 * index.size <= 2 * len(factor):
         rhs = np.zeros((len(factor), index.size), order="F")
         rhs[index.ravel(), np.arange(index.size)] = 1.0
         columns = scipy.linalg.blas.dtrsm(1.0, factor, rhs, lower=1, overwrite_b=1)
