@@ -100,6 +100,40 @@ def test_points_in_boxes_are_those_of_the_plain_test_borders_included():
         np.testing.assert_array_equal(got, local.in_box(points, c, h))
 
 
+def test_points_in_boxes_where_buckets_and_borders_round_differently():
+    """Fractional coordinates, points placed on box borders as c +- h rounds them, a flat point set (one axis
+    of zero extent), boxes reaching past the points and boxes of very different sizes: every set must be the
+    plain test's."""
+    rng = np.random.default_rng(5)
+    centres = rng.uniform(-0.3, 1.3, size=(60, 3))
+    halves = np.where(rng.random((60, 1)) < 0.2, 0.4, 0.02) * rng.uniform(0.5, 1.5, size=(60, 3))
+    on_border = centres + halves * rng.choice([-1.0, 1.0], size=(60, 3))
+    points = np.vstack([rng.uniform(0.0, 1.0, size=(4000, 3)), on_border, np.repeat(centres, 3, axis=0)])
+    flat = points.copy()
+    flat[:, 2] = 0.5
+    for cloud in (points, flat):
+        got = local.in_boxes(cloud, centres, halves)
+        want = [local.in_box(cloud, c, h) for c, h in zip(centres, halves, strict=True)]
+        assert sum(map(len, want)) > len(centres)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g, w)
+
+
+def test_the_outlier_test_of_a_leaf_equals_that_of_all_its_experts_contacts():
+    """A local expert's leaf of at most 2/3 of its contacts takes its columns of L^-1 from a triangular solve,
+    all contacts from the inverse: the two must give the same residuals."""
+    _, p, n = _bottle(1500)
+    experts = fit_local(p, n, Hyper())
+    solved = 0
+    for expert, leaf, members in zip(experts.experts, experts.leaves, experts.members, strict=True):
+        own = np.searchsorted(members, leaf)
+        solved += 3 * len(own) <= 2 * len(expert.Xv)
+        np.testing.assert_allclose(
+            model.loo_value_residuals(expert, own), model.loo_value_residuals(expert)[own], rtol=1e-9, atol=1e-12
+        )
+    assert solved >= 2
+
+
 def test_leaves_split_coincident_points():
     p = np.zeros((300, 3))
     p[:, 0] = np.repeat([0.0, 1.0], 150)  # two clusters of identical points
