@@ -60,8 +60,8 @@ def in_boxes(points: np.ndarray, centres: np.ndarray, halves: np.ndarray) -> lis
     on a grid of half the median box's size, so each box tests only the points of the few buckets it
     overlaps: testing every point was 3/4 of the local experts' evaluation at 10^4 contacts, and the slab
     a box spans along one axis still held ~15x its points (a third of the evaluation's CPU time). Buckets
-    of the median box's size cost a fifth more than half of it, a third or a quarter as much as half."""
-    if not len(points):
+    as large as the median box took a fifth longer, a third or a quarter of its size as long as half."""
+    if not len(points) or not len(centres):
         return [np.empty(0, int) for _ in centres]
     lo, extent = points.min(axis=0), np.ptp(points, axis=0)
     cell = np.maximum(np.median(halves, axis=0), extent / MAX_BUCKETS) + 1e-12
