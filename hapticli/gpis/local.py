@@ -11,6 +11,7 @@ solves of a few thousand unknowns, and each query point sees only the few expert
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 from collections.abc import Callable
@@ -18,7 +19,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from hapticli.errors import InputError
 from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, loo_value_residuals, model_frame
@@ -29,6 +30,7 @@ OVERLAP = 0.2  # each side of a leaf box grows by this fraction of the median le
 BACKGROUND_SIZE = 300
 BACKGROUND_WEIGHT = 1.0  # only used where no expert covers, so its size does not matter
 CHUNK_ROWS = 2048
+MAX_BUCKETS = 256  # along each axis, for in_boxes (a tiny median box must not make billions)
 
 
 def expert_boxes(points: np.ndarray, leaves: list[np.ndarray], overlap: float) -> tuple[np.ndarray, np.ndarray]:
@@ -46,21 +48,39 @@ def expert_boxes(points: np.ndarray, leaves: list[np.ndarray], overlap: float) -
 
 def in_box(points: np.ndarray, centre: np.ndarray, half: np.ndarray) -> np.ndarray:
     """Indices of the (N, D) points inside the box."""
-    return np.flatnonzero(np.all(np.abs(points - centre) <= half, axis=1))
+    within = np.abs(points - centre) <= half
+    inside = within[:, 0].copy()
+    for axis in range(1, within.shape[1]):  # column by column: all(axis=1) over 3 columns took twice as long
+        inside &= within[:, axis]
+    return np.flatnonzero(inside)
 
 
 def in_boxes(points: np.ndarray, centres: np.ndarray, halves: np.ndarray) -> list[np.ndarray]:
-    """Indices (sorted) of the (N, D) points inside each of the (k, D) boxes. The points are sorted once
-    along their longest extent, so each box tests only the slice it spans there, not every point (testing
-    all of them was 3/4 of the local experts' evaluation at 10^4 contacts)."""
-    axis = int(np.argmax(np.ptp(points, axis=0))) if len(points) else 0
-    order = np.argsort(points[:, axis], kind="stable")
-    along = points[order, axis]
-    lo = np.searchsorted(along, centres[:, axis] - halves[:, axis], "left")
-    hi = np.searchsorted(along, centres[:, axis] + halves[:, axis], "right")
+    """Indices (sorted) of the (N, D) points inside each of the (k, D) boxes. The points are bucketed once
+    on a grid of half the median box's size, so each box tests only the points of the few buckets it
+    overlaps: testing every point was 3/4 of the local experts' evaluation at 10^4 contacts, and the slab
+    a box spans along one axis still held ~15x its points (a third of the evaluation's CPU time). Buckets
+    as large as the median box took a fifth longer, a third or a quarter of its size as long as half."""
+    if not len(points) or not len(centres):
+        return [np.empty(0, int) for _ in centres]
+    lo, extent = points.min(axis=0), np.ptp(points, axis=0)
+    cell = np.maximum(np.median(halves, axis=0), extent / MAX_BUCKETS) + 1e-12
+    dims = (extent // cell).astype(int) + 1
+    key = np.ravel_multi_index(tuple(((points - lo) // cell).astype(int).T), dims)
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    # a hair wider than the box: |p - c| <= h and (p - lo) // cell round differently at a border
+    slack = 1e-9 * (float(extent.max()) + float(np.abs(points).max()))
+    first = np.clip((centres - halves - slack - lo) // cell, 0, dims - 1).astype(int)
+    last = np.clip((centres + halves + slack - lo) // cell, 0, dims - 1).astype(int)
     inside = []
-    for c, h, a, b in zip(centres, halves, lo, hi, strict=True):
-        near = np.sort(order[a:b])
+    for c, h, a, b in zip(centres, halves, first, last, strict=True):
+        # the box's buckets: every combination along the leading axes, a contiguous run of keys along the last
+        lead = np.meshgrid(*[np.arange(a[i], b[i] + 1) for i in range(len(dims) - 1)], indexing="ij")
+        lead = [axis.ravel() for axis in lead]
+        start = np.searchsorted(key, np.ravel_multi_index((*lead, np.full(len(lead[0]), a[-1])), dims), "left")
+        stop = np.searchsorted(key, np.ravel_multi_index((*lead, np.full(len(lead[0]), b[-1])), dims), "right")
+        near = np.sort(np.concatenate([order[i:j] for i, j in zip(start, stop, strict=True)]))
         inside.append(near[in_box(points[near], c, h)])
     return inside
 
@@ -107,6 +127,14 @@ def _median_cut(values: np.ndarray) -> int:
     if left == 0 or (right < len(values) and right - half < half - left):
         return right
     return left
+
+
+@functools.cache
+def _native_pools() -> ThreadpoolController:
+    """The thread pools of the process's native libraries (BLAS, OpenMP), found once: each
+    threadpool_limits() scans every loaded library again (7 ms with scipy and trimesh loaded, six times in
+    a reconstruction of local experts)."""
+    return ThreadpoolController()
 
 
 def _smootherstep(t: np.ndarray) -> np.ndarray:
@@ -177,7 +205,7 @@ class LocalGPIS:
                 add(self.experts[i], rows, *self._weights(i, xn[rows], grad))
 
         lock = threading.Lock()
-        with threadpool_limits(1):  # one BLAS thread per expert thread, and for the background (see fit_local)
+        with _native_pools().limit(limits=1):  # one BLAS thread per expert thread, and for the background
             with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
                 list(pool.map(expert, range(len(self.experts))))
             uncovered = np.flatnonzero(W == 0)  # far from every expert: the coarse global expert decides
@@ -223,7 +251,7 @@ def fit_local(
     # the BLAS limit must outlive the pool: changing OpenBLAS's threads under running workers corrupts its heap.
     # The background's small solve runs single-threaded too: right after the pool, OpenBLAS's own threads
     # took 0.2-0.6 s for what one thread does in 0.04 s
-    with threadpool_limits(1):
+    with _native_pools().limit(limits=1):
         with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
             experts = list(pool.map(fit_expert, range(len(leaves))))
         background = fit_in_frame(points[sub], normals[sub], frame, hyper, prior)
@@ -240,6 +268,6 @@ def local_loo_residuals(model: LocalGPIS) -> np.ndarray:
         own = np.searchsorted(model.members[k], model.leaves[k])  # leaf contacts within the expert's members
         r[model.leaves[k]] = loo_value_residuals(model.experts[k], own)
 
-    with threadpool_limits(1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+    with _native_pools().limit(limits=1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
         list(pool.map(expert, range(len(model.experts))))
     return r

@@ -67,8 +67,8 @@ def _extreme_points(points: np.ndarray) -> np.ndarray:
         directions = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
     ends = []
     for chunk in np.array_split(directions, max(1, k * len(points) // CHUNK_ELEMENTS)):
-        along = points @ chunk.T
-        ends += [along.argmax(axis=0), along.argmin(axis=0)]
+        along = chunk @ points.T  # (directions, N): argmax along rows, 3x faster than down (N, directions)
+        ends += [along.argmax(axis=1), along.argmin(axis=1)]
     return points[np.unique(np.concatenate(ends))]
 
 
@@ -161,10 +161,10 @@ class GPISModel:
         """
         nv, D = len(self.Xv), self.dim
         a_v, a_g = self.alpha[:nv], self.alpha[nv:].reshape(-1, D)
-        r = _distances(x, self.Xv)
         if isinstance(self.kernel, ThinPlate) and self.Xg is self.Xv:
-            f = self._thin_plate_mean(x, r, a_v, a_g)
+            f = self._thin_plate_mean(x, _squared_distances(x, self.Xv), a_v, a_g)
         else:
+            r = _distances(x, self.Xv)
             f = self.kernel.phi(r) @ a_v
             if len(self.Xg):
                 if self.Xg is not self.Xv:
@@ -177,20 +177,22 @@ class GPISModel:
             f += self.prior.value(x)
         return f
 
-    def _thin_plate_mean(self, x: np.ndarray, r: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    def _thin_plate_mean(self, x: np.ndarray, r2: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """The same sum with phi = 2r^3 - 3Rr^2 + R^3 and psi1 = 6(r - R) expanded, so that only r and r^3
-        are formed per (node, contact) pair; every other term is a BLAS product or O(1) per node:
+        (r^2 r, in r2's memory) are formed per (node, contact) pair; every other term is a BLAS product or O(1)
+        per node:
 
             f = 2 (r^3 a) - 3R sum_j a_j r_j^2 + R^3 sum a - 6 [x . (r B) - r c] + 6R (x . sum B - sum c)
             sum_j a_j r_j^2 = |x|^2 sum a - 2 x . (X^T a) + sum_j a_j |x_j|^2
         """
         R, X = self.kernel.R, self.Xv
         c = np.einsum("ij,ij->i", X, b)
+        r = np.sqrt(r2)
         rb = r @ np.column_stack([b, c])  # (m, D + 1)
         xx = np.einsum("ij,ij->i", x, x)
         quad = xx * a.sum() - 2.0 * (x @ (X.T @ a)) + a @ np.einsum("ij,ij->i", X, X)
-        r *= r * r
-        f = 2.0 * (r @ a) - 3.0 * R * quad + R**3 * a.sum()
+        r2 *= r
+        f = 2.0 * (r2 @ a) - 3.0 * R * quad + R**3 * a.sum()
         f -= 6.0 * (np.einsum("ij,ij->i", x, rb[:, :-1]) - rb[:, -1])
         f += 6.0 * R * (x @ b.sum(axis=0) - c.sum())
         return f
@@ -220,23 +222,45 @@ def loo_value_residuals(model: GPISModel, contacts: np.ndarray | None = None) ->
     b's rows. Only those blocks are formed, not K^-1: its other entries are never needed, and building it
     (dpotri, which holds the GIL) cost local experts more than their fit. Needs a fit with normals."""
     n, D = model.Xv.shape
-    inverse, info = scipy.linalg.lapack.dtrtri(model.factor, lower=1)
-    if info != 0:
-        raise NumericalError("the GPIS covariance cannot be inverted for the outlier test")
     b = np.arange(n) if contacts is None else np.asarray(contacts)
     index = np.column_stack([b, n + D * b[:, None] + np.arange(D)])  # (c, D + 1) rows of each contact
+    inverse, at = _inverse_columns(model.factor, index)
     step = max(1, CHUNK_ELEMENTS // ((D + 1) * len(inverse)))  # contacts whose columns fit in one chunk
     r = np.empty(len(b))
     for s in range(0, len(b), step):
-        columns = inverse[:, index[s : s + step]].transpose(1, 2, 0)  # (c, D + 1, (D + 1) n)
+        columns = inverse[:, at[s : s + step]].transpose(1, 2, 0)  # (c, D + 1, (D + 1) n)
         blocks = columns @ columns.transpose(0, 2, 1)  # (c, D + 1, D + 1)
         r[s : s + step] = np.linalg.solve(blocks, model.alpha[index[s : s + step]][:, :, None])[:, 0, 0]
     return -model.frame.value_scale * r
 
 
+def _inverse_columns(factor: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Columns of L^-1 (L: the lower Cholesky factor) at `index` (c, D + 1), and where they are in the array
+    returned: for at most 2/3 of its columns (a local expert's leaf, about half of its contacts) by a
+    triangular solve for them alone, else L's whole inverse. At 320 rows the solve for 1/2 of the columns
+    took 0.53 ms, for 3/4 0.75, dtrtri 0.77; at 2000 rows the solve for all of them 2.4x dtrtri."""
+    if 3 * index.size <= 2 * len(factor):
+        rhs = np.zeros((len(factor), index.size), order="F")
+        rhs[index.ravel(), np.arange(index.size)] = 1.0
+        columns = scipy.linalg.blas.dtrsm(1.0, factor, rhs, lower=1, overwrite_b=1)
+        return columns, np.arange(index.size).reshape(index.shape)
+    inverse, info = scipy.linalg.lapack.dtrtri(factor, lower=1)
+    if info != 0:
+        raise NumericalError("the GPIS covariance cannot be inverted for the outlier test")
+    return inverse, index
+
+
+def _squared_distances(x: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """|x_i - X_j|^2 (m, n) by one BLAS product and two in-place sums (-2 X is exact), clipped at 0."""
+    r2 = x @ (-2.0 * X).T
+    r2 += np.einsum("ij,ij->i", x, x)[:, None]
+    r2 += np.einsum("ij,ij->i", X, X)[None, :]
+    return np.maximum(r2, 0.0, out=r2)
+
+
 def _distances(x: np.ndarray, X: np.ndarray) -> np.ndarray:
-    r2 = np.einsum("ij,ij->i", x, x)[:, None] + np.einsum("ij,ij->i", X, X)[None, :] - 2.0 * (x @ X.T)
-    return np.sqrt(np.maximum(r2, 0.0, out=r2), out=r2)
+    r2 = _squared_distances(x, X)
+    return np.sqrt(r2, out=r2)
 
 
 def parallel_rows(x: np.ndarray, fn: Callable[[np.ndarray], np.ndarray], width: int) -> np.ndarray:
