@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import signal
 import threading
 import time
@@ -162,15 +163,19 @@ def test_a_killed_worker_loses_only_its_cells_and_the_rerun_finishes_them(tiny, 
             for worker, keys in client.processing().items():
                 if any(k.startswith("record-") for k in keys):
                     os.kill(pids[worker], signal.SIGKILL)
-                    lost = {k.split("-")[1] for k in keys}  # session keys (record, detect) and score keys
+                    killed, lost = worker, {k.split("-")[1] for k in keys}  # session keys (record, detect), score keys
                     break
             time.sleep(0.2)
         thread.join()
     first = result["run"]
-    assert first.errors  # the recording it was running is lost...
-    for cell in first.cells:  # ...and only the cells of what it was running
-        if cell.id in first.errors:
-            assert cell.score.contacts.session.key in lost or cell.score.key in lost, cell.id
+    failed = [cell for cell in first.cells if cell.id in first.errors]
+    # the recording it was running is lost...
+    assert any(cell.score.contacts.session.key in lost or cell.score.key in lost for cell in failed)
+    for cell in failed:  # ...and only the cells of what it was running: the scheduler names that task and worker
+        # (the snapshot of its tasks may miss one it was given between the snapshot and the kill's detection)
+        error = first.errors[cell.id]
+        task = re.search(r"Attempted to run task '\w+-(\w+)'", error)
+        assert task and task.group(1) in (cell.score.contacts.session.key, cell.score.key) and killed in error, error
     assert len(first.scores) + len(first.errors) == 8
     with _cluster() as cluster:
         second = run_study(study, store, cluster.scheduler_address, report=lambda _: None)
