@@ -17,7 +17,7 @@ import trimesh
 
 from hapticli.errors import InputError
 from hapticli.gpis.hyper import Hyper, check_choice
-from hapticli.gpis.local import LocalGPIS, fit_local, local_loo_residuals
+from hapticli.gpis.local import LocalGPIS, fit_local
 from hapticli.gpis.model import GPISModel, dense_bytes, fit, loo_value_residuals
 from hapticli.gpis.select import NoiseSelection, with_selected_noise
 from hapticli.memory import GIB, MEMORY_SHARE, memory_limit
@@ -118,14 +118,16 @@ def fit_model(
     opts: ReconstructOptions,
     interior: np.ndarray | None,
     hyper: Hyper | None = None,
+    residuals: bool = False,
 ) -> GPISModel | LocalGPIS:
-    """The GPIS of the contacts, dense or local experts (`hyper`: instead of opts.hyper)."""
+    """The GPIS of the contacts, dense or local experts (`hyper`: instead of opts.hyper; `residuals`: local
+    experts also compute the outlier test's residuals, and keep their factors only for opts.variance)."""
     hyper = opts.hyper if hyper is None else hyper
     method = choose_method(len(points), points.shape[1], opts.normals, opts.method)
     check_memory(points, opts, method)
     log.info("GPIS method: %s (%d contacts)", method, len(points))
     if method == "local":
-        return fit_local(points, normals if opts.normals else None, hyper)
+        return fit_local(points, normals if opts.normals else None, hyper, residuals=residuals, variance=opts.variance)
     return fit(points, normals if opts.normals else None, interior=interior, **vars(hyper))
 
 
@@ -139,11 +141,11 @@ def fit_robust(
     normals of at least OUTLIER_MIN_CONTACTS only (where the rest can speak for a contact), at most
     OUTLIER_SHARE of them; local experts judge the contacts of their own leaf. Returns the model and the
     dropped contacts' indices."""
-    model = fit_model(points, normals, opts, interior, hyper)
-    if not (opts.normals and len(points) >= OUTLIER_MIN_CONTACTS):
+    test = opts.normals and len(points) >= OUTLIER_MIN_CONTACTS
+    model = fit_model(points, normals, opts, interior, hyper, residuals=test)
+    if not test:
         return model, np.empty(0, int)
-    local = isinstance(model, LocalGPIS)
-    r = np.abs(local_loo_residuals(model) if local else loo_value_residuals(model))
+    r = np.abs(model.residuals if isinstance(model, LocalGPIS) else loo_value_residuals(model))
     spread = 1.4826 * float(np.median(r))
     size = model.frame.scale  # the contacts' diameter (model_frame)
     limit = max(OUTLIER_SIGMAS * spread, OUTLIER_FLOOR * size + 3.0 * hyper.value_noise)

@@ -134,6 +134,26 @@ def test_the_outlier_test_of_a_leaf_equals_that_of_all_its_experts_contacts():
     assert solved >= 2
 
 
+def test_residuals_of_the_fit_are_each_leafs_outlier_test_and_released_factors_keep_the_mean():
+    """fit_local(residuals=True) computes each contact's leave-one-out residual in the fit, from its leaf's
+    expert; variance=False then releases the factors: the same mean, and the variance is refused."""
+    _, p, n = _bottle(1500)
+    kept = fit_local(p, n, Hyper())
+    released = fit_local(p, n, Hyper(), residuals=True, variance=False)
+    want = np.zeros(len(p))
+    for expert, leaf, members in zip(kept.experts, kept.leaves, kept.members, strict=True):
+        want[leaf] = model.loo_value_residuals(expert, np.searchsorted(members, leaf))
+    assert np.abs(want).min() > 0
+    np.testing.assert_array_equal(released.residuals, want)
+    assert kept.residuals is None and all(e.factor.size == 0 for e in released.experts)
+    x = p[:200] + 0.003 * np.random.default_rng(3).normal(size=(200, 3))
+    for got, want in zip(released(x, grad=True), kept(x, grad=True), strict=True):  # threads add in any order
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
+    assert kept(x, var=True)[1].max() > 0
+    with pytest.raises(InputError, match="without their variance"):
+        released(x, var=True)
+
+
 def test_leaves_split_coincident_points():
     p = np.zeros((300, 3))
     p[:, 0] = np.repeat([0.0, 1.0], 150)  # two clusters of identical points

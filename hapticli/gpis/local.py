@@ -11,6 +11,7 @@ solves of a few thousand unknowns, and each query point sees only the few expert
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import threading
@@ -158,6 +159,8 @@ class LocalGPIS:
     frame: Frame
     leaves: list[np.ndarray]  # contact indices of each expert's leaf
     members: list[np.ndarray]  # contact indices each expert was fitted to (its box: the leaf and around)
+    residuals: np.ndarray | None = None  # (N,) leave-one-out residuals (fit_local(residuals=True))
+    variance: bool = True  # False: the experts' factors were released, no variance
 
     @property
     def dim(self) -> int:
@@ -177,6 +180,8 @@ class LocalGPIS:
         x = np.atleast_2d(np.asarray(x, dtype=float))
         if x.shape[1] != self.dim:
             raise InputError(f"query points have {x.shape[1]} coordinates, the model {self.dim}")
+        if var and not self.variance:
+            raise InputError("these local experts were fitted without their variance (fit_local(variance=True))")
         xn = self.frame.to_model(x)
         m, D = x.shape
         W, F = np.zeros(m), np.zeros(m)  # sums of w and of w f (f normalised)
@@ -231,8 +236,17 @@ def fit_local(
     leaf_size: int = LEAF_SIZE,
     overlap: float = OVERLAP,
     seed: int = 0,
+    residuals: bool = False,
+    variance: bool = True,
 ) -> LocalGPIS:
-    """Fit local experts to oriented contacts (the method for large N; normals are required)."""
+    """Fit local experts to oriented contacts (the method for large N; normals are required).
+
+    residuals: also each contact's leave-one-out residual (input units), from the expert of its leaf (the
+    leaves partition the contacts): how far the other contacts of that expert's box put the surface from it.
+    Each expert's is computed right after its fit, while its factor is in the cache. variance=False releases
+    each factor after that (the mean needs none): at 10^4 contacts 256 factors of 0.8 MB, all held, were
+    first touched page by page (50,000 page faults, 0.1 s of system time), where a released one's memory is
+    reused by the next expert."""
     if normals is None:
         raise InputError("the local method needs normals (the positions-only baseline is a global fit)")
     hyper.check()
@@ -242,9 +256,13 @@ def fit_local(
     centres, halves = expert_boxes(xn, leaves, overlap)
 
     members = in_boxes(xn, centres, halves)
+    loo = np.zeros(len(points)) if residuals else None
 
     def fit_expert(k: int) -> GPISModel:
-        return fit_in_frame(points[members[k]], normals[members[k]], frame, hyper, prior)
+        model = fit_in_frame(points[members[k]], normals[members[k]], frame, hyper, prior)
+        if loo is not None:  # the leaves are disjoint: each thread writes its own entries
+            loo[leaves[k]] = loo_value_residuals(model, np.searchsorted(members[k], leaves[k]))
+        return model if variance else dataclasses.replace(model, factor=np.empty((0, 0)))
 
     rng = np.random.default_rng(seed)
     sub = rng.choice(len(points), size=min(BACKGROUND_SIZE, len(points)), replace=False)
@@ -255,19 +273,4 @@ def fit_local(
         with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
             experts = list(pool.map(fit_expert, range(len(leaves))))
         background = fit_in_frame(points[sub], normals[sub], frame, hyper, prior)
-    return LocalGPIS(experts, centres, halves, background, frame, leaves, members)
-
-
-def local_loo_residuals(model: LocalGPIS) -> np.ndarray:
-    """Leave-one-out residual (input units) of each contact, from the expert of its leaf (the leaves
-    partition the contacts): how far the other contacts of that expert's box put the surface from it
-    (loo_value_residuals per expert)."""
-    r = np.zeros(sum(len(leaf) for leaf in model.leaves))
-
-    def expert(k: int) -> None:
-        own = np.searchsorted(model.members[k], model.leaves[k])  # leaf contacts within the expert's members
-        r[model.leaves[k]] = loo_value_residuals(model.experts[k], own)
-
-    with _native_pools().limit(limits=1), ThreadPoolExecutor(os.cpu_count() or 1) as pool:
-        list(pool.map(expert, range(len(model.experts))))
-    return r
+    return LocalGPIS(experts, centres, halves, background, frame, leaves, members, loo, variance)
