@@ -228,26 +228,38 @@ def loo_value_residuals(model: GPISModel, contacts: np.ndarray | None = None) ->
     step = max(1, CHUNK_ELEMENTS // ((D + 1) * len(inverse)))  # contacts whose columns fit in one chunk
     r = np.empty(len(b))
     for s in range(0, len(b), step):
-        columns = inverse[:, at[s : s + step]].transpose(1, 2, 0)  # (c, D + 1, (D + 1) n)
+        columns = inverse[:, at[s : s + step]].transpose(1, 2, 0)  # (c, D + 1, rows)
         blocks = columns @ columns.transpose(0, 2, 1)  # (c, D + 1, D + 1)
         r[s : s + step] = np.linalg.solve(blocks, model.alpha[index[s : s + step]][:, :, None])[:, 0, 0]
     return -model.frame.value_scale * r
 
 
 def _inverse_columns(factor: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Columns of L^-1 (L: the lower Cholesky factor) at `index` (c, D + 1), and where they are in the array
-    returned: for at most 2/3 of its columns (a local expert's leaf, about half of its contacts) by a
-    triangular solve for them alone, else L's whole inverse. At 320 rows the solve for 1/2 of the columns
-    took 0.53 ms, for 3/4 0.75, dtrtri 0.77; at 2000 rows the solve for all of them 2.4x dtrtri."""
-    if 3 * index.size <= 2 * len(factor):
-        rhs = np.zeros((len(factor), index.size), order="F")
-        rhs[index.ravel(), np.arange(index.size)] = 1.0
-        columns = scipy.linalg.blas.dtrsm(1.0, factor, rhs, lower=1, overwrite_b=1)
-        return columns, np.arange(index.size).reshape(index.shape)
-    inverse, info = scipy.linalg.lapack.dtrtri(factor, lower=1)
-    if info != 0:
-        raise NumericalError("the GPIS covariance cannot be inverted for the outlier test")
-    return inverse, index
+    """Columns of L^-1 (L: the lower Cholesky factor) at `index` (c, D + 1), from the first row where any
+    of them can be non-zero (L^-1 is lower triangular; the outlier test sums over rows), and where they are
+    in the array returned. For at most 2/3 of its columns (a local expert's leaf, about half of its
+    contacts) by triangular solves on the trailing blocks where they start, one for the contacts' value
+    rows and one for their gradient rows: a local expert's leaf contacts come last, so its gradient
+    columns need only the last 3/8 of L and its value columns the last 7/8 (a third of the flops of solving
+    with all of L). Else L's whole inverse. At 320 rows the full solve for 1/2 of the columns took 0.53 ms,
+    for 3/4 0.75, dtrtri 0.77; at 2000 rows the solve for all of them 2.4x dtrtri."""
+    if 3 * index.size > 2 * len(factor):
+        inverse, info = scipy.linalg.lapack.dtrtri(factor, lower=1)
+        if info != 0:
+            raise NumericalError("the GPIS covariance cannot be inverted for the outlier test")
+        return inverse, index
+    top = int(index.min())
+    columns = np.zeros((len(factor) - top, index.size), order="F")
+    at = np.arange(index.size).reshape(index.shape, order="F")  # value columns first, then gradients
+    for part in (slice(0, 1), slice(1, None)):
+        rows = index[:, part].ravel(order="F")
+        start = int(rows.min())
+        rhs = np.zeros((len(factor) - start, len(rows)), order="F")
+        rhs[rows - start, np.arange(len(rows))] = 1.0
+        block = np.asfortranarray(factor[start:, start:])
+        at_part = at[:, part].ravel(order="F")
+        columns[start - top :, at_part] = scipy.linalg.blas.dtrsm(1.0, block, rhs, lower=1, overwrite_b=1)
+    return columns, at
 
 
 def _squared_distances(x: np.ndarray, X: np.ndarray) -> np.ndarray:
