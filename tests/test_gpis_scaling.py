@@ -126,7 +126,7 @@ def test_the_outlier_test_of_a_leaf_equals_that_of_all_its_experts_contacts():
     experts = fit_local(p, n, Hyper())
     solved = 0
     for expert, leaf, members in zip(experts.experts, experts.leaves, experts.members, strict=True):
-        own = np.searchsorted(members, leaf)
+        own = np.flatnonzero(np.isin(members, leaf))
         solved += 3 * len(own) <= 2 * len(expert.Xv)
         np.testing.assert_allclose(
             model.loo_value_residuals(expert, own), model.loo_value_residuals(expert)[own], rtol=1e-9, atol=1e-12
@@ -142,9 +142,10 @@ def test_residuals_of_the_fit_are_each_leafs_outlier_test_and_released_factors_k
     released = fit_local(p, n, Hyper(), residuals=True, variance=False)
     want = np.zeros(len(p))
     for expert, leaf, members in zip(kept.experts, kept.leaves, kept.members, strict=True):
-        want[leaf] = model.loo_value_residuals(expert, np.searchsorted(members, leaf))
+        np.testing.assert_array_equal(members[-len(leaf) :], leaf)  # the leaf last, its columns of L^-1 short
+        want[leaf] = model.loo_value_residuals(expert, len(members) - len(leaf) + np.arange(len(leaf)))
     assert np.abs(want).min() > 0
-    np.testing.assert_array_equal(released.residuals, want)
+    np.testing.assert_allclose(released.residuals, want, rtol=1e-12)  # BLAS kernels vary with alignment
     assert kept.residuals is None and all(e.factor.size == 0 for e in released.experts)
     x = p[:200] + 0.003 * np.random.default_rng(3).normal(size=(200, 3))
     for got, want in zip(released(x, grad=True), kept(x, grad=True), strict=True):  # threads add in any order

@@ -158,7 +158,7 @@ class LocalGPIS:
     background: GPISModel
     frame: Frame
     leaves: list[np.ndarray]  # contact indices of each expert's leaf
-    members: list[np.ndarray]  # contact indices each expert was fitted to (its box: the leaf and around)
+    members: list[np.ndarray]  # contact indices each expert was fitted to (its box: around, then the leaf)
     residuals: np.ndarray | None = None  # (N,) leave-one-out residuals (fit_local(residuals=True))
     variance: bool = True  # False: the experts' factors were released, no variance
 
@@ -255,13 +255,16 @@ def fit_local(
     leaves = split_leaves(xn, leaf_size)
     centres, halves = expert_boxes(xn, leaves, overlap)
 
-    members = in_boxes(xn, centres, halves)
+    # the leaf's contacts last: the outlier test's columns of L^-1 are zero above their rows
+    boxed = in_boxes(xn, centres, halves)
+    members = [np.concatenate([np.setdiff1d(m, leaf), leaf]) for m, leaf in zip(boxed, leaves, strict=True)]
     loo = np.zeros(len(points)) if residuals else None
 
     def fit_expert(k: int) -> GPISModel:
         model = fit_in_frame(points[members[k]], normals[members[k]], frame, hyper, prior)
         if loo is not None:  # the leaves are disjoint: each thread writes its own entries
-            loo[leaves[k]] = loo_value_residuals(model, np.searchsorted(members[k], leaves[k]))
+            own = np.arange(len(members[k]) - len(leaves[k]), len(members[k]))
+            loo[leaves[k]] = loo_value_residuals(model, own)
         return model if variance else dataclasses.replace(model, factor=np.empty((0, 0)))
 
     rng = np.random.default_rng(seed)
