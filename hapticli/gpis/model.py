@@ -235,31 +235,21 @@ def loo_value_residuals(model: GPISModel, contacts: np.ndarray | None = None) ->
 
 
 def _inverse_columns(factor: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Columns of L^-1 (L: the lower Cholesky factor) at `index` (c, D + 1), from the first row where any
-    of them can be non-zero (L^-1 is lower triangular; the outlier test sums over rows), and where they are
-    in the array returned. For at most 2/3 of its columns (a local expert's leaf, about half of its
-    contacts) by triangular solves on the trailing blocks where they start, one for the contacts' value
-    rows and one for their gradient rows: a local expert's leaf contacts come last, so its gradient
-    columns need only the last 3/8 of L and its value columns the last 7/8 (a third of the flops of solving
-    with all of L). Else L's whole inverse. At 320 rows the full solve for 1/2 of the columns took 0.53 ms,
-    for 3/4 0.75, dtrtri 0.77; at 2000 rows the solve for all of them 2.4x dtrtri."""
-    if 3 * index.size > 2 * len(factor):
-        inverse, info = scipy.linalg.lapack.dtrtri(factor, lower=1)
-        if info != 0:
-            raise NumericalError("the GPIS covariance cannot be inverted for the outlier test")
-        return inverse, index
-    top = int(index.min())
-    columns = np.zeros((len(factor) - top, index.size), order="F")
-    at = np.arange(index.size).reshape(index.shape, order="F")  # value columns first, then gradients
-    for part in (slice(0, 1), slice(1, None)):
-        rows = index[:, part].ravel(order="F")
-        start = int(rows.min())
-        rhs = np.zeros((len(factor) - start, len(rows)), order="F")
-        rhs[rows - start, np.arange(len(rows))] = 1.0
-        block = np.asfortranarray(factor[start:, start:])
-        at_part = at[:, part].ravel(order="F")
-        columns[start - top :, at_part] = scipy.linalg.blas.dtrsm(1.0, block, rhs, lower=1, overwrite_b=1)
-    return columns, at
+    """Columns of L^-1 (L: the lower Cholesky factor) at `index` (c, D + 1) from the first row any can be non-zero
+    in, and where they are in the array returned: for at most 2/3 of its columns by solves on the trailing blocks where
+    the value and the gradient columns start (a local expert's leaf is last: a third of the flops), else by dtrtri."""
+    if 3 * index.size <= 2 * len(factor):
+        top, at = int(index.min()), np.arange(index.size).reshape(index.shape, order="F")
+        columns = np.zeros((len(factor) - top, index.size), order="F")
+        for part in (slice(0, 1), slice(1, None)):  # the value rows, then the gradient rows
+            rows, s = index[:, part].T.ravel(), int(index[:, part].min())
+            rhs = (np.arange(s, len(factor))[:, None] == rows).astype(float, order="F")  # identity columns
+            columns[s - top :, at[:, part].T.ravel()] = scipy.linalg.blas.dtrsm(1.0, factor[s:, s:], rhs, lower=1)
+        return columns, at
+    inverse, info = scipy.linalg.lapack.dtrtri(factor, lower=1)
+    if info != 0:
+        raise NumericalError("the GPIS covariance cannot be inverted for the outlier test")
+    return inverse, index
 
 
 def _squared_distances(x: np.ndarray, X: np.ndarray) -> np.ndarray:
