@@ -94,6 +94,22 @@ def test_a_command_that_runs_does_load_its_stack(tmp_path: Path) -> None:
     assert "numpy" in modules
 
 
+def test_reconstructing_a_contacts_file_reads_no_recording_stack(tmp_path: Path) -> None:
+    """`reconstruct contacts.ply` (a study's or a benchmark's every run) loads neither rosbags nor mcap nor
+    the evaluation: they serve recordings and the --contour figure's reference."""
+    import numpy as np
+
+    from hapticli.io.contacts import Contacts, write_contacts
+
+    d = np.random.default_rng(0).normal(size=(20, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    write_contacts(tmp_path / "c.ply", Contacts(0.05 * d, d))
+    out, modules = _run(tmp_path, ["reconstruct", str(tmp_path / "c.ply"), "-o", str(tmp_path / "m.stl")])
+    assert "watertight=True" in out
+    assert not modules & {"rosbags", "mcap", "mcap_ros2"}, sorted(modules & {"rosbags", "mcap", "mcap_ros2"})
+    assert "numpy" in modules and "trimesh" in modules  # the probe sees what the command did load
+
+
 def test_the_tool_runs_blas_on_one_thread_unless_the_user_sets_it():
     """The commands parallelise with their own threads; OpenBLAS's pool only competes with them (cli/main.py)."""
     probe = (

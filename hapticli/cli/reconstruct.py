@@ -159,14 +159,14 @@ def reconstruct(
 
 def _reference(input_path: str, reference_path: str | None, contour_path: str | None) -> trimesh.Trimesh | None:
     """The true shape for the contour figure, read before any work: --reference, else a session INPUT's own."""
-    from hapticli.evaluation.reference import load_reference
-    from hapticli.session.reader import read_reference_mesh
-    from hapticli.session.recording import is_recording_path
-
     if reference_path is not None and contour_path is None:
         raise InputError("--reference is drawn in the --contour figure: give --contour too")
     if contour_path is None:
         return None
+    from hapticli.evaluation.reference import load_reference
+    from hapticli.session.reader import read_reference_mesh
+    from hapticli.session.recording import is_recording_path
+
     if reference_path is None and input_path != "-" and is_recording_path(input_path):
         reference_path = input_path if read_reference_mesh(input_path) is not None else None
     return load_reference(reference_path).mesh if reference_path is not None else None

@@ -13,7 +13,6 @@ from pathlib import Path
 from types import TracebackType
 
 from rosbags.highlevel import AnyReader
-from rosbags.typesys import get_typestore
 
 from hapticli.errors import InputError
 from hapticli.session import cdr, schema
@@ -35,7 +34,7 @@ class BagRecording:
         if not path.exists():
             raise InputError(f"cannot read {path}: no such file or directory")
         try:
-            self._reader = AnyReader([path], default_typestore=get_typestore(schema.STORE))
+            self._reader = AnyReader([path], default_typestore=schema.typestore())
             self._reader.open()
         except FileNotFoundError as exc:
             raise InputError(f"{path}: not a ROS bag ({exc})") from None

@@ -20,7 +20,6 @@ from mcap.records import Channel, Schema
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import CRCValidationError
 from mcap_ros2.decoder import DecoderFactory
-from rosbags.typesys import get_typestore
 
 from hapticli.errors import InputError
 from hapticli.session import cdr, integrity, schema
@@ -93,7 +92,7 @@ class _OwnSchemaDecoderFactory(McapDecoderFactory):
         if not _ours(message_encoding, schema_record):
             return None
         name = schema_record.name
-        store = get_typestore(schema.STORE)
+        store = schema.typestore()
         fixed = cdr.READERS.get(name)
         if fixed is None:
             return lambda data: store.deserialize_cdr(data, name)

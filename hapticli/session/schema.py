@@ -40,14 +40,9 @@ import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, overload
 
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2.metadata import dump_qos_v8
-from rosbags.typesys import Stores, get_typestore
-
-if TYPE_CHECKING:  # the CLI's --help imports this module, and numpy is not needed for it
+if TYPE_CHECKING:  # every command imports this module; numpy and rosbags load where they are used
     import numpy as np
-
-STORE = Stores.ROS2_HUMBLE
+    from rosbags.typesys.store import Typestore
 
 BASE_FRAME = "base"  # the arm's base frame: tf root, frame of the ground truth
 IMU_FRAME = "imu"  # the BNO055's body frame (tf child frame of the fingertip, when the recorder sends it)
@@ -94,23 +89,33 @@ REFERENCE_ATTACHMENT = "reference.stl"
 ARROW_LENGTH = 0.02  # m, the ground-truth normal arrow as drawn; the reader divides it out again
 
 
-_INFINITE = QosTime(2147483647, 4294967295)  # rmw's "infinite" duration, as rosbag2 records it
+@functools.cache
+def typestore() -> Typestore:
+    """rosbags' ROS 2 Humble message types, loaded on first use (a command that neither reads nor writes
+    a recording, such as `reconstruct` of a PLY, does without rosbags' import)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE)
 
 
 @functools.cache
 def offered_qos(topic: Topic) -> str:
     """rosbag2's `offered_qos_profiles` channel metadata for a topic: one reliable profile, transient-local
     for /tf_static (a late subscriber still gets the static transforms), volatile for the rest."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+    from rosbags.rosbag2.metadata import dump_qos_v8
+
+    infinite = QosTime(2147483647, 4294967295)  # rmw's "infinite" duration, as rosbag2 records it
     durability = QosDurability.TRANSIENT_LOCAL if topic == TF_STATIC else QosDurability.VOLATILE
     profile = Qos(
         QosHistory.UNKNOWN,
         0,
         QosReliability.RELIABLE,
         durability,
-        _INFINITE,
-        _INFINITE,
+        infinite,
+        infinite,
         QosLiveliness.AUTOMATIC,
-        _INFINITE,
+        infinite,
         avoid_ros_namespace_conventions=False,
     )
     return dump_qos_v8([profile])
@@ -120,7 +125,7 @@ def offered_qos(topic: Topic) -> str:
 def msgdef(msgtype: str) -> str:
     """The concatenated `ros2msg` definition of a type (its own text, then each dependency after a
     line of '=' and 'MSG: pkg/Name'), as rosbag2's MCAP storage writes it."""
-    text, _ = get_typestore(STORE).generate_msgdef(msgtype, ros_version=2)
+    text, _ = typestore().generate_msgdef(msgtype, ros_version=2)
     return text
 
 
