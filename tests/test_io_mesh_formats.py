@@ -69,6 +69,14 @@ def test_a_ply_keeps_what_the_model_was_fitted_with(tmp_path: Path) -> None:
     assert read_fit(path) is None
 
 
+def test_a_fit_comment_longer_than_a_read_block_is_found_whole(tmp_path: Path) -> None:
+    # read_fit reads the header alone, block by block: a comment across blocks must come back whole
+    fit = FIT | {"learned": {"contacts": 15, "note": "x" * 9000}}
+    path = tmp_path / "m.ply"
+    save_mesh(path, trimesh.creation.icosphere(subdivisions=3), fit=fit)
+    assert read_fit(path) == fit
+
+
 @pytest.mark.parametrize(
     "broken",
     [

@@ -42,7 +42,7 @@ def read_fit(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     if source.suffix.lower() != ".ply":
         return None
     try:
-        data = source.read_bytes()
+        data = _ply_header_bytes(source)
     except OSError as exc:
         raise InputError(f"{source}: cannot read ({exc.strerror or exc})") from exc
     for _, text in ply.parse_header(data, str(source)).comments:
@@ -58,6 +58,20 @@ def read_fit(path: str | os.PathLike[str]) -> dict[str, Any] | None:
         log.warning("%s: its %s comment is not what hapticli writes there: ignored", source, FIT_COMMENT)
         return None
     return None
+
+
+def _ply_header_bytes(source: Path, block: int = 4096) -> bytes:
+    """The file's bytes up to the line after its end_header (all of them if it has none): its caller has
+    read the mesh already, and the body can be large."""
+    data = b""
+    with source.open("rb") as f:
+        while chunk := f.read(block):
+            data += chunk
+            end = data.find(b"\n" + ply.END_HEADER)  # the keyword at a line's start, not inside a comment
+            newline = data.find(b"\n", end + 1) if end >= 0 else -1
+            if newline >= 0:
+                return data[: newline + 1]
+    return data
 
 
 def _is_fit(fit: Any) -> bool:
