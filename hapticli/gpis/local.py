@@ -14,15 +14,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
-import threading
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from hapticli.errors import InputError
+from hapticli.gpis.forked import forked_map
 from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, loo_value_residuals, model_frame
 
 LEAF_SIZE = 50
@@ -31,6 +30,8 @@ OVERLAP = 0.2  # each side of a leaf box grows by this fraction of the median le
 BACKGROUND_SIZE = 300
 BACKGROUND_WEIGHT = 1.0  # only used where no expert covers, so its size does not matter
 CHUNK_ROWS = 2048
+CORES = os.cpu_count() or 1
+PARALLEL_PAIRS = 1e6  # (query point, contact) pairs from which an evaluation is split over the cores (~10 ms)
 MAX_BUCKETS = 256  # along each axis, for in_boxes (a tiny median box must not make billions)
 
 
@@ -183,50 +184,73 @@ class LocalGPIS:
         if var and not self.variance:
             raise InputError("these local experts were fitted without their variance (fit_local(variance=True))")
         xn = self.frame.to_model(x)
-        m, D = x.shape
-        W, F = np.zeros(m), np.zeros(m)  # sums of w and of w f (f normalised)
-        dW, dF, V = np.zeros((m, D)), np.zeros((m, D)), np.zeros(m)
-
-        def add(model: GPISModel, rows: np.ndarray, w: np.ndarray, dw: np.ndarray | None) -> None:
-            """Accumulate one model's weighted prediction at `rows` (called by one thread per expert)."""
-            for s in range(0, len(rows), CHUNK_ROWS):
-                r, ws = rows[s : s + CHUNK_ROWS], w[s : s + CHUNK_ROWS]
-                f, g, v = model.predict_normalised(xn[r], grad, var, threads=False)
-                with lock:
-                    W[r] += ws
-                    F[r] += ws * f
-                    if grad:
-                        dws = dw[s : s + CHUNK_ROWS]
-                        dF[r] += ws[:, None] * g + f[:, None] * dws
-                        dW[r] += dws
-                    if var:
-                        V[r] += ws * v
-
         covered = in_boxes(xn, self.centres, self.halves)  # on a box's border the weight is 0: in or out, the same
 
-        def expert(i: int) -> None:
-            rows = covered[i]
-            if len(rows):
-                add(self.experts[i], rows, *self._weights(i, xn[rows], grad))
+        # far from every expert the coarse global expert decides: it is the last of the models blended
+        inside = np.zeros(len(xn), bool)
+        for rows in covered:
+            inside[rows] = True
+        models, covered = [*self.experts, self.background], [*covered, np.flatnonzero(~inside)]
 
-        lock = threading.Lock()
-        with _native_pools().limit(limits=1):  # one BLAS thread per expert thread, and for the background
-            with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
-                list(pool.map(expert, range(len(self.experts))))
-            uncovered = np.flatnonzero(W == 0)  # far from every expert: the coarse global expert decides
-            add(
-                self.background,
-                uncovered,
-                np.full(len(uncovered), BACKGROUND_WEIGHT),
-                np.zeros((len(uncovered), D)) if grad else None,
-            )
+        def blend(run: np.ndarray) -> np.ndarray:
+            """Sums over the models of one run, (m, columns): w, w f, then w var f, then grad w, grad (w f)."""
+            sums = np.zeros((len(xn), 2 + var + 2 * self.dim * grad))
+            for i in run:
+                rows = covered[i]
+                if i == len(self.experts):
+                    w, dw = np.full(len(rows), BACKGROUND_WEIGHT), np.zeros((len(rows), self.dim)) if grad else None
+                else:
+                    w, dw = self._weights(i, xn[rows], grad)
+                if len(rows):
+                    self._add(sums, models[i], xn, rows, w, dw, var)
+            return sums
+
+        with _native_pools().limit(limits=1):  # one BLAS thread per process
+            cost = np.array([len(rows) * len(e.Xv) for rows, e in zip(covered, models, strict=True)], float)
+            sums = sum(forked_map(blend, _runs(cost, PARALLEL_PAIRS)))
+        W, F = sums[:, 0], sums[:, 1]
         value = F / W
         out = [self.frame.value_scale * value]
         if grad:
+            dW, dF = sums[:, 2 + var : 2 + var + self.dim], sums[:, 2 + var + self.dim :]
             out.append((self.frame.value_scale / self.frame.scale) * (dF - value[:, None] * dW) / W[:, None])
         if var:
-            out.append(self.frame.value_scale**2 * V / W)
+            out.append(self.frame.value_scale**2 * sums[:, 2] / W)
         return out[0] if len(out) == 1 else tuple(out)
+
+    @staticmethod
+    def _add(
+        sums: np.ndarray,
+        model: GPISModel,
+        xn: np.ndarray,
+        rows: np.ndarray,
+        w: np.ndarray,
+        dw: np.ndarray | None,
+        var: bool,
+    ) -> None:
+        """Accumulate one model's weighted prediction at `rows` of xn into `sums` (blend's columns)."""
+        D, g0 = xn.shape[1], 2 + var
+        for s in range(0, len(rows), CHUNK_ROWS):
+            r, ws = rows[s : s + CHUNK_ROWS], w[s : s + CHUNK_ROWS]
+            f, g, v = model.predict_normalised(xn[r], dw is not None, var, threads=False)
+            sums[r, 0] += ws
+            sums[r, 1] += ws * f
+            if var:
+                sums[r, 2] += ws * v
+            if dw is not None:
+                dws = dw[s : s + CHUNK_ROWS]
+                sums[r, g0 : g0 + D] += dws
+                sums[r, g0 + D :] += ws[:, None] * g + f[:, None] * dws
+
+
+def _runs(cost: np.ndarray, parallel_from: float = 0.0) -> list[np.ndarray]:
+    """Indices 0..k-1 split into one contiguous run per core, of about equal total cost (k,), or one run
+    if the total is below `parallel_from` (a fork costs a few milliseconds)."""
+    total = np.cumsum(cost)
+    if not len(cost) or total[-1] < parallel_from:
+        return [np.arange(len(cost))]
+    cuts = np.searchsorted(total, total[-1] * np.arange(1, CORES) / CORES)
+    return [run for run in np.split(np.arange(len(cost)), cuts) if len(run)]
 
 
 def fit_local(
@@ -258,22 +282,28 @@ def fit_local(
     # the leaf's contacts last: the outlier test's columns of L^-1 are zero above their rows
     boxed = in_boxes(xn, centres, halves)
     members = [np.concatenate([np.setdiff1d(m, leaf), leaf]) for m, leaf in zip(boxed, leaves, strict=True)]
-    loo = np.zeros(len(points)) if residuals else None
 
-    def fit_expert(k: int) -> GPISModel:
-        model = fit_in_frame(points[members[k]], normals[members[k]], frame, hyper, prior)
-        if loo is not None:  # the leaves are disjoint: each thread writes its own entries
+    def fit_experts(run: np.ndarray) -> list[tuple[GPISModel, np.ndarray | None]]:
+        """The experts of one run, each with its leaf's leave-one-out residuals (if asked for)."""
+        fitted = []
+        for k in run:
+            model = fit_in_frame(points[members[k]], normals[members[k]], frame, hyper, prior)
             own = np.arange(len(members[k]) - len(leaves[k]), len(members[k]))
-            loo[leaves[k]] = loo_value_residuals(model, own)
-        return model if variance else dataclasses.replace(model, factor=np.empty((0, 0)))
+            loo = loo_value_residuals(model, own) if residuals else None
+            fitted.append((model if variance else dataclasses.replace(model, factor=np.empty((0, 0))), loo))
+        return fitted
 
     rng = np.random.default_rng(seed)
     sub = rng.choice(len(points), size=min(BACKGROUND_SIZE, len(points)), replace=False)
-    # the BLAS limit must outlive the pool: changing OpenBLAS's threads under running workers corrupts its heap.
-    # The background's small solve runs single-threaded too: right after the pool, OpenBLAS's own threads
-    # took 0.2-0.6 s for what one thread does in 0.04 s
+    # one BLAS thread in each process, and for the background's small solve: right after a pool of threads,
+    # OpenBLAS's own threads took 0.2-0.6 s for what one thread does in 0.04 s
     with _native_pools().limit(limits=1):
-        with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
-            experts = list(pool.map(fit_expert, range(len(leaves))))
+        runs = _runs(np.array([len(m) ** 3 for m in members], dtype=float))
+        fitted = [pair for part in forked_map(fit_experts, runs) for pair in part]  # the runs are in order
         background = fit_in_frame(points[sub], normals[sub], frame, hyper, prior)
+    loo = np.zeros(len(points)) if residuals else None
+    if loo is not None:
+        for leaf, (_, r) in zip(leaves, fitted, strict=True):
+            loo[leaf] = r
+    experts = [model for model, _ in fitted]
     return LocalGPIS(experts, centres, halves, background, frame, leaves, members, loo, variance)
