@@ -54,6 +54,10 @@ class Reconstruction:
     noise: NoiseSelection | None = None  # what hyper_mode 'auto' learned (None: fixed)
     outliers: np.ndarray = field(default_factory=lambda: np.empty(0, int))  # indices of dropped contacts
 
+    def vertex_properties(self) -> dict[str, np.ndarray] | None:
+        """The per-vertex values a mesh file should carry with the mesh (the posterior variance), or None."""
+        return {"variance": self.variance} if self.variance is not None else None
+
     def fit_record(self) -> dict[str, Any]:
         """What the model was fitted with, as plain data: the hyperparameters (after hyper_mode 'auto' chose
         the noise), what the selection learned (None where the values were fixed) and how many contacts the

@@ -145,9 +145,7 @@ def reconstruct(
     result = run_reconstruct(contacts.points, contacts.normals, opts, lambda i, n: report(f"grid refinement {i}/{n}"))
     if contour_path and result.contours is None:
         raise InputError("--contour needs planar contacts (all in one plane)")
-    save_mesh(
-        output, result.mesh, {"variance": result.variance} if result.variance is not None else None, result.fit_record()
-    )
+    save_mesh(output, result.mesh, result.vertex_properties(), result.fit_record())
     if contour_path:
         _draw_contour(contour_path, result, opts.normals, reference)
     log.info("%d grid nodes evaluated, %.2f s", result.evaluated, time.perf_counter() - started)

@@ -189,12 +189,7 @@ def _reconstruct(task: ScoreTask, store: Store) -> dict[str, Any]:
         started = time.perf_counter()
         result = reconstruct(contacts.points, contacts.normals, reconstruct_options(task.reconstruct))
         with store.writing(name) as tmp:
-            save_mesh(
-                tmp,
-                result.mesh,
-                {"variance": result.variance} if result.variance is not None else None,
-                fit=result.fit_record(),
-            )
+            save_mesh(tmp, result.mesh, result.vertex_properties(), fit=result.fit_record())
             size = tmp.stat().st_size
         made = {"file": {"name": name, "size": size}, "reconstruct_s": time.perf_counter() - started}
         store.write_json(f"{name}.json", made)
