@@ -6,6 +6,7 @@ plane, else the 3-D path (marching cubes). Library code: no files, no printing; 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 from dataclasses import dataclass, field
@@ -16,6 +17,7 @@ import psutil
 import trimesh
 
 from hapticli.errors import InputError
+from hapticli.gpis.forked import Pending
 from hapticli.gpis.hyper import Hyper, check_choice
 from hapticli.gpis.local import LocalGPIS, fit_local
 from hapticli.gpis.model import GPISModel, dense_bytes, fit, loo_value_residuals
@@ -23,7 +25,7 @@ from hapticli.gpis.select import NoiseSelection, with_selected_noise
 from hapticli.memory import GIB, MEMORY_SHARE, memory_limit
 from hapticli.meshing.grid import Grid, Progress
 from hapticli.meshing.planar import Plane, contour_field, extrude, fit_plane, is_planar
-from hapticli.meshing.sharp import sharpen
+from hapticli.meshing.sharp import ContactFaces, contact_faces, sharpen
 from hapticli.meshing.surface import HalfSpace, box_around, mesh_field
 from hapticli.reconstruction_options import DENSE_LIMIT, METHODS, ReconstructOptions
 
@@ -166,13 +168,11 @@ def fit_robust(
     return model, dropped
 
 
-def sharpen_mesh(mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, size: float) -> trimesh.Trimesh:
-    """Creases from planar faces of contacts (meshing/sharp.py): faces agree on their normals within
+def find_faces(points: np.ndarray, normals: np.ndarray, size: float) -> ContactFaces:
+    """The contacts' planar faces for sharp features (meshing/sharp.py): faces agree on their normals within
     FACE_ANGLE and on their plane within FACE_TOLERANCE of the size. Fixed, not from the learned noise:
     the likelihood's noise also absorbs where the smooth prior misfits a box, which would hide its faces."""
-    sharpened, moved = sharpen(mesh, points, normals, FACE_ANGLE, FACE_TOLERANCE * size)
-    log.info("sharp features: %d vertices moved onto planar faces", moved)
-    return sharpened
+    return contact_faces(points, normals, FACE_ANGLE, FACE_TOLERANCE * size)
 
 
 def reconstruct(
@@ -186,9 +186,14 @@ def reconstruct(
         hyper, noise = choose_hyper(points, normals, opts)
         model, dropped = fit_robust(points, normals, opts, interior, hyper)
         kept = np.setdiff1d(np.arange(len(points)), dropped)
-        mesh, _, evaluated = mesh_field(model, points[kept], opts.resolution, opts.support, progress)
-        if opts.sharp and opts.normals:
-            mesh = sharpen_mesh(mesh, points[kept], normals[kept], model.frame.scale)
+        p, n = points[kept], normals[kept]
+        sharp = opts.sharp and opts.normals
+        # the faces need the contacts alone: a forked child finds them while the field is meshed here
+        with Pending(find_faces, p, n, model.frame.scale) if sharp else contextlib.nullcontext() as faces:
+            mesh, _, evaluated = mesh_field(model, p, opts.resolution, opts.support, progress)
+            if faces is not None:
+                mesh, moved = sharpen(mesh, p, n, faces.result())
+                log.info("sharp features: %d vertices moved onto planar faces", moved)
         rec = Reconstruction(mesh, model, evaluated=evaluated, hyper=hyper, noise=noise, outliers=dropped)
         return _with_variance(rec, opts)
     plane = fit_plane(points)

@@ -148,3 +148,42 @@ def test_local_experts_forked_equal_the_serial_fit_bitwise() -> None:
     assert out["forks"] >= 3  # the fit and both evaluations were split
     assert out["serial forks"] == 0
     assert out["same"] == [True] * 5
+
+
+def test_a_pending_call_runs_in_a_child_and_its_error_is_raised_at_its_result() -> None:
+    out = run_script(
+        """
+        from hapticli.errors import NumericalError
+        from hapticli.gpis.forked import Pending
+        with Pending(lambda a, b: (a + b, os.getpid()), 2, 3) as done:
+            value, pid = done.result()
+        with Pending(lambda: (_ for _ in ()).throw(NumericalError("no faces"))) as failed:
+            pass  # left without asking: the child is still waited for
+        try:
+            failed.result()
+            said = None
+        except NumericalError as exc:
+            said = str(exc)
+        try:
+            os.waitpid(-1, os.WNOHANG)
+            left = True
+        except ChildProcessError:
+            left = False
+        print(json.dumps({"value": value, "elsewhere": pid != os.getpid(), "said": said, "children left": left}))
+        """
+    )
+    assert out == {"value": 5, "elsewhere": True, "said": "no faces", "children left": False}
+
+
+def test_a_pending_call_with_other_threads_running_runs_here_at_once() -> None:
+    from hapticli.gpis.forked import Pending
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        with Pending(os.getpid) as here:
+            assert here.result() == os.getpid()
+    finally:
+        stop.set()
+        other.join()

@@ -14,7 +14,8 @@ import os
 import pickle
 import threading
 from collections.abc import Callable, Sequence
-from typing import TypeVar
+from types import TracebackType
+from typing import Generic, TypeVar
 
 from hapticli.errors import NumericalError
 
@@ -43,6 +44,30 @@ def forked_map(fn: Callable[[Part], Result], parts: Sequence[Part]) -> list[Resu
         if not ok:
             raise value
     return [first, *(value for _, value in outcomes)]
+
+
+class Pending(Generic[Result]):
+    """fn(*args) running in a forked child while this process goes on (or already run here, where a fork is
+    unsafe); `result()` waits for it. A context manager, so that the child is waited for on every way out."""
+
+    def __init__(self, fn: Callable[..., Result], *args: object) -> None:
+        self._child = _start(lambda _: fn(*args), None) if can_fork() else None
+        self._outcome: tuple[bool, object] | None = None if self._child else (True, fn(*args))
+
+    def result(self) -> Result:
+        if self._outcome is None:
+            self._outcome = _collect(*self._child)
+        ok, value = self._outcome
+        if not ok:
+            raise value
+        return value
+
+    def __enter__(self) -> Pending[Result]:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None, tb: TracebackType | None) -> None:
+        if self._outcome is None:
+            self._outcome = _collect(*self._child)
 
 
 def _start(fn: Callable[[Part], Result], part: Part) -> tuple[int, int]:

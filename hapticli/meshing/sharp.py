@@ -316,14 +316,27 @@ def _curved_crease_steps(
     return step, has
 
 
-def sharpen(
-    mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, angle: float, tol: float
-) -> tuple[trimesh.Trimesh, int]:
-    """Move the vertices near planar faces onto the faces' piecewise-linear model (or, beside a curved
-    surface, onto plane and quadric); returns the mesh and how many vertices moved. `angle` and `tol`: how
-    far normals and positions of one face may scatter."""
+@dataclass(frozen=True)
+class ContactFaces:
+    """What sharpen needs of the contacts alone, before any mesh: their planar faces and spacing."""
+
+    faces: PlanarFaces
+    spacing: float  # median distance from a contact to its nearest neighbour
+
+
+def contact_faces(points: np.ndarray, normals: np.ndarray, angle: float, tol: float) -> ContactFaces:
+    """The planar faces among contacts (N, 3) with unit normals (N, 3); `angle` and `tol`: how far normals
+    and positions of one face may scatter."""
     spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
-    faces = planar_faces(points, normals, angle, tol, spread=SPREAD * spacing)
+    return ContactFaces(planar_faces(points, normals, angle, tol, spread=SPREAD * spacing), spacing)
+
+
+def sharpen(
+    mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, found: ContactFaces
+) -> tuple[trimesh.Trimesh, int]:
+    """Move the vertices near the contacts' planar faces onto the faces' piecewise-linear model (or, beside a
+    curved surface, onto plane and quadric); returns the mesh and how many vertices moved."""
+    faces, spacing = found.faces, found.spacing
     if not len(faces.normal):
         return mesh, 0
     reach = REACH * spacing
