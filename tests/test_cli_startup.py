@@ -111,7 +111,8 @@ def test_reconstructing_a_contacts_file_reads_no_recording_stack(tmp_path: Path)
 
 
 def test_the_tool_runs_blas_on_one_thread_unless_the_user_sets_it():
-    """The commands parallelise with their own threads; OpenBLAS's pool only competes with them (cli/main.py)."""
+    """The commands parallelise on their own (threads, forked processes); OpenBLAS's pool only competes with
+    them (cli/main.py)."""
     probe = (
         "import hapticli.cli.main, numpy; from threadpoolctl import threadpool_info; "
         "print(max(i['num_threads'] for i in threadpool_info() if i['internal_api'] == 'openblas'))"
