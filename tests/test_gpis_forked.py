@@ -75,12 +75,20 @@ def test_a_child_that_dies_and_an_error_that_does_not_pickle_are_reported() -> N
             if p:
                 os.kill(os.getpid(), signal.SIGKILL)
             return p
+        def killed_while_writing(p):
+            if p:  # a result too large for the pipe: the child blocks writing it, and is killed there
+                signal.signal(signal.SIGALRM, lambda *_: os.kill(os.getpid(), signal.SIGKILL))
+                signal.setitimer(signal.ITIMER_REAL, 0.2)
+                return b"x" * (1 << 22)
+            import time
+            time.sleep(1.0)  # the parent reads only after its own part
+            return p
         def odd(p):
             if p:
                 raise Odd("a strange failure")
             return p
         said = []
-        for fn in (killed, odd):
+        for fn in (killed, killed_while_writing, odd):
             try:
                 forked_map(fn, [0, 1])
                 said.append(None)
@@ -90,7 +98,8 @@ def test_a_child_that_dies_and_an_error_that_does_not_pickle_are_reported() -> N
         """
     )
     assert out[0].startswith("a worker process ended without a result")
-    assert out[1] == "Odd: a strange failure"
+    assert out[1].startswith("a worker process ended without a result")
+    assert out[2] == "Odd: a strange failure"
 
 
 def test_with_other_threads_running_every_part_runs_here() -> None:

@@ -14,9 +14,10 @@ import os
 
 # BLAS on one thread in the tool's processes, unless the user sets it: the commands parallelise on their own
 # (local experts in forked processes, grid rows in threads, the recorder's streams), and OpenBLAS's own
-# threads only wait for them and for other programs. Measured on 2 cores under load: a 3000 x 3000 Cholesky took 2.2 s on two
-# OpenBLAS threads against 0.2 s on one, `reconstruct` of 500 contacts 3.4 s against 1.6 s, and importing
-# numpy, scipy and trimesh 0.55 s against 0.43 s. Set before numpy is imported, which reads it once.
+# threads only wait for them and for other programs. Measured on 2 cores under load: a 3000 x 3000 Cholesky
+# took 2.2 s on two OpenBLAS threads against 0.2 s on one, `reconstruct` of 500 contacts 3.4 s against 1.6 s,
+# and importing numpy, scipy and trimesh 0.55 s against 0.43 s. Set before numpy is imported, which reads
+# it once.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import click

@@ -97,6 +97,6 @@ def _collect(pid: int, fd: int) -> tuple[bool, object]:
     with os.fdopen(fd, "rb") as pipe:
         payload = pipe.read()
     _, status = os.waitpid(pid, 0)
-    if not payload:
+    if status != 0 or not payload:  # killed, perhaps half-way through writing
         return False, NumericalError(f"a worker process ended without a result (wait status {status})")
     return pickle.loads(payload)
