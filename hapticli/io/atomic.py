@@ -13,7 +13,7 @@ import os
 import signal
 import tempfile
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
 
@@ -26,9 +26,13 @@ def atomic_output(path: str | os.PathLike[str]) -> Iterator[Path]:
     target = Path(path)
     with sigterm_raises(), output_errors(target):
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
-        tmp = Path(tmp_name)
+        # a SIGTERM between the file's creation and the `try` that removes it would leave it behind: it is held
+        # back until the `try` has begun
+        with _held(signal.SIGTERM) as release:
+            fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+            tmp = Path(tmp_name)
         try:
+            release()
             umask = os.umask(0)
             os.umask(umask)
             os.fchmod(fd, 0o666 & ~umask)  # mkstemp makes files owner-only; outputs get the usual permissions
@@ -37,6 +41,25 @@ def atomic_output(path: str | os.PathLike[str]) -> Iterator[Path]:
             os.replace(tmp, target)
         finally:
             tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def _held(signum: int) -> Iterator[Callable[[], None]]:
+    """Within the block `signum` waits (blocked, where the platform can); it arrives when the yielded release()
+    is called, or on leaving the block by an error. Only the main thread receives signals in Python."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield lambda: None
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signum})
+
+    def release() -> None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+    try:
+        yield release
+    except BaseException:
+        release()
+        raise
 
 
 @contextlib.contextmanager

@@ -11,11 +11,15 @@ from __future__ import annotations
 import os
 import shutil
 import signal
+import tempfile
 import time
 from pathlib import Path
 
 import pytest
 from as_user import SAMPLE, cli, command, finished, hidden_files, no_space, one_error
+
+from hapticli.errors import Terminated
+from hapticli.io.atomic import atomic_output
 
 
 def _inputs(tmp_path: Path) -> dict[str, Path]:
@@ -135,6 +139,24 @@ def test_sigterm_during_recover_leaves_no_hidden_part_file(tmp_path: Path) -> No
     outcome = finished(process)
     assert hidden_files(out_dir) == [] and not (out_dir / "fixed.mcap").exists()
     one_error(outcome, "terminated", code=143)
+
+
+def test_sigterm_just_after_the_temporary_file_is_made_still_removes_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The race that the test above can only hit by chance: SIGTERM arriving once the hidden file exists but
+    before the block that removes it has begun. Here it is sent from inside mkstemp, right after the file."""
+    made = tempfile.mkstemp
+
+    def mkstemp_then_sigterm(*args: object, **kwargs: object) -> tuple[int, str]:
+        out = made(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return out
+
+    monkeypatch.setattr(tempfile, "mkstemp", mkstemp_then_sigterm)
+    with pytest.raises(Terminated), atomic_output(tmp_path / "fixed.mcap") as tmp:
+        tmp.write_bytes(b"never")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_garbage_stl_is_named_without_library_internals(tmp_path: Path) -> None:
