@@ -17,10 +17,22 @@ import pytest
 from hapticli.errors import NumericalError
 from hapticli.gpis.forked import forked_map
 
+PRELUDE = """
+import json, os, signal
+from hapticli.gpis.forked import forked_map, can_fork
+
+def children_left():
+    try:
+        os.waitpid(-1, os.WNOHANG)
+        return True
+    except ChildProcessError:
+        return False
+"""
+
 
 def run_script(body: str) -> dict:
     """Run `body` in a fresh interpreter (a single thread, so forked_map forks); its last stdout line is JSON."""
-    script = "import json, os, signal\nfrom hapticli.gpis.forked import forked_map, can_fork\n" + textwrap.dedent(body)
+    script = PRELUDE + textwrap.dedent(body)
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -53,11 +65,7 @@ def test_a_childs_error_is_raised_here_after_every_child_ended() -> None:
             raised = None
         except NumericalError as exc:
             raised = str(exc)
-        try:
-            os.waitpid(-1, os.WNOHANG)
-            left = True
-        except ChildProcessError:
-            left = False
+        left = children_left()
         print(json.dumps({"raised": raised, "children left": left}))
         """
     )
@@ -173,11 +181,7 @@ def test_a_pending_call_runs_in_a_child_and_its_error_is_raised_at_its_result() 
             said = None
         except NumericalError as exc:
             said = str(exc)
-        try:
-            os.waitpid(-1, os.WNOHANG)
-            left = True
-        except ChildProcessError:
-            left = False
+        left = children_left()
         print(json.dumps({"value": value, "elsewhere": pid != os.getpid(), "said": said, "children left": left}))
         """
     )
