@@ -6,7 +6,8 @@ is the support of one expert, a dense GPIS fitted to the contacts inside it. The
 frame and prior mean, and are blended with smooth (C2) bump weights that vanish on their box borders:
 f = sum w_i f_i / sum w_i; where no expert's box reaches, a coarse global expert fitted to a
 subsample decides (inside large objects, far outside the data). Cost: N / leaf_size
-solves of a few thousand unknowns, and each query point sees only the few experts around it.
+solves of a few thousand unknowns, and each query point sees only the few experts around it. The experts
+are fitted and evaluated in one contiguous run per core, in forked processes (forked.py).
 """
 
 from __future__ import annotations
