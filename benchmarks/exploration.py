@@ -18,6 +18,11 @@ are its first n rays. Also `--until` sessions (explore with --until UNTIL, at mo
 
     PYTHONPATH=. python benchmarks/exploration.py [--quick] [--json rows.json] [--png figure.png]
     PYTHONPATH=. python benchmarks/exploration.py --report rows.json [more.json]  # the table from saved rows
+    PYTHONPATH=. python benchmarks/exploration.py --keep DIR ...     # the sessions stay in DIR
+    PYTHONPATH=. python benchmarks/exploration.py --rescore DIR ...  # detect + score them again, no recording
+
+--rescore measures a change to detection (or reconstruction) on the very same sessions: a kept session's
+rays are fixed, only what is made of them changes. --methods, --shapes and --seeds choose among them.
 
 Progress on stderr, the Markdown table and the checks of issue 13 on stdout.
 """
@@ -30,9 +35,10 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -210,54 +216,117 @@ def score(contacts, reference, planar: bool) -> dict[str, Any]:
     return {"chamfer_mm": 1e3 * chamfer, "chamfer_pct": 100 * chamfer / evaluation["reference"]["longest_side"]}
 
 
-def run(job: Job, folder: str) -> list[dict[str, Any]]:
-    """Record the job's session, detect once, score every prefix: one row per prefix."""
+def record(job: Job, folder: Path) -> Path:
+    """Record the job's session into `folder` and write beside it what scoring needs (SESSION.json: the job,
+    the fields common to its rows, the rays of every prefix); the session's path."""
     arm, sim, mesh, region = bench(job)
     source = rays_source(job, arm, sim, mesh, region)
-    path = Path(folder) / f"{job.method}_{Path(job.shape).stem}_{job.seed}.mcap"
+    path = folder / f"{job.method}_{Path(job.shape).stem}_{job.seed}.mcap"
     started = time.perf_counter()
     summary = record_simulated(path, arm, sim, mesh, source, replace=True)
     if summary.fault is not None:
         raise summary.fault
-    record_s = time.perf_counter() - started
+    ran = summary.contacts + summary.misses + summary.unreachable
+    common = {**asdict(job), "shape": Path(job.shape).stem, "record_s": time.perf_counter() - started, "rays_run": ran}
+    if isinstance(source, TimedRays):
+        common |= {"next_ray_s": source.calls, "end_reason": end_reason(path)}
+    made = prefixes(job, source, mesh, arm, sim, ran)
+    kept = {"common": common, "contacts": summary.contacts, "prefixes": [[n, as_json(r)] for n, r in made.items()]}
+    path.with_suffix(".json").write_text(json.dumps(kept))
+    return path
+
+
+def end_reason(path: Path) -> str:
+    """Why an exploration session ended (its last 'explored' event), or ''."""
+    ended = [e.fields.get("reason", e.text) for e in load_session(path).events if e.kind == "explored"]
+    return ended[-1] if ended else ""
+
+
+def as_json(rays: np.ndarray | int) -> list[int] | int:
+    """A prefix's rays for SESSION.json: the ray numbers (a nested plan) or the count of first rays."""
+    return rays.tolist() if isinstance(rays, np.ndarray) else int(rays)
+
+
+def rescore(path: Path) -> list[dict[str, Any]]:
+    """Detect once and score every prefix of a recorded session (`record`'s SESSION.json beside it): one row
+    per prefix. The detector runs as the code is now, so a kept session measures a change to detection."""
+    kept = json.loads(path.with_suffix(".json").read_text())
+    common = kept["common"]
     session = load_session(path, require=("imu", "joints"))
     detection = detect_session(session)
     rays_of = contact_rays(session.events, detection.contacts.t)
     reference = load_reference(path)
-    ran = summary.contacts + summary.misses + summary.unreachable
-    common = {**asdict(job), "shape": Path(job.shape).stem, "record_s": record_s, "rays_run": ran}
-    if isinstance(source, TimedRays):
-        ended = [e.fields.get("reason", e.text) for e in session.events if e.kind == "explored"]
-        common |= {"next_ray_s": source.calls, "end_reason": ended[-1] if ended else ""}
+    planar = session.arm().plane_normal is not None
+    if not kept["prefixes"]:  # an exploration that ended before its first scored prefix is a note, not a silence
+        return [{**common, "error": f"ended after {kept['contacts']} touches ({common.get('end_reason')})"}]
     rows = []
-    made = prefixes(job, source, mesh, arm, sim, ran)
-    if not made:  # an exploration that ended before its first scored prefix is a note, not a silence
-        rows.append({**common, "error": f"ended after {summary.contacts} touches ({common.get('end_reason')})"})
-    for touches, rays in made.items():
-        keep = np.isin(rays_of, rays) if isinstance(rays, np.ndarray) else (rays_of >= 0) & (rays_of < rays)
-        rays_used = len(rays) if isinstance(rays, np.ndarray) else rays
-        scored = score(detection.contacts.subset(keep), reference, arm.plane_normal is not None)
+    for touches, rays in kept["prefixes"]:
+        keep = np.isin(rays_of, rays) if isinstance(rays, list) else (rays_of >= 0) & (rays_of < rays)
+        rays_used = len(rays) if isinstance(rays, list) else rays
+        scored = score(detection.contacts.subset(keep), reference, planar)
         rows.append({**common, "touches": touches, "rays_used": rays_used, "detected": int(keep.sum()), **scored})
-    path.unlink()
     return rows
 
 
-def run_all(todo: list[Job], workers: int) -> list[dict[str, Any]]:
-    """Every job in a process pool; progress on stderr as they finish."""
+def run(job: Job, folder: str, keep: bool = False) -> list[dict[str, Any]]:
+    """Record the job's session, detect once, score every prefix: one row per prefix. The session and its
+    SESSION.json stay in `folder` with `keep`, for rescore."""
+    path = record(job, Path(folder))
+    try:
+        return rescore(path)
+    finally:
+        if not keep:
+            path.unlink()
+            path.with_suffix(".json").unlink()
+
+
+def kept_sessions(folders: Sequence[Path], methods: Sequence[str], only: Sequence[str] | None, seeds: int):
+    """The sessions `--keep` left in `folders` (those of `methods`, of the shapes `only` names, of seeds
+    below `seeds`), longest first."""
+    found = []
+    for path in sorted(p for folder in folders for p in folder.glob("*.mcap")):
+        common = json.loads(path.with_suffix(".json").read_text())["common"]
+        if common["method"] in methods and (only is None or common["shape"] in only) and common["seed"] < seeds:
+            found.append((common["rays"], path))
+    if not found:
+        raise SystemExit(f"error: --rescore: no kept sessions in {', '.join(map(str, folders))}")
+    return [path for _, path in sorted(found, key=lambda f: -f[0])]
+
+
+def in_pool(
+    work: Callable[[Any], list[dict[str, Any]]], items: Sequence[Any], workers: int, name: Callable[[Any], str]
+):
+    """work(item) for every item in a process pool, their rows together; progress on stderr as they finish."""
     rows: list[dict[str, Any]] = []
     started = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="exploration-") as folder, ProcessPoolExecutor(workers) as pool:
-        futures = {pool.submit(run, job, folder): job for job in todo}
+    with ProcessPoolExecutor(workers) as pool:
+        futures = {pool.submit(work, item): item for item in items}
         for done, future in enumerate(as_completed(futures), start=1):
-            job = futures[future]
+            item = futures[future]
             try:
                 made = future.result()
             except Exception as exc:  # one failed session is a note, not the end of the benchmark
-                made = [{**asdict(job), "shape": Path(job.shape).stem, "error": f"{type(exc).__name__}: {exc}"}]
+                made = [{**failed(item), "error": f"{type(exc).__name__}: {exc}"}]
             rows += made
             minutes = (time.perf_counter() - started) / 60
-            progress(f"[{done}/{len(todo)}, {minutes:.1f} min] {job.name}: {len(made)} prefixes scored")
+            progress(f"[{done}/{len(items)}, {minutes:.1f} min] {name(item)}: {len(made)} prefixes scored")
     return rows
+
+
+def failed(item: Job | Path) -> dict[str, Any]:
+    """The row fields that name a session whose work failed."""
+    if isinstance(item, Job):
+        return {**asdict(item), "shape": Path(item.shape).stem}
+    return json.loads(item.with_suffix(".json").read_text())["common"]
+
+
+def run_all(todo: list[Job], workers: int, keep: Path | None) -> list[dict[str, Any]]:
+    """Every job in a process pool (their sessions kept in `keep` if given)."""
+    if keep is not None:
+        keep.mkdir(parents=True, exist_ok=True)
+        return in_pool(partial(run, folder=str(keep), keep=True), todo, workers, lambda j: j.name)
+    with tempfile.TemporaryDirectory(prefix="exploration-") as folder:
+        return in_pool(partial(run, folder=folder), todo, workers, lambda j: j.name)
 
 
 def main() -> None:
@@ -271,13 +340,23 @@ def main() -> None:
     ap.add_argument("--json", type=Path, help="write the raw rows (one per scored prefix) to this file")
     ap.add_argument("--png", type=Path, help="draw the error curves into this PNG")
     ap.add_argument("--report", type=Path, nargs="+", metavar="ROWS", help="no sessions: report earlier --json rows")
+    ap.add_argument("--keep", type=Path, metavar="DIR", help="keep the sessions in DIR (each with its SESSION.json)")
+    ap.add_argument(
+        "--rescore", type=Path, nargs="+", metavar="DIR", help="no recording: detect and score the sessions kept in DIR"
+    )
     args = ap.parse_args()
     if args.report is not None:
         rows = [row for path in args.report for row in json.loads(path.read_text())]
     else:
-        todo = jobs(args.quick, 1 if args.quick else args.seeds, args.until, args.methods, args.shapes)
-        progress(f"exploration: {len(todo)} sessions on {args.workers} workers")
-        rows = run_all(todo, args.workers)
+        seeds = 1 if args.quick else args.seeds
+        if args.rescore is not None:
+            kept = kept_sessions(args.rescore, args.methods, args.shapes, seeds)
+            progress(f"exploration: rescoring {len(kept)} kept sessions on {args.workers} workers")
+            rows = in_pool(rescore, kept, args.workers, lambda p: p.stem)
+        else:
+            todo = jobs(args.quick, seeds, args.until, args.methods, args.shapes)
+            progress(f"exploration: {len(todo)} sessions on {args.workers} workers")
+            rows = run_all(todo, args.workers, args.keep)
         if args.json is not None:
             args.json.write_text(json.dumps(rows, indent=1))
     print(report(rows, args.png))
