@@ -83,3 +83,16 @@ def test_an_arm_files_sim_table_sits_between_the_defaults_and_the_sim_file(tmp_p
     assert load_sim_config(p, arm_defaults=arm_defaults).object.position.tolist() == [0.28, 0.01]
     with pytest.raises(ConfigError, match=r"arm file's \[sim\] table: unknown key 'colour'"):
         load_sim_config(None, arm_defaults={"colour": "red"})
+
+
+def test_the_pad_radius_is_the_arm_files_and_a_sim_file_naming_it_is_refused(tmp_path):
+    # one source of truth for the simulator and the detector: the sensor's radius lives in the arm file
+    p = tmp_path / "s.toml"
+    p.write_text("[spring]\npad_radius = 0.01\n")
+    with pytest.raises(
+        ConfigError, match=r"s\.toml\.spring\.pad_radius: no longer a sim setting: .*sensor\.pad_radius"
+    ):
+        load_sim_config(p, 0)
+    with pytest.raises(ConfigError, match=r"\[sim\] table\.spring\.pad_radius: no longer a sim setting"):
+        load_sim_config(None, arm_defaults={"spring": {"pad_radius": 0.01}})
+    assert "pad_radius" not in tomllib.loads(load_sim_config(None, 0).source)["spring"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -79,11 +81,20 @@ def test_face_beyond_max_bend_gives_the_clamped_wrong_normal(arm, exact_sim):
     reported = -face_direction(arm.sensor, s.R_sensor)
     assert np.degrees(np.arccos(reported @ n)) == pytest.approx(55.0 - 40.0, abs=1e-6)
     np.testing.assert_allclose(s.contact_normal, n, atol=1e-12)  # the truth is still the face's normal
-    # resting on the rim: the contact point is pad_radius from the pad centre, on the face
+    # resting on the rim: the contact point is the arm's pad_radius from the pad centre, on the face
     rim = np.linalg.norm(s.contact_point - s.position)
-    assert rim == pytest.approx(exact_sim.spring.pad_radius, rel=1e-9)
+    assert rim == pytest.approx(arm.sensor.pad_radius, rel=1e-9)
     assert n @ (s.contact_point - [X, 0.0, 0.05]) == pytest.approx(0.0, abs=1e-9)
     assert world.completed_contacts()[0].clamped
+
+
+def test_the_rim_lies_where_the_arm_files_pad_radius_says(arm, exact_sim):
+    smaller = replace(arm, sensor=replace(arm.sensor, pad_radius=0.005))
+    mesh, n = wedge(55.0)
+    world = World(smaller, exact_sim, exact_sim.rng(), mesh=mesh)
+    s = [s for s in descend(smaller, world, 0.012, 0.02, 40) if s.in_contact][-1]
+    assert s.clamped and np.linalg.norm(s.contact_point - s.position) == pytest.approx(0.005, rel=1e-9)
+    assert n @ (s.contact_point - [X, 0.0, 0.05]) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_lateral_shift_grows_with_bend(arm, exact_sim):

@@ -45,10 +45,14 @@ KEYS = {
         "axis",
     ),
     "tip": ("origin_xyz", "origin_rpy"),
-    "sensor": ("port", "baudrate", "spring_length", "max_bend_deg", "mount_rpy", "face_axis"),
+    "sensor": ("port", "baudrate", "spring_length", "max_bend_deg", "pad_radius", "mount_rpy", "face_axis"),
     "urdf": URDF_KEYS,
 }
 INT32 = (-(2**31), 2**31 - 1)  # CiA 402 positions are INTEGER32
+# m: the pad's radius when an arm file does not say (sessions recorded before the key existed were simulated
+# with this pad), and the largest a fingertip pad may have
+PAD_RADIUS = 0.008
+MAX_PAD_RADIUS = 0.05
 
 
 @dataclass(frozen=True)
@@ -91,6 +95,7 @@ class SensorConfig:
     baudrate: int
     spring_length: float  # m, from the fingertip frame's origin to the sensor pad's centre, unbent
     max_bend: float  # rad, the spring's largest bend before the pad rests on its edge
+    pad_radius: float  # m, from the pad's centre to its rim, where a pad bent to max_bend touches
     mount_rpy: np.ndarray  # sensor body frame in the fingertip frame (neutral pose)
     face_axis: np.ndarray  # the pad's outward face normal in the sensor body frame
 
@@ -201,6 +206,9 @@ def _sensor(table: dict[str, Any], where: str) -> SensorConfig:
         baudrate=_positive(t, "baudrate", w, int, 1_000_000),
         spring_length=_positive(t, "spring_length", w),
         max_bend=np.radians(in_range(get(t, "max_bend_deg", w, float), f"{w}.max_bend_deg", 0, 90, open_low=True)),
+        pad_radius=in_range(
+            get(t, "pad_radius", w, float, PAD_RADIUS), f"{w}.pad_radius", 0, MAX_PAD_RADIUS, open_low=True
+        ),
         mount_rpy=get_vector(t, "mount_rpy", w, 3, [0.0, 0.0, 0.0]),
         face_axis=_unit(get_vector(t, "face_axis", w, 3, [0.0, 0.0, 1.0]), f"{w}.face_axis"),
     )

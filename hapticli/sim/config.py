@@ -18,6 +18,8 @@ from hapticli.config.toml import check_keys, get, get_vector, read_toml
 from hapticli.errors import ConfigError
 
 DEFAULT_SIM = "default_sim.toml"
+# Keys that left the sim file for the arm file: one source of truth, which the detector reads too
+MOVED = {"pad_radius": "sensor.pad_radius of the arm file"}
 
 
 @dataclass(frozen=True)
@@ -30,7 +32,6 @@ class ObjectConfig:
 
 @dataclass(frozen=True)
 class SpringConfig:
-    pad_radius: float  # m
     max_compression: float  # m
     impact_gain: float  # 1/s: peak acceleration per approach speed
     ringing_hz: float
@@ -72,6 +73,8 @@ def _default_text() -> str:
 
 
 def _merge(base: dict[str, Any], over: dict[str, Any], where: str) -> dict[str, Any]:
+    if moved := sorted(over.keys() & MOVED.keys()):
+        raise ConfigError(f"{where}.{moved[0]}: no longer a sim setting: it is the {MOVED[moved[0]]}")
     check_keys(over, base, where)
     out = dict(base)
     for key, value in over.items():
@@ -128,7 +131,6 @@ def _object(t: dict[str, Any]) -> ObjectConfig:
 
 def _spring(t: dict[str, Any]) -> SpringConfig:
     return SpringConfig(
-        pad_radius=_pos(t, "pad_radius", "spring"),
         max_compression=_pos(t, "max_compression", "spring"),
         impact_gain=_pos(t, "impact_gain", "spring", allow_zero=True),
         ringing_hz=_pos(t, "ringing_hz", "spring"),

@@ -11,8 +11,8 @@ and the table, and decides the pad's state:
   shifts sideways as it tilts; the spring's arc length shortens until the bent pad lies in the surface's
   tangent plane (the compression). Contact starts (and ends) when that arc equals the spring's length,
   so a tilted face is touched a little before the finger's axis would reach it with a straight spring.
-  A tilt beyond the spring's max bend is clamped: the pad then rests on its rim, `pad_radius` from its
-  centre, and its orientation reports a wrong normal, as a real one would;
+  A tilt beyond the spring's max bend is clamped: the pad then rests on its rim, the arm file's
+  `sensor.pad_radius` from its centre, and its orientation reports a wrong normal, as a real one would;
 - make: an impact spike in linear acceleration, impact_gain x the approach speed along the normal,
   ringing at ringing_hz and decaying with ringing_decay_s. In free air the acceleration is the pad's own
   motion (second difference of its position), which is small for the slow approach moves.
@@ -174,7 +174,7 @@ class World:
         """First surface along the finger's axis from just behind the tip: (distance from the tip, point,
         normal, whether it is the object rather than the table)."""
         # far enough for a tilted pad (up to 1.2 L along the axis at 40 degrees) or its rim to reach
-        length = _BACKOFF + 2.0 * self.sensor.spring_length + 2.0 * self.spring.pad_radius
+        length = _BACKOFF + 2.0 * self.sensor.spring_length + 2.0 * self.sensor.pad_radius
         origin = p_tip - _BACKOFF * z
         best = self._surface.first_hit(origin, z, length)
         on_object = best is not None
@@ -195,7 +195,7 @@ class World:
             point,
             n,
             self.sensor.max_bend,
-            self.spring.pad_radius,
+            self.sensor.pad_radius,
             mount_rotation(self.sensor),
             self.sensor.face_axis,
             self.sensor.spring_length,
