@@ -10,16 +10,13 @@ from scipy.spatial.transform import Rotation
 
 from hapticli.config.arm import load_arm
 from hapticli.kinematics.spring import (
-    RIM_MARGIN,
     arc_offset,
     bend_angle,
     bend_from_orientation,
     contact_estimate,
     face_direction,
-    mount_rotation,
     pad_pose,
 )
-from hapticli.sim.world import _settle_kernel
 
 L = 0.015
 
@@ -105,36 +102,3 @@ def test_pad_pose_matches_scipy_and_broadcasts(sensor):
     expected_p = p_tip + np.einsum("...ij,...j->...i", R_tip, arc_offset(untwisted, L))
     np.testing.assert_allclose(R_s, expected_R, atol=1e-14)
     np.testing.assert_allclose(p_pad, expected_p, atol=1e-15)
-
-
-@pytest.mark.parametrize("steep_deg", [41.0, 55.0, 80.0])
-def test_a_pad_on_its_rim_reports_the_point_where_the_simulator_lays_it(sensor, steep_deg):
-    # the simulator's clamped pad (sim/world.py's _settle_kernel) on a plane steeper than the spring bends,
-    # at the make instant (the arc at the spring's full length): the estimate is its rim point, on the plane
-    R_tip = Rotation.from_euler("xyz", [0.3, np.pi - 0.2, 0.7]).as_matrix()
-    z = R_tip[:, 2]
-    side = np.cross(z, [0.3, -0.5, 0.8])
-    n = Rotation.from_rotvec(np.radians(steep_deg) * side / np.linalg.norm(side)).apply(-z)
-    p_tip = np.array([0.2, -0.1, 0.3])
-    settle = (n, sensor.max_bend, sensor.pad_radius, mount_rotation(sensor), sensor.face_axis, L)
-    bend, clamped, _, G, rim = _settle_kernel(R_tip, p_tip, p_tip, *settle)
-    touched = p_tip + L * G + rim  # the plane through this point is met with the spring unshortened
-    arc = _settle_kernel(R_tip, p_tip, touched, *settle)[2]
-    assert clamped and arc == pytest.approx(L, rel=1e-9)
-    R_s, centre = pad_pose(sensor, R_tip, p_tip, bend)
-    point, normal, angle = contact_estimate(sensor, R_tip, p_tip, R_s)
-    np.testing.assert_allclose(point, touched, atol=1e-12)
-    assert np.linalg.norm(point - centre) == pytest.approx(sensor.pad_radius, rel=1e-12)
-    assert n @ (point - touched) == pytest.approx(0.0, abs=1e-12)
-    assert angle == pytest.approx(sensor.max_bend, abs=1e-12)
-    assert np.degrees(np.arccos(normal @ n)) == pytest.approx(steep_deg - np.degrees(sensor.max_bend), abs=1e-6)
-
-
-def test_the_rim_starts_at_the_margin_below_the_spring_limit(sensor):
-    # bent a little less than the margin below the limit: the pad lies flat, the point is its centre
-    R_tip = Rotation.from_euler("y", np.pi).as_matrix()
-    for below, on_rim in ((RIM_MARGIN * 1.01, False), (RIM_MARGIN * 0.99, True)):
-        b = np.array([0.0, sensor.max_bend - below, 0.0])
-        R_s, centre = pad_pose(sensor, R_tip, np.zeros(3), b)
-        point = contact_estimate(sensor, R_tip, np.zeros(3), R_s)[0]
-        assert np.linalg.norm(point - centre) == pytest.approx(sensor.pad_radius if on_rim else 0.0, abs=1e-12)

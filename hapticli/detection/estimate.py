@@ -5,8 +5,7 @@ the pad's normal agrees with the contact's robust centre: the impact ringing, th
 release are dropped), averaged as rotations, turned into the base frame; the surface normal is minus the
 pad's face direction (kinematics.spring). Point: forward kinematics of the joints interpolated to the make
 instant (when the pad touched, before the guarded move's overtravel compressed the spring) plus the spring
-bent as the settled orientation says (its lateral shift), on the pad's rim when the spring bent to its
-limit (kinematics.spring.contact_estimate).
+bent as the settled orientation says (its lateral shift), kinematics.spring.contact_estimate.
 """
 
 from __future__ import annotations
@@ -22,11 +21,12 @@ from hapticli.detection.channels import interpolate_joints, tip_poses
 from hapticli.detection.events import ContactInterval
 from hapticli.detection.thresholds import MAD_TO_SIGMA
 from hapticli.io.contacts import Contacts
-from hapticli.kinematics.spring import RIM_MARGIN, contact_estimate
+from hapticli.kinematics.spring import contact_estimate
 
 MIN_SETTLED = 5  # samples (50 ms at 100 Hz) for full confidence in the averaged orientation
 SPREAD_REF = math.radians(3.0)  # settled-normal RMS spread at which confidence halves
 INLIER_FLOOR = math.radians(1.5)  # never call fusion-noise-level deviations unsettled
+MAX_BEND_MARGIN = math.radians(2.0)  # a bend this close to the spring's maximum means the pad is on its rim
 AT_MAX_BEND_FACTOR = 0.25  # confidence factor of such a contact: its normal is the rim's, not the surface's
 
 
@@ -90,7 +90,7 @@ def estimate_contact(
     point, normal, bend = contact_estimate(arm.sensor, poses.R_tip[0], poses.p_tip[0], orientation)
     face_mean = orientation @ arm.sensor.face_axis
     spread = float(np.sqrt(np.mean(np.arccos(np.clip(face[np.isin(inside, settled)] @ face_mean, -1, 1)) ** 2)))
-    at_max = bool(bend >= arm.sensor.max_bend - RIM_MARGIN)
+    at_max = bool(bend >= arm.sensor.max_bend - MAX_BEND_MARGIN)
     confidence = (
         min(1.0, settled.size / MIN_SETTLED)
         / (1.0 + (spread / SPREAD_REF) ** 2)

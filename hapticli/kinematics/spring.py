@@ -27,9 +27,6 @@ from hapticli.kinematics.memo import per_object
 from hapticli.kinematics.rotations import matrix_rotvec, matvec3, rotvec_matrix_kernel, rpy_matrix
 
 _EPS = 1e-9
-# rad: a bend this close to the spring's maximum means the pad rests on its rim (the orientation noise of a
-# settled pad is about a degree)
-RIM_MARGIN = math.radians(2.0)
 
 
 @per_object
@@ -160,19 +157,9 @@ def contact_estimate(
     The point is the pad centre on the spring's arc for the bend that the measured orientation implies
     (so the lateral shift of a bent spring is modelled, its compression is not); the normal is minus the
     pad's measured face direction. R_tip/p_tip come from forward kinematics of the measured joints, R_sensor
-    is the measured sensor orientation already turned into the base frame.
-
-    A bend within RIM_MARGIN of the spring's maximum means the surface was steeper than the spring bends:
-    the pad rests on its rim, and so does the point, pad_radius from the centre on the side the pad tilted
-    to (unit((z.f) f - z) for the finger axis z and the face direction f: in the plane of both, across the
-    face, away from the finger's axis), where the surface's plane cuts the tilted pad."""
+    is the measured sensor orientation already turned into the base frame."""
     b = bend_from_orientation(sensor, R_tip, R_sensor)
     _, point = pad_pose(sensor, R_tip, p_tip, b)
-    face = face_direction(sensor, R_sensor)
-    face = face / np.maximum(np.linalg.norm(face, axis=-1, keepdims=True), _EPS)
-    angle = bend_angle(b)
-    z = np.asarray(R_tip, dtype=float)[..., :, 2]
-    across = np.sum(z * face, axis=-1, keepdims=True) * face - z
-    across = across / np.maximum(np.linalg.norm(across, axis=-1, keepdims=True), _EPS)
-    on_rim = (angle >= sensor.max_bend - RIM_MARGIN)[..., None]
-    return point + np.where(on_rim, sensor.pad_radius * across, 0.0), -face, angle
+    normal = -face_direction(sensor, R_sensor)
+    normal = normal / np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), _EPS)
+    return point, normal, bend_angle(b)
