@@ -284,8 +284,8 @@ def kept_sessions(folders: Sequence[Path], methods: Sequence[str], only: Sequenc
     """The sessions `--keep` left in `folders` (those of `methods`, of the shapes `only` names, of seeds
     below `seeds`), longest first."""
     found = []
-    for path in sorted(p for folder in folders for p in folder.glob("*.mcap")):
-        common = json.loads(path.with_suffix(".json").read_text())["common"]
+    for path in sorted(p.with_suffix(".mcap") for folder in folders for p in folder.glob("*.json")):
+        common = json.loads(path.with_suffix(".json").read_text())["common"]  # a session without one failed
         if common["method"] in methods and (only is None or common["shape"] in only) and common["seed"] < seeds:
             found.append((common["rays"], path))
     if not found:
