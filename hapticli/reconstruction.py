@@ -17,15 +17,16 @@ import psutil
 import trimesh
 
 from hapticli.errors import InputError
-from hapticli.gpis.forked import Pending
+from hapticli.forked import Pending
 from hapticli.gpis.hyper import Hyper, check_choice
 from hapticli.gpis.local import LocalGPIS, fit_local
 from hapticli.gpis.model import GPISModel, dense_bytes, fit, loo_value_residuals
 from hapticli.gpis.select import NoiseSelection, with_selected_noise
 from hapticli.memory import GIB, MEMORY_SHARE, memory_limit
+from hapticli.meshing.faces import ContactFaces, contact_faces
 from hapticli.meshing.grid import Grid, Progress
 from hapticli.meshing.planar import Plane, contour_field, extrude, fit_plane, is_planar
-from hapticli.meshing.sharp import ContactFaces, contact_faces, sharpen
+from hapticli.meshing.sharp import sharpen
 from hapticli.meshing.surface import HalfSpace, box_around, mesh_field
 from hapticli.reconstruction_options import DENSE_LIMIT, METHODS, ReconstructOptions
 

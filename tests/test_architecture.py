@@ -30,7 +30,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("session",),
     ("sim",),
     ("hardware", "kinematics"),
-    ("config", "io", "arms", "memory"),
+    ("config", "io", "arms", "memory", "forked"),
     ("samples", "errors", "hapticli"),  # hapticli: the package's own __init__ (its version)
 ]
 RANK = {layer: rank for rank, row in enumerate(LAYERS) for layer in row}

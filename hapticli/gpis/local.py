@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -22,7 +21,7 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 from hapticli.errors import InputError
-from hapticli.gpis.forked import forked_map
+from hapticli.forked import CORES, forked_map
 from hapticli.gpis.model import Frame, GPISModel, Hyper, fit_in_frame, loo_value_residuals, model_frame
 
 LEAF_SIZE = 50
@@ -31,7 +30,6 @@ OVERLAP = 0.2  # each side of a leaf box grows by this fraction of the median le
 BACKGROUND_SIZE = 300
 BACKGROUND_WEIGHT = 1.0  # only used where no expert covers, so its size does not matter
 CHUNK_ROWS = 2048
-CORES = os.cpu_count() or 1
 PARALLEL_PAIRS = 1e6  # (query point, contact) pairs from which an evaluation is split over the cores (~10 ms)
 MAX_BUCKETS = 256  # along each axis, for in_boxes (a tiny median box must not make billions)
 

@@ -2,7 +2,7 @@
 
 A smooth implicit function rounds every crease of a box by about the contact spacing. Where touch shows flat
 faces, it knows more: contacts that agree on their normal (within the normal noise) and lie on one plane
-(within the position noise), spread over an area, are one planar face. Two such faces near a mesh vertex
+(within the position noise), spread over an area, are one planar face (faces.py). Two such faces near a vertex
 (both facing it: a thin plate's far side is not its surface) meet at a crease, convex or concave as each
 face's contacts near the vertex lie behind or in front of the other's plane (neither: they do not meet
 there, as a tread and the floor below it); the surface there is max (convex) or min (concave) of the two
@@ -21,19 +21,15 @@ mesh stays watertight.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import trimesh
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import ConvexHull, cKDTree
+from scipy.spatial import cKDTree
 
+from hapticli.forked import CORES, forked_map
+from hapticli.meshing.faces import ContactFaces, PlanarFaces
 from hapticli.meshing.quadric import fit_hessians, plane_quadric_root
 
-NEIGHBOURS = 24  # contacts linked into faces
 VERTEX_NEIGHBOURS = 16  # contacts seen by each vertex: enough to meet all three faces at a corner
-MIN_FACE_CONTACTS = 3
 REACH, MOVE = 5.0, 0.75  # vertices within REACH contact spacings of a face, moved at most MOVE spacings
 MIN_RATE = 0.3  # a face is met along a vertex normal only where their cosine is at least this
 ALIGNED = 0.7  # cosine above which a vertex is projected onto a face its normal does not meet near by
@@ -45,78 +41,6 @@ INWARD = 2.0  # times MOVE a vertex outside its faces' model may move in (a smoo
 BAND = 1.0  # contact spacings from a face's plane within which a smooth field rounds a crease with a curved surface
 QUADRIC_NEIGHBOURS = 8  # curved contacts a curved surface's quadric is fitted to
 BEND = 0.5  # radians a curved surface's quadric may turn over a contact spacing (a rounded edge turns more)
-SPREAD = 0.5  # contact spacings a face's contacts must cover across (the in-plane sd of the narrower axis)
-
-
-@dataclass(frozen=True)
-class PlanarFaces:
-    """Planar faces found among the contacts: label per contact (-1: on no face), unit normal and offset."""
-
-    label: np.ndarray  # (N,) int
-    normal: np.ndarray  # (F, 3)
-    offset: np.ndarray  # (F,) plane: normal . x = offset
-    hulls: list[np.ndarray]  # per face: (h, 4) half-spaces a . x <= b of its contacts' hull, as [a, -b]
-
-    def distance(self, x: np.ndarray, faces: np.ndarray) -> np.ndarray:
-        """Signed distance of points x (m, 3) to the planes of faces (m, k): (m, k)."""
-        return np.einsum("mj,mkj->mk", x, self.normal[faces]) - self.offset[faces]
-
-    def within(self, x: np.ndarray, face: np.ndarray, margin: float) -> np.ndarray:
-        """Whether points x (m, 3), projected on their face's plane, lie within `margin` of its contacts'
-        hull (a face's plane is only known around where it was touched)."""
-        inside = np.zeros(len(x), bool)
-        for f in np.unique(face):
-            rows = face == f
-            h = self.hulls[f]
-            inside[rows] = (x[rows] @ h[:, :3].T + h[:, 3]).max(axis=1) <= margin
-        return inside
-
-
-def planar_faces(points: np.ndarray, normals: np.ndarray, angle: float, tol: float, spread: float) -> PlanarFaces:
-    """Group contacts into planar faces: neighbours linked when their normals agree within `angle` and
-    each lies within `tol` of the other's tangent plane; a group counts when it has MIN_FACE_CONTACTS and
-    spreads over at least `spread` in both in-plane directions (a line of contacts along a cylinder's side
-    agrees on the normal too, but shows no flat area)."""
-    n = len(points)
-    k = min(NEIGHBOURS, n - 1)
-    _, nb = cKDTree(points).query(points, k=k + 1)
-    i, j = np.repeat(np.arange(n), k), nb[:, 1:].ravel()
-    d = points[j] - points[i]
-    link = (np.einsum("ij,ij->i", normals[i], normals[j]) >= np.cos(angle)) & (
-        np.maximum(np.abs(np.einsum("ij,ij->i", normals[i], d)), np.abs(np.einsum("ij,ij->i", normals[j], d))) <= tol
-    )
-    _, group = connected_components(coo_matrix((np.ones(link.sum()), (i[link], j[link])), shape=(n, n)))
-    label = np.full(n, -1)
-    normal, offset, hulls = [], [], []
-    order = np.argsort(group, kind="stable")  # the groups in turn, each one's members in ascending order
-    for members in np.split(order, np.cumsum(np.bincount(group))[:-1]):
-        if len(members) < MIN_FACE_CONTACTS:
-            continue
-        m = normals[members].sum(axis=0)
-        m /= np.linalg.norm(m)
-        c = points[members].mean(axis=0)
-        # linked pairs chain around a finely sampled curved surface: the whole group must be one plane
-        if np.abs((points[members] - c) @ m).max() > tol or (normals[members] @ m).min() < np.cos(angle):
-            continue
-        in_plane = (points[members] - c) - np.outer((points[members] - c) @ m, m)
-        widths = np.linalg.svd(in_plane, compute_uv=False)[:2] / np.sqrt(len(members))
-        if widths[1] < spread:
-            continue
-        label[members] = len(normal)
-        normal.append(m)
-        offset.append(float(m @ c))
-        hulls.append(_in_plane_hull(points[members], m))
-    return PlanarFaces(label, np.array(normal).reshape(-1, 3), np.array(offset), hulls)
-
-
-def _in_plane_hull(points: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """The 2-D hull of points on a plane, as 3-D half-spaces (rows [a, c]: a . x + c <= 0 inside; a is
-    in the plane, so the test ignores the distance from the plane)."""
-    e1 = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(normal, e1)
-    eq = ConvexHull(np.column_stack([points @ e1, points @ e2])).equations  # [a2, c]: a2 . uv + c <= 0
-    return np.column_stack([np.outer(eq[:, 0], e1) + np.outer(eq[:, 1], e2), eq[:, 2]])
 
 
 def _crease_step(
@@ -316,45 +240,59 @@ def _curved_crease_steps(
     return step, has
 
 
-@dataclass(frozen=True)
-class ContactFaces:
-    """What sharpen needs of the contacts alone, before any mesh: their planar faces and spacing."""
-
-    faces: PlanarFaces
-    spacing: float  # median distance from a contact to its nearest neighbour
-
-
-def contact_faces(points: np.ndarray, normals: np.ndarray, angle: float, tol: float) -> ContactFaces:
-    """The planar faces among contacts (N, 3) with unit normals (N, 3); `angle` and `tol`: how far normals
-    and positions of one face may scatter."""
-    spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
-    return ContactFaces(planar_faces(points, normals, angle, tol, spread=SPREAD * spacing), spacing)
-
-
 def sharpen(
     mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, found: ContactFaces
 ) -> tuple[trimesh.Trimesh, int]:
     """Move the vertices near the contacts' planar faces onto the faces' piecewise-linear model (or, beside a
-    curved surface, onto plane and quadric); returns the mesh and how many vertices moved."""
-    faces, spacing = found.faces, found.spacing
+    curved surface, onto plane and quadric); returns the mesh and how many vertices moved. Each vertex's
+    step is its own, so the vertices are split over the cores (forked.py); the snaps to creases and corners
+    then see the whole mesh."""
+    faces = found.faces
     if not len(faces.normal):
         return mesh, 0
+    vertices, vertex_normals, tree = mesh.vertices, mesh.vertex_normals, cKDTree(points)
+    parts = forked_map(
+        lambda rows: _vertex_steps(found, points, normals, tree, vertices, vertex_normals, rows),
+        np.array_split(np.arange(len(vertices)), CORES),
+    )
+    near, step, flat, cand = (np.concatenate(column) for column in zip(*parts, strict=True))
+    moved = vertices.copy()
+    moved[near] += step
+    _snap_creases(faces, mesh, moved, near[flat], cand[flat])
+    _snap_corners(faces, moved, near[flat], cand[flat], found.spacing)
+    out = mesh.copy()
+    out.vertices = moved
+    return out, int(np.count_nonzero(np.abs(step).max(axis=1) > 0))
+
+
+def _vertex_steps(
+    found: ContactFaces,
+    points: np.ndarray,
+    normals: np.ndarray,
+    tree: cKDTree,
+    vertices: np.ndarray,
+    vertex_normals: np.ndarray,
+    rows: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Of the mesh vertices `rows`: those near a face (near, (n,)), their steps (n, 3), which of them lie on
+    faces' model (flat, (n,)) and their faces (cand, (n, 3))."""
+    faces, spacing = found.faces, found.spacing
     reach = REACH * spacing
-    dist, nb = cKDTree(points).query(mesh.vertices, k=min(VERTEX_NEIGHBOURS, len(points)), distance_upper_bound=reach)
+    dist, nb = tree.query(vertices[rows], k=min(VERTEX_NEIGHBOURS, len(points)), distance_upper_bound=reach)
     lab = np.where(np.isfinite(dist), faces.label[np.minimum(nb, len(points) - 1)], -1)
-    near = np.flatnonzero((lab >= 0).any(axis=1))
+    at = np.flatnonzero((lab >= 0).any(axis=1))
     cand, local = _crease_faces(
         faces,
-        mesh.vertices[near],
-        mesh.vertex_normals[near],
-        lab[near],
-        points[np.minimum(nb[near], len(points) - 1)],
+        vertices[rows[at]],
+        vertex_normals[rows[at]],
+        lab[at],
+        points[np.minimum(nb[at], len(points) - 1)],
         reach,
     )
-    found = cand[:, 0] >= 0
-    near, cand, local = near[found], cand[found], local[found]
-    v, m = mesh.vertices[near], mesh.vertex_normals[near]
-    planar = lab[near, 0] >= 0  # the nearest contact lies on a planar face
+    found_one = cand[:, 0] >= 0
+    at, cand, local = at[found_one], cand[found_one], local[found_one]
+    v, m = vertices[rows[at]], vertex_normals[rows[at]]
+    planar = lab[at, 0] >= 0  # the nearest contact lies on a planar face
     single = cand[:, 1] < 0
     step = np.zeros_like(v)
     one = np.flatnonzero(single)
@@ -366,7 +304,7 @@ def sharpen(
         m[one],
         cand[one, 0],
         local[one, 0],
-        (nb[near][one], lab[near][one], dist[near][one]),
+        (nb[at][one], lab[at][one], dist[at][one]),
         spacing,
     )
     outside = faces.distance(v, cand[:, :1])[:, 0] > 0
@@ -377,10 +315,4 @@ def sharpen(
     flat[one[curved]] = False
     keep = flat & (~single | lone_ok)
     step[keep] = _crease_step(faces, v[keep], m[keep], cand[keep], local[keep], MOVE * spacing)
-    moved = mesh.vertices.copy()
-    moved[near] += step
-    _snap_creases(faces, mesh, moved, near[flat], cand[flat])
-    _snap_corners(faces, moved, near[flat], cand[flat], spacing)
-    out = mesh.copy()
-    out.vertices = moved
-    return out, int(np.count_nonzero(np.abs(step).max(axis=1) > 0))
+    return rows[at], step, flat, cand

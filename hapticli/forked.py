@@ -1,4 +1,5 @@
-"""Work split over forked processes: the local experts' fit and evaluation on every core.
+"""Work split over forked processes: the local experts' fit and evaluation, and the sharp features, on every
+core.
 
 The experts' work is hundreds of small numpy and LAPACK calls, and those hold Python's lock: their thread
 pools had used 1.1 of 2 cores. A forked child shares the parent's memory (copy on write) and needs no
@@ -19,6 +20,7 @@ from typing import Generic, TypeVar
 
 from hapticli.errors import NumericalError
 
+CORES = os.cpu_count() or 1  # the parts work is split into: one per core
 Part = TypeVar("Part")
 Result = TypeVar("Result")
 

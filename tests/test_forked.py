@@ -15,11 +15,11 @@ import threading
 import pytest
 
 from hapticli.errors import NumericalError
-from hapticli.gpis.forked import forked_map
+from hapticli.forked import forked_map
 
 PRELUDE = """
 import json, os, signal
-from hapticli.gpis.forked import forked_map, can_fork
+from hapticli.forked import forked_map, can_fork
 
 def children_left():
     try:
@@ -135,7 +135,7 @@ def test_local_experts_forked_equal_the_serial_fit_bitwise() -> None:
         """
         import threading
         import numpy as np
-        import hapticli.gpis.forked as forked
+        import hapticli.forked as forked
         from hapticli.gpis.hyper import Hyper
         from hapticli.gpis.local import fit_local
         forks = []
@@ -171,7 +171,7 @@ def test_a_pending_call_runs_in_a_child_and_its_error_is_raised_at_its_result() 
     out = run_script(
         """
         from hapticli.errors import NumericalError
-        from hapticli.gpis.forked import Pending
+        from hapticli.forked import Pending
         with Pending(lambda a, b: (a + b, os.getpid()), 2, 3) as done:
             value, pid = done.result()
         with Pending(lambda: (_ for _ in ()).throw(NumericalError("no faces"))) as failed:
@@ -189,7 +189,7 @@ def test_a_pending_call_runs_in_a_child_and_its_error_is_raised_at_its_result() 
 
 
 def test_a_pending_call_with_other_threads_running_runs_here_at_once() -> None:
-    from hapticli.gpis.forked import Pending
+    from hapticli.forked import Pending
 
     stop = threading.Event()
     other = threading.Thread(target=stop.wait)
@@ -200,3 +200,37 @@ def test_a_pending_call_with_other_threads_running_runs_here_at_once() -> None:
     finally:
         stop.set()
         other.join()
+
+
+def test_sharp_features_split_over_processes_equal_the_serial_moves_bitwise() -> None:
+    """sharpen's per-vertex steps run in one part per core: forked or in-process, the same vertices."""
+    out = run_script(
+        """
+        import threading
+        import numpy as np
+        import trimesh
+        import hapticli.forked as forked
+        from hapticli.meshing.faces import contact_faces
+        from hapticli.meshing.sharp import sharpen
+        forks = []
+        start = forked._start
+        forked._start = lambda fn, part: forks.append(1) or start(fn, part)
+        box = trimesh.creation.box((0.1, 0.08, 0.06))
+        points, face = trimesh.sample.sample_surface_even(box, 400, seed=1)
+        normals = box.face_normals[face]
+        rounded = trimesh.creation.icosphere(4).apply_scale((0.055, 0.045, 0.035))  # a smooth field's guess
+        found = contact_faces(points, normals, np.radians(5.0), 0.0005)
+        moved, count = sharpen(rounded, points, normals, found)
+        did_fork = len(forks)
+        stop = threading.Event()
+        other = threading.Thread(target=stop.wait)
+        other.start()
+        serial, serial_count = sharpen(rounded, points, normals, found)
+        stop.set()
+        other.join()
+        same = bool(np.array_equal(moved.vertices, serial.vertices)) and count == serial_count
+        print(json.dumps({"forks": did_fork, "moved": count, "same": same}))
+        """
+    )
+    assert out["forks"] >= 1 and out["moved"] > 100
+    assert out["same"]
