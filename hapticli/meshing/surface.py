@@ -13,8 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from skimage.measure import marching_cubes
 
@@ -74,13 +72,8 @@ def surface_from_values(values: np.ndarray, grid: Grid) -> trimesh.Trimesh:
 
 
 def keep_touched_components(mesh: trimesh.Trimesh, points: np.ndarray, tol: float) -> trimesh.Trimesh:
-    """Drop components that no contact lies within `tol` of (phantoms far from the data). Components by
-    shared vertices, not trimesh's face adjacency (a sort of every edge: 25 ms of 30 at 64,000 faces):
-    marching cubes puts one vertex on a grid edge per crossing, so two sheets never share a vertex alone."""
-    faces = mesh.faces
-    n = len(mesh.vertices)
-    edges = coo_matrix((np.ones(2 * len(faces)), (faces[:, :2].ravel(), faces[:, 1:].ravel())), shape=(n, n))
-    _, labels = np.unique(connected_components(edges, directed=False)[1][faces[:, 0]], return_inverse=True)
+    """Drop components that no contact lies within `tol` of (phantoms far from the data)."""
+    labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(mesh.faces))
     if labels.max(initial=0) == 0:
         return mesh
     vertex_label = np.empty(len(mesh.vertices), dtype=labels.dtype)
