@@ -46,7 +46,9 @@ def atomic_output(path: str | os.PathLike[str]) -> Iterator[Path]:
 @contextlib.contextmanager
 def _held(signum: int) -> Iterator[Callable[[], None]]:
     """Within the block `signum` waits (blocked, where the platform can); it arrives when the yielded release()
-    is called, or on leaving the block by an error. Only the main thread receives signals in Python."""
+    is called, or on leaving the block by an error. The mask is the main thread's, where Python runs signal
+    handlers: in a process with other threads the kernel may hand the signal to one of them, and the handler
+    runs at once (the commands that write outputs do so on their one thread)."""
     if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
         yield lambda: None
         return

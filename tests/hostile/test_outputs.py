@@ -11,15 +11,13 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import tempfile
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import pytest
 from as_user import SAMPLE, cli, command, finished, hidden_files, no_space, one_error
-
-from hapticli.errors import Terminated
-from hapticli.io.atomic import atomic_output
 
 
 def _inputs(tmp_path: Path) -> dict[str, Path]:
@@ -141,21 +139,33 @@ def test_sigterm_during_recover_leaves_no_hidden_part_file(tmp_path: Path) -> No
     one_error(outcome, "terminated", code=143)
 
 
-def test_sigterm_just_after_the_temporary_file_is_made_still_removes_it(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The race that the test above can only hit by chance: SIGTERM arriving once the hidden file exists but
-    before the block that removes it has begun. Here it is sent from inside mkstemp, right after the file."""
-    made = tempfile.mkstemp
-
-    def mkstemp_then_sigterm(*args: object, **kwargs: object) -> tuple[int, str]:
-        out = made(*args, **kwargs)
-        os.kill(os.getpid(), signal.SIGTERM)
-        return out
-
-    monkeypatch.setattr(tempfile, "mkstemp", mkstemp_then_sigterm)
-    with pytest.raises(Terminated), atomic_output(tmp_path / "fixed.mcap") as tmp:
+# SIGTERM from inside mkstemp, right after the file exists; a fresh interpreter, since a process with other
+# threads (pytest's may have some) can take the signal on one of them, where the main thread's mask does not
+# hold it back (the commands that write outputs run it on their one thread)
+SIGTERM_IN_MKSTEMP = """
+import os, signal, sys, tempfile
+from pathlib import Path
+from hapticli.errors import Terminated
+from hapticli.io.atomic import atomic_output
+made = tempfile.mkstemp
+def mkstemp_then_sigterm(*args, **kwargs):
+    out = made(*args, **kwargs)
+    os.kill(os.getpid(), signal.SIGTERM)
+    return out
+tempfile.mkstemp = mkstemp_then_sigterm
+try:
+    with atomic_output(Path(sys.argv[1]) / "fixed.mcap") as tmp:
         tmp.write_bytes(b"never")
+except Terminated:
+    print("terminated")
+"""
+
+
+def test_sigterm_just_after_the_temporary_file_is_made_still_removes_it(tmp_path: Path) -> None:
+    """The race that the test above can only hit by chance: SIGTERM arriving once the hidden file exists but
+    before the block that removes it has begun."""
+    run = subprocess.run([sys.executable, "-c", SIGTERM_IN_MKSTEMP, str(tmp_path)], capture_output=True, text=True)
+    assert run.returncode == 0 and run.stdout.strip() == "terminated", run.stderr
     assert list(tmp_path.iterdir()) == []
 
 
