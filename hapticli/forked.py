@@ -20,7 +20,7 @@ from typing import Generic, TypeVar
 
 from hapticli.errors import NumericalError
 
-CORES = os.cpu_count() or 1  # the parts work is split into: one per core
+CORES = os.cpu_count() or 1  # work is split into one part per core
 Part = TypeVar("Part")
 Result = TypeVar("Result")
 

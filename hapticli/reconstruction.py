@@ -170,7 +170,7 @@ def fit_robust(
 
 
 def find_faces(points: np.ndarray, normals: np.ndarray, size: float) -> ContactFaces:
-    """The contacts' planar faces for sharp features (meshing/sharp.py): faces agree on their normals within
+    """The contacts' planar faces for sharp features (meshing/faces.py): faces agree on their normals within
     FACE_ANGLE and on their plane within FACE_TOLERANCE of the size. Fixed, not from the learned noise:
     the likelihood's noise also absorbs where the smooth prior misfits a box, which would hide its faces."""
     return contact_faces(points, normals, FACE_ANGLE, FACE_TOLERANCE * size)

@@ -160,11 +160,15 @@ class LocalGPIS:
     leaves: list[np.ndarray]  # contact indices of each expert's leaf
     members: list[np.ndarray]  # contact indices each expert was fitted to (its box: around, then the leaf)
     residuals: np.ndarray | None = None  # (N,) leave-one-out residuals (fit_local(residuals=True))
-    variance: bool = True  # False: the experts' factors were released, no variance
 
     @property
     def dim(self) -> int:
         return self.centres.shape[1]
+
+    @property
+    def variance(self) -> bool:
+        """Whether the experts kept their factors, which the variance needs (fit_local(variance=True))."""
+        return all(e.factor.size for e in self.experts)
 
     def _weights(self, i: int, x: np.ndarray, grad: bool) -> tuple[np.ndarray, np.ndarray | None]:
         u = np.abs(x - self.centres[i]) / self.halves[i]
@@ -305,4 +309,4 @@ def fit_local(
         for leaf, (_, r) in zip(leaves, fitted, strict=True):
             loo[leaf] = r
     experts = [model for model, _ in fitted]
-    return LocalGPIS(experts, centres, halves, background, frame, leaves, members, loo, variance)
+    return LocalGPIS(experts, centres, halves, background, frame, leaves, members, loo)
