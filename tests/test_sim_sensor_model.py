@@ -32,6 +32,7 @@ def pad(t: float, R: np.ndarray, accel=(0.0, 0.0, 0.0)) -> PadState:
         in_contact=False,
         bend=np.zeros(3),
         clamped=False,
+        on_edge=False,
         compression=0.0,
         contact_point=None,
         contact_normal=None,

@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import trimesh
 
 from hapticli.config.arm import load_arm
 from hapticli.kinematics.chain import forward, inverse
@@ -162,20 +163,106 @@ def test_true_arm_has_seeded_link_errors(arm):
     assert w1.mesh.is_watertight and w1.mesh.bounds[0][0] == pytest.approx(0.25 - 0.075)
 
 
-def test_a_pad_settling_beyond_a_faces_edge_does_not_touch(arm, exact_sim):
-    """Finger tilted 30 degrees from vertical against the vertical side of a block 0.05 m high: the pad
-    rests on its rim up the face, which is only there if the axis hits the face low enough."""
+def test_a_pad_that_cannot_settle_on_a_side_face_rests_on_the_edge_above_it(arm, exact_sim):
+    """Finger tilted 30 degrees from vertical against the vertical side of a block 0.05 m high. Low on the
+    side the pad rests on its rim there, tilt clamped. 5 mm below the top a pad settled on the side
+    would hang past the edge, so its rim meets the top face by the edge first and rests there unbent."""
     block = place_on_table(extrude_profile(np.array([[-0.05, 0], [0.05, 0], [0.05, 0.05], [-0.05, 0.05]])), [X, 0.0])
     d = np.array([-np.sin(np.radians(30)), 0.0, -np.cos(np.radians(30))])
-    touched = {}
+    states = {}
     for z_hit in (0.045, 0.02):
         world = World(arm, exact_sim, exact_sim.rng(), mesh=block)
-        s = world.step(0.0, inverse(arm, np.array([X + 0.05, 0.0, z_hit]) - 0.016 * d, d))
-        touched[z_hit] = s.in_contact
+        states[z_hit] = world.step(0.0, inverse(arm, np.array([X + 0.05, 0.0, z_hit]) - 0.016 * d, d))
+    low, high = states[0.02], states[0.045]
+    assert low.in_contact and low.clamped and not low.on_edge
+    assert low.contact_point[0] == pytest.approx(X + 0.05, abs=1e-9) and low.contact_point[2] < 0.05
+    assert high.in_contact and high.on_edge and not high.clamped
+    assert high.contact_point[2] == pytest.approx(0.05, abs=1e-12) and X + 0.04 < high.contact_point[0] < X + 0.05
+    assert abs(high.contact_point[1]) < 1e-12  # the middle of the rim's points on the face, in the arm's plane
+    # held at one side, the pad bends its face towards it (still within max bend, its arc unshortened), so
+    # it reports a normal turned from the approach away from the held side
+    assert 0.0 < np.linalg.norm(high.bend) < arm.sensor.max_bend and high.compression == pytest.approx(0.0, abs=1e-12)
+    side = high.contact_point - high.position
+    reported = -face_direction(arm.sensor, high.R_sensor)
+    assert (reported + d) @ side < -0.1 * np.linalg.norm(side) * np.linalg.norm(reported + d)
+    np.testing.assert_allclose(high.contact_normal, [0.0, 0.0, 1.0], atol=1e-12)
+
+
+def step_block(height: float = 0.03):
+    """Two steps: x < X the table-high block is `height` + 0.02 m tall, x >= X only 0.02 m."""
+    profile = np.array([[-0.05, 0], [0.05, 0], [0.05, 0.02], [0.0, 0.02], [0.0, 0.02 + height], [-0.05, 0.02 + height]])
+    return place_on_table(extrude_profile(profile), [X, 0.0])
+
+
+@pytest.mark.parametrize("dx", [0.004, 0.012])
+def test_a_pad_coming_down_by_a_riser_rests_on_its_edge_when_its_rim_is_over_it(arm, exact_sim, dx):
+    """Straight down onto the lower step, dx from the riser: within the pad's radius the rim lands on the
+    upper step's edge first (the axis alone would have passed it by), beyond it the pad lies on the step.
+    Pressed on, the pad on the edge bends up to max bend before its spring shortens."""
+    world = World(arm, exact_sim, exact_sim.rng(), mesh=step_block())
+    q, states = None, []
+    for k in range(400):  # from 5 cm over the lower step at 0.02 m/s, on 12 mm past the first touch
+        q = inverse(arm, np.array([X + dx, 0.0, 0.02 + L + 0.05 - 0.0002 * k]), np.array([0.0, 0.0, -1.0]), q)
+        states.append(world.step(k * DT, q))
+        if len([s for s in states if s.in_contact]) == 60:
+            break
+    touching = [s for s in states if s.in_contact]
+    assert len(touching) == 60 and all(s.in_contact for s in states[-60:])
+    truth = world.completed_contacts()[0]
+    if dx < arm.sensor.pad_radius:
+        assert all(s.on_edge for s in touching) and truth.on_edge and not truth.clamped
+        assert truth.point[2] == pytest.approx(0.05, abs=1e-12) and X - arm.sensor.pad_radius < truth.point[0] <= X
+        bends = np.array([np.linalg.norm(s.bend) for s in touching])
+        compression = np.array([s.compression for s in touching])
+        assert np.all(np.diff(bends) >= -1e-12) and bends[-1] == pytest.approx(arm.sensor.max_bend, abs=1e-12)
+        assert np.all(compression[bends < arm.sensor.max_bend - 1e-9] < 1e-12) and compression[-1] > 0.001
+        assert touching[-1].clamped and not touching[0].clamped
+    else:
+        assert not any(s.on_edge for s in touching) and not truth.on_edge
+        assert truth.point[2] == pytest.approx(0.02, abs=1e-12)
+        assert truth.point[0] == pytest.approx(X + dx, abs=1e-3)
+
+
+def test_on_a_low_step_the_far_side_of_the_rim_comes_down_onto_the_lower_face(arm, exact_sim):
+    """A 4 mm step under the pad: held at the upper edge, the pad bends only until its far side rests on the
+    lower step (asin(4 mm / the held chord's distance across the pad)), then its spring shortens; it never
+    tilts into the step."""
+    world = World(arm, exact_sim, exact_sim.rng(), mesh=step_block(0.004))
+    q, touching = None, []
+    for k in range(400):
+        q = inverse(arm, np.array([X + 0.004, 0.0, 0.024 + L + 0.03 - 0.0002 * k]), np.array([0.0, 0.0, -1.0]), q)
+        s = world.step(k * DT, q)
         if s.in_contact:
-            assert s.clamped and s.contact_point[0] == pytest.approx(X + 0.05, abs=1e-9)
-            assert s.contact_point[2] < 0.05
-    assert touched == {0.045: False, 0.02: True}
+            touching.append(s)
+        if len(touching) == 50:
+            break
+    held = world.completed_contacts()[0].point
+    assert all(s.on_edge for s in touching) and held[2] == pytest.approx(0.024)
+    last = touching[-1]
+    r = X + 0.004 - held[0]  # the rim is held at the middle of the chord on the upper step
+    assert arm.sensor.pad_radius / 2 < r < arm.sensor.pad_radius
+    assert np.linalg.norm(last.bend) == pytest.approx(np.arcsin(0.004 / (2 * r)), abs=1e-6)
+    assert not last.clamped and last.compression > 0.002
+    far = 2 * last.position - last.contact_point  # the rim's far side, through the pad's centre
+    assert far[2] == pytest.approx(0.02, abs=0.001)
+
+
+def test_on_a_smooth_convex_surface_the_pad_settles_on_its_centre_as_before(arm, exact_sim):
+    """A tilted approach onto the sphere: the rim reaches the surface before the centre's axis does, but it
+    is below the plane the pad settles on, so every contact is the tilted pad's centre, never an edge."""
+    centre, radius = np.array([X, 0.0, 0.05]), 0.05
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=radius).apply_translation(centre)
+    world = World(arm, exact_sim, exact_sim.rng(), mesh=sphere)
+    for a in np.radians([-35.0, -15.0, 15.0, 35.0]):
+        n = np.array([np.sin(a), 0.0, np.cos(a)])
+        tilt = np.array([np.sin(a + 0.3), 0.0, np.cos(a + 0.3)])  # 17 degrees off the normal
+        q, s = None, None
+        for k in range(200):
+            q = inverse(arm, centre + radius * n + tilt * (L + 0.01 - 0.0002 * k), -tilt, q)
+            s = world.step(k * DT, q)
+            if s.in_contact:
+                break
+        assert s.in_contact and not s.on_edge and not s.clamped
 
 
 @pytest.mark.parametrize("angle_deg", [-30.0, 0.0, 30.0])

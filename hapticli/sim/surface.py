@@ -1,6 +1,7 @@
 """The object's triangles as the simulated world queries them every frame: the first hit of a short segment
-(the finger's axis) and whether a point lies on the surface. An axis-aligned box filter over the
-triangles near the last query, then compiled Moller-Trumbore and barycentric tests over the few left.
+(the finger's axis, or a parallel one through a point of the pad's rim) and whether a point lies on the
+surface. An axis-aligned box filter over the triangles near the last query, then compiled Moller-Trumbore
+and barycentric tests over the few left.
 """
 
 from __future__ import annotations
@@ -42,13 +43,14 @@ class Surface:
             self._near[kind] = near
         return _box_filter_kernel(self.lo, self.hi, near[2], lo, hi)
 
-    def first_hit(self, origin: np.ndarray, direction: np.ndarray, length: float):
-        """Nearest front-facing hit (distance, point, normal) of the segment, or None."""
+    def first_hit(self, origin: np.ndarray, direction: np.ndarray, length: float, kind: str = "segment"):
+        """Nearest front-facing hit (distance, point, normal) of the segment, or None. `kind` names the
+        caller's ray, which keeps its own cache of nearby triangles."""
         end = origin + length * direction
         seg_lo, seg_hi = np.minimum(origin, end), np.maximum(origin, end)
         if (seg_hi < self.bounds[0]).any() or (seg_lo > self.bounds[1]).any():
             return None
-        cand = self._overlapping("segment", seg_lo, seg_hi)
+        cand = self._overlapping(kind, seg_lo, seg_hi)
         k, dist = _first_hit_kernel(self.v0, self.e1, self.e2, self.normals, cand, origin, direction, length)
         if k < 0:
             return None

@@ -2,55 +2,40 @@
 
 World.step(t, q) is called for every sensor sample with the drives' true joint angles. It computes the
 fingertip pose with the true arm (the nominal arm file with link-length errors, so the recorder's and the
-detector's forward kinematics are imperfect, as in the paper), casts the finger's axis against the object
-and the table, and decides the pad's state:
+detector's forward kinematics are imperfect, as in the paper), casts the pad's face against the object and
+the table, and decides the pad's state:
 
 - free: unbent pad on the spring (after a contact the spring straightens with `release_time_s`);
-- contact: the pad tilts by the rotation that lays its face flat on the surface (the surface normal at
-  the hit) and its centre moves along the spring's constant-curvature arc (kinematics/spring.py), i.e. it
-  shifts sideways as it tilts; the spring's arc length shortens until the bent pad lies in the surface's
-  tangent plane (the compression). Contact starts (and ends) when that arc equals the spring's length,
-  so a tilted face is touched a little before the finger's axis would reach it with a straight spring.
-  A tilt beyond the spring's max bend is clamped: the pad then rests on its rim, the arm file's
-  `sensor.pad_radius` from its centre, and its orientation reports a wrong normal, as a real one would;
+- contact: the pad pressed onto the object or the table rests flat on a face, on its rim at the max bend,
+  or held at its rim by an edge (sim/pad_rest.py). Contact starts (and ends) when the arc the resting pad
+  needs equals the spring's length, so a tilted face is touched a little before the finger's axis would
+  reach it with a straight spring;
 - make: an impact spike in linear acceleration, impact_gain x the approach speed along the normal,
   ringing at ringing_hz and decaying with ringing_decay_s. In free air the acceleration is the pad's own
   motion (second difference of its position), which is small for the slow approach moves.
 
-Only the finger's axis is tested against the mesh (a contact where only the pad's rim overlaps an edge is
-missed), and the contact point lies on the local tangent plane at the axis hit (within EDGE_TOLERANCE of
-the mesh, else there is no contact): both are cheap and exact for flat faces; the ground truth's point is
-the nearest point of the mesh. Ground truth (true contact point, surface normal, make and break times)
-is kept per contact for the session.
+Ground truth (true contact point, surface normal, make and break times, how the pad rested) is kept per
+contact for the session: the point is the nearest point of the mesh for a pad lying on a face, and where
+the rim met the object for an edge.
 """
 
 from __future__ import annotations
 
-import math
 import threading
 from dataclasses import dataclass, replace
 
 import numpy as np
 import trimesh
-from numba import njit
 
 from hapticli.config.arm import ArmConfig
 from hapticli.errors import ConfigError
 from hapticli.kinematics.chain import forward
-from hapticli.kinematics.rotations import cross3, dot3, matvec3
-from hapticli.kinematics.spring import mount_rotation, pad_pose, pad_pose_kernel, unit_arc_kernel
+from hapticli.kinematics.spring import mount_rotation, pad_pose
 from hapticli.sim.config import SimConfig
 from hapticli.sim.objects import object_mesh, place_on_table
-from hapticli.sim.surface import Surface
+from hapticli.sim.pad_rest import PadRest, Rest
 
 _Z = np.array([0.0, 0.0, 1.0])
-# How far behind the fingertip the finger's axis is cast: the tip may end up inside the surface after
-# an overshoot, and the hit must still be found.
-_BACKOFF = 0.02
-# A pad settled on the plane of the face its axis hit must land within this of the mesh (m): more, and it
-# would rest on the plane's extension beyond the face's edge (no contact). The slack admits the facets of
-# curved faces, whose tangent planes pass a little off the neighbouring facets.
-EDGE_TOLERANCE = 0.002
 
 
 def object_in_base(sim: SimConfig) -> trimesh.Trimesh:
@@ -76,13 +61,15 @@ def perturbed_arm(arm: ArmConfig, std: float, rng: np.random.Generator) -> ArmCo
 @dataclass(frozen=True)
 class GroundTruthContact:
     """One contact as it really happened: make/break times (break NaN while still touching), the true
-    contact point and surface normal at make, and whether the pad rested on its rim (tilt clamped)."""
+    contact point and surface normal at make, whether the pad rested on its rim with the tilt clamped at
+    max bend, and whether an edge held its rim."""
 
     t_make: float
     t_break: float
     point: np.ndarray
     normal: np.ndarray
     clamped: bool
+    on_edge: bool
 
 
 @dataclass(frozen=True)
@@ -98,45 +85,10 @@ class PadState:
     in_contact: bool
     bend: np.ndarray  # (3,) bend rotation in the fingertip frame (kinematics/spring.py)
     clamped: bool  # the needed tilt exceeded the spring's max bend
+    on_edge: bool  # an edge holds the pad's rim: it bends towards the held side
     compression: float  # m, spring shortening along its arc
     contact_point: np.ndarray | None  # true point of contact on the surface
     contact_normal: np.ndarray | None  # true outward surface normal there
-
-
-@njit(cache=True)
-def _settle_kernel(
-    R_tip: np.ndarray,
-    p_tip: np.ndarray,
-    point: np.ndarray,
-    n: np.ndarray,
-    max_bend: float,
-    pad_radius: float,
-    mount: np.ndarray,
-    face_axis: np.ndarray,
-    length: float,
-) -> tuple[np.ndarray, bool, float, np.ndarray, np.ndarray]:
-    """World._settle's geometry: the bend that lays the pad on the plane (clamped to max_bend: then it rests
-    on its rim, pad_radius from the centre towards the plane), the pad-centre offset per metre of arc G, and
-    the arc length that reaches the plane (inf if the pad cannot)."""
-    z = R_tip[:, 2].copy()
-    theta = math.acos(min(1.0, max(-1.0, dot3(-n, z))))
-    axis = cross3(z, -n)
-    na = math.sqrt(dot3(axis, axis))
-    axis_tip = matvec3(R_tip.T, axis) / na if na > 1e-12 else np.zeros(3)
-    clamped = theta > max_bend
-    bend = axis_tip * min(theta, max_bend)
-    G = matvec3(R_tip, unit_arc_kernel(bend.reshape(1, 3))[0])
-    rim = np.zeros(3)
-    if clamped:
-        R_s, _ = pad_pose_kernel(
-            R_tip.reshape(1, 3, 3).copy(), p_tip.reshape(1, 3).copy(), bend.reshape(1, 3), mount, length
-        )
-        f = matvec3(R_s[0], face_axis)
-        e = -n - dot3(-n, f) * f
-        rim = pad_radius * e / math.sqrt(dot3(e, e))
-    denom = dot3(n, G)
-    arc = dot3(n, point - p_tip - rim) / denom if denom < -1e-9 else np.inf
-    return bend, clamped, arc, G, rim
 
 
 class World:
@@ -158,7 +110,7 @@ class World:
         self.sensor = arm.sensor
         self.spring = sim.spring
         self.mesh = object_in_base(sim) if mesh is None else mesh  # base frame: the reference.stl
-        self._surface = Surface(self.mesh)
+        self._pad = PadRest(self.sensor, self.spring, self.mesh)
         self._lock = threading.Lock()
         self._contacts: list[GroundTruthContact] = []
         self._t: float | None = None
@@ -169,69 +121,28 @@ class World:
         self._release: tuple[float, np.ndarray] | None = None  # (t_break, bend at break)
         self._last_bend = np.zeros(3)
 
-    # ---------------------------------------------------------------- geometry
-    def _hit(self, p_tip: np.ndarray, z: np.ndarray):
-        """First surface along the finger's axis from just behind the tip: (distance from the tip, point,
-        normal, whether it is the object rather than the table)."""
-        # far enough for a tilted pad (up to 1.2 L along the axis at 40 degrees) or its rim to reach
-        length = _BACKOFF + 2.0 * self.sensor.spring_length + 2.0 * self.sensor.pad_radius
-        origin = p_tip - _BACKOFF * z
-        best = self._surface.first_hit(origin, z, length)
-        on_object = best is not None
-        if z[2] < 0.0:  # the table top, z = 0, normal +z
-            s = -origin[2] / z[2]
-            if 0.0 <= s <= length and (best is None or s < best[0]):
-                best, on_object = (s, origin + s * z, _Z.copy()), False
-        if best is None:
-            return None
-        s, point, normal = best
-        return s - _BACKOFF, point, normal, on_object
-
-    def _settle(self, R_tip: np.ndarray, p_tip: np.ndarray, point: np.ndarray, n: np.ndarray):
-        """Bend, clamping, arc length and contact point of the pad pressed onto the plane (point, n)."""
-        bend, clamped, arc, G, rim = _settle_kernel(
-            R_tip,
-            p_tip,
-            point,
-            n,
-            self.sensor.max_bend,
-            self.sensor.pad_radius,
-            mount_rotation(self.sensor),
-            self.sensor.face_axis,
-            self.sensor.spring_length,
-        )
-        return bend, bool(clamped), float(arc), G, rim
-
     # ---------------------------------------------------------------- stepping
     def step(self, t: float, q: np.ndarray) -> PadState:
         """The pad's true state at time t (s, non-decreasing) for the true joint angles q (rad)."""
         R_tip, p_tip = forward(self.true_arm, np.asarray(q, dtype=float))
         L = self.sensor.spring_length
-        hit = self._hit(p_tip, R_tip[:, 2])
-        gap, contact = np.inf, None
-        if hit is not None:
-            bend, clamped, arc, G, rim = self._settle(R_tip, p_tip, hit[1], hit[2])
-            gap = arc - L  # > 0: even the settled (tilted) pad on its unshortened spring does not reach
-            arc = max(arc, L - self.spring.max_compression)
-            on = not hit[3] or self._surface.on_surface(p_tip + arc * G + rim, EDGE_TOLERANCE)
-            if gap <= 0.0 and on:
-                contact = (bend, clamped, arc, G, rim, hit[2])
-        if contact is not None:
-            bend, clamped, arc, G, rim, n = contact
-            on_object = bool(hit[3])  # type: ignore[index]
+        gap, rest = self._pad.rest(R_tip, p_tip)
+        if rest is not None and gap <= 0.0:
+            bend, arc = rest.bend, rest.arc
             R_sensor, _ = pad_pose(self.sensor, R_tip, p_tip, bend)
-            position = p_tip + arc * G
-            point = position + rim
+            position = p_tip + arc * rest.G
+            point, n = position + rest.rim, rest.normal
             if not self._in_contact:
-                self._make(t, gap, n, point, clamped, on_object)
+                self._make(t, gap, n, point, rest)
             self._last_bend = bend
             self._pos_hist = []  # pressed against the surface: the pad does not move with the arm
             accel = np.zeros(3)
         else:
             if self._in_contact:
                 self._break(t, gap)
+            rest = None
             bend = self._relaxing_bend(t)
-            clamped, arc, point, n = False, L, None, None
+            arc, point, n = L, None, None
             R_sensor, position = pad_pose(self.sensor, R_tip, p_tip, bend)
             accel = self._acceleration(t, position)
         accel = accel + self._ringing(t)
@@ -243,15 +154,16 @@ class World:
             R_sensor=R_sensor,
             position=position,
             linear_acceleration=accel,
-            in_contact=contact is not None,
+            in_contact=rest is not None,
             bend=bend,
-            clamped=clamped,
+            clamped=rest is not None and rest.clamped,
+            on_edge=rest is not None and rest.on_edge,
             compression=L - arc,
             contact_point=point,
             contact_normal=n,
         )
 
-    def _make(self, t: float, gap: float, n: np.ndarray, point: np.ndarray, clamped: bool, on_object: bool) -> None:
+    def _make(self, t: float, gap: float, n: np.ndarray, point: np.ndarray, rest: Rest) -> None:
         # make instant between the previous and this step, from the gap closing linearly
         t_make = t
         if self._t is not None and self._gap is not None and np.isfinite(self._gap) and self._gap > 0 >= gap:
@@ -261,10 +173,14 @@ class World:
         self._impact = (t_make, self.spring.impact_gain * speed, n.copy())
         self._release = None
         self._in_contact = True
-        if on_object:  # on a curved (faceted) face the tangent-plane point is a little off: the nearest
+        if (
+            rest.on_object and not rest.on_edge
+        ):  # on a curved (faceted) face the tangent-plane point is a little off: the nearest
             point = np.asarray(trimesh.proximity.closest_point(self.mesh, point[None, :])[0][0])  # true one
         with self._lock:
-            self._contacts.append(GroundTruthContact(t_make, float("nan"), point.copy(), n.copy(), clamped))
+            self._contacts.append(
+                GroundTruthContact(t_make, float("nan"), point.copy(), n.copy(), rest.clamped, rest.on_edge)
+            )
 
     def _break(self, t: float, gap: float) -> None:
         # break instant from the gap opening linearly (the step's time if the pad slid off the face)

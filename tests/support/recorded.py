@@ -70,7 +70,7 @@ def planar_ray(x: float, z: float, normal_deg: float, tilt_deg: float) -> Ray:
 # (-0.05..-0.025), the top at 0.10 (-0.025..0.025), the 45 degree face from (0.025, 0.10) to (0.075, 0.05).
 # Tilted both ways, and one beyond the spring's max bend (the pad rests on its rim).
 STAIRS_RAYS = (
-    planar_ray(-0.0625, 0.03, 0.0, 12.0),
+    planar_ray(-0.0625, 0.03, 0.0, -12.0),  # tilted towards the riser, the pad's rim would meet its edge
     planar_ray(-0.0425, 0.05, 0.0, -15.0),
     planar_ray(-0.015, 0.10, 0.0, 12.0),
     planar_ray(0.01, 0.10, 0.0, -20.0),
