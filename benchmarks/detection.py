@@ -84,6 +84,7 @@ def session_row(path: Path) -> str:
     det = detect_session(session)
     if det.timebase is not None:
         print(f"  {path.name}: {det.timebase.describe()}", file=sys.stderr)
+    print(f"  {path.name}: {int(gt.on_rim.sum())} of {len(gt.on_rim)} true contacts on the pad's rim", file=sys.stderr)
     return format_row(
         path.name,
         sim.get("object", "?"),

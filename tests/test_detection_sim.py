@@ -77,6 +77,16 @@ def test_batch_detection_finds_every_contact_with_accurate_times_normals_and_poi
     assert [e.at_max_bend for e in detection.estimates] == list(clamped[sc.pairs[np.argsort(sc.pairs[:, 0]), 1]])
 
 
+def test_the_session_marks_the_true_contacts_on_the_pads_rim(rec):
+    """The recorder writes the world's truth with how the pad rested: the one ray beyond the spring's bend
+    is the one contact on the rim, in the file as in the world."""
+    gt = rec.session.ground_truth
+    on_rim = [c.clamped or c.on_edge for c in rec.truth]
+    assert sum(on_rim) == 1
+    np.testing.assert_array_equal(gt.on_rim, on_rim)
+    np.testing.assert_allclose(gt.t_make, [c.t_make for c in rec.truth], atol=1e-9)
+
+
 def test_alignment_recovers_the_sensor_yaw_and_any_yaw_gives_the_same_contacts(rec, detection):
     yaw = detection.alignment.rotation.as_euler("ZYX")[0]
     assert math.degrees(yaw) == pytest.approx(-37.0, abs=0.5)  # base_R_earth undoes the earth frame's yaw

@@ -55,7 +55,7 @@ class Written:
     joint_t: np.ndarray
     position: np.ndarray
     velocity: np.ndarray
-    contacts: list[tuple[float, float, np.ndarray, np.ndarray]]
+    contacts: list[tuple[float, float, np.ndarray, np.ndarray, bool]]
     events: list[Event]
     counts: dict[str, int]
     arm_toml: str
@@ -91,7 +91,7 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> Written:
     joint_t = T0 + 0.005 + 0.01 * np.arange(N)
     position = rng.uniform(-1, 1, (N, len(JOINTS)))
     velocity = rng.normal(0, 0.3, (N, len(JOINTS)))
-    contacts = [(T0 + 0.5 + i, T0 + 0.8 + i, rng.normal(0, 0.1, 3), rng.normal(0, 1, 3)) for i in range(3)]
+    contacts = [(T0 + 0.5 + i, T0 + 0.8 + i, rng.normal(0, 0.1, 3), rng.normal(0, 1, 3), i == 1) for i in range(3)]
     events = [
         Event(T0 + 0.1, "plan", "start: 3 probes"),
         Event(T0 + 2.0, "unreachable", "probe 2: out of reach", {"ray": 2, "start": [0.1, 0.0, 0.2], "full": False}),
@@ -164,8 +164,8 @@ def test_load_session_gives_back_what_was_written(written: Written) -> None:
     np.testing.assert_array_equal(s.joints.position, written.position)
     np.testing.assert_array_equal(s.joints.velocity, written.velocity)
     gt = s.ground_truth
-    for i, (make, brk, point, normal) in enumerate(written.contacts):
-        assert (gt.t_make[i], gt.t_break[i]) == (make, brk)
+    for i, (make, brk, point, normal, on_rim) in enumerate(written.contacts):
+        assert (gt.t_make[i], gt.t_break[i], gt.on_rim[i]) == (make, brk, on_rim)
         np.testing.assert_array_equal(gt.point[i], point)
         np.testing.assert_allclose(gt.normal[i], normal / np.linalg.norm(normal), atol=1e-12)
     assert written.events == s.events

@@ -39,7 +39,8 @@ from hapticli.session.writer import SessionWriter
 
 SETTLE_SIGMAS = 5.0  # the settle threshold is at least this many free-air gyro sigmas above its median
 
-TrueContact = tuple[float, float, np.ndarray, np.ndarray]  # t_make, t_break, point (3,), normal (3,)
+# t_make, t_break, point (3,), normal (3,), whether the pad rested on its rim
+TrueContact = tuple[float, float, np.ndarray, np.ndarray, bool]
 
 
 class TruthSource(Protocol):
@@ -146,8 +147,8 @@ class RecordingStreams:
             self._drain([])
             self.detector.finish()
             if self.truth is not None:
-                for t_make, t_break, point, normal in self.truth.finish():
-                    self.writer.write_ground_truth(t_make, t_break, point, normal)
+                for contact in self.truth.finish():
+                    self.writer.write_ground_truth(*contact)
 
     @property
     def latest(self) -> ChannelSample | None:
@@ -197,8 +198,8 @@ class RecordingStreams:
             else:
                 self._on_imu(sample)  # type: ignore[arg-type]
         if self.truth is not None:
-            for t_make, t_break, point, normal in self.truth.drain():
-                self.writer.write_ground_truth(t_make, t_break, point, normal)
+            for contact in self.truth.drain():
+                self.writer.write_ground_truth(*contact)
 
     def _on_joints(self, s: JointSample) -> None:
         self.writer.write_joint_state(s.t, self._names, s.position, s.velocity)

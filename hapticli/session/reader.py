@@ -67,6 +67,7 @@ class GroundTruth:
     t_break: np.ndarray  # (M,) s
     point: np.ndarray  # (M, 3) m, base frame
     normal: np.ndarray  # (M, 3) unit, base frame
+    on_rim: np.ndarray  # (M,) bool: the pad rested on its rim (tilt at the spring's limit, or held by an edge)
 
 
 @dataclass
@@ -184,6 +185,7 @@ def _ground_truth(msgs: list[Any]) -> GroundTruth:
         t_break=to_seconds(make + life),
         point=p0,
         normal=d / np.linalg.norm(d, axis=1, keepdims=True),
+        on_rim=np.array([m.text == schema.RIM_TEXT for m in msgs], bool),
     )
 
 

@@ -16,7 +16,9 @@ generated from the rosbags typestore (ROS 2 Humble), so no ROS installation is n
     /ground_truth/contacts          visualization_msgs/msg/Marker        simulated truth: an ARROW from the
                                                                          contact point (points[0]) along the
                                                                          normal (points[1]); stamp = contact
-                                                                         made, lifetime = its duration
+                                                                         made, lifetime = its duration;
+                                                                         text RIM_TEXT (and red) where the
+                                                                         pad rested on its rim
     /events                         rcl_interfaces/msg/Log               plan/recorder events: name = kind,
                                                                          msg = text (Foxglove's Log panel),
                                                                          then a line of JSON fields
@@ -62,6 +64,7 @@ CALIBRATION = Topic("/fingertip/calibration", "diagnostic_msgs/msg/DiagnosticArr
 TF = Topic("/tf", "tf2_msgs/msg/TFMessage")
 TF_STATIC = Topic("/tf_static", "tf2_msgs/msg/TFMessage")
 GROUND_TRUTH = Topic("/ground_truth/contacts", "visualization_msgs/msg/Marker")
+RIM_TEXT = "rim"  # a ground-truth marker's text where the pad rested on its rim
 EVENTS = Topic("/events", "rcl_interfaces/msg/Log")
 
 TOPICS: tuple[Topic, ...] = (

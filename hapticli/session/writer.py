@@ -137,9 +137,10 @@ class SessionWriter:
             self._write(schema.TF_STATIC if static else schema.TF, data, ns)
 
     def write_ground_truth(
-        self, t_make: float, t_break: float, point: Sequence[float], normal: Sequence[float]
+        self, t_make: float, t_break: float, point: Sequence[float], normal: Sequence[float], on_rim: bool = False
     ) -> None:
-        """A true contact (simulation): an arrow from `point` along `normal`, shown while it lasts."""
+        """A true contact (simulation): an arrow from `point` along `normal`, shown while it lasts; red and
+        with the text RIM_TEXT where the pad rested on its rim (its tilt says the rim's, not the surface's)."""
         ns, ns_break = to_ns(t_make), to_ns(t_break)
         if ns_break < ns:
             raise ValueError(f"contact breaks at {t_break} before it is made at {t_make}")
@@ -159,7 +160,10 @@ class SessionWriter:
                 "action": 0,  # ARROW, ADD
                 "pose": {"orientation": {"w": 1.0}},
                 "scale": {"x": 0.001, "y": 0.002, "z": 0.004},  # shaft and head diameter, head length
-                "color": {"r": 0.1, "g": 0.8, "b": 0.2, "a": 1.0},
+                "color": {"r": 0.9, "g": 0.2, "b": 0.1, "a": 1.0}
+                if on_rim
+                else {"r": 0.1, "g": 0.8, "b": 0.2, "a": 1.0},
+                "text": schema.RIM_TEXT if on_rim else "",
                 "lifetime": stamp(ns_break - ns),
                 "points": [_xyz(p), _xyz(p + schema.ARROW_LENGTH * n)],
             }
