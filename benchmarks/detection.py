@@ -137,7 +137,7 @@ def bench_rows(seeds: list[int], arm6_contacts: int) -> None:
             )
             name = f"bench, {len(rays) - rec.summary.unreachable} of {len(rays)} rays"
             print(format_row(name, obj, arm, str(seed), det, truth, noise), flush=True)
-            rim = sum(c.clamped or c.on_edge for c in rec.truth)
+            rim = sum(c.on_rim for c in rec.truth)
             print(
                 f"  {rec.imu[-1].t:.0f} s session, {rim} contact(s) on the pad's rim, bench {wall:.0f} s wall",
                 file=sys.stderr,

@@ -81,7 +81,7 @@ def test_the_session_marks_the_true_contacts_on_the_pads_rim(rec):
     """The recorder writes the world's truth with how the pad rested: the one ray beyond the spring's bend
     is the one contact on the rim, in the file as in the world."""
     gt = rec.session.ground_truth
-    on_rim = [c.clamped or c.on_edge for c in rec.truth]
+    on_rim = [c.on_rim for c in rec.truth]
     assert sum(on_rim) == 1
     np.testing.assert_array_equal(gt.on_rim, on_rim)
     np.testing.assert_allclose(gt.t_make, [c.t_make for c in rec.truth], atol=1e-9)

@@ -43,6 +43,8 @@ FLUSH_PERIOD = 0.25  # s of session time a chunk spans at most: what a killed re
 FSYNC_PERIOD = 0.5  # s of wall-clock time between fsyncs (and flushes of a stream gone quiet)
 CHUNK_SIZE = 256 * 1024  # bytes; a chunk is also closed by every periodic flush
 SAMPLE_TOPICS = frozenset({schema.IMU.name, schema.JOINT_STATES.name})  # what makes a session worth keeping
+_TRUTH_COLOR = {"r": 0.1, "g": 0.8, "b": 0.2, "a": 1.0}  # a true contact's arrow: green
+_RIM_COLOR = {"r": 0.9, "g": 0.2, "b": 0.1, "a": 1.0}  # red where the pad rested on its rim
 
 
 Transform = tuple[str, str, Sequence[float], Sequence[float]]  # parent, child, xyz, quaternion xyzw
@@ -160,9 +162,7 @@ class SessionWriter:
                 "action": 0,  # ARROW, ADD
                 "pose": {"orientation": {"w": 1.0}},
                 "scale": {"x": 0.001, "y": 0.002, "z": 0.004},  # shaft and head diameter, head length
-                "color": {"r": 0.9, "g": 0.2, "b": 0.1, "a": 1.0}
-                if on_rim
-                else {"r": 0.1, "g": 0.8, "b": 0.2, "a": 1.0},
+                "color": _RIM_COLOR if on_rim else _TRUTH_COLOR,
                 "text": schema.RIM_TEXT if on_rim else "",
                 "lifetime": stamp(ns_break - ns),
                 "points": [_xyz(p), _xyz(p + schema.ARROW_LENGTH * n)],

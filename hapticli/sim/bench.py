@@ -68,7 +68,7 @@ class WorldTruth:
             if math.isnan(c.t_break) and not close_open:
                 break
             t_break = c.t_break if not math.isnan(c.t_break) else max(c.t_make, self.clock.now())
-            out.append((c.t_make, t_break, c.point, c.normal, c.clamped or c.on_edge))
+            out.append((c.t_make, t_break, c.point, c.normal, c.on_rim))
         self._given += len(out)
         return out
 

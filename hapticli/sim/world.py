@@ -71,6 +71,11 @@ class GroundTruthContact:
     clamped: bool
     on_edge: bool
 
+    @property
+    def on_rim(self) -> bool:
+        """The pad rested on its rim, so its tilt is the rim's and not the surface's normal."""
+        return self.clamped or self.on_edge
+
 
 @dataclass(frozen=True)
 class PadState:
@@ -127,20 +132,20 @@ class World:
         R_tip, p_tip = forward(self.true_arm, np.asarray(q, dtype=float))
         L = self.sensor.spring_length
         gap, rest = self._pad.rest(R_tip, p_tip)
-        if rest is not None and gap <= 0.0:
-            bend, arc = rest.bend, rest.arc
+        touching = rest if rest is not None and gap <= 0.0 else None
+        if touching is not None:
+            bend, arc = touching.bend, touching.arc
             R_sensor, _ = pad_pose(self.sensor, R_tip, p_tip, bend)
-            position = p_tip + arc * rest.G
-            point, n = position + rest.rim, rest.normal
+            position = p_tip + arc * touching.G
+            point, n = position + touching.rim, touching.normal
             if not self._in_contact:
-                self._make(t, gap, n, point, rest)
+                self._make(t, gap, n, point, touching)
             self._last_bend = bend
             self._pos_hist = []  # pressed against the surface: the pad does not move with the arm
             accel = np.zeros(3)
         else:
             if self._in_contact:
                 self._break(t, gap)
-            rest = None
             bend = self._relaxing_bend(t)
             arc, point, n = L, None, None
             R_sensor, position = pad_pose(self.sensor, R_tip, p_tip, bend)
@@ -154,10 +159,10 @@ class World:
             R_sensor=R_sensor,
             position=position,
             linear_acceleration=accel,
-            in_contact=rest is not None,
+            in_contact=touching is not None,
             bend=bend,
-            clamped=rest is not None and rest.clamped,
-            on_edge=rest is not None and rest.on_edge,
+            clamped=touching is not None and touching.clamped,
+            on_edge=touching is not None and touching.on_edge,
             compression=L - arc,
             contact_point=point,
             contact_normal=n,
@@ -173,10 +178,9 @@ class World:
         self._impact = (t_make, self.spring.impact_gain * speed, n.copy())
         self._release = None
         self._in_contact = True
-        if (
-            rest.on_object and not rest.on_edge
-        ):  # on a curved (faceted) face the tangent-plane point is a little off: the nearest
-            point = np.asarray(trimesh.proximity.closest_point(self.mesh, point[None, :])[0][0])  # true one
+        if rest.on_object and not rest.on_edge:
+            # on a curved (faceted) face the tangent-plane point is a little off: the nearest is the true one
+            point = np.asarray(trimesh.proximity.closest_point(self.mesh, point[None, :])[0][0])
         with self._lock:
             self._contacts.append(
                 GroundTruthContact(t_make, float("nan"), point.copy(), n.copy(), rest.clamped, rest.on_edge)
